@@ -1,0 +1,38 @@
+# The scenario of Section 4 of the paper: plant (4.33), disturbance (4.34), reference (4.35),
+# controller (4.36). ROS 2 params-file format, so the nodes load this very file with
+# `--ros-args --params-file config/paper.yaml`; crane-adaptive simulate reads it too.
+/**:
+  ros__parameters:
+    crane:
+      # (4.33). The controller knows only cable_length and gravity; the masses are the plant's.
+      cable_length: 1.0
+      gravity: 9.81
+      trolley_mass: 4660.0
+      payload_mass: 800.0
+    disturbance:
+      # (4.34): amplitude * exp(-decay_rate * (t - t0)) * sin(2 pi frequency t) + offset
+      amplitude: 1000.0
+      decay_rate: 0.001
+      frequency: 0.1
+      offset: 500.0
+    reference:
+      # (4.35): r = amplitude * sign(sin(2 pi t / period)), dx1d/dt = sat(gain (r - x1d), rate_limit)
+      amplitude: 10.0
+      period: 40.0
+      gain: 100.0
+      rate_limit: 2.0
+    controller:
+      # (4.36); averaging_offset (F0) and initial_time (t0) are not given in the paper.
+      gains: [-16.0, -32.0, -24.0, -8.0]
+      filter_gain: 1.0
+      window: 10.0
+      averaging_power: 1.0
+      averaging_offset: 1.0
+      initial_time: 0.0
+      adaptation_gain: 10000.0
+      initial_estimate: [2330.0, 80.0]
+    simulation:
+      rate: 100.0
+      duration: 200.0
+      plant_max_step: 0.002
+      initial_state: [0.0, 0.0, 0.0, 0.0]

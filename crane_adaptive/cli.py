@@ -1,0 +1,138 @@
+"""``crane-adaptive``: command-line entry point.
+
+    crane-adaptive simulate [--duration S] [--rate HZ] [--config FILE] [--out DIR] [--no-record]
+
+runs the closed loop of the paper's Section 4 and writes ``run.mcap``, ``summary.json`` and the
+figures into a new folder under ``runs/`` (or ``--out``).
+"""
+
+import argparse
+from datetime import datetime
+import json
+from pathlib import Path
+import sys
+import time
+
+from .core.config import ConfigError, load_config
+from .core.metrics import summarize
+from .core.simulator import simulate
+
+
+def _new_run_folder(root: Path) -> Path:
+    stamp = datetime.now().strftime('%Y%m%d-%H%M%S')
+    candidate = root / f'simulate-{stamp}'
+    suffix = 1
+    while candidate.exists():
+        suffix += 1
+        candidate = root / f'simulate-{stamp}-{suffix}'
+    return candidate
+
+
+class Progress:
+    """A one-line progress bar on a terminal; a line per 10 % otherwise."""
+
+    def __init__(self, stream, duration: float):
+        self.stream = stream
+        self.duration = duration
+        self.interactive = stream.isatty()
+        self.started = time.perf_counter()
+        self.last_decile = -1
+
+    def __call__(self, fraction: float):
+        elapsed = time.perf_counter() - self.started
+        if self.interactive:
+            bar = '#' * int(30 * fraction)
+            self.stream.write(f'\r  simulating [{bar:<30}] {100 * fraction:5.1f} %  '
+                              f'{fraction * self.duration:7.1f} / {self.duration:g} s sim, '
+                              f'{elapsed:5.1f} s wall')
+            if fraction >= 1.0:
+                self.stream.write('\n')
+        elif int(10 * fraction) > self.last_decile:
+            self.last_decile = int(10 * fraction)
+            self.stream.write(f'  simulated {100 * fraction:3.0f} % '
+                              f'({fraction * self.duration:.0f} s) in {elapsed:.1f} s\n')
+        self.stream.flush()
+
+
+def _positive_float(text: str) -> float:
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f'{text!r} is not a number')
+    if not value > 0.0 or value == float('inf'):
+        raise argparse.ArgumentTypeError(f'{text!r} must be a positive, finite number')
+    return value
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(
+        prog='crane-adaptive',
+        description='Adaptive disturbance-rejection control of a 2D crane (DREM with IV).')
+    commands = parser.add_subparsers(dest='command', required=True)
+    run = commands.add_parser(
+        'simulate', help='run the closed loop and write run.mcap, summary.json and figures',
+        description='Run the closed-loop simulation (the paper\'s Section 4 by default).')
+    run.add_argument('--duration', type=_positive_float, default=None,
+                     help='simulated time in s (default: simulation.duration, 200 s)')
+    run.add_argument('--rate', type=_positive_float, default=None,
+                     help='control rate in Hz (default: simulation.rate, 100 Hz)')
+    run.add_argument('--config', type=Path, default=None,
+                     help='ROS 2 params file (default: the paper scenario, config/paper.yaml)')
+    run.add_argument('--out', type=Path, default=None,
+                     help='output folder (default: a new folder under ./runs/)')
+    run.add_argument('--no-record', action='store_true',
+                     help='skip run.mcap and the figures (sweeps, benchmarks)')
+    return parser
+
+
+def run_simulate(arguments, stream=sys.stderr) -> Path:
+    config = load_config(arguments.config)
+    duration = arguments.duration or config.simulation.duration
+    rate = arguments.rate or config.simulation.rate
+    out = arguments.out or _new_run_folder(Path('runs'))
+    out.mkdir(parents=True, exist_ok=True)
+    stream.write(f'crane-adaptive simulate: {duration:g} s at {rate:g} Hz -> {out}\n')
+    result = simulate(config, duration=duration, rate=rate, progress=Progress(stream, duration))
+    summary = summarize(result)
+    summary['wall_time_s'] = result.wall_time
+    written = [out / 'summary.json']
+    if not arguments.no_record:
+        from .figures import make_figures
+        from .recording.simulation import record_simulation
+
+        started = time.perf_counter()
+        mcap_path = record_simulation(result, out / 'run.mcap')
+        summary['recording_wall_time_s'] = time.perf_counter() - started
+        written.append(mcap_path)
+        written.extend(make_figures(mcap_path, out, true_theta=config.crane.theta))
+    with open(out / 'summary.json', 'w', encoding='utf-8') as stream_out:
+        json.dump(summary, stream_out, indent=2)
+        stream_out.write('\n')
+    final = summary['theta_hat_final']
+    error = summary['theta_hat_relative_error']
+    stream.write(
+        f'  theta_hat = [{final["M_hat"]:.1f}, {final["m_hat"]:.1f}] kg '
+        f'(errors {100 * error["M"]:+.2f} %, {100 * error["m"]:+.2f} %), '
+        f'max |x3| = {summary["max_abs_swing_deg"]:.2f} deg, '
+        f'max |tau| = {summary["max_abs_force"]:.0f} N\n')
+    stream.write('  outputs:\n' + ''.join(f'    {path}\n' for path in written))
+    return out
+
+
+def main(argv=None) -> int:
+    parser = build_parser()
+    arguments = parser.parse_args(argv)
+    try:
+        if arguments.command == 'simulate':
+            run_simulate(arguments)
+    except ConfigError as error:
+        print(f'crane-adaptive: configuration error: {error}', file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print('crane-adaptive: interrupted', file=sys.stderr)
+        return 130
+    return 0
+
+
+if __name__ == '__main__':
+    sys.exit(main())

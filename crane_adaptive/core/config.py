@@ -1,0 +1,303 @@
+"""One typed configuration for the plant, the simulator and the controller.
+
+The defaults are the paper's Section 4 scenario: (4.33) plant, (4.34) disturbance, (4.35)
+reference and (4.36) controller. ``config/paper.yaml`` holds the same values in the ROS 2
+params-file format (``/**: ros__parameters: ...``) so that the ROS nodes and the simulator load
+one file. Every field is validated on construction; an invalid value raises
+:class:`ConfigError` naming the dotted parameter and its allowed range.
+"""
+
+from dataclasses import dataclass, field, fields, replace
+import math
+from pathlib import Path
+from typing import Any, Mapping
+
+import numpy as np
+
+PACKAGE_CONFIG_DIR = Path(__file__).resolve().parents[2] / 'config'
+
+
+class ConfigError(ValueError):
+    """A configuration value is missing, of the wrong type, or out of its allowed range."""
+
+
+@dataclass(frozen=True)
+class Bound:
+    """Allowed range of a scalar parameter, printed in error messages."""
+
+    low: float = -math.inf
+    high: float = math.inf
+    low_inclusive: bool = True
+    high_inclusive: bool = True
+
+    def contains(self, value: float) -> bool:
+        above = value >= self.low if self.low_inclusive else value > self.low
+        below = value <= self.high if self.high_inclusive else value < self.high
+        return math.isfinite(value) and above and below
+
+    def describe(self) -> str:
+        left = '[' if self.low_inclusive and math.isfinite(self.low) else '('
+        right = ']' if self.high_inclusive and math.isfinite(self.high) else ')'
+        return f'{left}{self.low:g}, {self.high:g}{right}'
+
+
+POSITIVE = Bound(low=0.0, low_inclusive=False)
+NON_NEGATIVE = Bound(low=0.0)
+FINITE = Bound()
+
+
+def _param(default, bound: Bound = FINITE, length: int = 0, doc: str = ''):
+    """A dataclass field carrying its allowed range (and vector length, 0 for a scalar)."""
+    if length:
+        return field(default=tuple(default),
+                     metadata={'bound': bound, 'length': length, 'doc': doc})
+    return field(default=default, metadata={'bound': bound, 'length': 0, 'doc': doc})
+
+
+def _coerce(name: str, value: Any, bound: Bound, length: int):
+    """Convert ``value`` to float (or a tuple of floats) and check it against ``bound``."""
+    def scalar(item, label):
+        if isinstance(item, bool) or not isinstance(item, (int, float, np.floating,
+                                                            np.integer)):
+            raise ConfigError(f'{label} must be a number in {bound.describe()}, '
+                              f'got {item!r}')
+        item = float(item)
+        if not bound.contains(item):
+            raise ConfigError(f'{label} = {item!r} is out of range: allowed {bound.describe()}')
+        return item
+
+    if not length:
+        return scalar(value, name)
+    if isinstance(value, (str, bytes)) or not hasattr(value, '__len__') \
+            or len(value) != length:
+        raise ConfigError(f'{name} must be a list of {length} numbers in {bound.describe()}, '
+                          f'got {value!r}')
+    return tuple(scalar(item, f'{name}[{index}]') for index, item in enumerate(value))
+
+
+class _Section:
+    """Mixin: validate and coerce every field on construction."""
+
+    SECTION = ''
+
+    def __post_init__(self):
+        for spec in fields(self):
+            name = f'{self.SECTION}.{spec.name}'
+            value = _coerce(name, getattr(self, spec.name), spec.metadata['bound'],
+                            spec.metadata['length'])
+            object.__setattr__(self, spec.name, value)
+        self._check_relations()
+
+    def _check_relations(self):
+        pass
+
+
+@dataclass(frozen=True)
+class CraneParameters(_Section):
+    """Crane model (2.1) and (4.33): cable length and gravity are known, masses are not."""
+
+    SECTION = 'crane'
+    cable_length: float = _param(1.0, POSITIVE, doc='l [m]')
+    gravity: float = _param(9.81, POSITIVE, doc='g [m/s^2]')
+    trolley_mass: float = _param(4660.0, POSITIVE, doc='M [kg], the plant only')
+    payload_mass: float = _param(800.0, POSITIVE, doc='m [kg], the plant only')
+
+    @property
+    def theta(self) -> tuple:
+        """The unknown parameter vector theta = [M, m] of (3.6)."""
+        return (self.trolley_mass, self.payload_mass)
+
+
+@dataclass(frozen=True)
+class DisturbanceParameters(_Section):
+    """Disturbance (4.34): A exp(-a (t - t0)) sin(2 pi f t) + offset."""
+
+    SECTION = 'disturbance'
+    amplitude: float = _param(1000.0, doc='[N]')
+    decay_rate: float = _param(0.001, NON_NEGATIVE, doc='[1/s]')
+    frequency: float = _param(0.1, NON_NEGATIVE, doc='[Hz]')
+    offset: float = _param(500.0, doc='[N]')
+
+
+@dataclass(frozen=True)
+class ReferenceParameters(_Section):
+    """Reference generator (4.35): rate-limited tracking of a square wave."""
+
+    SECTION = 'reference'
+    amplitude: float = _param(10.0, doc='square-wave amplitude [m]')
+    period: float = _param(40.0, POSITIVE, doc='square-wave period [s]')
+    gain: float = _param(100.0, POSITIVE, doc='[1/s]')
+    rate_limit: float = _param(2.0, POSITIVE, doc='max |dx1d/dt| [m/s]')
+
+
+@dataclass(frozen=True)
+class ControllerParameters(_Section):
+    """Controller (3.18), (3.22), (3.25)-(3.26), (3.32) with the values of (4.36)."""
+
+    SECTION = 'controller'
+    gains: tuple = _param((-16.0, -32.0, -24.0, -8.0), length=4,
+                          doc='K of A_K = A0 + b0 K^T (3.18)')
+    filter_gain: float = _param(1.0, POSITIVE, doc='k of k/(s+k) (3.21)')
+    window: float = _param(10.0, POSITIVE, doc='sliding window width T [s] (3.25)')
+    averaging_power: float = _param(1.0, Bound(low=1.0), doc='p of F(t) (3.26)')
+    averaging_offset: float = _param(1.0, POSITIVE, doc='F0 = F(t0) (3.26)')
+    initial_time: float = _param(0.0, NON_NEGATIVE, doc='t0 [s] (3.25)-(3.26)')
+    adaptation_gain: float = _param(1.0e4, POSITIVE, doc='gamma (3.32)')
+    initial_estimate: tuple = _param((2330.0, 80.0), POSITIVE, length=2,
+                                     doc='theta_hat(t0) = [M_hat, m_hat] [kg]')
+
+    def _check_relations(self):
+        minimum = self.initial_time ** self.averaging_power
+        if self.averaging_offset < minimum:
+            raise ConfigError(
+                f'controller.averaging_offset = {self.averaging_offset!r} is out of range: '
+                f'allowed [{minimum:g}, inf) (F0 >= t0^p with controller.initial_time = '
+                f'{self.initial_time:g}, controller.averaging_power = '
+                f'{self.averaging_power:g})')
+        eigenvalues = np.linalg.eigvals(closed_loop_matrix(self.gains))
+        if not np.all(eigenvalues.real < 0.0):
+            raise ConfigError(
+                f'controller.gains = {list(self.gains)} is out of range: allowed are gains '
+                f'that make A_K = A0 + b0 K^T Hurwitz (all eigenvalues with negative real '
+                f'part); the eigenvalues are {np.round(eigenvalues, 4).tolist()}')
+
+
+@dataclass(frozen=True)
+class SimulationParameters(_Section):
+    """Closed-loop simulation: control rate, length, plant integrator step, x(t0)."""
+
+    SECTION = 'simulation'
+    rate: float = _param(100.0, POSITIVE, doc='control rate [Hz]')
+    duration: float = _param(200.0, POSITIVE, doc='[s]')
+    plant_max_step: float = _param(0.002, Bound(low=0.0, high=0.1, low_inclusive=False),
+                                   doc='largest RK4 substep of the plant [s]')
+    initial_state: tuple = _param((0.0, 0.0, 0.0, 0.0), length=4,
+                                  doc='x(t0) = [q1, dq1, q2, dq2]')
+
+    def _check_relations(self):
+        if not abs(self.initial_state[2]) < 0.5 * math.pi:
+            raise ConfigError(
+                f'simulation.initial_state[2] = {self.initial_state[2]!r} is out of range: '
+                f'allowed (-pi/2, pi/2) (Assumption 1)')
+
+
+SECTIONS = {
+    'crane': CraneParameters,
+    'disturbance': DisturbanceParameters,
+    'reference': ReferenceParameters,
+    'controller': ControllerParameters,
+    'simulation': SimulationParameters,
+}
+
+
+@dataclass(frozen=True)
+class CraneConfig:
+    """The whole configuration; each section is validated on construction."""
+
+    crane: CraneParameters = field(default_factory=CraneParameters)
+    disturbance: DisturbanceParameters = field(default_factory=DisturbanceParameters)
+    reference: ReferenceParameters = field(default_factory=ReferenceParameters)
+    controller: ControllerParameters = field(default_factory=ControllerParameters)
+    simulation: SimulationParameters = field(default_factory=SimulationParameters)
+
+    @classmethod
+    def from_parameters(cls, parameters: Mapping[str, Any]) -> 'CraneConfig':
+        """Build from dotted ROS parameter names, e.g. ``{'controller.window': 10.0}``.
+
+        Parameters not given keep their defaults; an unknown name is an error.
+        """
+        grouped = {section: {} for section in SECTIONS}
+        for name, value in parameters.items():
+            section, _, key = name.partition('.')
+            known = SECTIONS.get(section)
+            if known is None or key not in {spec.name for spec in fields(known)}:
+                raise ConfigError(f'unknown parameter {name!r}; known parameters: '
+                                  f'{", ".join(parameter_names())}')
+            grouped[section][key] = value
+        return cls(**{section: SECTIONS[section](**values)
+                      for section, values in grouped.items()})
+
+    def to_parameters(self) -> dict:
+        """Dotted ROS parameter names to values (tuples become lists)."""
+        result = {}
+        for section in SECTIONS:
+            values = getattr(self, section)
+            for spec in fields(values):
+                value = getattr(values, spec.name)
+                result[f'{section}.{spec.name}'] = list(value) if isinstance(value, tuple) \
+                    else value
+        return result
+
+    def with_parameters(self, **sections: Mapping[str, Any]) -> 'CraneConfig':
+        """A copy with some fields replaced, e.g. ``with_parameters(simulation={'rate': 1e3})``."""
+        changes = {}
+        for section, values in sections.items():
+            if section not in SECTIONS:
+                raise ConfigError(f'unknown configuration section {section!r}')
+            changes[section] = replace(getattr(self, section), **values)
+        return replace(self, **changes)
+
+
+def parameter_names() -> list:
+    """Every dotted parameter name, in declaration order."""
+    return [f'{section}.{spec.name}'
+            for section, kind in SECTIONS.items() for spec in fields(kind)]
+
+
+def closed_loop_matrix(gains) -> np.ndarray:
+    """A_K = A0 + b0 K^T of (3.18): the integrator chain A0 closed by the gains K."""
+    matrix = np.diag(np.ones(3), k=1)
+    matrix[3, :] = gains
+    return matrix
+
+
+def _flatten(prefix: str, tree: Mapping[str, Any], out: dict):
+    for key, value in tree.items():
+        name = f'{prefix}.{key}' if prefix else str(key)
+        if isinstance(value, Mapping):
+            _flatten(name, value, out)
+        else:
+            out[name] = value
+
+
+def parse_params_document(document: Any, source: str = 'configuration') -> dict:
+    """Flatten a ROS 2 params-file document (``node: ros__parameters: {...}``).
+
+    Every node section (``/**`` or a node name) is merged in file order.
+    """
+    if not isinstance(document, Mapping) or not document:
+        raise ConfigError(f'{source}: expected a ROS 2 params file '
+                          f'("/**: ros__parameters: ..."), got {type(document).__name__}')
+    parameters = {}
+    for node, section in document.items():
+        if not isinstance(section, Mapping) or set(section) != {'ros__parameters'}:
+            raise ConfigError(f'{source}: section {node!r} must hold exactly one key, '
+                              f'"ros__parameters"')
+        if not isinstance(section['ros__parameters'], Mapping):
+            raise ConfigError(f'{source}: {node}.ros__parameters must be a mapping')
+        _flatten('', section['ros__parameters'], parameters)
+    return parameters
+
+
+def load_config(path=None) -> CraneConfig:
+    """Load and validate a params file; ``None`` loads the paper's ``config/paper.yaml``."""
+    import yaml
+
+    path = Path(path) if path is not None else default_config_path()
+    try:
+        with open(path, encoding='utf-8') as stream:
+            document = yaml.safe_load(stream)
+    except OSError as error:
+        raise ConfigError(f'cannot read configuration {path}: {error.strerror}') from error
+    except yaml.YAMLError as error:
+        raise ConfigError(f'{path}: invalid YAML: {error}') from error
+    return CraneConfig.from_parameters(parse_params_document(document, str(path)))
+
+
+def default_config_path() -> Path:
+    """``config/paper.yaml``: from the source tree, else from the installed share folder."""
+    candidate = PACKAGE_CONFIG_DIR / 'paper.yaml'
+    if candidate.exists():
+        return candidate
+    import sys
+    return Path(sys.prefix) / 'share' / 'crane_adaptive' / 'config' / 'paper.yaml'

@@ -1,0 +1,184 @@
+"""Control laws (3.20)/(3.23) and (3.31), and the controllers that run them once per sample.
+
+Both controllers take the measured state x = [q1, q1', q2, q2'], the set-point x_1d and the
+sample period, and return the trolley force tau, which the plant holds until the next sample.
+"""
+
+from dataclasses import dataclass
+import math
+
+from .config import ControllerParameters, CraneParameters
+from .estimator import IvDremEstimator
+from .filters import FilteredRegressor, FirstOrderHoldCoefficients, HeldInputLowPassFilter
+from .model import force_regressor, inertia_regressor
+from .reference import ReferenceModel
+from .transforms import assumption2_term, drift, input_gain, state_to_xi
+
+SWING_LIMIT = 0.5 * math.pi
+
+
+class InvalidMeasurement(ValueError):
+    """A sample the controller refuses: non-finite, |q2| >= pi/2, or a bad period."""
+
+
+def baseline_input(xi, setpoint: float, gains, gravity: float) -> float:
+    """tau_b = (K^T xi - K1 x_1d) / g(xi) - F(xi): (3.20) with the sign of x_1d corrected.
+
+    Substituted for U it makes xi4' = K^T (xi - e1 x_1d), the last row of the corrected (3.18).
+    """
+    xi1, xi2, xi3, xi4 = xi
+    k1, k2, k3, k4 = gains
+    virtual = k1 * (xi1 - setpoint) + k2 * xi2 + k3 * xi3 + k4 * xi4
+    return virtual / input_gain(xi3, gravity) - drift(xi3, xi4, gravity)
+
+
+def control_force(theta, x3: float, x4: float, tau_b: float, varphi, z: float,
+                  cable_length: float, gravity: float) -> float:
+    """tau = phi^T theta / cos(x3) tau_b - Omega^T theta + z, Omega = omega + varphi.
+
+    With the true theta this is the ideal law (3.23); with theta_hat the adaptive law (3.31).
+    """
+    phi1, phi2 = inertia_regressor(x3, cable_length)
+    omega1, omega2 = force_regressor(x3, x4, cable_length, gravity)
+    theta1, theta2 = theta
+    return (phi1 * theta1 + phi2 * theta2) / math.cos(x3) * tau_b \
+        - (omega1 + varphi[0]) * theta1 - (omega2 + varphi[1]) * theta2 + z
+
+
+@dataclass(slots=True)
+class ControllerOutput:
+    """What one update produced, for the command and the diagnostics topics."""
+
+    force: float
+    theta_hat: tuple
+    disturbance_estimate: float
+    xi: tuple
+    xi_ref: tuple
+    delta: float
+    mixed: tuple
+    assumption2_term: float
+    varphi: tuple
+    z: float
+    x_ref: tuple
+
+
+DIAGNOSTIC_LABELS = ('xi1', 'xi2', 'xi3', 'xi4', 'xi_ref1', 'xi_ref2', 'xi_ref3', 'xi_ref4',
+                     'delta', 'ycal1', 'ycal2', 'assumption2_term', 'varphi1', 'varphi2', 'z',
+                     'x1_ref', 'x3_ref')
+
+
+def diagnostic_vector(output: ControllerOutput) -> tuple:
+    """The entries of /controller/state, in the order of DIAGNOSTIC_LABELS."""
+    return (*output.xi, *output.xi_ref, output.delta, *output.mixed, output.assumption2_term,
+            *output.varphi, output.z, output.x_ref[0], output.x_ref[2])
+
+
+class _CraneController:
+    """Shared per-sample machinery: validation, xi, the regression (3.22), the reference model."""
+
+    def __init__(self, crane: CraneParameters, controller: ControllerParameters):
+        self.cable_length = crane.cable_length
+        self.gravity = crane.gravity
+        self.gains = controller.gains
+        self.initial_time = controller.initial_time
+        self._coefficients = FirstOrderHoldCoefficients(controller.filter_gain, 1.0)
+        self.regressor = FilteredRegressor(self._coefficients, crane.cable_length)
+        self.command_filter = HeldInputLowPassFilter(self._coefficients)
+        self.reference_model = ReferenceModel(controller.gains, crane.cable_length,
+                                              crane.gravity)
+        self.time = None
+        self.last_force = 0.0
+        self.last_output = None
+
+    def _validate(self, x, setpoint: float, dt: float):
+        try:
+            q1, dq1, q2, dq2 = x
+            # A sum is finite only if every term is (inf - inf is nan); ~1e308 is refused too.
+            finite = math.isfinite(q1 + dq1 + q2 + dq2 + setpoint + dt)
+        except (TypeError, ValueError):
+            raise InvalidMeasurement(f'state must be 4 numbers [q1, dq1, q2, dq2] and x1d, dt '
+                                     f'numbers; got x={x!r}, x1d={setpoint!r}, dt={dt!r}')
+        if not finite:
+            raise InvalidMeasurement(f'non-finite measurement x={tuple(x)!r}, '
+                                     f'x1d={setpoint!r}, dt={dt!r}')
+        if not abs(q2) < SWING_LIMIT:
+            raise InvalidMeasurement(f'swing angle q2 = {q2!r} rad is outside (-pi/2, pi/2) '
+                                     f'(Assumption 1)')
+        if not dt > 0.0:
+            raise InvalidMeasurement(f'sample period {dt!r} must be positive and finite')
+
+    def _advance_clock(self, x, dt: float) -> tuple:
+        """Validate, advance the time, filter; return (xi, varphi, z)."""
+        xi = state_to_xi(x, self.cable_length, self.gravity)
+        if self.time is None:
+            self.time = self.initial_time
+            self.reference_model.reset(xi)
+            z = self.command_filter.output
+        else:
+            if dt != self._coefficients.dt:
+                self._coefficients.set_period(dt)
+            self.time += dt
+            z = self.command_filter.update(self.last_force)
+        varphi = self.regressor.update(x[1], x[2], x[3])
+        return xi, varphi, z
+
+
+class IdealController(_CraneController):
+    """The ideal law (3.23) with the true theta = [M, m] (for checks and comparisons)."""
+
+    def __init__(self, crane: CraneParameters, controller: ControllerParameters):
+        super().__init__(crane, controller)
+        self.theta = crane.theta
+
+    def update(self, x, setpoint: float, dt: float) -> ControllerOutput:
+        self._validate(x, setpoint, dt)
+        xi, varphi, z = self._advance_clock(x, dt)
+        return self._finish(x, xi, varphi, z, setpoint, dt, self.theta, 0.0, (0.0, 0.0),
+                            self.reference_model.state_estimate())
+
+    def _finish(self, x, xi, varphi, z, setpoint, dt, theta, delta, mixed,
+                x_ref) -> ControllerOutput:
+        tau_b = baseline_input(xi, setpoint, self.gains, self.gravity)
+        force = control_force(theta, x[2], x[3], tau_b, varphi, z, self.cable_length,
+                              self.gravity)
+        xi_ref = self.reference_model.state
+        self.reference_model.advance(setpoint, dt)
+        self.last_force = force
+        self.last_output = ControllerOutput(
+            force=force, theta_hat=theta,
+            disturbance_estimate=varphi[0] * theta[0] + varphi[1] * theta[1] - z,
+            xi=xi, xi_ref=xi_ref, delta=delta, mixed=mixed,
+            assumption2_term=assumption2_term(xi[2], xi[3], self.cable_length, self.gravity),
+            varphi=varphi, z=z, x_ref=x_ref)
+        return self.last_output
+
+
+class AdaptiveController(IdealController):
+    """The adaptive law (3.31) + (3.32): certainty equivalence with the IV-DREM theta_hat.
+
+    ``update(x, x1d, dt)`` runs, in order: (3.22) varphi and z; the instrument (3.24) from the
+    reference model (3.18); (3.25)-(3.32) theta_hat; (3.31) tau; then advances (3.18).
+    The reference model starts at xi(t0), so xi_tilde(t0) = 0.
+    """
+
+    def __init__(self, crane: CraneParameters, controller: ControllerParameters):
+        super().__init__(crane, controller)
+        self.theta = None
+        self.instrument = FilteredRegressor(self._coefficients, crane.cable_length)
+        self.estimator = IvDremEstimator(
+            controller.window, controller.averaging_offset, controller.averaging_power,
+            controller.initial_time, controller.adaptation_gain, controller.initial_estimate)
+
+    @property
+    def theta_hat(self) -> tuple:
+        return self.estimator.theta_hat
+
+    def update(self, x, setpoint: float, dt: float) -> ControllerOutput:
+        self._validate(x, setpoint, dt)
+        first = self.time is None
+        xi, varphi, z = self._advance_clock(x, dt)
+        x_ref = self.reference_model.state_estimate()
+        zeta = self.instrument.update(x_ref[1], x_ref[2], x_ref[3])
+        theta_hat = self.estimator.update(self.time, 0.0 if first else dt, zeta, z, varphi)
+        return self._finish(x, xi, varphi, z, setpoint, dt, theta_hat,
+                            self.estimator.delta, self.estimator.mixed, x_ref)

@@ -1,0 +1,138 @@
+"""First-order filters k/(s+k) and ks/(s+k), discretised exactly for the sample period.
+
+A sampled signal is reconstructed between samples by linear interpolation (first-order hold)
+and the filter ODE y' = k (u - y) is solved exactly over the period: with a = exp(-k h) and
+beta = (1 - a) / (k h),
+
+    y[n] = a y[n-1] + (1 - beta) u[n] + (beta - a) u[n-1].
+
+This is exact for piecewise-linear inputs; for a smooth input the error is bounded by
+h^2/8 max|u''| (the interpolation error; the filter has unit DC gain and a positive kernel).
+The command tau is held constant over each period (zero-order hold), so z = k/(s+k)[tau] uses
+the exact ZOH form y[n] = a y[n-1] + (1 - a) u[n-1]. The high-pass is ks/(s+k)[u] = k (u - y).
+See docs/derivation.md, D5.
+"""
+
+import math
+
+
+class FirstOrderHoldCoefficients:
+    """(a, 1 - beta, beta - a) of the first-order-hold discretisation of k/(s+k)."""
+
+    def __init__(self, gain: float, dt: float):
+        if not gain > 0.0:
+            raise ValueError(f'filter gain {gain!r} must be positive')
+        self.gain = gain
+        self.set_period(dt)
+
+    def set_period(self, dt: float):
+        """Recompute for a new sample period (the filters sharing this object follow)."""
+        if not dt > 0.0:
+            raise ValueError(f'sample period {dt!r} must be positive')
+        gain = self.gain
+        kh = gain * dt
+        one_minus_a = -math.expm1(-kh)
+        beta = one_minus_a / kh
+        self.dt = dt
+        self.decay = 1.0 - one_minus_a
+        self.current_weight = 1.0 - beta
+        self.previous_weight = beta - self.decay
+        self.hold_weight = one_minus_a
+
+
+class LowPassFilter:
+    """k/(s+k)[u] of a sampled, linearly interpolated signal (exact discretisation)."""
+
+    def __init__(self, coefficients: FirstOrderHoldCoefficients):
+        self.coefficients = coefficients
+        self.output = None
+        self.last_input = 0.0
+
+    def reset(self, value: float, output: float = None):
+        """Start at ``output`` (default: the steady state of a constant ``value``)."""
+        self.last_input = value
+        self.output = value if output is None else output
+
+    def update(self, value: float) -> float:
+        if self.output is None:
+            self.reset(value)
+            return self.output
+        c = self.coefficients
+        self.output = c.decay * self.output + c.current_weight * value \
+            + c.previous_weight * self.last_input
+        self.last_input = value
+        return self.output
+
+
+class HighPassFilter(LowPassFilter):
+    """ks/(s+k)[u] = k (u - k/(s+k)[u]), i.e. a filtered derivative of u."""
+
+    def update(self, value: float) -> float:
+        return self.coefficients.gain * (value - LowPassFilter.update(self, value))
+
+
+class HeldInputLowPassFilter:
+    """k/(s+k)[u] of a zero-order-held input, exact: y[n] = a y[n-1] + (1 - a) u[n-1]."""
+
+    def __init__(self, coefficients: FirstOrderHoldCoefficients, initial_output: float = 0.0):
+        self.coefficients = coefficients
+        self.output = initial_output
+
+    def update(self, held_input: float) -> float:
+        """Advance one period during which ``held_input`` was applied."""
+        c = self.coefficients
+        self.output = c.decay * self.output + c.hold_weight * held_input
+        return self.output
+
+
+class FilteredRegressor:
+    """varphi(x) and varphi_bar(x) of (3.22), from one sampled state trajectory.
+
+        varphi_bar = cos(x3) ks/(s+k)[x4] + k/(s+k)[sin(x3) (x4 ks/(s+k)[x4] - x4^2)]
+        varphi     = [ks/(s+k)[x2], ks/(s+k)[x2] + l varphi_bar]
+
+    so that (M + m) ks/(s+k)[x2] + m l ks/(s+k)[x4 cos x3] = varphi^T theta (the swapping lemma
+    turns ks/(s+k)[x4 cos x3] into varphi_bar). The same class filters x_ref for the instrument
+    (3.24). Filters start at the steady state of the first sample (the crane at rest before).
+    """
+
+    def __init__(self, coefficients: FirstOrderHoldCoefficients, cable_length: float):
+        self.cable_length = cable_length
+        self.trolley_velocity = HighPassFilter(coefficients)
+        self.swing_velocity = HighPassFilter(coefficients)
+        self.coupling = LowPassFilter(coefficients)
+        self.varphi = (0.0, 0.0)
+        self.varphi_bar = 0.0
+
+    def update(self, x2: float, x3: float, x4: float) -> tuple:
+        """Filter one sample of (x2, x3, x4); return varphi = (varphi_1, varphi_2).
+
+        The three filters are the LowPassFilter/HighPassFilter recursions, inlined: this runs
+        twice per control sample.
+        """
+        velocity = self.trolley_velocity
+        swing = self.swing_velocity
+        coupling = self.coupling
+        c = velocity.coefficients
+        if velocity.output is None:
+            velocity.reset(x2)
+            swing.reset(x4)
+            coupling.reset(-math.sin(x3) * x4 * x4)
+            filtered_x2 = filtered_x4 = 0.0
+            coupled = coupling.output
+        else:
+            decay, now, before, gain = c.decay, c.current_weight, c.previous_weight, c.gain
+            velocity.output = decay * velocity.output + now * x2 + before * velocity.last_input
+            velocity.last_input = x2
+            filtered_x2 = gain * (x2 - velocity.output)
+            swing.output = decay * swing.output + now * x4 + before * swing.last_input
+            swing.last_input = x4
+            filtered_x4 = gain * (x4 - swing.output)
+            product = math.sin(x3) * (x4 * filtered_x4 - x4 * x4)
+            coupling.output = decay * coupling.output + now * product \
+                + before * coupling.last_input
+            coupling.last_input = product
+            coupled = coupling.output
+        self.varphi_bar = varphi_bar = math.cos(x3) * filtered_x4 + coupled
+        self.varphi = (filtered_x2, filtered_x2 + self.cable_length * varphi_bar)
+        return self.varphi

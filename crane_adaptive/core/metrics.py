@@ -1,0 +1,86 @@
+"""Figures of merit of a closed-loop run, computed from the simulator's per-sample log.
+
+Besides the paper's quantities (theta_hat, the swing angle) this reports the crane benchmark
+measures of Mojallizadeh et al. (2023): trolley error norms, maximum and residual swing,
+||F||_2 and ||F||_inf.
+
+A *hold phase* is a stretch where x_1d sits on the square-wave level r (after its ramp). The
+*hold-phase trolley error* of a cycle is max |x1 - x1_ref| there, x1_ref being the trolley
+position of the reference model (3.18): the motion the controller is designed to reproduce
+(xi_tilde -> 0). The distance to the set-point, |x1 - x1_d|, also contains the reference
+model's own lag behind the ramp, which is by design and the same every cycle; its value at
+the end of each hold phase is reported as the *residual set-point error*.
+"""
+
+import math
+
+import numpy as np
+
+HOLD_TOLERANCE = 1e-6  # |x1d - r| below this (relative to the amplitude) counts as holding
+
+
+def hold_phase_cycles(result) -> list:
+    """Per square-wave cycle and polarity: the hold-phase errors (see the module docstring)."""
+    t = result['t']
+    level = result['square_wave']
+    setpoint = result['x1d']
+    reference = result.config.reference
+    period = reference.period
+    holding = (np.abs(setpoint - level) <= HOLD_TOLERANCE * max(abs(reference.amplitude), 1.0)) \
+        & (level != 0.0)
+    cycle = np.floor((t - t[0]) / period + 1e-9).astype(int)
+    tracking_error = np.abs(result['q1'] - result['x1_ref'])
+    setpoint_error = np.abs(result['q1'] - setpoint)
+    swing = np.abs(result['q2'])
+    cycles = []
+    for index in range(int(cycle[-1]) + 1):
+        row = {'cycle': index + 1, 'start_time': float(t[0] + index * period)}
+        for name, sign in (('positive', 1.0), ('negative', -1.0)):
+            selected = np.flatnonzero(holding & (cycle == index) & (np.sign(level) == sign))
+            if selected.size == 0:
+                row[name] = None
+                continue
+            row[name] = {
+                'max_trolley_error': float(tracking_error[selected].max()),
+                'residual_setpoint_error': float(setpoint_error[selected[-1]]),
+                'max_swing_deg': float(np.degrees(swing[selected].max())),
+                'hold_start': float(t[selected[0]]),
+                'hold_end': float(t[selected[-1]]),
+            }
+        cycles.append(row)
+    return cycles
+
+
+def summarize(result) -> dict:
+    """summary.json content: final theta_hat and errors, swing, hold-phase errors, force."""
+    config = result.config
+    theta = np.array(config.crane.theta)
+    final = result.theta_hat[-1]
+    relative = (final - theta) / theta
+    t = result['t']
+    dt = float(t[1] - t[0]) if t.size > 1 else 0.0
+    force = result['force']
+    swing = result['q2']
+    cycles = hold_phase_cycles(result)
+    complete = [row for row in cycles if row['positive'] and row['negative']]
+    last = complete[-1] if complete else None
+    return {
+        'duration': float(t[-1] - t[0]),
+        'rate': 1.0 / dt if dt else None,
+        'theta_true': {'M': float(theta[0]), 'm': float(theta[1])},
+        'theta_hat_final': {'M_hat': float(final[0]), 'm_hat': float(final[1])},
+        'theta_hat_relative_error': {'M': float(relative[0]), 'm': float(relative[1])},
+        'max_abs_swing_rad': float(np.abs(swing).max()),
+        'max_abs_swing_deg': float(np.degrees(np.abs(swing).max())),
+        'residual_swing_deg': (max(last['positive']['max_swing_deg'],
+                                   last['negative']['max_swing_deg']) if last else None),
+        'max_abs_force': float(np.abs(force).max()),
+        'force_l2_norm': float(math.sqrt(np.sum(force * force) * dt)),
+        'trolley_error_l2_norm': float(math.sqrt(np.sum((result['q1'] - result['x1_ref']) ** 2)
+                                                 * dt)),
+        'setpoint_error_l2_norm': float(math.sqrt(np.sum((result['q1'] - result['x1d']) ** 2)
+                                                  * dt)),
+        'hold_phase_error_definition': 'max |x1 - x1_ref| while x1d holds the square-wave '
+                                       'level; residual = |x1 - x1d| at the end of the hold',
+        'hold_phases': cycles,
+    }

@@ -1,0 +1,102 @@
+"""The set-point generator x_1d (4.35) and the reference model (3.18).
+
+(3.18) as printed, xi_ref' = A_K xi_ref + b0 e1^T K x_1d, settles at xi_ref1 = -x_1d for any
+Hurwitz K (its equilibrium solves K1 xi_ref1 + K1 x_1d = 0). The model implemented here is
+
+    xi_ref' = A_K xi_ref - b0 e1^T K x_1d = A0 xi_ref + b0 K^T (xi_ref - e1 x_1d),
+
+whose equilibrium is xi_ref = [x_1d, 0, 0, 0] = xi_d (docs/derivation.md, D3).
+"""
+
+import math
+
+import numpy as np
+from scipy.linalg import expm
+
+from .config import ReferenceParameters, closed_loop_matrix
+from .transforms import xi_to_state
+
+
+class SetpointGenerator:
+    """x_1d of (4.35): r = A sign(sin(2 pi t / P)), x_1d' = sat_{-R}^{+R}(G (r - x_1d)).
+
+    Integrated exactly over each period with r taken at the middle of the period (so a switch
+    that falls on a sample instant is not decided by the rounding of sin at that instant).
+    """
+
+    def __init__(self, parameters: ReferenceParameters, initial_time: float = 0.0,
+                 initial_value: float = 0.0):
+        self.parameters = parameters
+        self.time = initial_time
+        self.value = initial_value
+
+    def square_wave(self, t: float) -> float:
+        """r(t) = A sign(sin(2 pi t / P))."""
+        phase = (t / self.parameters.period) % 1.0
+        if phase == 0.0 or phase == 0.5:
+            return 0.0
+        return self.parameters.amplitude if phase < 0.5 else -self.parameters.amplitude
+
+    def advance(self, dt: float) -> float:
+        """Integrate x_1d over [t, t + dt]; return x_1d(t + dt)."""
+        gain = self.parameters.gain
+        rate = self.parameters.rate_limit
+        target = self.square_wave(self.time + 0.5 * dt)
+        error = target - self.value
+        linear_band = rate / gain
+        ramp_time = max(0.0, (abs(error) - linear_band) / rate)
+        if ramp_time >= dt:
+            self.value += math.copysign(rate * dt, error)
+        else:
+            if ramp_time > 0.0:
+                error = math.copysign(linear_band, error)
+            self.value = target - error * math.exp(-gain * (dt - ramp_time))
+        self.time += dt
+        return self.value
+
+
+class ReferenceModel:
+    """xi_ref' = A_K xi_ref - b0 K1 x_1d ((3.18) with the sign corrected), x_1d held per period.
+
+    Discretised exactly (matrix exponential of the augmented system) for each sample period.
+    ``state_estimate`` gives x_ref = T^-1(S^-1(xi_ref)) for the instrument (3.24).
+    """
+
+    def __init__(self, gains, cable_length: float, gravity: float):
+        self.gains = tuple(float(gain) for gain in gains)
+        self.cable_length = cable_length
+        self.gravity = gravity
+        self.state = (0.0, 0.0, 0.0, 0.0)
+        self._period = None
+        self._transition = None
+        self._input = None
+
+    def reset(self, xi):
+        self.state = tuple(float(value) for value in xi)
+
+    def _discretise(self, dt: float):
+        augmented = np.zeros((5, 5))
+        augmented[:4, :4] = closed_loop_matrix(self.gains)
+        augmented[3, 4] = -self.gains[0]
+        exponential = expm(augmented * dt)
+        self._transition = tuple(tuple(row) for row in exponential[:4, :4].tolist())
+        self._input = tuple(exponential[:4, 4].tolist())
+        self._period = dt
+
+    def advance(self, setpoint: float, dt: float) -> tuple:
+        """Integrate over one period with x_1d = ``setpoint`` held; return xi_ref."""
+        if dt != self._period:
+            self._discretise(dt)
+        s1, s2, s3, s4 = self.state
+        (a11, a12, a13, a14), (a21, a22, a23, a24), (a31, a32, a33, a34), \
+            (a41, a42, a43, a44) = self._transition
+        b1, b2, b3, b4 = self._input
+        self.state = (a11 * s1 + a12 * s2 + a13 * s3 + a14 * s4 + b1 * setpoint,
+                      a21 * s1 + a22 * s2 + a23 * s3 + a24 * s4 + b2 * setpoint,
+                      a31 * s1 + a32 * s2 + a33 * s3 + a34 * s4 + b3 * setpoint,
+                      a41 * s1 + a42 * s2 + a43 * s3 + a44 * s4 + b4 * setpoint)
+        return self.state
+
+    def state_estimate(self) -> tuple:
+        """x_ref = T^-1(S^-1(xi_ref)) (3.24)."""
+        return xi_to_state(self.state, self.cable_length, self.gravity)

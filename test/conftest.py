@@ -1,0 +1,33 @@
+"""Test-wide set-up: keep any DDS traffic on this machine, share simulations between tests.
+
+The network rule: every process that imports rclpy runs with discovery limited to localhost
+and an explicit domain. These are set here, before any test module can import rclpy.
+"""
+
+import os
+
+os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
+os.environ.setdefault('ROS_DOMAIN_ID', '42')
+os.environ.setdefault('MPLBACKEND', 'Agg')
+
+import pytest  # noqa: E402
+
+from crane_adaptive.core.config import CraneConfig  # noqa: E402
+from crane_adaptive.core.simulator import simulate  # noqa: E402
+
+
+@pytest.fixture(scope='session')
+def paper_config() -> CraneConfig:
+    return CraneConfig()
+
+
+@pytest.fixture(scope='session')
+def paper_run_200s(paper_config):
+    """The paper scenario, 200 s at 100 Hz (shared by several tests)."""
+    return simulate(paper_config, duration=200.0, rate=100.0)
+
+
+@pytest.fixture(scope='session')
+def paper_run_2000s(paper_config):
+    """The paper scenario, 2000 s at 100 Hz (about 10 s of wall time)."""
+    return simulate(paper_config, duration=2000.0, rate=100.0)
