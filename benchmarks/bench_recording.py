@@ -14,14 +14,13 @@ import sys
 import tempfile
 import time
 
-import numpy as np
-
 sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), '..'))
 
 from crane_adaptive.recording import cdr, ros2_schemas  # noqa: E402
 from crane_adaptive.recording.mcap_writer import FixedSizeChannel  # noqa: E402
 from crane_adaptive.recording.mcap_writer import write_ros2_mcap  # noqa: E402
 from crane_adaptive.recording.read import read_topics  # noqa: E402
+import numpy as np  # noqa: E402
 
 STATE_LABELS = ['xi1', 'xi2', 'xi3', 'xi4', 'xi_ref1', 'xi_ref2', 'xi_ref3', 'xi_ref4',
                 'delta', 'assumption2_term']

@@ -71,7 +71,7 @@ def build_parser() -> argparse.ArgumentParser:
     commands = parser.add_subparsers(dest='command', required=True)
     run = commands.add_parser(
         'simulate', help='run the closed loop and write run.mcap, summary.json and figures',
-        description='Run the closed-loop simulation (the paper\'s Section 4 by default).')
+        description="Run the closed-loop simulation (the paper's Section 4 by default).")
     run.add_argument('--duration', type=_positive_float, default=None,
                      help='simulated time in s (default: simulation.duration, 200 s)')
     run.add_argument('--rate', type=_positive_float, default=None,

@@ -10,10 +10,9 @@ os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
 os.environ.setdefault('ROS_DOMAIN_ID', '42')
 os.environ.setdefault('MPLBACKEND', 'Agg')
 
-import pytest  # noqa: E402
-
 from crane_adaptive.core.config import CraneConfig  # noqa: E402
 from crane_adaptive.core.simulator import simulate  # noqa: E402
+import pytest  # noqa: E402
 
 
 @pytest.fixture(scope='session')
@@ -23,11 +22,11 @@ def paper_config() -> CraneConfig:
 
 @pytest.fixture(scope='session')
 def paper_run_200s(paper_config):
-    """The paper scenario, 200 s at 100 Hz (shared by several tests)."""
+    """Run the paper scenario for 200 s at 100 Hz (shared by several tests)."""
     return simulate(paper_config, duration=200.0, rate=100.0)
 
 
 @pytest.fixture(scope='session')
 def paper_run_2000s(paper_config):
-    """The paper scenario, 2000 s at 100 Hz (about 10 s of wall time)."""
+    """Run the paper scenario for 2000 s at 100 Hz (about 10 s of wall time)."""
     return simulate(paper_config, duration=2000.0, rate=100.0)

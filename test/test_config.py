@@ -2,11 +2,10 @@
 
 import math
 
+from crane_adaptive.core.config import (
+    ConfigError, CraneConfig, default_config_path, load_config, parameter_names)
 import pytest
 import yaml
-
-from crane_adaptive.core.config import (
-    CraneConfig, ConfigError, default_config_path, load_config, parameter_names)
 
 
 def write_params(tmp_path, parameters):

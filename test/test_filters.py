@@ -2,16 +2,15 @@
 
 import math
 
-import numpy as np
-import pytest
-
 from crane_adaptive.core.filters import (
     FilteredRegressor, FirstOrderHoldCoefficients, HeldInputLowPassFilter, HighPassFilter,
     LowPassFilter)
+import numpy as np
+import pytest
 
 
 def exact_low_pass_of_ramp(k, t, y0, u0, slope):
-    """y' = k (u - y) with u = u0 + slope t, y(0) = y0, solved in closed form."""
+    """Solve y' = k (u - y), u = u0 + slope t, y(0) = y0 in closed form."""
     steady = u0 + slope * t - slope / k
     return steady + (y0 - u0 + slope / k) * math.exp(-k * t)
 

@@ -2,12 +2,11 @@
 
 import math
 
-import numpy as np
-from scipy.integrate import solve_ivp
-
 from crane_adaptive.core.config import CraneParameters, DisturbanceParameters
 from crane_adaptive.core.model import (
     accelerations, CranePlant, Disturbance, force_regressor, inertia_regressor)
+import numpy as np
+from scipy.integrate import solve_ivp
 
 CRANE = CraneParameters()
 M, m, L, G = CRANE.trolley_mass, CRANE.payload_mass, CRANE.cable_length, CRANE.gravity

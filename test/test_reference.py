@@ -2,11 +2,10 @@
 
 import math
 
-import numpy as np
-from scipy.integrate import solve_ivp
-
 from crane_adaptive.core.config import closed_loop_matrix, ReferenceParameters
 from crane_adaptive.core.reference import ReferenceModel, SetpointGenerator
+import numpy as np
+from scipy.integrate import solve_ivp
 
 GAINS = (-16.0, -32.0, -24.0, -8.0)
 

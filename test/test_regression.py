@@ -1,13 +1,12 @@
 """The filtered-disturbance regression (3.21)-(3.22) along a simulated closed loop."""
 
+from crane_adaptive.core.model import accelerations
 import numpy as np
 import pytest
 
-from crane_adaptive.core.model import accelerations
-
 
 def interpolation_bound(run):
-    """k h^2/8 [(M+m) max|x2''| + m l max|(x4 cos x3)''|]: the first-order-hold error bound.
+    """Bound the first-order-hold error: k h^2/8 [(M+m) max|x2''| + m l max|(x4 cos x3)''|].
 
     varphi^T theta - z = (M+m) ks/(s+k)[x2] + m l ks/(s+k)[x4 cos x3] - k/(s+k)[tau] exactly in
     continuous time. z is exact (tau is held); each high-pass is k (u - LP[u]) and LP of a

@@ -2,13 +2,12 @@
 
 import math
 
-import numpy as np
-import pytest
-
 from crane_adaptive.core.model import accelerations, CranePlant, Disturbance
 from crane_adaptive.core.transforms import (
     assumption2_term, chi, drift, input_gain, p_derivative, p_to_state, p_to_xi, state_to_p,
     state_to_xi, xi_derivative, xi_to_p, xi_to_state)
+import numpy as np
+import pytest
 
 L, G = 1.0, 9.81
 
@@ -45,7 +44,7 @@ def test_chi_is_the_papers_closed_form_and_its_derivative_is_sec(x3):
 
 
 def open_loop_trajectory(rate=1000.0, duration=8.0, force=20000.0):
-    """The crane under a constant push (a smooth trajectory with a large swing)."""
+    """Simulate the crane under a constant push (a smooth trajectory, a large swing)."""
     from crane_adaptive.core.config import CraneParameters, DisturbanceParameters
     crane = CraneParameters()
     disturbance = Disturbance(DisturbanceParameters(amplitude=0.0, offset=0.0))
@@ -67,6 +66,7 @@ def test_finite_differences_along_a_trajectory_match_3_11_and_3_13():
     p = np.array([state_to_p(x, L) for x in states])
     xi = np.array([p_to_xi(row, G) for row in p])
     # Five-point central differences: truncation error dt^4/30 |f^(5)|, about 1e-12 here.
+
     def rate(values):
         return (values[:-4] - 8 * values[1:-3] + 8 * values[3:-1] - values[4:]) / (12 * dt)
 

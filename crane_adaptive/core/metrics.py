@@ -47,7 +47,8 @@ def hold_phase_cycles(result) -> list:
                 'hold_start': float(t[selected[0]]),
                 'hold_end': float(t[selected[-1]]),
             }
-        cycles.append(row)
+        if row['positive'] or row['negative']:
+            cycles.append(row)
     return cycles
 
 

@@ -10,18 +10,18 @@ dependency's ``.msg`` text.
 """
 
 # Verbatim copy of std_msgs/Float64.msg (ROS 2 Jazzy).
-FLOAT64_MSG = '''\
+FLOAT64_MSG = """\
 # This was originally provided as an example message.
 # It is deprecated as of Foxy
 # It is recommended to create your own semantically meaningful message.
 # However if you would like to continue using this please use the equivalent in example_msgs.
 
 float64 data
-'''
+"""
 
 
 # Verbatim copy of std_msgs/Float64MultiArray.msg (ROS 2 Jazzy).
-FLOAT64_MULTIARRAY_MSG = '''\
+FLOAT64_MULTIARRAY_MSG = """\
 # This was originally provided as an example message.
 # It is deprecated as of Foxy
 # It is recommended to create your own semantically meaningful message.
@@ -32,11 +32,11 @@ FLOAT64_MULTIARRAY_MSG = '''\
 
 MultiArrayLayout  layout        # specification of data layout
 float64[]         data          # array of data
-'''
+"""
 
 
 # Verbatim copy of std_msgs/MultiArrayLayout.msg (ROS 2 Jazzy).
-MULTIARRAY_LAYOUT_MSG = '''\
+MULTIARRAY_LAYOUT_MSG = """\
 # This was originally provided as an example message.
 # It is deprecated as of Foxy
 # It is recommended to create your own semantically meaningful message.
@@ -68,11 +68,11 @@ MULTIARRAY_LAYOUT_MSG = '''\
 
 MultiArrayDimension[] dim # Array of dimension properties
 uint32 data_offset        # padding bytes at front of data
-'''
+"""
 
 
 # Verbatim copy of std_msgs/MultiArrayDimension.msg (ROS 2 Jazzy).
-MULTIARRAY_DIMENSION_MSG = '''\
+MULTIARRAY_DIMENSION_MSG = """\
 # This was originally provided as an example message.
 # It is deprecated as of Foxy
 # It is recommended to create your own semantically meaningful message.
@@ -81,11 +81,11 @@ MULTIARRAY_DIMENSION_MSG = '''\
 string label   # label of given dimension
 uint32 size    # size of given dimension (in type units)
 uint32 stride  # stride of given dimension
-'''
+"""
 
 
 # Verbatim copy of sensor_msgs/JointState.msg (ROS 2 Jazzy).
-JOINT_STATE_MSG = '''\
+JOINT_STATE_MSG = """\
 # This is a message that holds data to describe the state of a set of torque controlled joints.
 #
 # The state of each joint (revolute or prismatic) is defined by:
@@ -111,11 +111,11 @@ string[] name
 float64[] position
 float64[] velocity
 float64[] effort
-'''
+"""
 
 
 # Verbatim copy of std_msgs/Header.msg (ROS 2 Jazzy).
-HEADER_MSG = '''\
+HEADER_MSG = """\
 # Standard metadata for higher-level stamped data types.
 # This is generally used to communicate timestamped data
 # in a particular coordinate frame.
@@ -125,11 +125,11 @@ builtin_interfaces/Time stamp
 
 # Transform frame with which this data is associated.
 string frame_id
-'''
+"""
 
 
 # Verbatim copy of builtin_interfaces/Time.msg (ROS 2 Jazzy).
-TIME_MSG = '''\
+TIME_MSG = """\
 # This message communicates ROS Time defined here:
 # https://design.ros2.org/articles/clock_and_time.html
 
@@ -141,7 +141,7 @@ int32 sec
 # The time -1.7 seconds is represented as {sec: -2, nanosec: 3e8}
 # The time 1.7 seconds is represented as {sec: 1, nanosec: 7e8}
 uint32 nanosec
-'''
+"""
 
 
 SEPARATOR_LINE = '=' * 80

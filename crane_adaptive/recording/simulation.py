@@ -4,17 +4,17 @@ from pathlib import Path
 
 import numpy as np
 
-from .. import topics
-from ..core.control import DIAGNOSTIC_LABELS
 from .cdr import float64_messages, float64_multiarray_messages, joint_state_messages
 from .mcap_writer import FixedSizeChannel, write_ros2_mcap
 from .ros2_schemas import (
     FLOAT64_MULTIARRAY_SCHEMA, FLOAT64_MULTIARRAY_SCHEMA_NAME, FLOAT64_SCHEMA,
     FLOAT64_SCHEMA_NAME, JOINT_STATE_SCHEMA, JOINT_STATE_SCHEMA_NAME)
+from .. import topics
+from ..core.control import DIAGNOSTIC_LABELS
 
 
 def simulation_channels(result) -> list:
-    """The seven topics of a run, one message per sample each."""
+    """Build the seven topics of a run, one message per sample each."""
     stamps = np.rint(result['t'] * 1e9).astype(np.int64)
 
     def scalar(topic, values):

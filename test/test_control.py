@@ -1,0 +1,92 @@
+"""Closed-loop behaviour of the ideal law (3.23) and the adaptive law (3.31)+(3.32)."""
+
+import math
+
+from crane_adaptive.core.control import AdaptiveController, IdealController, InvalidMeasurement
+from crane_adaptive.core.metrics import hold_phase_cycles, summarize
+from crane_adaptive.core.simulator import simulate
+import numpy as np
+import pytest
+
+
+@pytest.fixture(scope='module')
+def undisturbed(paper_config):
+    return paper_config.with_parameters(disturbance={'amplitude': 0.0, 'offset': 0.0})
+
+
+def test_ideal_law_makes_the_trolley_follow_the_reference_model(undisturbed):
+    errors = {}
+    for rate in (100.0, 1000.0):
+        run = simulate(undisturbed, duration=80.0, rate=rate, controller_kind='ideal')
+        errors[rate] = np.abs(run['q1'] - run['x1_ref']).max()
+        assert np.abs(run['q1'] - run['x1d']).max() > 3.0  # the model lags the 2 m/s ramps...
+    assert errors[100.0] < 0.02                             # ...and the trolley follows it
+    # What is left is the zero-order hold of the command: first order in the period.
+    assert 5.0 < errors[100.0] / errors[1000.0] < 20.0
+
+
+def test_ideal_law_final_position_is_the_setpoint(undisturbed):
+    run = simulate(undisturbed, duration=20.0, rate=100.0, controller_kind='ideal')
+    assert math.isclose(run['q1'][-1], 10.0, abs_tol=1e-3)
+    assert abs(run['q2'][-1]) < 1e-4
+
+
+def test_adaptive_law_keeps_the_swing_below_10_degrees(paper_run_2000s):
+    assert np.degrees(np.abs(paper_run_2000s['q2']).max()) < 10.0
+
+
+def test_hold_phase_error_shrinks_cycle_after_cycle_for_each_polarity(paper_run_200s):
+    cycles = hold_phase_cycles(paper_run_200s)
+    assert len(cycles) == 5
+    for polarity in ('positive', 'negative'):
+        errors = [row[polarity]['max_trolley_error'] for row in cycles[1:]]
+        assert all(later < earlier for earlier, later in zip(errors, errors[1:])), errors
+
+
+@pytest.mark.slow
+def test_hold_phase_error_keeps_shrinking_over_2000_s(paper_run_2000s):
+    cycles = hold_phase_cycles(paper_run_2000s)
+    for polarity in ('positive', 'negative'):
+        errors = np.array([row[polarity]['max_trolley_error'] for row in cycles[1:]])
+        assert np.all(np.diff(errors) < 0)
+        assert errors[-1] < 0.25 * errors[0]  # measured: 1/20 (positive), 1/6 (negative)
+
+
+def test_summary_reports_the_run(paper_run_200s):
+    summary = summarize(paper_run_200s)
+    assert summary['theta_hat_final']['M_hat'] == paper_run_200s.theta_hat[-1, 0]
+    assert math.isclose(summary['max_abs_swing_deg'],
+                        np.degrees(np.abs(paper_run_200s['q2']).max()))
+    assert summary['max_abs_force'] == np.abs(paper_run_200s['force']).max()
+    assert [row['cycle'] for row in summary['hold_phases']] == [1, 2, 3, 4, 5]
+
+
+BAD_SAMPLES = [
+    ((float('nan'), 0.0, 0.0, 0.0), 0.0, 0.01, 'non-finite'),
+    ((0.0, float('inf'), 0.0, 0.0), 0.0, 0.01, 'non-finite'),
+    ((0.0, 0.0, 0.0, 0.0), float('nan'), 0.01, 'non-finite'),
+    ((0.0, 0.0, 1.58, 0.0), 0.0, 0.01, 'outside'),
+    ((0.0, 0.0, -math.pi / 2, 0.0), 0.0, 0.01, 'outside'),
+    ((0.0, 0.0, 0.0, 0.0), 0.0, 0.0, 'sample period'),
+    ((0.0, 0.0, 0.0, 0.0), 0.0, -0.01, 'sample period'),
+    ((0.0, 0.0, 0.0), 0.0, 0.01, '4 numbers'),
+    (('0', 0.0, 0.0, 0.0), 0.0, 0.01, '4 numbers'),
+]
+
+
+@pytest.mark.parametrize('kind', [AdaptiveController, IdealController])
+@pytest.mark.parametrize('x, setpoint, dt, message', BAD_SAMPLES)
+def test_bad_samples_are_refused_and_change_nothing(paper_config, kind, x, setpoint, dt,
+                                                    message):
+    def controller_after_warm_up():
+        controller = kind(paper_config.crane, paper_config.controller)
+        for n in range(50):
+            controller.update((0.01 * n, 0.1, 0.02, -0.01), 1.0, 0.01)
+        return controller
+
+    refusing = controller_after_warm_up()
+    untouched = controller_after_warm_up()
+    with pytest.raises(InvalidMeasurement, match=message):
+        refusing.update(x, setpoint, dt)
+    good = (0.5, 0.1, 0.02, -0.01)
+    assert refusing.update(good, 1.0, 0.01) == untouched.update(good, 1.0, 0.01)
