@@ -15,11 +15,19 @@ export MPLBACKEND ?= Agg
 
 install: $(STAMP)
 
-$(STAMP): requirements.txt setup.py setup.cfg pyproject.toml package.xml
+# The simulator's hot path (crane_adaptive/core) is compiled in place with mypyc from the same
+# sources (MYPYC=0 installs pure Python). A compiled module shadows its .py, so the build is
+# redone whenever a core source changes, and a stale one is refused at import.
+MYPYC ?= 1
+CORE_SOURCES := $(wildcard crane_adaptive/core/*.py)
+COMPILED := crane_adaptive/core/*.so crane_adaptive_core__mypyc.*.so
+
+$(STAMP): requirements.txt setup.py setup.cfg pyproject.toml package.xml $(CORE_SOURCES)
 	test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
 	$(BIN)/python -m pip install --quiet --disable-pip-version-check -r requirements.txt
-	$(BIN)/python -m pip install --quiet --disable-pip-version-check --no-deps \
-		--no-build-isolation -e .
+	rm -f $(COMPILED)
+	CRANE_ADAPTIVE_MYPYC=$(MYPYC) $(BIN)/python -m pip install --quiet \
+		--disable-pip-version-check --no-deps --no-build-isolation -e .
 	touch $(STAMP)
 
 demo: $(STAMP)
@@ -36,4 +44,4 @@ bench: $(STAMP)
 	$(BIN)/python benchmarks/bench_recording.py
 
 clean:
-	rm -rf $(VENV) build install log *.egg-info
+	rm -rf $(VENV) build install log *.egg-info $(COMPILED)

@@ -32,8 +32,28 @@ def test_sliding_window_sum_does_not_drift_over_long_runs():
         window.update(n * dt, dt, tuple(sample))
     increments = 0.5 * dt * (samples[-50:] + samples[-51:-1])
     expected = np.array([math.fsum(column) for column in increments.T])
-    # A plain running sum drifts to ~5e-14 of the scale here; the periodic resync keeps ~1e-15.
+    # A plain running sum drifts to ~5e-14 of the scale here; the restarted sum stays ~1e-15.
     assert np.all(np.abs(np.array(window.value) - expected) < 1e-14 * scales * width)
+
+
+def test_sliding_window_follows_a_changing_sample_period():
+    """Periods of 10 ms, then 30 ms, then 5 ms: the window still holds the last T seconds."""
+    rng = np.random.default_rng(11)
+    width = 0.6
+    window = SlidingWindowIntegral(width)
+    times, samples = [0.0], [tuple(rng.normal(size=6))]
+    window.update(0.0, 0.0, samples[0])
+    for dt, count in ((0.01, 100), (0.03, 40), (0.005, 300), (0.03, 40)):
+        for _ in range(count):
+            times.append(times[-1] + dt)
+            samples.append(tuple(rng.normal(size=6)))
+            value = window.update(times[-1], dt, samples[-1])
+            t = np.array(times)
+            # Periods that start no earlier than t - T - dt/2 are in the window.
+            inside = np.flatnonzero(t[:-1] >= t[-1] - width - 0.5 * dt)
+            data = np.array(samples)
+            expected = sum(0.5 * (t[i + 1] - t[i]) * (data[i] + data[i + 1]) for i in inside)
+            assert np.allclose(value, expected, rtol=1e-12, atol=1e-12)
 
 
 def test_averaging_with_p_1_is_the_running_mean():

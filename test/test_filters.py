@@ -76,10 +76,11 @@ def test_a_new_period_retunes_every_filter_sharing_the_coefficients():
         coefficients.set_period(0.0)
 
 
-def test_varphi_bar_equals_high_pass_of_x4_cos_x3_by_the_swapping_lemma():
-    """(3.22): varphi_bar = ks/(s+k)[x4 cos x3], computed the paper's way."""
+@pytest.mark.parametrize('k', [0.5, 1.0, 2.0])
+def test_varphi_bar_equals_high_pass_of_x4_cos_x3_by_the_swapping_lemma(k):
+    """(3.22): varphi_bar = ks/(s+k)[x4 cos x3], computed by the (corrected) swapping lemma."""
     dt = 0.001
-    coefficients = FirstOrderHoldCoefficients(1.0, dt)
+    coefficients = FirstOrderHoldCoefficients(k, dt)
     regressor = FilteredRegressor(coefficients, cable_length=1.0)
     direct = HighPassFilter(coefficients)
     worst, scale = 0.0, 0.0

@@ -1,5 +1,7 @@
 """The colcon / ament_python layout: `colcon build` installs what `ros2 run` needs."""
 
+from importlib.machinery import EXTENSION_SUFFIXES
+import json
 import os
 from pathlib import Path
 import shutil
@@ -30,7 +32,7 @@ def test_colcon_build_installs_console_scripts_into_lib_and_config_into_share(tm
     source = tmp_path / 'src' / 'crane_adaptive'
     shutil.copytree(ROOT, source, ignore=shutil.ignore_patterns(
         '.venv', '.git', 'build', 'install', 'log', 'runs', '*.egg-info', '__pycache__',
-        '.pytest_cache'))
+        '.pytest_cache', '*.so'))
     completed = subprocess.run([colcon, 'build', '--base-paths', 'src'], cwd=tmp_path,
                                capture_output=True, text=True, timeout=600,
                                env=dict(os.environ))
@@ -43,10 +45,50 @@ def test_colcon_build_installs_console_scripts_into_lib_and_config_into_share(tm
     assert (share / 'config' / 'paper.yaml').is_file()
     marker = prefix / 'share' / 'ament_index' / 'resource_index' / 'packages' / 'crane_adaptive'
     assert marker.is_file()
-    # The installed console script runs (from the install space, not the source tree).
-    completed = subprocess.run([str(executable), 'simulate', '--duration', '2', '--no-record',
-                                '--out', str(tmp_path / 'out')], capture_output=True,
-                               text=True, timeout=120, cwd=tmp_path,
-                               env={**os.environ, 'PYTHONPATH': ''})
+    # The install space is self-contained pure Python: run its console script on it alone
+    # and compare with the package under test (compiled in place by `make install`, or not).
+    site_packages = next((prefix / 'lib').glob('python3*/site-packages'))
+    environment = {**os.environ, 'PYTHONPATH': str(site_packages),
+                   'AMENT_PREFIX_PATH': str(prefix)}
+    probe = subprocess.run(
+        [sys.executable, '-c', 'import crane_adaptive.core as core; '
+         'from crane_adaptive.core.config import default_config_path; '
+         'print(core.__file__); print(core.compiled_modules()); print(default_config_path())'],
+        capture_output=True, text=True, cwd=tmp_path, env=environment, check=True)
+    module_file, compiled, config_path = probe.stdout.splitlines()
+    assert module_file.startswith(str(site_packages)) and compiled == '[]'
+    assert config_path == str(share / 'config' / 'paper.yaml')
+    summaries = {}
+    for name, command, env in (('installed', [str(executable)], environment),
+                               ('tested', [sys.executable, '-m', 'crane_adaptive.cli'],
+                                dict(os.environ))):
+        out = tmp_path / name
+        completed = subprocess.run([*command, 'simulate', '--duration', '30', '--no-record',
+                                    '--out', str(out)], capture_output=True, text=True,
+                                   timeout=120, cwd=tmp_path if name == 'installed' else ROOT,
+                                   env=env)
+        assert completed.returncode == 0, completed.stderr
+        summary = json.loads((out / 'summary.json').read_text())
+        summary.pop('wall_time_s')
+        summaries[name] = summary
+    # Compiled and interpreted cores compute the same floating-point operations in order.
+    assert summaries['installed'] == summaries['tested']
+
+
+def test_a_compiled_module_older_than_its_source_is_refused(tmp_path):
+    package = tmp_path / 'crane_adaptive'
+    shutil.copytree(ROOT / 'crane_adaptive', package,
+                    ignore=shutil.ignore_patterns('*.so', '__pycache__'))
+    stale = package / 'core' / f'model{EXTENSION_SUFFIXES[0]}'
+    stale.write_bytes(b'not loaded: the check runs first')
+    os.utime(stale, (1_000_000_000, 1_000_000_000))
+    completed = subprocess.run([sys.executable, '-c', 'import crane_adaptive.core.model'],
+                               capture_output=True, text=True, cwd=tmp_path,
+                               env={**os.environ, 'PYTHONPATH': str(tmp_path)})
+    assert completed.returncode != 0
+    assert f'model{EXTENSION_SUFFIXES[0]} is older than model.py' in completed.stderr
+    os.utime(stale)  # newer than the source now: accepted (and then fails to load, as junk)
+    completed = subprocess.run([sys.executable, '-c', 'import crane_adaptive.core'],
+                               capture_output=True, text=True, cwd=tmp_path,
+                               env={**os.environ, 'PYTHONPATH': str(tmp_path)})
     assert completed.returncode == 0, completed.stderr
-    assert (tmp_path / 'out' / 'summary.json').is_file()

@@ -47,7 +47,7 @@ FINITE = Bound()
 
 
 def _param(default, bound: Bound = FINITE, length: int = 0, doc: str = ''):
-    """A dataclass field carrying its allowed range (and vector length, 0 for a scalar)."""
+    """Declare a dataclass field with its allowed range (and vector length, 0 for a scalar)."""
     if length:
         return field(default=tuple(default),
                      metadata={'bound': bound, 'length': length, 'doc': doc})
@@ -57,8 +57,8 @@ def _param(default, bound: Bound = FINITE, length: int = 0, doc: str = ''):
 def _coerce(name: str, value: Any, bound: Bound, length: int):
     """Convert ``value`` to float (or a tuple of floats) and check it against ``bound``."""
     def scalar(item, label):
-        if isinstance(item, bool) or not isinstance(item, (int, float, np.floating,
-                                                            np.integer)):
+        numeric = (int, float, np.floating, np.integer)
+        if isinstance(item, bool) or not isinstance(item, numeric):
             raise ConfigError(f'{label} must be a number in {bound.describe()}, '
                               f'got {item!r}')
         item = float(item)
@@ -206,7 +206,7 @@ class CraneConfig:
 
         Parameters not given keep their defaults; an unknown name is an error.
         """
-        grouped = {section: {} for section in SECTIONS}
+        grouped: dict[str, dict[str, Any]] = {section: {} for section in SECTIONS}
         for name, value in parameters.items():
             section, _, key = name.partition('.')
             known = SECTIONS.get(section)
@@ -229,7 +229,7 @@ class CraneConfig:
         return result
 
     def with_parameters(self, **sections: Mapping[str, Any]) -> 'CraneConfig':
-        """A copy with some fields replaced, e.g. ``with_parameters(simulation={'rate': 1e3})``."""
+        """Copy with some fields replaced, e.g. simulation={'rate': 1e3}."""
         changes = {}
         for section, values in sections.items():
             if section not in SECTIONS:
@@ -268,7 +268,7 @@ def parse_params_document(document: Any, source: str = 'configuration') -> dict:
     if not isinstance(document, Mapping) or not document:
         raise ConfigError(f'{source}: expected a ROS 2 params file '
                           f'("/**: ros__parameters: ..."), got {type(document).__name__}')
-    parameters = {}
+    parameters: dict[str, Any] = {}
     for node, section in document.items():
         if not isinstance(section, Mapping) or set(section) != {'ros__parameters'}:
             raise ConfigError(f'{source}: section {node!r} must hold exactly one key, '
@@ -295,9 +295,18 @@ def load_config(path=None) -> CraneConfig:
 
 
 def default_config_path() -> Path:
-    """``config/paper.yaml``: from the source tree, else from the installed share folder."""
+    """
+    Find ``config/paper.yaml``.
+
+    Looked up in the source tree, then in the package's share folder through the ament index
+    (a colcon install, once sourced), then under ``sys.prefix/share`` (a pip install).
+    """
     candidate = PACKAGE_CONFIG_DIR / 'paper.yaml'
     if candidate.exists():
         return candidate
-    import sys
-    return Path(sys.prefix) / 'share' / 'crane_adaptive' / 'config' / 'paper.yaml'
+    try:
+        from ament_index_python.packages import get_package_share_directory
+        return Path(get_package_share_directory('crane_adaptive')) / 'config' / 'paper.yaml'
+    except (ImportError, LookupError, OSError, ValueError):
+        import sys
+        return Path(sys.prefix) / 'share' / 'crane_adaptive' / 'config' / 'paper.yaml'

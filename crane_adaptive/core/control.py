@@ -6,13 +6,14 @@ sample period, and return the trolley force tau, which the plant holds until the
 
 from dataclasses import dataclass
 import math
+from typing import Sequence
 
 from .config import ControllerParameters, CraneParameters
 from .estimator import IvDremEstimator
 from .filters import FilteredRegressor, FirstOrderHoldCoefficients, HeldInputLowPassFilter
 from .model import force_regressor, inertia_regressor
 from .reference import ReferenceModel
-from .transforms import assumption2_term, drift, input_gain, state_to_xi
+from .transforms import as_state, assumption2_term, drift, input_gain, State, state_to_xi
 
 SWING_LIMIT = 0.5 * math.pi
 
@@ -21,7 +22,7 @@ class InvalidMeasurement(ValueError):
     """A sample the controller refuses: non-finite, |q2| >= pi/2, or a bad period."""
 
 
-def baseline_input(xi, setpoint: float, gains, gravity: float) -> float:
+def baseline_input(xi: State, setpoint: float, gains: State, gravity: float) -> float:
     """tau_b = (K^T xi - K1 x_1d) / g(xi) - F(xi): (3.20) with the sign of x_1d corrected.
 
     Substituted for U it makes xi4' = K^T (xi - e1 x_1d), the last row of the corrected (3.18).
@@ -32,9 +33,11 @@ def baseline_input(xi, setpoint: float, gains, gravity: float) -> float:
     return virtual / input_gain(xi3, gravity) - drift(xi3, xi4, gravity)
 
 
-def control_force(theta, x3: float, x4: float, tau_b: float, varphi, z: float,
-                  cable_length: float, gravity: float) -> float:
-    """tau = phi^T theta / cos(x3) tau_b - Omega^T theta + z, Omega = omega + varphi.
+def control_force(theta: tuple[float, float], x3: float, x4: float, tau_b: float,
+                  varphi: tuple[float, float], z: float, cable_length: float,
+                  gravity: float) -> float:
+    """
+    Compute tau = phi^T theta / cos(x3) tau_b - Omega^T theta + z, Omega = omega + varphi.
 
     With the true theta this is the ideal law (3.23); with theta_hat the adaptive law (3.31).
     """
@@ -45,21 +48,39 @@ def control_force(theta, x3: float, x4: float, tau_b: float, varphi, z: float,
         - (omega1 + varphi[0]) * theta1 - (omega2 + varphi[1]) * theta2 + z
 
 
-@dataclass(slots=True)
+@dataclass(slots=True, init=False)
 class ControllerOutput:
     """What one update produced, for the command and the diagnostics topics."""
 
     force: float
-    theta_hat: tuple
+    theta_hat: tuple[float, float]
     disturbance_estimate: float
-    xi: tuple
-    xi_ref: tuple
+    xi: State
+    xi_ref: State
     delta: float
-    mixed: tuple
+    mixed: tuple[float, float]
     assumption2_term: float
-    varphi: tuple
+    varphi: tuple[float, float]
     z: float
-    x_ref: tuple
+    x_ref: State
+
+    # Written out (the dataclass would generate the same): compiled, a generated __init__
+    # stays interpreted and costs ~1.3 us per sample; this one is native.
+    def __init__(self, force: float, theta_hat: tuple[float, float],
+                 disturbance_estimate: float, xi: State, xi_ref: State, delta: float,
+                 mixed: tuple[float, float], assumption2_term: float,
+                 varphi: tuple[float, float], z: float, x_ref: State) -> None:
+        self.force = force
+        self.theta_hat = theta_hat
+        self.disturbance_estimate = disturbance_estimate
+        self.xi = xi
+        self.xi_ref = xi_ref
+        self.delta = delta
+        self.mixed = mixed
+        self.assumption2_term = assumption2_term
+        self.varphi = varphi
+        self.z = z
+        self.x_ref = x_ref
 
 
 DIAGNOSTIC_LABELS = ('xi1', 'xi2', 'xi3', 'xi4', 'xi_ref1', 'xi_ref2', 'xi_ref3', 'xi_ref4',
@@ -67,30 +88,37 @@ DIAGNOSTIC_LABELS = ('xi1', 'xi2', 'xi3', 'xi4', 'xi_ref1', 'xi_ref2', 'xi_ref3'
                      'x1_ref', 'x3_ref')
 
 
-def diagnostic_vector(output: ControllerOutput) -> tuple:
-    """The entries of /controller/state, in the order of DIAGNOSTIC_LABELS."""
-    return (*output.xi, *output.xi_ref, output.delta, *output.mixed, output.assumption2_term,
-            *output.varphi, output.z, output.x_ref[0], output.x_ref[2])
+def diagnostic_vector(output: ControllerOutput) -> tuple[float, ...]:
+    """Return the entries of /controller/state, in the order of DIAGNOSTIC_LABELS."""
+    # Written out, not *-unpacked: compiled, each *-unpacked field would be boxed first.
+    xi1, xi2, xi3, xi4 = output.xi
+    ref1, ref2, ref3, ref4 = output.xi_ref
+    ycal1, ycal2 = output.mixed
+    varphi1, varphi2 = output.varphi
+    x_ref = output.x_ref
+    return (xi1, xi2, xi3, xi4, ref1, ref2, ref3, ref4, output.delta, ycal1, ycal2,
+            output.assumption2_term, varphi1, varphi2, output.z, x_ref[0], x_ref[2])
 
 
 class _CraneController:
     """Shared per-sample machinery: validation, xi, the regression (3.22), the reference model."""
 
-    def __init__(self, crane: CraneParameters, controller: ControllerParameters):
-        self.cable_length = crane.cable_length
-        self.gravity = crane.gravity
-        self.gains = controller.gains
-        self.initial_time = controller.initial_time
+    def __init__(self, crane: CraneParameters, controller: ControllerParameters) -> None:
+        self.cable_length: float = crane.cable_length
+        self.gravity: float = crane.gravity
+        self.gains: State = as_state(controller.gains)
+        self.initial_time: float = controller.initial_time
         self._coefficients = FirstOrderHoldCoefficients(controller.filter_gain, 1.0)
         self.regressor = FilteredRegressor(self._coefficients, crane.cable_length)
         self.command_filter = HeldInputLowPassFilter(self._coefficients)
         self.reference_model = ReferenceModel(controller.gains, crane.cable_length,
                                               crane.gravity)
-        self.time = None
-        self.last_force = 0.0
-        self.last_output = None
+        self.time: float | None = None
+        self.last_force: float = 0.0
+        self.last_output: ControllerOutput | None = None
 
-    def _validate(self, x, setpoint: float, dt: float):
+    def _validate(self, x: Sequence[float], setpoint: float, dt: float) -> State:
+        """Refuse a bad sample (InvalidMeasurement); return x as a 4-tuple of floats."""
         try:
             q1, dq1, q2, dq2 = x
             # A sum is finite only if every term is (inf - inf is nan); ~1e308 is refused too.
@@ -106,18 +134,21 @@ class _CraneController:
                                      f'(Assumption 1)')
         if not dt > 0.0:
             raise InvalidMeasurement(f'sample period {dt!r} must be positive and finite')
+        return (float(q1), float(dq1), float(q2), float(dq2))
 
-    def _advance_clock(self, x, dt: float) -> tuple:
+    def _advance_clock(self, x: State,
+                       dt: float) -> tuple[State, tuple[float, float], float]:
         """Validate, advance the time, filter; return (xi, varphi, z)."""
         xi = state_to_xi(x, self.cable_length, self.gravity)
-        if self.time is None:
+        time = self.time
+        if time is None:
             self.time = self.initial_time
             self.reference_model.reset(xi)
             z = self.command_filter.output
         else:
             if dt != self._coefficients.dt:
                 self._coefficients.set_period(dt)
-            self.time += dt
+            self.time = time + dt
             z = self.command_filter.update(self.last_force)
         varphi = self.regressor.update(x[1], x[2], x[3])
         return xi, varphi, z
@@ -126,18 +157,24 @@ class _CraneController:
 class IdealController(_CraneController):
     """The ideal law (3.23) with the true theta = [M, m] (for checks and comparisons)."""
 
-    def __init__(self, crane: CraneParameters, controller: ControllerParameters):
+    def __init__(self, crane: CraneParameters, controller: ControllerParameters) -> None:
         super().__init__(crane, controller)
-        self.theta = crane.theta
+        mass, payload = crane.theta
+        # The true theta = [M, m]; None in the AdaptiveController, which does not know it.
+        self.theta: tuple[float, float] | None = (float(mass), float(payload))
 
-    def update(self, x, setpoint: float, dt: float) -> ControllerOutput:
-        self._validate(x, setpoint, dt)
-        xi, varphi, z = self._advance_clock(x, dt)
-        return self._finish(x, xi, varphi, z, setpoint, dt, self.theta, 0.0, (0.0, 0.0),
+    def update(self, x: Sequence[float], setpoint: float, dt: float) -> ControllerOutput:
+        state = self._validate(x, setpoint, dt)
+        theta = self.theta
+        if theta is None:
+            raise TypeError('IdealController.update needs the true theta (self.theta is None)')
+        xi, varphi, z = self._advance_clock(state, dt)
+        return self._finish(state, xi, varphi, z, setpoint, dt, theta, 0.0, (0.0, 0.0),
                             self.reference_model.state_estimate())
 
-    def _finish(self, x, xi, varphi, z, setpoint, dt, theta, delta, mixed,
-                x_ref) -> ControllerOutput:
+    def _finish(self, x: State, xi: State, varphi: tuple[float, float], z: float,
+                setpoint: float, dt: float, theta: tuple[float, float], delta: float,
+                mixed: tuple[float, float], x_ref: State) -> ControllerOutput:
         tau_b = baseline_input(xi, setpoint, self.gains, self.gravity)
         force = control_force(theta, x[2], x[3], tau_b, varphi, z, self.cable_length,
                               self.gravity)
@@ -161,7 +198,7 @@ class AdaptiveController(IdealController):
     The reference model starts at xi(t0), so xi_tilde(t0) = 0.
     """
 
-    def __init__(self, crane: CraneParameters, controller: ControllerParameters):
+    def __init__(self, crane: CraneParameters, controller: ControllerParameters) -> None:
         super().__init__(crane, controller)
         self.theta = None
         self.instrument = FilteredRegressor(self._coefficients, crane.cable_length)
@@ -170,15 +207,17 @@ class AdaptiveController(IdealController):
             controller.initial_time, controller.adaptation_gain, controller.initial_estimate)
 
     @property
-    def theta_hat(self) -> tuple:
+    def theta_hat(self) -> tuple[float, float]:
         return self.estimator.theta_hat
 
-    def update(self, x, setpoint: float, dt: float) -> ControllerOutput:
-        self._validate(x, setpoint, dt)
+    def update(self, x: Sequence[float], setpoint: float, dt: float) -> ControllerOutput:
+        state = self._validate(x, setpoint, dt)
         first = self.time is None
-        xi, varphi, z = self._advance_clock(x, dt)
+        xi, varphi, z = self._advance_clock(state, dt)
+        time = self.time
+        assert time is not None  # set by _advance_clock
         x_ref = self.reference_model.state_estimate()
         zeta = self.instrument.update(x_ref[1], x_ref[2], x_ref[3])
-        theta_hat = self.estimator.update(self.time, 0.0 if first else dt, zeta, z, varphi)
-        return self._finish(x, xi, varphi, z, setpoint, dt, theta_hat,
+        theta_hat = self.estimator.update(time, 0.0 if first else dt, zeta, z, varphi)
+        return self._finish(state, xi, varphi, z, setpoint, dt, theta_hat,
                             self.estimator.delta, self.estimator.mixed, x_ref)

@@ -16,51 +16,76 @@ any gamma and period.
 
 from collections import deque
 import math
+from typing import Sequence
 
 WINDOW_ENTRIES = 6  # vartheta (2) and psi (2 x 2, row-major)
+# One value of each of the WINDOW_ENTRIES integrands of (3.25).
+Integrands = tuple[float, float, float, float, float, float]
 
 
 class SlidingWindowIntegral:
-    """int_{t-T}^t of the 6 integrands of (3.25), trapezoidal, kept in a ring buffer.
+    """
+    Integrate the 6 integrands of (3.25) over the last T seconds (trapezoidal, ring buffer).
 
     Each sample adds the integral over its period and drops the periods that started more than
-    T ago; the running sum is recomputed from the buffer once per buffer length, so rounding
-    does not accumulate over hours of operation.
+    T ago. Adding and subtracting for hours would let rounding accumulate, so a second sum is
+    kept of the periods added since a restart; once every period of the window is such a one,
+    it replaces the running sum and restarts. The error stays that of one window's additions,
+    at a constant cost per sample (no periodic re-summation of the whole buffer).
     """
 
-    def __init__(self, width: float):
+    def __init__(self, width: float) -> None:
         if not width > 0.0:
             raise ValueError(f'window width {width!r} must be positive')
-        self.width = width
-        self.size = WINDOW_ENTRIES
-        self._periods = deque()
-        self._sum = [0.0] * WINDOW_ENTRIES
-        self._last = None
-        self._drops_since_resync = 0
+        self.width: float = width
+        self.size: int = WINDOW_ENTRIES
+        # (start time of the period, its integral of the 6 integrands)
+        self._periods: deque[tuple[float, tuple[float, ...]]] = deque()
+        self._sum: list[float] = [0.0] * WINDOW_ENTRIES
+        self._fresh: list[float] = [0.0] * WINDOW_ENTRIES  # periods added since the restart
+        self._older_periods: int = 0  # periods in the buffer added before the restart
+        self._last: Integrands = (0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
+        self._has_last: bool = False  # a sample has been seen (self._last is meaningful)
 
     @property
-    def value(self) -> list:
+    def value(self) -> list[float]:
         return self._sum
 
-    def update(self, t: float, dt: float, sample) -> list:
+    def update(self, t: float, dt: float, sample: Integrands) -> list[float]:
         """Add the sample at time t (the previous one was at t - dt); return the integral."""
         last = self._last
         self._last = sample
-        if last is None:
+        if not self._has_last:
+            self._has_last = True
             return self._sum
         half = 0.5 * dt
-        increment = [half * (now + before) for now, before in zip(sample, last)]
+        n0, n1, n2, n3, n4, n5 = sample
+        b0, b1, b2, b3, b4, b5 = last
+        i0 = half * (n0 + b0)
+        i1 = half * (n1 + b1)
+        i2 = half * (n2 + b2)
+        i3 = half * (n3 + b3)
+        i4 = half * (n4 + b4)
+        i5 = half * (n5 + b5)
+        increment: tuple[float, ...] = (i0, i1, i2, i3, i4, i5)
         periods = self._periods
         periods.append((t - dt, increment))
         total = self._sum
+        fresh = self._fresh
         s0, s1, s2, s3, s4, s5 = total
-        i0, i1, i2, i3, i4, i5 = increment
+        f0, f1, f2, f3, f4, f5 = fresh
         s0 += i0
         s1 += i1
         s2 += i2
         s3 += i3
         s4 += i4
         s5 += i5
+        f0 += i0
+        f1 += i1
+        f2 += i2
+        f3 += i3
+        f4 += i4
+        f5 += i5
         horizon = t - self.width - 0.5 * dt
         while periods[0][0] < horizon:
             i0, i1, i2, i3, i4, i5 = periods.popleft()[1]
@@ -70,16 +95,22 @@ class SlidingWindowIntegral:
             s3 -= i3
             s4 -= i4
             s5 -= i5
-            self._drops_since_resync += 1
-        total[:] = (s0, s1, s2, s3, s4, s5)
-        if self._drops_since_resync >= len(periods):
-            self._resync()
-        return self._sum
-
-    def _resync(self):
-        self._sum = [math.fsum(increment[index] for _, increment in self._periods)
-                     for index in range(self.size)]
-        self._drops_since_resync = 0
+            if self._older_periods > 0:
+                self._older_periods -= 1
+            else:  # the window shrank past the restart (a longer period): drop it from both
+                f0 -= i0
+                f1 -= i1
+                f2 -= i2
+                f3 -= i3
+                f4 -= i4
+                f5 -= i5
+        if self._older_periods == 0:
+            s0, s1, s2, s3, s4, s5 = f0, f1, f2, f3, f4, f5
+            f0 = f1 = f2 = f3 = f4 = f5 = 0.0
+            self._older_periods = len(periods)
+        total[0], total[1], total[2], total[3], total[4], total[5] = s0, s1, s2, s3, s4, s5
+        fresh[0], fresh[1], fresh[2], fresh[3], fresh[4], fresh[5] = f0, f1, f2, f3, f4, f5
+        return total
 
 
 class AveragingFilter:
@@ -89,21 +120,22 @@ class AveragingFilter:
     """
 
     def __init__(self, offset: float, power: float, initial_time: float,
-                 size: int = WINDOW_ENTRIES):
-        self.offset = offset
-        self.power = power
-        self.initial_time = initial_time
-        self.value = [0.0] * size
-        self._weight = offset
-        self._last_input = None
+                 size: int = WINDOW_ENTRIES) -> None:
+        self.offset: float = offset
+        self.power: float = power
+        self.initial_time: float = initial_time
+        self.value: list[float] = [0.0] * size
+        self._weight: float = offset
+        self._last_input: list[float] | None = None
 
     def weight(self, t: float) -> float:
         """F(t) = F0 + t^p - t0^p, so that F(t0) = F0 and F' = p t^(p-1)."""
-        return self.offset + t ** self.power - self.initial_time ** self.power
+        return self.offset + math.pow(t, self.power) - math.pow(self.initial_time, self.power)
 
-    def update(self, t: float, sample) -> list:
+    def update(self, t: float, sample: Sequence[float]) -> list[float]:
+        current = list(sample)
         last = self._last_input
-        self._last_input = tuple(sample)
+        self._last_input = current
         if last is None:
             self._weight = self.weight(t)
             return self.value
@@ -111,13 +143,19 @@ class AveragingFilter:
         half_increase = 0.5 * (weight - self._weight)
         previous = self._weight / weight
         half_increase /= weight
-        self.value = [previous * value + half_increase * (now + before)
-                      for value, now, before in zip(self.value, sample, last)]
+        values = self.value
+        count = len(values)
+        if len(current) < count:
+            count = len(current)
+        if len(last) < count:
+            count = len(last)
+        self.value = [previous * values[index] + half_increase * (current[index] + last[index])
+                      for index in range(count)]
         self._weight = weight
         return self.value
 
 
-def mix(averaged) -> tuple:
+def mix(averaged: Sequence[float]) -> tuple[float, tuple[float, float], float]:
     """DREM mixing (3.29) of Y (entries 0-1) and Phi (entries 2-5, row-major).
 
     Returns (Delta, (Ycal_1, Ycal_2), c) with c = 1 + ||Phi||_F the normalisation.
@@ -130,29 +168,39 @@ def mix(averaged) -> tuple:
     return delta, mixed, scale
 
 
-def gradient_step(theta_hat, delta: float, mixed, gain: float, dt: float) -> tuple:
-    """theta_hat after one period of (3.32) with Delta and Ycal held: exact solution of
-    theta' = -gain Delta (Delta theta - Ycal), i.e. a relaxation at rate gain Delta^2."""
+def gradient_step(theta_hat: tuple[float, float], delta: float, mixed: tuple[float, float],
+                  gain: float, dt: float) -> tuple[float, float]:
+    """
+    Advance theta_hat by one period of (3.32) with Delta and Ycal held.
+
+    This is the exact solution of theta' = -gain Delta (Delta theta - Ycal), a relaxation at
+    rate gain Delta^2 towards Ycal / Delta: stable for any gain and period.
+    """
     rate = gain * delta * delta * dt
     fraction = 1.0 if rate < 1e-300 else -math.expm1(-rate) / rate
     step = fraction * gain * dt * delta
-    return tuple(estimate - step * (delta * estimate - target)
-                 for estimate, target in zip(theta_hat, mixed))
+    estimate1, estimate2 = theta_hat
+    target1, target2 = mixed
+    return (estimate1 - step * (delta * estimate1 - target1),
+            estimate2 - step * (delta * estimate2 - target2))
 
 
 class IvDremEstimator:
     """theta_hat = [M_hat, m_hat] from zeta, z, varphi: (3.25), (3.26), (3.29), (3.32)."""
 
     def __init__(self, window: float, averaging_offset: float, averaging_power: float,
-                 initial_time: float, adaptation_gain: float, initial_estimate):
+                 initial_time: float, adaptation_gain: float,
+                 initial_estimate: Sequence[float]) -> None:
         self.window = SlidingWindowIntegral(window)
         self.averaging = AveragingFilter(averaging_offset, averaging_power, initial_time)
-        self.adaptation_gain = adaptation_gain
-        self.theta_hat = tuple(float(value) for value in initial_estimate)
-        self.delta = 0.0
-        self.mixed = (0.0, 0.0)
+        self.adaptation_gain: float = adaptation_gain
+        mass, payload = initial_estimate
+        self.theta_hat: tuple[float, float] = (float(mass), float(payload))
+        self.delta: float = 0.0
+        self.mixed: tuple[float, float] = (0.0, 0.0)
 
-    def update(self, t: float, dt: float, zeta, z: float, varphi) -> tuple:
+    def update(self, t: float, dt: float, zeta: tuple[float, float], z: float,
+               varphi: tuple[float, float]) -> tuple[float, float]:
         """One sample at time t (previous at t - dt); return the new theta_hat."""
         zeta1, zeta2 = zeta
         varphi1, varphi2 = varphi

@@ -19,13 +19,20 @@ import math
 class FirstOrderHoldCoefficients:
     """(a, 1 - beta, beta - a) of the first-order-hold discretisation of k/(s+k)."""
 
-    def __init__(self, gain: float, dt: float):
+    gain: float
+    dt: float
+    decay: float
+    current_weight: float
+    previous_weight: float
+    hold_weight: float
+
+    def __init__(self, gain: float, dt: float) -> None:
         if not gain > 0.0:
             raise ValueError(f'filter gain {gain!r} must be positive')
         self.gain = gain
         self.set_period(dt)
 
-    def set_period(self, dt: float):
+    def set_period(self, dt: float) -> None:
         """Recompute for a new sample period (the filters sharing this object follow)."""
         if not dt > 0.0:
             raise ValueError(f'sample period {dt!r} must be positive')
@@ -43,25 +50,27 @@ class FirstOrderHoldCoefficients:
 class LowPassFilter:
     """k/(s+k)[u] of a sampled, linearly interpolated signal (exact discretisation)."""
 
-    def __init__(self, coefficients: FirstOrderHoldCoefficients):
+    def __init__(self, coefficients: FirstOrderHoldCoefficients) -> None:
         self.coefficients = coefficients
-        self.output = None
-        self.last_input = 0.0
+        self.output: float | None = None
+        self.last_input: float = 0.0
 
-    def reset(self, value: float, output: float = None):
+    def reset(self, value: float, output: float | None = None) -> None:
         """Start at ``output`` (default: the steady state of a constant ``value``)."""
         self.last_input = value
         self.output = value if output is None else output
 
     def update(self, value: float) -> float:
-        if self.output is None:
+        previous = self.output
+        if previous is None:
             self.reset(value)
-            return self.output
+            return value
         c = self.coefficients
-        self.output = c.decay * self.output + c.current_weight * value \
+        output = c.decay * previous + c.current_weight * value \
             + c.previous_weight * self.last_input
+        self.output = output
         self.last_input = value
-        return self.output
+        return output
 
 
 class HighPassFilter(LowPassFilter):
@@ -74,37 +83,42 @@ class HighPassFilter(LowPassFilter):
 class HeldInputLowPassFilter:
     """k/(s+k)[u] of a zero-order-held input, exact: y[n] = a y[n-1] + (1 - a) u[n-1]."""
 
-    def __init__(self, coefficients: FirstOrderHoldCoefficients, initial_output: float = 0.0):
+    def __init__(self, coefficients: FirstOrderHoldCoefficients,
+                 initial_output: float = 0.0) -> None:
         self.coefficients = coefficients
-        self.output = initial_output
+        self.output: float = initial_output
 
     def update(self, held_input: float) -> float:
         """Advance one period during which ``held_input`` was applied."""
         c = self.coefficients
-        self.output = c.decay * self.output + c.hold_weight * held_input
-        return self.output
+        output = c.decay * self.output + c.hold_weight * held_input
+        self.output = output
+        return output
 
 
 class FilteredRegressor:
-    """varphi(x) and varphi_bar(x) of (3.22), from one sampled state trajectory.
+    """
+    Compute varphi(x) and varphi_bar(x) of (3.22) from one sampled state trajectory.
 
-        varphi_bar = cos(x3) ks/(s+k)[x4] + k/(s+k)[sin(x3) (x4 ks/(s+k)[x4] - x4^2)]
+        varphi_bar = cos(x3) ks/(s+k)[x4] + k/(s+k)[sin(x3) (x4 ks/(s+k)[x4] / k - x4^2)]
         varphi     = [ks/(s+k)[x2], ks/(s+k)[x2] + l varphi_bar]
 
-    so that (M + m) ks/(s+k)[x2] + m l ks/(s+k)[x4 cos x3] = varphi^T theta (the swapping lemma
-    turns ks/(s+k)[x4 cos x3] into varphi_bar). The same class filters x_ref for the instrument
-    (3.24). Filters start at the steady state of the first sample (the crane at rest before).
+    so that (M + m) ks/(s+k)[x2] + m l ks/(s+k)[x4 cos x3] = varphi^T theta: the swapping
+    lemma turns ks/(s+k)[x4 cos x3] into varphi_bar. The paper prints the lemma without the
+    1/k, which is right only for k = 1 (docs/derivation.md, D5). The same class filters x_ref
+    for the instrument (3.24). Filters start at the steady state of the first sample (the crane
+    at rest before).
     """
 
-    def __init__(self, coefficients: FirstOrderHoldCoefficients, cable_length: float):
-        self.cable_length = cable_length
+    def __init__(self, coefficients: FirstOrderHoldCoefficients, cable_length: float) -> None:
+        self.cable_length: float = cable_length
         self.trolley_velocity = HighPassFilter(coefficients)
         self.swing_velocity = HighPassFilter(coefficients)
         self.coupling = LowPassFilter(coefficients)
-        self.varphi = (0.0, 0.0)
-        self.varphi_bar = 0.0
+        self.varphi: tuple[float, float] = (0.0, 0.0)
+        self.varphi_bar: float = 0.0
 
-    def update(self, x2: float, x3: float, x4: float) -> tuple:
+    def update(self, x2: float, x3: float, x4: float) -> tuple[float, float]:
         """Filter one sample of (x2, x3, x4); return varphi = (varphi_1, varphi_2).
 
         The three filters are the LowPassFilter/HighPassFilter recursions, inlined: this runs
@@ -114,25 +128,30 @@ class FilteredRegressor:
         swing = self.swing_velocity
         coupling = self.coupling
         c = velocity.coefficients
-        if velocity.output is None:
+        velocity_output = velocity.output
+        swing_output = swing.output
+        coupled = coupling.output
+        # The three filters start together (on the first sample), so one None means all three.
+        if velocity_output is None or swing_output is None or coupled is None:
             velocity.reset(x2)
             swing.reset(x4)
-            coupling.reset(-math.sin(x3) * x4 * x4)
+            coupled = -math.sin(x3) * x4 * x4
+            coupling.reset(coupled)
             filtered_x2 = filtered_x4 = 0.0
-            coupled = coupling.output
         else:
             decay, now, before, gain = c.decay, c.current_weight, c.previous_weight, c.gain
-            velocity.output = decay * velocity.output + now * x2 + before * velocity.last_input
+            velocity_output = decay * velocity_output + now * x2 + before * velocity.last_input
+            velocity.output = velocity_output
             velocity.last_input = x2
-            filtered_x2 = gain * (x2 - velocity.output)
-            swing.output = decay * swing.output + now * x4 + before * swing.last_input
+            filtered_x2 = gain * (x2 - velocity_output)
+            swing_output = decay * swing_output + now * x4 + before * swing.last_input
+            swing.output = swing_output
             swing.last_input = x4
-            filtered_x4 = gain * (x4 - swing.output)
-            product = math.sin(x3) * (x4 * filtered_x4 - x4 * x4)
-            coupling.output = decay * coupling.output + now * product \
-                + before * coupling.last_input
+            filtered_x4 = gain * (x4 - swing_output)
+            product = math.sin(x3) * (x4 * filtered_x4 / gain - x4 * x4)
+            coupled = decay * coupled + now * product + before * coupling.last_input
+            coupling.output = coupled
             coupling.last_input = product
-            coupled = coupling.output
         self.varphi_bar = varphi_bar = math.cos(x3) * filtered_x4 + coupled
         self.varphi = (filtered_x2, filtered_x2 + self.cable_length * varphi_bar)
         return self.varphi

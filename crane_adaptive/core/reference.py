@@ -9,12 +9,13 @@ whose equilibrium is xi_ref = [x_1d, 0, 0, 0] = xi_d (docs/derivation.md, D3).
 """
 
 import math
+from typing import Sequence
 
 import numpy as np
 from scipy.linalg import expm
 
-from .config import ReferenceParameters, closed_loop_matrix
-from .transforms import xi_to_state
+from .config import closed_loop_matrix, ReferenceParameters
+from .transforms import as_state, State, xi_to_state
 
 
 class SetpointGenerator:
@@ -25,22 +26,24 @@ class SetpointGenerator:
     """
 
     def __init__(self, parameters: ReferenceParameters, initial_time: float = 0.0,
-                 initial_value: float = 0.0):
+                 initial_value: float = 0.0) -> None:
         self.parameters = parameters
-        self.time = initial_time
-        self.value = initial_value
+        self.time: float = initial_time
+        self.value: float = initial_value
 
     def square_wave(self, t: float) -> float:
         """r(t) = A sign(sin(2 pi t / P))."""
-        phase = (t / self.parameters.period) % 1.0
+        period: float = self.parameters.period
+        amplitude: float = self.parameters.amplitude
+        phase = (t / period) % 1.0
         if phase == 0.0 or phase == 0.5:
             return 0.0
-        return self.parameters.amplitude if phase < 0.5 else -self.parameters.amplitude
+        return amplitude if phase < 0.5 else -amplitude
 
     def advance(self, dt: float) -> float:
         """Integrate x_1d over [t, t + dt]; return x_1d(t + dt)."""
-        gain = self.parameters.gain
-        rate = self.parameters.rate_limit
+        gain: float = self.parameters.gain
+        rate: float = self.parameters.rate_limit
         target = self.square_wave(self.time + 0.5 * dt)
         error = target - self.value
         linear_band = rate / gain
@@ -62,28 +65,32 @@ class ReferenceModel:
     ``state_estimate`` gives x_ref = T^-1(S^-1(xi_ref)) for the instrument (3.24).
     """
 
-    def __init__(self, gains, cable_length: float, gravity: float):
-        self.gains = tuple(float(gain) for gain in gains)
-        self.cable_length = cable_length
-        self.gravity = gravity
-        self.state = (0.0, 0.0, 0.0, 0.0)
-        self._period = None
-        self._transition = None
-        self._input = None
+    def __init__(self, gains: Sequence[float], cable_length: float, gravity: float) -> None:
+        self.gains: State = as_state(gains)
+        self.cable_length: float = cable_length
+        self.gravity: float = gravity
+        self.state: State = (0.0, 0.0, 0.0, 0.0)
+        # NaN: no period yet (dt != NaN always holds, so the first advance discretises).
+        self._period: float = math.nan
+        self._transition: tuple[State, State, State, State] = (
+            self.state, self.state, self.state, self.state)
+        self._input: State = self.state
 
-    def reset(self, xi):
-        self.state = tuple(float(value) for value in xi)
+    def reset(self, xi: Sequence[float]) -> None:
+        self.state = as_state(xi)
 
-    def _discretise(self, dt: float):
+    def _discretise(self, dt: float) -> None:
         augmented = np.zeros((5, 5))
         augmented[:4, :4] = closed_loop_matrix(self.gains)
         augmented[3, 4] = -self.gains[0]
         exponential = expm(augmented * dt)
-        self._transition = tuple(tuple(row) for row in exponential[:4, :4].tolist())
-        self._input = tuple(exponential[:4, 4].tolist())
+        rows: list[list[float]] = exponential[:4, :4].tolist()
+        self._transition = (as_state(rows[0]), as_state(rows[1]), as_state(rows[2]),
+                            as_state(rows[3]))
+        self._input = as_state(exponential[:4, 4].tolist())
         self._period = dt
 
-    def advance(self, setpoint: float, dt: float) -> tuple:
+    def advance(self, setpoint: float, dt: float) -> State:
         """Integrate over one period with x_1d = ``setpoint`` held; return xi_ref."""
         if dt != self._period:
             self._discretise(dt)
@@ -97,6 +104,6 @@ class ReferenceModel:
                       a41 * s1 + a42 * s2 + a43 * s3 + a44 * s4 + b4 * setpoint)
         return self.state
 
-    def state_estimate(self) -> tuple:
+    def state_estimate(self) -> State:
         """x_ref = T^-1(S^-1(xi_ref)) (3.24)."""
         return xi_to_state(self.state, self.cable_length, self.gravity)

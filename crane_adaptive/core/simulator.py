@@ -10,11 +10,12 @@ from array import array
 from dataclasses import dataclass
 import math
 import time as wallclock
+from typing import Callable
 
 import numpy as np
 
 from .config import CraneConfig
-from .control import AdaptiveController, diagnostic_vector, DIAGNOSTIC_LABELS, IdealController
+from .control import AdaptiveController, DIAGNOSTIC_LABELS, diagnostic_vector, IdealController
 from .model import CranePlant, Disturbance
 from .reference import SetpointGenerator
 
@@ -39,17 +40,19 @@ class SimulationResult:
         return self.log[:, [LOG_COLUMNS.index('M_hat'), LOG_COLUMNS.index('m_hat')]]
 
 
-def simulate(config: CraneConfig, duration: float = None, rate: float = None,
-             controller_kind: str = 'adaptive', progress=None) -> SimulationResult:
+def simulate(config: CraneConfig, duration: float | None = None, rate: float | None = None,
+             controller_kind: str = 'adaptive',
+             progress: Callable[[float], object] | None = None) -> SimulationResult:
     """Run the closed loop; ``progress(fraction)`` is called about every 1 % of the run."""
-    duration = config.simulation.duration if duration is None else duration
-    rate = config.simulation.rate if rate is None else rate
-    if not (duration > 0.0 and rate > 0.0):
-        raise ValueError(f'duration {duration!r} and rate {rate!r} must be positive')
-    dt = 1.0 / rate
-    steps = int(round(duration * rate)) + 1
-    t0 = config.controller.initial_time
-    controllers = {'adaptive': AdaptiveController, 'ideal': IdealController}
+    length: float = config.simulation.duration if duration is None else duration
+    frequency: float = config.simulation.rate if rate is None else rate
+    if not (length > 0.0 and frequency > 0.0):
+        raise ValueError(f'duration {length!r} and rate {frequency!r} must be positive')
+    dt = 1.0 / frequency
+    steps = int(round(length * frequency)) + 1
+    t0: float = config.controller.initial_time
+    controllers: dict[str, type[IdealController]] = {'adaptive': AdaptiveController,
+                                                     'ideal': IdealController}
     if controller_kind not in controllers:
         raise ValueError(f'controller_kind must be one of {sorted(controllers)}')
     controller = controllers[controller_kind](config.crane, config.controller)
@@ -66,8 +69,11 @@ def simulate(config: CraneConfig, duration: float = None, rate: float = None,
     for step in range(steps):
         t = t0 + step * dt
         output = controller.update(x, x1d, dt)
-        log.extend((t, *x, x1d, setpoint.square_wave(t), output.force, *output.theta_hat,
-                    disturbance(t), plant.filtered_disturbance, output.disturbance_estimate))
+        q1, dq1, q2, dq2 = x
+        mass_estimate, payload_estimate = output.theta_hat
+        log.extend((t, q1, dq1, q2, dq2, x1d, setpoint.square_wave(t), output.force,
+                    mass_estimate, payload_estimate, disturbance(t), plant.filtered_disturbance,
+                    output.disturbance_estimate))
         log.extend(diagnostic_vector(output))
         if progress is not None and step % progress_every == 0:
             progress(step / steps)
