@@ -26,6 +26,7 @@ import time
 os.environ.setdefault('MPLBACKEND', 'Agg')
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
+from crane_adaptive.core import compiled_modules  # noqa: E402
 from crane_adaptive.core.config import CraneConfig  # noqa: E402
 from crane_adaptive.core.control import AdaptiveController  # noqa: E402
 from crane_adaptive.core.model import CranePlant, Disturbance  # noqa: E402
@@ -62,10 +63,11 @@ def update_costs(config, duration, rate):
         costs.append(clock() - started)
         x = plant.step(output.force, dt)
         x1d = setpoint.advance(dt)
+    first = costs.pop(0)  # discretises the reference model for the period (matrix exponential)
     costs.sort()
     return {'median_us': costs[len(costs) // 2] / 1e3,
             'p99_us': costs[int(0.99 * len(costs))] / 1e3,
-            'max_us': costs[-1] / 1e3, 'calls': len(costs)}
+            'max_us': costs[-1] / 1e3, 'first_call_us': first / 1e3, 'calls': len(costs) + 1}
 
 
 def main():
@@ -98,6 +100,7 @@ def main():
 
     report = {
         'scenario': f'paper, {duration:g} s at {rate:g} Hz ({steps} samples)',
+        'compiled': compiled_modules(),
         'simulate_no_record_command_s': min(commands),
         'simulation_loop_s': min(loops),
         'recording_s': min(recordings),
@@ -107,6 +110,7 @@ def main():
         'controller_update': costs,
     }
     print(f'scenario:                         {report["scenario"]}')
+    print(f'compiled core modules (mypyc):    {", ".join(report["compiled"]) or "none"}')
     print(f'simulate --no-record (command):   {min(commands):.2f} s   '
           f'(runs: {", ".join(f"{value:.2f}" for value in commands)}; target <= 3 s)')
     print(f'  of which the simulation loop:   {min(loops):.2f} s   '
@@ -116,7 +120,8 @@ def main():
     print(f'figures add:                      {figures:.2f} s')
     print(f'controller update:                median {costs["median_us"]:.1f} us, '
           f'p99 {costs["p99_us"]:.1f} us, max {costs["max_us"]:.0f} us over '
-          f'{costs["calls"]} calls (target <= 30 us)')
+          f'{costs["calls"]} calls (target <= 30 us); the first call '
+          f'{costs["first_call_us"]:.0f} us')
     print(f'  (median of the loop runs: {statistics.median(loops):.2f} s)')
     if arguments.json:
         arguments.json.write_text(json.dumps(report, indent=2) + '\n')

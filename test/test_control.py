@@ -90,3 +90,11 @@ def test_bad_samples_are_refused_and_change_nothing(paper_config, kind, x, setpo
         refusing.update(x, setpoint, dt)
     good = (0.5, 0.1, 0.02, -0.01)
     assert refusing.update(good, 1.0, 0.01) == untouched.update(good, 1.0, 0.01)
+
+
+def test_residual_swing_is_small_once_the_reference_has_settled(paper_run_200s):
+    summary = summarize(paper_run_200s)
+    last = summary['hold_phases'][-1]
+    assert summary['residual_swing_deg'] == max(last['positive']['residual_swing_deg'],
+                                                last['negative']['residual_swing_deg'])
+    assert summary['residual_swing_deg'] < 0.1 * summary['max_abs_swing_deg']

@@ -9,7 +9,8 @@ A *hold phase* is a stretch where x_1d sits on the square-wave level r (after it
 position of the reference model (3.18): the motion the controller is designed to reproduce
 (xi_tilde -> 0). The distance to the set-point, |x1 - x1_d|, also contains the reference
 model's own lag behind the ramp, which is by design and the same every cycle; its value at
-the end of each hold phase is reported as the *residual set-point error*.
+the end of each hold phase is reported as the *residual set-point error*. The *residual swing*
+is max |x3| over the last quarter of a hold phase, once the reference model has settled.
 """
 
 import math
@@ -40,10 +41,12 @@ def hold_phase_cycles(result) -> list:
             if selected.size == 0:
                 row[name] = None
                 continue
+            settled = selected[3 * selected.size // 4:]
             row[name] = {
                 'max_trolley_error': float(tracking_error[selected].max()),
                 'residual_setpoint_error': float(setpoint_error[selected[-1]]),
                 'max_swing_deg': float(np.degrees(swing[selected].max())),
+                'residual_swing_deg': float(np.degrees(swing[settled].max())),
                 'hold_start': float(t[selected[0]]),
                 'hold_end': float(t[selected[-1]]),
             }
@@ -73,8 +76,8 @@ def summarize(result) -> dict:
         'theta_hat_relative_error': {'M': float(relative[0]), 'm': float(relative[1])},
         'max_abs_swing_rad': float(np.abs(swing).max()),
         'max_abs_swing_deg': float(np.degrees(np.abs(swing).max())),
-        'residual_swing_deg': (max(last['positive']['max_swing_deg'],
-                                   last['negative']['max_swing_deg']) if last else None),
+        'residual_swing_deg': (max(last['positive']['residual_swing_deg'],
+                                   last['negative']['residual_swing_deg']) if last else None),
         'max_abs_force': float(np.abs(force).max()),
         'force_l2_norm': float(math.sqrt(np.sum(force * force) * dt)),
         'trolley_error_l2_norm': float(math.sqrt(np.sum((result['q1'] - result['x1_ref']) ** 2)
