@@ -72,6 +72,7 @@ class SlidingWindowIntegral:
         periods.append((t - dt, increment))
         total = self._sum
         fresh = self._fresh
+        # Six entries written out: this runs every sample (compiled, no boxing, no loop).
         s0, s1, s2, s3, s4, s5 = total
         f0, f1, f2, f3, f4, f5 = fresh
         s0 += i0
