@@ -100,8 +100,13 @@ def diagnostic_vector(output: ControllerOutput) -> tuple[float, ...]:
             output.assumption2_term, varphi1, varphi2, output.z, x_ref[0], x_ref[2])
 
 
-class _CraneController:
-    """Shared per-sample machinery: validation, xi, the regression (3.22), the reference model."""
+class CraneController:
+    """
+    Shared per-sample machinery: validation, xi, the regression (3.22), the reference model.
+
+    ``update(x, x1d, dt)`` refuses a bad sample with :class:`InvalidMeasurement` before it
+    changes any state, so the next good sample continues as if the bad one never came.
+    """
 
     def __init__(self, crane: CraneParameters, controller: ControllerParameters) -> None:
         self.cable_length: float = crane.cable_length
@@ -153,24 +158,9 @@ class _CraneController:
         varphi = self.regressor.update(x[1], x[2], x[3])
         return xi, varphi, z
 
-
-class IdealController(_CraneController):
-    """The ideal law (3.23) with the true theta = [M, m] (for checks and comparisons)."""
-
-    def __init__(self, crane: CraneParameters, controller: ControllerParameters) -> None:
-        super().__init__(crane, controller)
-        mass, payload = crane.theta
-        # The true theta = [M, m]; None in the AdaptiveController, which does not know it.
-        self.theta: tuple[float, float] | None = (float(mass), float(payload))
-
     def update(self, x: Sequence[float], setpoint: float, dt: float) -> ControllerOutput:
-        state = self._validate(x, setpoint, dt)
-        theta = self.theta
-        if theta is None:
-            raise TypeError('IdealController.update needs the true theta (self.theta is None)')
-        xi, varphi, z = self._advance_clock(state, dt)
-        return self._finish(state, xi, varphi, z, setpoint, dt, theta, 0.0, (0.0, 0.0),
-                            self.reference_model.state_estimate())
+        """Take one sample: measured x, set-point x_1d, sample period; return the command."""
+        raise NotImplementedError
 
     def _finish(self, x: State, xi: State, varphi: tuple[float, float], z: float,
                 setpoint: float, dt: float, theta: tuple[float, float], delta: float,
@@ -190,7 +180,22 @@ class IdealController(_CraneController):
         return self.last_output
 
 
-class AdaptiveController(IdealController):
+class IdealController(CraneController):
+    """The ideal law (3.23) with the true theta = [M, m] (for checks and comparisons)."""
+
+    def __init__(self, crane: CraneParameters, controller: ControllerParameters) -> None:
+        super().__init__(crane, controller)
+        mass, payload = crane.theta
+        self.theta: tuple[float, float] = (float(mass), float(payload))
+
+    def update(self, x: Sequence[float], setpoint: float, dt: float) -> ControllerOutput:
+        state = self._validate(x, setpoint, dt)
+        xi, varphi, z = self._advance_clock(state, dt)
+        return self._finish(state, xi, varphi, z, setpoint, dt, self.theta, 0.0, (0.0, 0.0),
+                            self.reference_model.state_estimate())
+
+
+class AdaptiveController(CraneController):
     """The adaptive law (3.31) + (3.32): certainty equivalence with the IV-DREM theta_hat.
 
     ``update(x, x1d, dt)`` runs, in order: (3.22) varphi and z; the instrument (3.24) from the
@@ -200,7 +205,6 @@ class AdaptiveController(IdealController):
 
     def __init__(self, crane: CraneParameters, controller: ControllerParameters) -> None:
         super().__init__(crane, controller)
-        self.theta = None
         self.instrument = FilteredRegressor(self._coefficients, crane.cable_length)
         self.estimator = IvDremEstimator(
             controller.window, controller.averaging_offset, controller.averaging_power,

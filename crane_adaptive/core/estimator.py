@@ -135,6 +135,8 @@ class AveragingFilter:
 
     def update(self, t: float, sample: Sequence[float]) -> list[float]:
         current = list(sample)
+        if len(current) != len(self.value):
+            raise ValueError(f'expected {len(self.value)} entries, got {len(current)}')
         last = self._last_input
         self._last_input = current
         if last is None:
@@ -145,13 +147,8 @@ class AveragingFilter:
         previous = self._weight / weight
         half_increase /= weight
         values = self.value
-        count = len(values)
-        if len(current) < count:
-            count = len(current)
-        if len(last) < count:
-            count = len(last)
         self.value = [previous * values[index] + half_increase * (current[index] + last[index])
-                      for index in range(count)]
+                      for index in range(len(values))]
         self._weight = weight
         return self.value
 

@@ -35,14 +35,8 @@ def accelerations(x: Sequence[float], force: float, trolley_mass: float, payload
     is (3.5)/(3.7), and q1'' = -g tan q2 - l q2'' sec q2, which is (3.3).
     """
     _, _, q2, dq2 = x
-    sine = math.sin(q2)
-    cosine = math.cos(q2)
-    effective_mass = trolley_mass + payload_mass * sine * sine
-    centripetal = payload_mass * cable_length * dq2 * dq2 * sine
-    ddq1 = (force + centripetal + payload_mass * gravity * sine * cosine) / effective_mass
-    ddq2 = -((trolley_mass + payload_mass) * gravity * sine + cosine * (force + centripetal)) \
-        / (cable_length * effective_mass)
-    return ddq1, ddq2
+    return _rates(float(q2), float(dq2), force, trolley_mass, payload_mass,
+                  trolley_mass + payload_mass, cable_length, gravity)
 
 
 class Disturbance:
@@ -84,8 +78,9 @@ class CranePlant:
     def step(self, force: float, dt: float) -> State:
         """Advance by ``dt`` with the command ``force`` held; return the new state x.
 
-        The right-hand side is :func:`_rates`, :func:`accelerations` written out for this, the
-        simulator's inner loop; the disturbance is evaluated once per stage time.
+        The right-hand side is :func:`_rates` (what :func:`accelerations` computes), called with
+        plain floats in this, the simulator's inner loop; the disturbance is evaluated once per
+        stage time.
         """
         substeps = max(1, math.ceil(dt / self.max_step - 1e-9))
         h = dt / substeps
@@ -137,7 +132,7 @@ class CranePlant:
 
 def _rates(q2: float, dq2: float, push: float, trolley_mass: float, payload_mass: float,
            total_mass: float, length: float, gravity: float) -> tuple[float, float]:
-    """(q1'', q2'') for CranePlant.step: :func:`accelerations` written out for the inner loop."""
+    """Return (q1'', q2'') of :func:`accelerations`, with plain float arguments (inner loop)."""
     sine = math.sin(q2)
     cosine = math.cos(q2)
     effective_mass = trolley_mass + payload_mass * sine * sine

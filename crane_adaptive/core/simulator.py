@@ -15,7 +15,8 @@ from typing import Callable
 import numpy as np
 
 from .config import CraneConfig
-from .control import AdaptiveController, DIAGNOSTIC_LABELS, diagnostic_vector, IdealController
+from .control import (
+    AdaptiveController, CraneController, DIAGNOSTIC_LABELS, diagnostic_vector, IdealController)
 from .model import CranePlant, Disturbance
 from .reference import SetpointGenerator
 
@@ -51,7 +52,7 @@ def simulate(config: CraneConfig, duration: float | None = None, rate: float | N
     dt = 1.0 / frequency
     steps = int(round(length * frequency)) + 1
     t0: float = config.controller.initial_time
-    controllers: dict[str, type[IdealController]] = {'adaptive': AdaptiveController,
+    controllers: dict[str, type[CraneController]] = {'adaptive': AdaptiveController,
                                                      'ideal': IdealController}
     if controller_kind not in controllers:
         raise ValueError(f'controller_kind must be one of {sorted(controllers)}')
