@@ -128,6 +128,12 @@ def main(argv=None) -> int:
     except ConfigError as error:
         print(f'crane-adaptive: configuration error: {error}', file=sys.stderr)
         return 2
+    except OSError as error:
+        print(f'crane-adaptive: cannot write the outputs: {error}', file=sys.stderr)
+        return 1
+    except RuntimeError as error:  # the closed loop failed (e.g. the payload swung past 90 deg)
+        print(f'crane-adaptive: simulation failed: {error}', file=sys.stderr)
+        return 1
     except KeyboardInterrupt:
         print('crane-adaptive: interrupted', file=sys.stderr)
         return 130

@@ -119,3 +119,24 @@ def test_bad_arguments_are_refused(arguments):
     completed = crane_adaptive('simulate', '--no-record', *arguments)
     assert completed.returncode == 2
     assert 'must be a positive' in completed.stderr or 'not a number' in completed.stderr
+
+
+def test_unwritable_output_is_a_clear_error(tmp_path):
+    blocker = tmp_path / 'a_file'
+    blocker.write_text('not a folder')
+    completed = crane_adaptive('simulate', '--duration', '1', '--no-record', '--out',
+                               str(blocker / 'run'))
+    assert completed.returncode == 1
+    assert 'cannot write the outputs' in completed.stderr
+    assert 'Traceback' not in completed.stderr
+
+
+def test_a_diverging_closed_loop_is_reported_not_raised(tmp_path):
+    params = tmp_path / 'wild.yaml'
+    # A 100x underestimated trolley mass and a huge push: the payload swings over.
+    params.write_text('/**:\n  ros__parameters:\n    disturbance:\n      offset: 2.0e6\n')
+    completed = crane_adaptive('simulate', '--config', str(params), '--duration', '20',
+                               '--no-record', '--out', str(tmp_path / 'out'))
+    assert completed.returncode == 1, completed.stderr
+    assert 'simulation failed: the p' in completed.stderr  # the payload swung over / diverged
+    assert 'Traceback' not in completed.stderr

@@ -96,3 +96,13 @@ def test_partial_file_keeps_defaults_for_the_rest(tmp_path):
     config = load_config(write_params(tmp_path, {'simulation': {'rate': 1000.0}}))
     assert config.simulation.rate == 1000.0
     assert config.controller == CraneConfig().controller
+
+
+def test_numbers_in_exponent_notation_are_numbers_as_in_ros2(tmp_path):
+    path = tmp_path / 'params.yaml'
+    path.write_text('/**:\n  ros__parameters:\n    controller:\n      adaptation_gain: 1e4\n'
+                    '      window: 1.5E+1\n    disturbance:\n      offset: -2.5e2\n')
+    config = load_config(path)
+    assert config.controller.adaptation_gain == 1e4
+    assert config.controller.window == 15.0
+    assert config.disturbance.offset == -250.0

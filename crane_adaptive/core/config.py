@@ -279,6 +279,29 @@ def parse_params_document(document: Any, source: str = 'configuration') -> dict:
     return parameters
 
 
+# YAML 1.1 (PyYAML) reads 1e4 and 2.0e6 as strings; ROS 2's params parser and YAML 1.2 read
+# them as numbers. This is the YAML 1.2 float pattern, so a params file means the same here.
+_FLOAT_PATTERN = r"""^(?:[-+]?(?:[0-9][0-9_]*)\.[0-9_]*(?:[eE][-+]?[0-9]+)?
+    |[-+]?(?:[0-9][0-9_]*)(?:[eE][-+]?[0-9]+)
+    |[-+]?\.[0-9_]+(?:[eE][-+]?[0-9]+)?
+    |[-+]?\.(?:inf|Inf|INF)
+    |\.(?:nan|NaN|NAN))$"""
+
+
+def _params_loader():
+    import re
+
+    import yaml
+
+    class ParamsLoader(yaml.SafeLoader):
+        pass
+
+    ParamsLoader.add_implicit_resolver('tag:yaml.org,2002:float',
+                                       re.compile(_FLOAT_PATTERN, re.X),
+                                       list('-+0123456789.'))
+    return ParamsLoader
+
+
 def load_config(path=None) -> CraneConfig:
     """Load and validate a params file; ``None`` loads the paper's ``config/paper.yaml``."""
     import yaml
@@ -286,7 +309,7 @@ def load_config(path=None) -> CraneConfig:
     path = Path(path) if path is not None else default_config_path()
     try:
         with open(path, encoding='utf-8') as stream:
-            document = yaml.safe_load(stream)
+            document = yaml.load(stream, Loader=_params_loader())  # a SafeLoader subclass
     except OSError as error:
         raise ConfigError(f'cannot read configuration {path}: {error.strerror}') from error
     except yaml.YAMLError as error:

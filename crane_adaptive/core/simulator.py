@@ -17,6 +17,7 @@ import numpy as np
 from .config import CraneConfig
 from .control import (
     AdaptiveController, CraneController, DIAGNOSTIC_LABELS, diagnostic_vector, IdealController)
+from .errors import SimulationDiverged
 from .model import CranePlant, Disturbance
 from .reference import SetpointGenerator
 
@@ -79,10 +80,14 @@ def simulate(config: CraneConfig, duration: float | None = None, rate: float | N
         if progress is not None and step % progress_every == 0:
             progress(step / steps)
         plant.time = t
-        x = plant.step(output.force, dt)
+        try:
+            x = plant.step(output.force, dt)
+        except (ValueError, OverflowError) as error:  # math domain error on inf/nan
+            raise SimulationDiverged(f'the plant diverged during [{t:.3f}, {t + dt:.3f}] s '
+                                     f'({error})') from error
         x1d = setpoint.advance(dt)
         if not abs(x[2]) < 0.5 * math.pi:
-            raise RuntimeError(f'the payload swung past +-90 deg at t = {t + dt:.3f} s')
+            raise SimulationDiverged(f'the payload swung past +-90 deg at t = {t + dt:.3f} s')
     wall_time = wallclock.perf_counter() - started
     if progress is not None:
         progress(1.0)
