@@ -9,7 +9,7 @@ Per sample, from the instrument zeta (3.24), z = k/(s+k)[tau] and varphi (3.22):
 
 (3.26) is written in its integrated form: F Y changes by F' vartheta, which the code
 integrates with the trapezoidal rule. (3.29) as printed normalises Phi only; Y must be divided
-by the same 1 + ||Phi|| for Ycal = Delta theta + Wcal to hold (docs/derivation.md, D4).
+by the same 1 + ||Phi|| for Ycal = Delta theta + Wcal to hold (docs/derivation.md, D8).
 (3.32) is solved exactly over the period with Delta and Ycal held, so the update is stable for
 any gamma and period.
 """

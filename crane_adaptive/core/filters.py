@@ -10,7 +10,7 @@ This is exact for piecewise-linear inputs; for a smooth input the error is bound
 h^2/8 max|u''| (the interpolation error; the filter has unit DC gain and a positive kernel).
 The command tau is held constant over each period (zero-order hold), so z = k/(s+k)[tau] uses
 the exact ZOH form y[n] = a y[n-1] + (1 - a) u[n-1]. The high-pass is ks/(s+k)[u] = k (u - y).
-See docs/derivation.md, D5.
+See docs/derivation.md, "Discretisation".
 """
 
 import math

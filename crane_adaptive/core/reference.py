@@ -5,7 +5,7 @@ Hurwitz K (its equilibrium solves K1 xi_ref1 + K1 x_1d = 0). The model implement
 
     xi_ref' = A_K xi_ref - b0 e1^T K x_1d = A0 xi_ref + b0 K^T (xi_ref - e1 x_1d),
 
-whose equilibrium is xi_ref = [x_1d, 0, 0, 0] = xi_d (docs/derivation.md, D3).
+whose equilibrium is xi_ref = [x_1d, 0, 0, 0] = xi_d (docs/derivation.md, D4).
 """
 
 import math
