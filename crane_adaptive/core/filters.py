@@ -119,39 +119,11 @@ class FilteredRegressor:
         self.varphi_bar: float = 0.0
 
     def update(self, x2: float, x3: float, x4: float) -> tuple[float, float]:
-        """Filter one sample of (x2, x3, x4); return varphi = (varphi_1, varphi_2).
-
-        The three filters are the LowPassFilter/HighPassFilter recursions, inlined: this runs
-        twice per control sample.
-        """
-        velocity = self.trolley_velocity
-        swing = self.swing_velocity
-        coupling = self.coupling
-        c = velocity.coefficients
-        velocity_output = velocity.output
-        swing_output = swing.output
-        coupled = coupling.output
-        # The three filters start together (on the first sample), so one None means all three.
-        if velocity_output is None or swing_output is None or coupled is None:
-            velocity.reset(x2)
-            swing.reset(x4)
-            coupled = -math.sin(x3) * x4 * x4
-            coupling.reset(coupled)
-            filtered_x2 = filtered_x4 = 0.0
-        else:
-            decay, now, before, gain = c.decay, c.current_weight, c.previous_weight, c.gain
-            velocity_output = decay * velocity_output + now * x2 + before * velocity.last_input
-            velocity.output = velocity_output
-            velocity.last_input = x2
-            filtered_x2 = gain * (x2 - velocity_output)
-            swing_output = decay * swing_output + now * x4 + before * swing.last_input
-            swing.output = swing_output
-            swing.last_input = x4
-            filtered_x4 = gain * (x4 - swing_output)
-            product = math.sin(x3) * (x4 * filtered_x4 / gain - x4 * x4)
-            coupled = decay * coupled + now * product + before * coupling.last_input
-            coupling.output = coupled
-            coupling.last_input = product
+        """Filter one sample of (x2, x3, x4); return varphi = (varphi_1, varphi_2)."""
+        filtered_x2 = self.trolley_velocity.update(x2)
+        filtered_x4 = self.swing_velocity.update(x4)
+        gain = self.swing_velocity.coefficients.gain
+        coupled = self.coupling.update(math.sin(x3) * (x4 * filtered_x4 / gain - x4 * x4))
         self.varphi_bar = varphi_bar = math.cos(x3) * filtered_x4 + coupled
         self.varphi = (filtered_x2, filtered_x2 + self.cable_length * varphi_bar)
         return self.varphi
