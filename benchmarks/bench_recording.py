@@ -16,45 +16,20 @@ import time
 
 sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), '..'))
 
-from crane_adaptive.recording import cdr, ros2_schemas  # noqa: E402
-from crane_adaptive.recording.mcap_writer import FixedSizeChannel  # noqa: E402
+from crane_adaptive.core.config import CraneConfig  # noqa: E402
+from crane_adaptive.core.simulator import LOG_COLUMNS, SimulationResult  # noqa: E402
 from crane_adaptive.recording.mcap_writer import write_ros2_mcap  # noqa: E402
 from crane_adaptive.recording.read import read_topics  # noqa: E402
+from crane_adaptive.recording.simulation import simulation_channels  # noqa: E402
 import numpy as np  # noqa: E402
-
-STATE_LABELS = ['xi1', 'xi2', 'xi3', 'xi4', 'xi_ref1', 'xi_ref2', 'xi_ref3', 'xi_ref4',
-                'delta', 'assumption2_term']
 
 
 def build_channels(sample_count, rng):
-    """Serialise random data for the simulator's 7 topics; return the channel list."""
-    stamps_ns = np.arange(sample_count, dtype=np.int64) * 1_000_000  # 1 kHz
-    float64 = (ros2_schemas.FLOAT64_SCHEMA_NAME, ros2_schemas.FLOAT64_SCHEMA)
-    multiarray = (ros2_schemas.FLOAT64_MULTIARRAY_SCHEMA_NAME,
-                  ros2_schemas.FLOAT64_MULTIARRAY_SCHEMA)
-    joint_state = (ros2_schemas.JOINT_STATE_SCHEMA_NAME, ros2_schemas.JOINT_STATE_SCHEMA)
-    effort = rng.standard_normal(sample_count)
-    return [
-        FixedSizeChannel('/joint_states', *joint_state, stamps_ns, cdr.joint_state_messages(
-            stamps_ns, ['trolley', 'payload'], rng.standard_normal((sample_count, 2)),
-            rng.standard_normal((sample_count, 2)),
-            np.column_stack([effort, np.zeros(sample_count)]))),
-        FixedSizeChannel('/effort_controller/commands', *multiarray, stamps_ns,
-                         cdr.float64_multiarray_messages(effort[:, None], ['trolley'])),
-        FixedSizeChannel('/controller/theta_hat', *multiarray, stamps_ns,
-                         cdr.float64_multiarray_messages(
-                             rng.standard_normal((sample_count, 2)), ['M_hat', 'm_hat'])),
-        FixedSizeChannel('/controller/disturbance_estimate', *float64, stamps_ns,
-                         cdr.float64_messages(rng.standard_normal(sample_count))),
-        FixedSizeChannel('/controller/state', *multiarray, stamps_ns,
-                         cdr.float64_multiarray_messages(
-                             rng.standard_normal((sample_count, len(STATE_LABELS))),
-                             STATE_LABELS)),
-        FixedSizeChannel('/plant/disturbance', *float64, stamps_ns,
-                         cdr.float64_messages(rng.standard_normal(sample_count))),
-        FixedSizeChannel('/reference', *float64, stamps_ns,
-                         cdr.float64_messages(rng.standard_normal(sample_count))),
-    ]
+    """Serialise a random 1 kHz log through the simulator's own 7-topic mapping."""
+    log = rng.standard_normal((sample_count, len(LOG_COLUMNS)))
+    log[:, LOG_COLUMNS.index('t')] = np.arange(sample_count) * 1e-3
+    result = SimulationResult(log=log, config=CraneConfig(), wall_time=0.0)
+    return simulation_channels(result)
 
 
 def main():

@@ -14,6 +14,7 @@ import sys
 import time
 
 from .core.config import ConfigError, load_config
+from .core.errors import SimulationDiverged
 from .core.metrics import summarize
 from .core.simulator import simulate
 
@@ -131,7 +132,7 @@ def main(argv=None) -> int:
     except OSError as error:
         print(f'crane-adaptive: cannot write the outputs: {error}', file=sys.stderr)
         return 1
-    except RuntimeError as error:  # the closed loop failed (e.g. the payload swung past 90 deg)
+    except SimulationDiverged as error:  # e.g. the payload swung past 90 deg
         print(f'crane-adaptive: simulation failed: {error}', file=sys.stderr)
         return 1
     except KeyboardInterrupt:

@@ -133,7 +133,7 @@ def test_unwritable_output_is_a_clear_error(tmp_path):
 
 def test_a_diverging_closed_loop_is_reported_not_raised(tmp_path):
     params = tmp_path / 'wild.yaml'
-    # A 100x underestimated trolley mass and a huge push: the payload swings over.
+    # A constant push of 2 MN, far beyond what the crane can hold: the loop diverges.
     params.write_text('/**:\n  ros__parameters:\n    disturbance:\n      offset: 2.0e6\n')
     completed = crane_adaptive('simulate', '--config', str(params), '--duration', '20',
                                '--no-record', '--out', str(tmp_path / 'out'))

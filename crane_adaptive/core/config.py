@@ -8,6 +8,7 @@ one file. Every field is validated on construction; an invalid value raises
 """
 
 from dataclasses import dataclass, field, fields, replace
+import functools
 import math
 from pathlib import Path
 from typing import Any, Mapping
@@ -288,6 +289,7 @@ _FLOAT_PATTERN = r"""^(?:[-+]?(?:[0-9][0-9_]*)\.[0-9_]*(?:[eE][-+]?[0-9]+)?
     |\.(?:nan|NaN|NAN))$"""
 
 
+@functools.lru_cache(maxsize=1)
 def _params_loader():
     import re
 
