@@ -31,7 +31,7 @@ $(STAMP): requirements.txt setup.py setup.cfg pyproject.toml package.xml $(CORE_
 	touch $(STAMP)
 
 demo: $(STAMP)
-	$(BIN)/crane-adaptive simulate
+	$(BIN)/bringup --ros-args --params-file config/paper.yaml
 
 test: $(STAMP)
 	$(BIN)/python -m pytest -q
@@ -42,6 +42,7 @@ lint: $(STAMP)
 bench: $(STAMP)
 	$(BIN)/python benchmarks/bench_simulate.py
 	$(BIN)/python benchmarks/bench_recording.py
+	$(BIN)/python benchmarks/bench_ros_loop.py
 
 clean:
 	rm -rf $(VENV) build install log *.egg-info $(COMPILED)

@@ -12,7 +12,8 @@ MYPYC_MODULES = ['transforms', 'model', 'filters', 'reference', 'estimator', 'co
 
 
 def mypyc_extensions():
-    """Return the compiled extensions if CRANE_ADAPTIVE_MYPYC is 1/true/yes/on, else none.
+    """
+    Return the compiled extensions if CRANE_ADAPTIVE_MYPYC is 1/true/yes/on, else none.
 
     Opt-in only: a plain ``colcon build`` or ``pip install`` (with or without mypy on the
     machine) gives the pure-Python package. The type checking of the compiled modules uses
@@ -39,6 +40,7 @@ setup(
         ('share/ament_index/resource_index/packages', ['resource/' + package_name]),
         ('share/' + package_name, ['package.xml']),
         ('share/' + package_name + '/config', glob('config/*.yaml')),
+        ('share/' + package_name + '/launch', glob('launch/*.launch.py')),
     ],
     install_requires=['setuptools'],
     zip_safe=False,
@@ -51,6 +53,10 @@ setup(
     entry_points={
         'console_scripts': [
             'crane-adaptive = crane_adaptive.cli:main',
+            'plant = crane_adaptive.nodes.plant:main',
+            'controller = crane_adaptive.nodes.controller:main',
+            'reference = crane_adaptive.nodes.reference:main',
+            'bringup = crane_adaptive.nodes.bringup:main',
         ],
     },
 )

@@ -1,5 +1,6 @@
 #!/usr/bin/env python3
-"""Benchmark the closed loop: simulation wall time, recording cost, controller update cost.
+"""
+Benchmark the closed loop: simulation wall time, recording cost, controller update cost.
 
 Reports, for the 200 s paper scenario at 1 kHz (targets on a 2-core machine in brackets):
 

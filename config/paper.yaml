@@ -17,6 +17,9 @@
       offset: 500.0
     reference:
       # (4.35): r = amplitude * sign(sin(2 pi t / period)), dx1d/dt = sat(gain (r - x1d), rate_limit)
+      # profile: square_wave (4.35), or constant (r = setpoint, with the same rate limit)
+      profile: square_wave
+      setpoint: 0.0
       amplitude: 10.0
       period: 40.0
       gain: 100.0

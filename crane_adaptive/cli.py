@@ -1,4 +1,5 @@
-"""``crane-adaptive``: command-line entry point.
+"""
+``crane-adaptive``: command-line entry point.
 
     crane-adaptive simulate [--duration S] [--rate HZ] [--config FILE] [--out DIR] [--no-record]
 

@@ -1,20 +1,32 @@
-"""Topic and joint names shared by the simulator's recording, the figures and the ROS nodes.
+"""
+Topic and joint names shared by the ROS nodes, the recordings and the figures.
 
-They follow ros2_control: joint_state_broadcaster publishes ``/joint_states``;
-a JointGroupEffortController named ``effort_controller`` takes ``/effort_controller/commands``.
+They follow ros2_control: joint_state_broadcaster publishes ``joint_states``; a
+JointGroupEffortController named ``effort_controller`` takes ``effort_controller/commands``.
+The constants are the names as recorded (resolved in the root namespace); the nodes create
+their publishers and subscriptions with :func:`relative` names, so that ``--ros-args -r`` and
+namespaces apply to them.
 """
 
 JOINT_STATES = '/joint_states'
 REFERENCE = '/reference'
+REFERENCE_STAMPED = '/reference_stamped'
 EFFORT_COMMANDS = '/effort_controller/commands'
 THETA_HAT = '/controller/theta_hat'
 DISTURBANCE_ESTIMATE = '/controller/disturbance_estimate'
 CONTROLLER_STATE = '/controller/state'
 PLANT_DISTURBANCE = '/plant/disturbance'
+DIAGNOSTICS = '/diagnostics'
+CLOCK = '/clock'
 
-TROLLEY_JOINT = 'trolley'
-PAYLOAD_JOINT = 'payload'
+TROLLEY_JOINT = 'trolley_joint'
+PAYLOAD_JOINT = 'payload_swing_joint'
 JOINT_NAMES = (TROLLEY_JOINT, PAYLOAD_JOINT)
 
 THETA_HAT_LABELS = ('M_hat', 'm_hat')
 EFFORT_LABELS = (TROLLEY_JOINT,)
+
+
+def relative(topic: str) -> str:
+    """Return the node-relative name of a root-namespace topic: ``/a/b`` -> ``a/b``."""
+    return topic.lstrip('/')

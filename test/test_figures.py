@@ -1,5 +1,6 @@
 """Tests of the Fig. 4.1 / Fig. 4.2 reproduction from a synthetic recording."""
 
+from crane_adaptive import topics
 from crane_adaptive.figures import make_figures, REQUIRED_TOPICS
 from crane_adaptive.recording import cdr, ros2_schemas
 from crane_adaptive.recording.mcap_writer import FixedSizeChannel, write_ros2_mcap
@@ -38,11 +39,11 @@ def synthetic_channels(sample_count=400, skip_topic=None):
     joint_state = (ros2_schemas.JOINT_STATE_SCHEMA_NAME, ros2_schemas.JOINT_STATE_SCHEMA)
     channels = [
         FixedSizeChannel('/joint_states', *joint_state, stamps, cdr.joint_state_messages(
-            stamps, ['trolley', 'payload'], np.column_stack([trolley, swing]),
+            stamps, list(topics.JOINT_NAMES), np.column_stack([trolley, swing]),
             np.column_stack([xi[:, 1], xi[:, 3]]),
             np.column_stack([force, np.zeros(sample_count)]))),
         FixedSizeChannel('/effort_controller/commands', *multiarray, stamps,
-                         cdr.float64_multiarray_messages(force[:, None], ['trolley'])),
+                         cdr.float64_multiarray_messages(force[:, None], topics.EFFORT_LABELS)),
         FixedSizeChannel('/controller/theta_hat', *multiarray, stamps,
                          cdr.float64_multiarray_messages(theta_hat, ['M_hat', 'm_hat'])),
         FixedSizeChannel('/controller/disturbance_estimate', *float64, stamps,

@@ -20,7 +20,10 @@ def test_package_xml_is_format_3_ament_python_with_the_runtime_dependencies():
     assert package.findtext('name') == 'crane_adaptive'
     assert package.find('export/build_type').text == 'ament_python'
     depends = {element.text for element in package.findall('exec_depend')}
-    assert {'rclpy', 'std_msgs', 'sensor_msgs', 'python3-numpy', 'python3-scipy'} <= depends
+    assert {'rclpy', 'std_msgs', 'sensor_msgs', 'rosgraph_msgs', 'diagnostic_msgs',
+            'rcl_interfaces', 'launch_ros', 'python3-numpy', 'python3-scipy'} <= depends
+    tests = {element.text for element in package.findall('test_depend')}
+    assert {'ament_flake8', 'ament_pep257', 'python3-pytest'} <= tests
     assert (ROOT / 'resource' / 'crane_adaptive').is_file()
 
 
@@ -39,9 +42,12 @@ def test_colcon_build_installs_console_scripts_into_lib_and_config_into_share(tm
     assert completed.returncode == 0, completed.stdout + completed.stderr
     prefix = tmp_path / 'install' / 'crane_adaptive'
     executable = prefix / 'lib' / 'crane_adaptive' / 'crane-adaptive'
-    assert executable.is_file() and os.access(executable, os.X_OK)
+    for name in ('crane-adaptive', 'plant', 'controller', 'reference', 'bringup'):
+        script = prefix / 'lib' / 'crane_adaptive' / name  # where `ros2 run` looks
+        assert script.is_file() and os.access(script, os.X_OK), name
     share = prefix / 'share' / 'crane_adaptive'
     assert (share / 'package.xml').is_file()
+    assert (share / 'launch' / 'crane_sim.launch.py').is_file()
     assert (share / 'config' / 'paper.yaml').is_file()
     marker = prefix / 'share' / 'ament_index' / 'resource_index' / 'packages' / 'crane_adaptive'
     assert marker.is_file()

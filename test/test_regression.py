@@ -6,7 +6,8 @@ import pytest
 
 
 def interpolation_bound(run):
-    """Bound the first-order-hold error: k h^2/8 [(M+m) max|x2''| + m l max|(x4 cos x3)''|].
+    """
+    Bound the first-order-hold error: k h^2/8 [(M+m) max|x2''| + m l max|(x4 cos x3)''|].
 
     varphi^T theta - z = (M+m) ks/(s+k)[x2] + m l ks/(s+k)[x4 cos x3] - k/(s+k)[tau] exactly in
     continuous time. z is exact (tau is held); each high-pass is k (u - LP[u]) and LP of a

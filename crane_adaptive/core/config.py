@@ -1,4 +1,5 @@
-"""One typed configuration for the plant, the simulator and the controller.
+"""
+One typed configuration for the plant, the simulator and the controller.
 
 The defaults are the paper's Section 4 scenario: (4.33) plant, (4.34) disturbance, (4.35)
 reference and (4.36) controller. ``config/paper.yaml`` holds the same values in the ROS 2
@@ -55,6 +56,17 @@ def _param(default, bound: Bound = FINITE, length: int = 0, doc: str = ''):
     return field(default=default, metadata={'bound': bound, 'length': 0, 'doc': doc})
 
 
+def _choice(default: str, choices: tuple, doc: str = ''):
+    """Declare a string field that takes one of ``choices``."""
+    return field(default=default, metadata={'choices': choices, 'doc': doc})
+
+
+def _coerce_choice(name: str, value: Any, choices: tuple) -> str:
+    if not isinstance(value, str) or value not in choices:
+        raise ConfigError(f'{name} = {value!r} is not allowed: use one of {list(choices)}')
+    return value
+
+
 def _coerce(name: str, value: Any, bound: Bound, length: int):
     """Convert ``value`` to float (or a tuple of floats) and check it against ``bound``."""
     def scalar(item, label):
@@ -84,8 +96,11 @@ class _Section:
     def __post_init__(self):
         for spec in fields(self):
             name = f'{self.SECTION}.{spec.name}'
-            value = _coerce(name, getattr(self, spec.name), spec.metadata['bound'],
-                            spec.metadata['length'])
+            if 'choices' in spec.metadata:
+                value = _coerce_choice(name, getattr(self, spec.name), spec.metadata['choices'])
+            else:
+                value = _coerce(name, getattr(self, spec.name), spec.metadata['bound'],
+                                spec.metadata['length'])
             object.__setattr__(self, spec.name, value)
         self._check_relations()
 
@@ -105,7 +120,7 @@ class CraneParameters(_Section):
 
     @property
     def theta(self) -> tuple:
-        """The unknown parameter vector theta = [M, m] of (3.6)."""
+        """Return the unknown parameter vector theta = [M, m] of (3.6)."""
         return (self.trolley_mass, self.payload_mass)
 
 
@@ -120,11 +135,17 @@ class DisturbanceParameters(_Section):
     offset: float = _param(500.0, doc='[N]')
 
 
+REFERENCE_PROFILES = ('square_wave', 'constant')
+
+
 @dataclass(frozen=True)
 class ReferenceParameters(_Section):
-    """Reference generator (4.35): rate-limited tracking of a square wave."""
+    """Reference generator (4.35): rate-limited tracking of a square wave, or of a constant."""
 
     SECTION = 'reference'
+    profile: str = _choice('square_wave', REFERENCE_PROFILES,
+                           doc='square_wave: r of (4.35); constant: r = reference.setpoint')
+    setpoint: float = _param(0.0, doc='r of the constant profile [m]')
     amplitude: float = _param(10.0, doc='square-wave amplitude [m]')
     period: float = _param(40.0, POSITIVE, doc='square-wave period [s]')
     gain: float = _param(100.0, POSITIVE, doc='[1/s]')
@@ -203,7 +224,8 @@ class CraneConfig:
 
     @classmethod
     def from_parameters(cls, parameters: Mapping[str, Any]) -> 'CraneConfig':
-        """Build from dotted ROS parameter names, e.g. ``{'controller.window': 10.0}``.
+        """
+        Build from dotted ROS parameter names, e.g. ``{'controller.window': 10.0}``.
 
         Parameters not given keep their defaults; an unknown name is an error.
         """
@@ -245,6 +267,34 @@ def parameter_names() -> list:
             for section, kind in SECTIONS.items() for spec in fields(kind)]
 
 
+@dataclass(frozen=True)
+class ParameterSpec:
+    """One configuration field as a ROS parameter: name, default and what it may take."""
+
+    name: str
+    default: Any
+    doc: str
+    bound: Bound | None = None  # numbers; None for a choice
+    length: int = 0  # 0: a scalar; n: a list of n numbers
+    choices: tuple = ()  # strings: the allowed values
+
+
+def parameter_specs() -> list:
+    """Every configuration field as a :class:`ParameterSpec`, in declaration order."""
+    specs = []
+    for section, kind in SECTIONS.items():
+        for spec in fields(kind):
+            name = f'{section}.{spec.name}'
+            default = list(spec.default) if isinstance(spec.default, tuple) else spec.default
+            if 'choices' in spec.metadata:
+                specs.append(ParameterSpec(name, default, spec.metadata['doc'],
+                                           choices=spec.metadata['choices']))
+            else:
+                specs.append(ParameterSpec(name, default, spec.metadata['doc'],
+                                           spec.metadata['bound'], spec.metadata['length']))
+    return specs
+
+
 def closed_loop_matrix(gains) -> np.ndarray:
     """A_K = A0 + b0 K^T of (3.18): the integrator chain A0 closed by the gains K."""
     matrix = np.diag(np.ones(3), k=1)
@@ -262,7 +312,8 @@ def _flatten(prefix: str, tree: Mapping[str, Any], out: dict):
 
 
 def parse_params_document(document: Any, source: str = 'configuration') -> dict:
-    """Flatten a ROS 2 params-file document (``node: ros__parameters: {...}``).
+    """
+    Flatten a ROS 2 params-file document (``node: ros__parameters: {...}``).
 
     Every node section (``/**`` or a node name) is merged in file order.
     """

@@ -1,4 +1,5 @@
-"""Control laws (3.20)/(3.23) and (3.31), and the controllers that run them once per sample.
+"""
+Control laws (3.20)/(3.23) and (3.31), and the controllers that run them once per sample.
 
 Both controllers take the measured state x = [q1, q1', q2, q2'], the set-point x_1d and the
 sample period, and return the trolley force tau, which the plant holds until the next sample.
@@ -23,7 +24,8 @@ class InvalidMeasurement(ValueError):
 
 
 def baseline_input(xi: State, setpoint: float, gains: State, gravity: float) -> float:
-    """tau_b = (K^T xi - K1 x_1d) / g(xi) - F(xi): (3.20) with the sign of x_1d corrected.
+    """
+    tau_b = (K^T xi - K1 x_1d) / g(xi) - F(xi): (3.20) with the sign of x_1d corrected.
 
     Substituted for U it makes xi4' = K^T (xi - e1 x_1d), the last row of the corrected (3.18).
     """
@@ -196,7 +198,8 @@ class IdealController(CraneController):
 
 
 class AdaptiveController(CraneController):
-    """The adaptive law (3.31) + (3.32): certainty equivalence with the IV-DREM theta_hat.
+    """
+    The adaptive law (3.31) + (3.32): certainty equivalence with the IV-DREM theta_hat.
 
     ``update(x, x1d, dt)`` runs, in order: (3.22) varphi and z; the instrument (3.24) from the
     reference model (3.18); (3.25)-(3.32) theta_hat; (3.31) tau; then advances (3.18).

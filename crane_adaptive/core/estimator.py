@@ -1,4 +1,5 @@
-"""IV-DREM estimator of Section 3.3: (3.24)-(3.32).
+"""
+IV-DREM estimator of Section 3.3: (3.24)-(3.32).
 
 Per sample, from the instrument zeta (3.24), z = k/(s+k)[tau] and varphi (3.22):
 
@@ -115,7 +116,8 @@ class SlidingWindowIntegral:
 
 
 class AveragingFilter:
-    """The filter with averaging (3.26): (F X)' = F' v with F(t) = F0 + t^p - t0^p.
+    """
+    The filter with averaging (3.26): (F X)' = F' v with F(t) = F0 + t^p - t0^p.
 
     With p = 1 and t0 = 0, X(t) = (F0 X(t0) + int_0^t v) / (F0 + t): the running mean of v.
     """
@@ -154,7 +156,8 @@ class AveragingFilter:
 
 
 def mix(averaged: Sequence[float]) -> tuple[float, tuple[float, float], float]:
-    """DREM mixing (3.29) of Y (entries 0-1) and Phi (entries 2-5, row-major).
+    """
+    DREM mixing (3.29) of Y (entries 0-1) and Phi (entries 2-5, row-major).
 
     Returns (Delta, (Ycal_1, Ycal_2), c) with c = 1 + ||Phi||_F the normalisation.
     """

@@ -1,4 +1,5 @@
-"""First-order filters k/(s+k) and ks/(s+k), discretised exactly for the sample period.
+"""
+First-order filters k/(s+k) and ks/(s+k), discretised exactly for the sample period.
 
 A sampled signal is reconstructed between samples by linear interpolation (first-order hold)
 and the filter ODE y' = k (u - y) is solved exactly over the period: with a = exp(-k h) and

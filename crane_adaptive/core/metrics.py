@@ -1,4 +1,5 @@
-"""Figures of merit of a closed-loop run, computed from the simulator's per-sample log.
+"""
+Figures of merit of a closed-loop run, computed from the simulator's per-sample log.
 
 Besides the paper's quantities (theta_hat, the swing angle) this reports the crane benchmark
 measures of Mojallizadeh et al. (2023): trolley error norms, maximum and residual swing,

@@ -1,4 +1,5 @@
-"""The crane (2.1), its regressors (3.6), the disturbance (4.34) and the plant integrator.
+"""
+The crane (2.1), its regressors (3.6), the disturbance (4.34) and the plant integrator.
 
 Equation (2.1) as printed has q1' in its second line; the Lagrangian of a cart-pendulum gives
 q1'' (docs/derivation.md, D1):
@@ -29,7 +30,8 @@ def force_regressor(x3: float, x4: float, cable_length: float,
 
 def accelerations(x: Sequence[float], force: float, trolley_mass: float, payload_mass: float,
                   cable_length: float, gravity: float) -> tuple[float, float]:
-    """(q1'', q2'') of the corrected (2.1) for the total trolley force ``force`` = tau + tau_d.
+    """
+    (q1'', q2'') of the corrected (2.1) for the total trolley force ``force`` = tau + tau_d.
 
     Solving the 2x2 mass matrix gives q2'' = cos(q2) [f + omega^T theta] / (phi^T theta), which
     is (3.5)/(3.7), and q1'' = -g tan q2 - l q2'' sec q2, which is (3.3).
@@ -55,7 +57,8 @@ class Disturbance:
 
 
 class CranePlant:
-    """The crane (2.1) under a zero-order-held command, integrated by fixed-step RK4.
+    """
+    The crane (2.1) under a zero-order-held command, integrated by fixed-step RK4.
 
     Each control period is split into ``ceil(dt / max_step)`` RK4 substeps; the command is held,
     the disturbance is evaluated at every stage time. A fifth state integrates
@@ -76,7 +79,8 @@ class CranePlant:
         self.filtered_disturbance: float = 0.0
 
     def step(self, force: float, dt: float) -> State:
-        """Advance by ``dt`` with the command ``force`` held; return the new state x.
+        """
+        Advance by ``dt`` with the command ``force`` held; return the new state x.
 
         The right-hand side is :func:`_rates` (what :func:`accelerations` computes), called with
         plain floats in this, the simulator's inner loop; the disturbance is evaluated once per

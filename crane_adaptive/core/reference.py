@@ -1,4 +1,5 @@
-"""The set-point generator x_1d (4.35) and the reference model (3.18).
+"""
+The set-point generator x_1d (4.35) and the reference model (3.18).
 
 (3.18) as printed, xi_ref' = A_K xi_ref + b0 e1^T K x_1d, settles at xi_ref1 = -x_1d for any
 Hurwitz K (its equilibrium solves K1 xi_ref1 + K1 x_1d = 0). The model implemented here is
@@ -17,10 +18,15 @@ from scipy.linalg import expm
 from .config import closed_loop_matrix, ReferenceParameters
 from .transforms import as_state, State, xi_to_state
 
+DISCRETISATION_CACHE_SIZE = 256
+
 
 class SetpointGenerator:
-    """x_1d of (4.35): r = A sign(sin(2 pi t / P)), x_1d' = sat_{-R}^{+R}(G (r - x_1d)).
+    """
+    x_1d of (4.35): r = A sign(sin(2 pi t / P)), x_1d' = sat_{-R}^{+R}(G (r - x_1d)).
 
+    With ``profile = 'constant'``, r = ``setpoint`` instead of the square wave (the same rate
+    limit applies, so a set-point far from x_1d(t0) is approached at most at R m/s).
     Integrated exactly over each period with r taken at the middle of the period (so a switch
     that falls on a sample instant is not decided by the rounding of sin at that instant).
     """
@@ -28,8 +34,16 @@ class SetpointGenerator:
     def __init__(self, parameters: ReferenceParameters, initial_time: float = 0.0,
                  initial_value: float = 0.0) -> None:
         self.parameters = parameters
+        self.constant: bool = parameters.profile == 'constant'
+        self.setpoint: float = parameters.setpoint
         self.time: float = initial_time
         self.value: float = initial_value
+
+    def target(self, t: float) -> float:
+        """r(t): the square wave of (4.35), or the constant set-point."""
+        if self.constant:
+            return self.setpoint
+        return self.square_wave(t)
 
     def square_wave(self, t: float) -> float:
         """r(t) = A sign(sin(2 pi t / P))."""
@@ -44,7 +58,7 @@ class SetpointGenerator:
         """Integrate x_1d over [t, t + dt]; return x_1d(t + dt)."""
         gain: float = self.parameters.gain
         rate: float = self.parameters.rate_limit
-        target = self.square_wave(self.time + 0.5 * dt)
+        target = self.target(self.time + 0.5 * dt)
         error = target - self.value
         linear_band = rate / gain
         ramp_time = max(0.0, (abs(error) - linear_band) / rate)
@@ -59,9 +73,12 @@ class SetpointGenerator:
 
 
 class ReferenceModel:
-    """xi_ref' = A_K xi_ref - b0 K1 x_1d ((3.18) with the sign corrected), x_1d held per period.
+    """
+    xi_ref' = A_K xi_ref - b0 K1 x_1d ((3.18) with the sign corrected), x_1d held per period.
 
-    Discretised exactly (matrix exponential of the augmented system) for each sample period.
+    Discretised exactly (matrix exponential of the augmented system) for each sample period;
+    the last DISCRETISATION_CACHE_SIZE periods are kept, so a jittering period (a wall-clock
+    node) costs a matrix exponential only the first time a period value occurs.
     ``state_estimate`` gives x_ref = T^-1(S^-1(xi_ref)) for the instrument (3.24).
     """
 
@@ -75,11 +92,17 @@ class ReferenceModel:
         self._transition: tuple[State, State, State, State] = (
             self.state, self.state, self.state, self.state)
         self._input: State = self.state
+        self._cache: dict[float, tuple[tuple[State, State, State, State], State]] = {}
 
     def reset(self, xi: Sequence[float]) -> None:
         self.state = as_state(xi)
 
     def _discretise(self, dt: float) -> None:
+        cached = self._cache.get(dt)
+        if cached is not None:
+            self._transition, self._input = cached
+            self._period = dt
+            return
         augmented = np.zeros((5, 5))
         augmented[:4, :4] = closed_loop_matrix(self.gains)
         augmented[3, 4] = -self.gains[0]
@@ -89,6 +112,9 @@ class ReferenceModel:
                             as_state(rows[3]))
         self._input = as_state(exponential[:4, 4].tolist())
         self._period = dt
+        if len(self._cache) >= DISCRETISATION_CACHE_SIZE:
+            self._cache.clear()
+        self._cache[dt] = (self._transition, self._input)
 
     def advance(self, setpoint: float, dt: float) -> State:
         """Integrate over one period with x_1d = ``setpoint`` held; return xi_ref."""

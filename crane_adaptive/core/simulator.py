@@ -1,4 +1,5 @@
-"""Closed-loop simulation: set-point generator -> controller -> zero-order hold -> crane.
+"""
+Closed-loop simulation: set-point generator -> controller -> zero-order hold -> crane.
 
 Every sample k at t_k = t0 + k h: the set-point x_1d(t_k) and the measured x(t_k) go to the
 controller, whose force is held on the plant over [t_k, t_k + h). The log holds one row per
@@ -20,6 +21,7 @@ from .control import (
 from .errors import SimulationDiverged
 from .model import CranePlant, Disturbance
 from .reference import SetpointGenerator
+from .transforms import State
 
 LOG_COLUMNS = ('t', 'q1', 'dq1', 'q2', 'dq2', 'x1d', 'square_wave', 'force', 'M_hat', 'm_hat',
                'disturbance', 'filtered_disturbance', 'disturbance_estimate',
@@ -42,6 +44,65 @@ class SimulationResult:
         return self.log[:, [LOG_COLUMNS.index('M_hat'), LOG_COLUMNS.index('m_hat')]]
 
 
+class PlantSimulator:
+    """
+    The simulated crane on the sample grid t_k = t0 + k h.
+
+    Shared by :func:`simulate` and the plant node, so both integrate exactly the same way.
+
+    ``advance(force)`` holds ``force`` over [t_k, t_k + h) and moves to sample k + 1;
+    it raises :class:`SimulationDiverged` if the plant blows up or the payload swings past
+    +-90 deg (Assumption 1).
+    """
+
+    def __init__(self, config: CraneConfig, rate: float) -> None:
+        if not rate > 0.0:
+            raise ValueError(f'rate {rate!r} must be positive')
+        self.period: float = 1.0 / rate
+        self.initial_time: float = config.controller.initial_time
+        self.step_index: int = 0
+        self.disturbance = Disturbance(config.disturbance, self.initial_time)
+        self.plant = CranePlant(config.crane, self.disturbance, config.simulation.initial_state,
+                                config.simulation.plant_max_step,
+                                config.controller.filter_gain, self.initial_time)
+        self.applied_force: float = 0.0
+
+    @property
+    def time(self) -> float:
+        """t_k = t0 + k h (computed, not accumulated, so it does not drift)."""
+        return self.initial_time + self.step_index * self.period
+
+    @property
+    def state(self) -> State:
+        return self.plant.state
+
+    def disturbance_now(self) -> float:
+        """tau_d(t_k) (4.34)."""
+        return self.disturbance(self.time)
+
+    def advance(self, force: float) -> State:
+        """Hold ``force`` over [t_k, t_k + h); return x_{k+1}."""
+        t = self.time
+        period = self.period
+        self.plant.time = t
+        try:
+            x = self.plant.step(force, period)
+        except (ValueError, OverflowError) as error:  # math domain error on inf/nan
+            raise SimulationDiverged(f'the plant diverged during [{t:.3f}, {t + period:.3f}] s '
+                                     f'({error})') from error
+        self.applied_force = force
+        self.step_index += 1
+        if not abs(x[2]) < 0.5 * math.pi:
+            raise SimulationDiverged(f'the payload swung past +-90 deg at t = {t + period:.3f} s')
+        return x
+
+    def retune(self, config: CraneConfig) -> None:
+        """Take new crane and disturbance parameters from the next step on (same state)."""
+        self.disturbance = Disturbance(config.disturbance, self.initial_time)
+        self.plant.crane = config.crane
+        self.plant.disturbance = self.disturbance
+
+
 def simulate(config: CraneConfig, duration: float | None = None, rate: float | None = None,
              controller_kind: str = 'adaptive',
              progress: Callable[[float], object] | None = None) -> SimulationResult:
@@ -52,44 +113,44 @@ def simulate(config: CraneConfig, duration: float | None = None, rate: float | N
         raise ValueError(f'duration {length!r} and rate {frequency!r} must be positive')
     dt = 1.0 / frequency
     steps = int(round(length * frequency)) + 1
-    t0: float = config.controller.initial_time
-    controllers: dict[str, type[CraneController]] = {'adaptive': AdaptiveController,
-                                                     'ideal': IdealController}
-    if controller_kind not in controllers:
-        raise ValueError(f'controller_kind must be one of {sorted(controllers)}')
-    controller = controllers[controller_kind](config.crane, config.controller)
-    disturbance = Disturbance(config.disturbance, t0)
-    plant = CranePlant(config.crane, disturbance, config.simulation.initial_state,
-                       config.simulation.plant_max_step, config.controller.filter_gain, t0)
-    setpoint = SetpointGenerator(config.reference, t0, config.simulation.initial_state[0])
+    controller = make_controller(controller_kind, config)
+    simulator = PlantSimulator(config, frequency)
+    disturbance = simulator.disturbance
+    setpoint = SetpointGenerator(config.reference, simulator.initial_time,
+                                 config.simulation.initial_state[0])
 
     log = array('d')
     progress_every = max(1, steps // 100)
     started = wallclock.perf_counter()
-    x = plant.state
+    x = simulator.state
     x1d = setpoint.value
     for step in range(steps):
-        t = t0 + step * dt
+        t = simulator.time
         output = controller.update(x, x1d, dt)
         q1, dq1, q2, dq2 = x
         mass_estimate, payload_estimate = output.theta_hat
-        log.extend((t, q1, dq1, q2, dq2, x1d, setpoint.square_wave(t), output.force,
-                    mass_estimate, payload_estimate, disturbance(t), plant.filtered_disturbance,
-                    output.disturbance_estimate))
+        log.extend((t, q1, dq1, q2, dq2, x1d, setpoint.target(t), output.force,
+                    mass_estimate, payload_estimate, disturbance(t),
+                    simulator.plant.filtered_disturbance, output.disturbance_estimate))
         log.extend(diagnostic_vector(output))
         if progress is not None and step % progress_every == 0:
             progress(step / steps)
-        plant.time = t
-        try:
-            x = plant.step(output.force, dt)
-        except (ValueError, OverflowError) as error:  # math domain error on inf/nan
-            raise SimulationDiverged(f'the plant diverged during [{t:.3f}, {t + dt:.3f}] s '
-                                     f'({error})') from error
+        x = simulator.advance(output.force)
         x1d = setpoint.advance(dt)
-        if not abs(x[2]) < 0.5 * math.pi:
-            raise SimulationDiverged(f'the payload swung past +-90 deg at t = {t + dt:.3f} s')
     wall_time = wallclock.perf_counter() - started
     if progress is not None:
         progress(1.0)
     table = np.frombuffer(log, dtype=np.float64).reshape(steps, len(LOG_COLUMNS))
     return SimulationResult(log=table, config=config, wall_time=wall_time)
+
+
+CONTROLLER_KINDS = ('adaptive', 'ideal')
+
+
+def make_controller(kind: str, config: CraneConfig) -> CraneController:
+    """Build the controller named ``kind`` (one of CONTROLLER_KINDS) for ``config``."""
+    if kind == 'adaptive':
+        return AdaptiveController(config.crane, config.controller)
+    if kind == 'ideal':
+        return IdealController(config.crane, config.controller)
+    raise ValueError(f'controller kind {kind!r} is not one of {list(CONTROLLER_KINDS)}')

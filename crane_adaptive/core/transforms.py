@@ -1,4 +1,5 @@
-"""Coordinate maps of Section 3.1: x -> p = T(x) (3.9) -> xi = S(p) (3.12), and (3.14).
+"""
+Coordinate maps of Section 3.1: x -> p = T(x) (3.9) -> xi = S(p) (3.12), and (3.14).
 
 All functions work on plain floats (the controller calls them every sample) and on tuples.
 Assumption 1 (|x3| < pi/2) is the domain of every map here.

@@ -139,6 +139,14 @@ def float64_layout():
     return builder.build()
 
 
+def clock_layout():
+    """Return the layout of ``rosgraph_msgs/msg/Clock`` (fields ``sec``, ``nanosec``)."""
+    builder = _LayoutBuilder()
+    builder.variable('sec', 4)
+    builder.variable('nanosec', 4)
+    return builder.build()
+
+
 def join_layout_labels(labels):
     """Join column labels into the single MultiArrayDimension label, validating them."""
     labels = [str(label) for label in labels]

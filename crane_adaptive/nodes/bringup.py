@@ -1,0 +1,247 @@
+"""
+``bringup``: plant, reference and controller in one process, on one executor, recorded.
+
+    bringup [--out DIR] [--no-record] [--wall-clock] [--executor events|single|multi]
+            [--ros-args --params-file config/paper.yaml -p simulation.duration:=30.0 ...]
+
+By default it runs the simulation in lockstep on simulated time (``use_sim_time``, the plant
+publishing /clock, the controller pairing each joint state with the set-point of the same
+stamp), as fast as the loop goes, for ``simulation.duration`` seconds of simulated time. It
+records every topic to ``DIR/run.mcap`` and then writes ``summary.json`` and the figures from
+the recording. ``--wall-clock`` runs the nodes on the system clock in real time instead.
+
+:class:`Bringup` is the same composition as a library object; the tests use it in-process.
+"""
+
+import argparse
+from datetime import datetime
+import json
+from pathlib import Path
+import sys
+import time
+from typing import Iterable, Optional
+
+from diagnostic_msgs.msg import DiagnosticArray
+from rclpy.parameter import Parameter
+from rosgraph_msgs.msg import Clock
+from sensor_msgs.msg import JointState
+from std_msgs.msg import Float64, Float64MultiArray
+
+from .controller import ControllerNode
+from .plant import PlantNode
+
+from .reference import ReferenceNode
+from .runtime import apply_network_defaults, DEFAULT_EXECUTOR, EXECUTORS, make_executor
+from .runtime import quiet_garbage_collector, spin_until_shutdown
+from .. import topics
+
+RECORDED_TOPICS = {
+    topics.CLOCK: Clock,
+    topics.JOINT_STATES: JointState,
+    topics.PLANT_DISTURBANCE: Float64,
+    topics.REFERENCE: Float64,
+    topics.REFERENCE_STAMPED: JointState,
+    topics.EFFORT_COMMANDS: Float64MultiArray,
+    topics.THETA_HAT: Float64MultiArray,
+    topics.DISTURBANCE_ESTIMATE: Float64,
+    topics.CONTROLLER_STATE: Float64MultiArray,
+    topics.DIAGNOSTICS: DiagnosticArray,
+}
+
+PER_STEP_TOPICS = tuple(topic for topic in RECORDED_TOPICS if topic != topics.DIAGNOSTICS)
+
+
+def lockstep_overrides(sim_time: bool = True) -> list:
+    """Return the parameters that make the composition a deterministic lockstep run."""
+    return [Parameter('use_sim_time', value=sim_time), Parameter('lockstep', value=sim_time),
+            Parameter('reference_sync', value=sim_time), Parameter('autostart', value=False)]
+
+
+class Bringup:
+    """
+    The three nodes (and a recorder) on one executor of ``context``.
+
+    ``parameter_overrides`` apply to every node (each takes the ones it declares), after the
+    lockstep settings; command-line ``--ros-args`` reach the nodes through ``context``.
+    """
+
+    def __init__(self, context=None, record_path=None, sim_time: bool = True,
+                 parameter_overrides: Iterable[Parameter] = (),
+                 executor_kind: str = DEFAULT_EXECUTOR) -> None:
+        overrides = lockstep_overrides(sim_time) + list(parameter_overrides)
+        if context is None:
+            import rclpy
+            context = rclpy.get_default_context()
+        self.context = context
+        self.sim_time = sim_time
+        self.nodes = []
+        self.recorder = None
+        self.run_wall_time = 0.0  # s from the first step to the last (after connecting)
+        self.executor = make_executor(executor_kind, context)
+        try:
+            self.plant = self._add(PlantNode(context=context, parameter_overrides=overrides))
+            self.reference = self._add(ReferenceNode(context=context,
+                                                     parameter_overrides=overrides))
+            self.controller = self._add(ControllerNode(context=context,
+                                                       parameter_overrides=overrides))
+            if record_path is not None:
+                from rclpy.node import Node
+                recorder_node = self._add(Node('recorder', context=context,
+                                               parameter_overrides=overrides[:1]))
+                from .recorder import TopicRecorder
+                self.recorder = TopicRecorder(recorder_node, record_path, RECORDED_TOPICS)
+        except Exception:
+            self.close()
+            raise
+
+    def _add(self, node):
+        self.nodes.append(node)
+        self.executor.add_node(node)
+        return node
+
+    @property
+    def config(self):
+        return self.plant.parameters.config
+
+    def connected(self) -> bool:
+        """Every in-process subscription is matched and the plant sees a controller."""
+        subscribers: dict[str, int] = {}
+        for node in self.nodes:
+            for subscription in node.subscriptions:
+                subscribers[subscription.topic_name] = \
+                    subscribers.get(subscription.topic_name, 0) + 1
+        for node in self.nodes:
+            for publisher in node.publishers:
+                if publisher.get_subscription_count() < subscribers.get(publisher.topic_name, 0):
+                    return False
+        return self.plant.ready() and (self.recorder is None or self.recorder.matched())
+
+    def run(self, connect_timeout: float = 10.0, wall_timeout: Optional[float] = None) -> bool:
+        """
+        Connect, start the plant, spin until it has simulated simulation.duration.
+
+        Returns True when the run completed, False on a timeout or a shutdown (Ctrl-C).
+        """
+        deadline = time.monotonic() + connect_timeout
+        while not self.connected():
+            if time.monotonic() > deadline or not self._spin_once(0.01):
+                return False
+        quiet_garbage_collector()
+        started = time.perf_counter()
+        self.plant.start()
+        from rclpy.executors import ExternalShutdownException
+        try:
+            spin_until_shutdown(self.executor, self.context, self.plant.done,
+                                wall_timeout if self.sim_time
+                                else self.config.simulation.duration)
+        except ExternalShutdownException:  # SIGTERM
+            return False
+        finally:
+            self.run_wall_time = time.perf_counter() - started
+        self._drain()
+        return self.plant.finished and not self.plant.failed
+
+    def _drain(self, timeout: float = 2.0) -> None:
+        """Let the recorder take the messages of the last step, still in flight."""
+        if self.recorder is None:
+            return
+        deadline = time.monotonic() + timeout
+        steps = self.plant.steps_published
+        while any(self.recorder.counts[topic] < steps for topic in PER_STEP_TOPICS):
+            if time.monotonic() > deadline or not self._spin_once(0.01):
+                return
+
+    def _spin_once(self, timeout: float) -> bool:
+        from rclpy.executors import ExternalShutdownException
+        try:
+            self.executor.spin_once(timeout_sec=timeout)
+        except ExternalShutdownException:
+            return False
+        return self.context.ok()
+
+    def close(self) -> Optional[dict]:
+        """Close the recording (a valid MCAP whatever happened before) and the nodes."""
+        statistics = self.recorder.close() if self.recorder is not None else None
+        for node in self.nodes:
+            self.executor.remove_node(node)
+            node.destroy_node()
+        self.nodes = []
+        self.executor.shutdown(timeout_sec=1.0)
+        return statistics
+
+
+def write_outputs(record_path: Path, out: Path, config, joints=topics.JOINT_NAMES) -> list:
+    """summary.json and the figures, from the recording; return the written paths."""
+    from ..core.metrics import summarize
+    from ..figures import make_figures
+    from ..recording.replay import result_from_recording
+
+    summary = summarize(result_from_recording(record_path, config, joints))
+    with open(out / 'summary.json', 'w', encoding='utf-8') as stream:
+        json.dump(summary, stream, indent=2)
+        stream.write('\n')
+    return [out / 'summary.json'] + make_figures(record_path, out, true_theta=config.crane.theta)
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(
+        prog='bringup', description='Plant, reference and controller in one process '
+        '(lockstep simulation by default), recorded to MCAP.')
+    parser.add_argument('--out', type=Path, default=None,
+                        help='output folder (default: a new folder under ./runs/)')
+    parser.add_argument('--no-record', action='store_true', help='do not record')
+    parser.add_argument('--wall-clock', action='store_true',
+                        help='run on the system clock in real time instead of lockstep')
+    parser.add_argument('--executor', choices=EXECUTORS, default=DEFAULT_EXECUTOR)
+    return parser
+
+
+def main(args=None) -> int:
+    """``ros2 run crane_adaptive bringup``."""
+    apply_network_defaults()
+    import rclpy
+    from rclpy.utilities import remove_ros_args
+
+    from ..core.config import ConfigError
+
+    argv = sys.argv if args is None else args
+    options = build_parser().parse_args(remove_ros_args(argv)[1:])
+    out = options.out or Path('runs') / datetime.now().strftime('bringup-%Y%m%d-%H%M%S')
+    record_path = None if options.no_record else out / 'run.mcap'
+    if record_path is not None:
+        out.mkdir(parents=True, exist_ok=True)
+    rclpy.init(args=argv)
+    bringup = None
+    completed = False
+    try:
+        bringup = Bringup(record_path=record_path, sim_time=not options.wall_clock,
+                          executor_kind=options.executor)
+        config = bringup.config
+        mode = 'wall clock' if options.wall_clock else 'lockstep, simulated time'
+        print(f'bringup: {config.simulation.duration:g} s at {config.simulation.rate:g} Hz '
+              f'({mode}) -> {out}', file=sys.stderr)
+        started = time.perf_counter()
+        completed = bringup.run()
+        elapsed = time.perf_counter() - started
+        steps = bringup.plant.steps_published
+        print(f'bringup: {steps} steps in {elapsed:.2f} s ({steps / elapsed:.0f} steps/s)'
+              + ('' if completed else ', stopped early'), file=sys.stderr)
+        if bringup.plant.failed:
+            print(f'bringup: {bringup.plant.failed}', file=sys.stderr)
+    except ConfigError as error:
+        print(f'bringup: invalid parameters: {error}', file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        pass
+    finally:
+        statistics = bringup.close() if bringup is not None else None
+        rclpy.try_shutdown()
+    if statistics is not None:
+        print(f'bringup: recorded {statistics["message_count"]} messages -> {record_path}',
+              file=sys.stderr)
+        if completed:
+            written = write_outputs(record_path, out, bringup.config,
+                                    tuple(bringup.controller.parameters.values['joints']))
+            print('bringup: outputs:\n' + ''.join(f'  {path}\n' for path in [record_path]
+                                                  + written), file=sys.stderr, end='')
+    return 0 if completed else 1

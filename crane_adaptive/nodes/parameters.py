@@ -1,0 +1,173 @@
+"""
+Every field of the library configuration as a ROS parameter, plus each node's own ones.
+
+All three nodes declare the whole configuration (``crane.*``, ``disturbance.*``,
+``reference.*``, ``controller.*``, ``simulation.*``), so one params file, config/paper.yaml,
+serves them all. Each parameter is declared with a descriptor: its description and, for a
+scalar, its allowed range (an open end is the next representable double, so the range is
+exactly the library's). A value is checked twice: by rclpy against the descriptor, then by the
+library for the relations between fields (A_K Hurwitz, F0 >= t0^p, |q2(t0)| < pi/2). A value
+that fails is refused with the reason, at start-up (:class:`ConfigError`) and at run time (a
+failed SetParametersResult). Integers are accepted where a double is declared (``rate:=100``).
+"""
+
+from dataclasses import dataclass
+import math
+import sys
+from typing import Any, Callable, Optional, Sequence
+
+from rcl_interfaces.msg import FloatingPointRange, ParameterDescriptor, SetParametersResult
+from rclpy.exceptions import InvalidParameterTypeException, InvalidParameterValueException
+from rclpy.parameter import Parameter
+
+from ..core.config import Bound, ConfigError, CraneConfig, parameter_specs
+
+LARGEST = sys.float_info.max
+
+
+@dataclass(frozen=True)
+class NodeParameter:
+    """A node's own parameter: default, description, an optional check returning a reason."""
+
+    name: str
+    default: Any
+    description: str
+    check: Optional[Callable[[Any], Optional[str]]] = None
+    bound: Optional[Bound] = None
+
+
+def floating_point_range(bound: Bound) -> FloatingPointRange:
+    """Return the inclusive FloatingPointRange of exactly the finite values in ``bound``."""
+    low = bound.low if bound.low_inclusive else math.nextafter(bound.low, math.inf)
+    high = bound.high if bound.high_inclusive else math.nextafter(bound.high, -math.inf)
+    return FloatingPointRange(from_value=max(low, -LARGEST), to_value=min(high, LARGEST),
+                              step=0.0)
+
+
+def _descriptor(description: str, bound: Optional[Bound], scalar_double: bool,
+                choices: Sequence[str] = ()) -> ParameterDescriptor:
+    text = description
+    if bound is not None:
+        text += f' Allowed: {bound.describe()}.'
+    if choices:
+        text += f' One of: {", ".join(choices)}.'
+    descriptor = ParameterDescriptor(description=text)
+    if bound is not None and scalar_double:
+        descriptor.floating_point_range = [floating_point_range(bound)]
+    return descriptor
+
+
+def _as_double(parameter: Parameter) -> Parameter:
+    """INTEGER -> DOUBLE and INTEGER_ARRAY -> DOUBLE_ARRAY, for parameters declared double."""
+    if parameter.type_ == Parameter.Type.INTEGER:
+        return Parameter(parameter.name, Parameter.Type.DOUBLE, float(parameter.value))
+    if parameter.type_ == Parameter.Type.INTEGER_ARRAY:
+        return Parameter(parameter.name, Parameter.Type.DOUBLE_ARRAY,
+                         [float(item) for item in parameter.value])
+    return parameter
+
+
+def _is_double(value: Any) -> bool:
+    if isinstance(value, list):
+        return bool(value) and all(isinstance(item, float) for item in value)
+    return isinstance(value, float)
+
+
+class NodeParameters:
+    """
+    Declares, validates and applies a node's parameters (see the module docstring).
+
+    ``config`` is the current :class:`CraneConfig`; ``values`` the node's own parameters.
+    ``on_change(config, names)`` is called after an accepted run-time change.
+    """
+
+    def __init__(self, node, own: Sequence[NodeParameter] = (),
+                 on_change: Optional[Callable[[CraneConfig, set], None]] = None) -> None:
+        self._node = node
+        self._own = {parameter.name: parameter for parameter in own}
+        self._on_change = on_change
+        specs = parameter_specs()
+        self._config_names = [spec.name for spec in specs]
+        self._double_names = {spec.name for spec in specs if _is_double(spec.default)}
+        self._double_names |= {p.name for p in own if _is_double(p.default)}
+        self._coerce_overrides()
+        try:
+            for spec in specs:
+                node.declare_parameter(spec.name, spec.default, _descriptor(
+                    spec.doc, spec.bound, spec.length == 0 and spec.bound is not None,
+                    spec.choices))
+            for parameter in own:
+                node.declare_parameter(parameter.name, parameter.default, _descriptor(
+                    parameter.description, parameter.bound,
+                    isinstance(parameter.default, float)))
+        except (InvalidParameterTypeException, InvalidParameterValueException) as error:
+            raise ConfigError(str(error)) from error
+        self.config = CraneConfig.from_parameters(self._config_values({}))
+        self.values = {name: node.get_parameter(name).value for name in self._own}
+        reason = self._check_own(self.values)
+        if reason:
+            raise ConfigError(reason)
+        node.add_pre_set_parameters_callback(self._coerce)
+        node.add_on_set_parameters_callback(self._validate)
+        node.add_post_set_parameters_callback(self._apply)
+
+    def _coerce_overrides(self) -> None:
+        # Overrides (--params-file, -p) are applied by rclpy at declaration, before any
+        # callback runs, so integers for doubles are converted here.
+        overrides = getattr(self._node, '_parameter_overrides', None)
+        if isinstance(overrides, dict):
+            for name in self._double_names & set(overrides):
+                overrides[name] = _as_double(overrides[name])
+
+    def _coerce(self, parameters: list) -> list:
+        return [_as_double(p) if p.name in self._double_names else p for p in parameters]
+
+    def _config_values(self, changes: dict) -> dict:
+        values = {}
+        for name in self._config_names:
+            value = changes[name] if name in changes else self._node.get_parameter(name).value
+            values[name] = list(value) if not isinstance(value, (str, float, int)) else value
+        return values
+
+    def _check_own(self, values: dict) -> str:
+        for name, parameter in self._own.items():
+            if parameter.check is not None and name in values:
+                reason = parameter.check(values[name])
+                if reason:
+                    return f'{name}: {reason}'
+        return ''
+
+    def _validate(self, parameters: list) -> SetParametersResult:
+        changes = {p.name: p.value for p in parameters}
+        try:
+            CraneConfig.from_parameters(self._config_values(changes))
+        except ConfigError as error:
+            return SetParametersResult(successful=False, reason=str(error))
+        reason = self._check_own(changes)
+        return SetParametersResult(successful=not reason, reason=reason)
+
+    def _apply(self, parameters: list) -> None:
+        names = {p.name for p in parameters}
+        for parameter in parameters:
+            if parameter.name in self._own:
+                self.values[parameter.name] = parameter.value
+        if names & set(self._config_names):
+            self.config = CraneConfig.from_parameters(self._config_values({}))
+        if self._on_change is not None and names & (set(self._config_names) | set(self._own)):
+            self._on_change(self.config, names)
+
+
+def joint_names_check(value: Any) -> Optional[str]:
+    """Check for two distinct, non-empty joint names: [trolley joint, swing joint]."""
+    names = list(value)
+    if len(names) != 2 or not all(names) or names[0] == names[1]:
+        return (f'expected two distinct, non-empty names [trolley joint, payload swing joint], '
+                f'got {names!r}')
+    return None
+
+
+def positive_check(value: Any) -> Optional[str]:
+    """Check for a positive, finite number."""
+    if not (isinstance(value, float) and math.isfinite(value) and value > 0.0):
+        return f'must be a positive, finite number, got {value!r}'
+    return None

@@ -1,0 +1,220 @@
+"""
+``plant``: the simulated crane as a ROS node, a stand-in for a crane's ros2_control stack.
+
+Subscribes ``effort_controller/commands`` (std_msgs/Float64MultiArray, data[0] = trolley
+force [N], JointGroupEffortController's interface) and publishes ``joint_states``
+(sensor_msgs/JointState: position and velocity of the two joints named by ``joints``, effort =
+the trolley force applied over the step that ends at the stamp), ``plant/disturbance``
+(std_msgs/Float64, the true tau_d at the stamp) and, with ``use_sim_time``, ``/clock``.
+
+Clocks:
+
+- ``use_sim_time`` and ``lockstep`` (deterministic): the plant is the time source. It publishes
+  step k (/clock, then the joint state stamped t_k), waits for the command, integrates one
+  period with it and publishes step k + 1. If no command comes within ``lockstep_timeout``
+  seconds of wall time it publishes step k again (a late subscriber, a dropped sample).
+- ``use_sim_time`` without ``lockstep``: free-running simulated time at ``simulation.rate``
+  steps per wall second, the last command held.
+- wall clock: the same on the system clock, stamped with the node's time.
+
+The integration is the library's :class:`PlantSimulator`, the one ``crane-adaptive simulate``
+uses, so a lockstep run reproduces the library run.
+"""
+
+import math
+import time
+
+from rclpy.clock import Clock, ClockType
+from rclpy.node import Node
+from rclpy.task import Future
+from rclpy.time import Time
+from rosgraph_msgs.msg import Clock as ClockMessage
+from sensor_msgs.msg import JointState
+from std_msgs.msg import Float64, Float64MultiArray
+
+from .parameters import joint_names_check, NodeParameter, NodeParameters, positive_check
+from .wire import (
+    clock_encoder, decode_float64_array, float64_encoder, joint_state_encoder, split_stamp)
+from .. import topics
+from ..core.config import Bound, CraneConfig
+from ..core.errors import SimulationDiverged
+from ..core.simulator import PlantSimulator
+
+QOS_DEPTH = 10
+NANOSECONDS = 1_000_000_000
+
+
+def plant_parameters() -> list:
+    """Return the plant's own parameters (besides the library configuration)."""
+    return [
+        NodeParameter('joints', list(topics.JOINT_NAMES),
+                      'Joint names published in joint_states: [trolley, payload swing].',
+                      joint_names_check),
+        NodeParameter('lockstep', False,
+                      'With use_sim_time: advance one period only after the command for the '
+                      'current step has arrived (deterministic runs).'),
+        NodeParameter('lockstep_timeout', 1.0,
+                      'Lockstep: wall seconds without a command before step k is published '
+                      'again.', positive_check, Bound(low=0.0, low_inclusive=False)),
+        NodeParameter('min_subscribers', 1,
+                      'Lockstep: joint_states subscribers (the controller, recorders...) to '
+                      'wait for before the first step.',
+                      lambda count: None if isinstance(count, int) and count >= 1
+                      else 'must be an integer >= 1'),
+        NodeParameter('autostart', True,
+                      'Lockstep: publish the first step as soon as a controller is connected '
+                      '(false: wait for start()).'),
+        NodeParameter('stop_at_duration', True,
+                      'Stop advancing once simulation.duration of simulated time has passed.'),
+    ]
+
+
+class PlantNode(Node):
+    """The simulated crane (see the module docstring)."""
+
+    def __init__(self, **kwargs) -> None:
+        super().__init__('plant', **kwargs)
+        self.parameters = NodeParameters(self, plant_parameters(), self._reconfigure)
+        self.sim_time = bool(self.get_parameter('use_sim_time').value)
+        if self.sim_time:
+            # The plant is the time source: its clock is set from the simulation, not by a
+            # subscription to the /clock it publishes itself.
+            self._time_source.detach_node()
+        self.lockstep = self.sim_time and bool(self.parameters.values['lockstep'])
+        self.simulator = PlantSimulator(self.parameters.config,
+                                        self.parameters.config.simulation.rate)
+        self.command = 0.0
+        self.finished = False
+        self.done = Future()  # completed when the run ends (duration reached, or diverged)
+        self.failed = ''
+        self.started = False
+        self.awaiting_command = False
+        self._published_at = 0.0
+        self.steps_published = 0
+        self.commands_received = 0
+
+        self.joint_state_encoder = joint_state_encoder(self.parameters.values['joints'])
+        self.clock_encoder = clock_encoder()
+        self.float64_encoder = float64_encoder()
+        self.joint_states_publisher = self.create_publisher(
+            JointState, topics.relative(topics.JOINT_STATES), QOS_DEPTH)
+        self.disturbance_publisher = self.create_publisher(
+            Float64, topics.relative(topics.PLANT_DISTURBANCE), QOS_DEPTH)
+        self.clock_publisher = self.create_publisher(
+            ClockMessage, topics.CLOCK, QOS_DEPTH) if self.sim_time else None
+        self.command_subscription = self.create_subscription(
+            Float64MultiArray, topics.relative(topics.EFFORT_COMMANDS), self._on_command,
+            QOS_DEPTH, raw=True)
+        steady = Clock(clock_type=ClockType.STEADY_TIME)
+        if self.lockstep:
+            self.create_timer(0.01, self._lockstep_watchdog, clock=steady)
+        else:
+            self.create_timer(self.simulator.period, self._free_running_step,
+                              clock=None if not self.sim_time else steady)
+
+    # -- lockstep ----------------------------------------------------------------------
+    def ready(self) -> bool:
+        """Tell whether a controller subscribes joint_states and publishes commands."""
+        return (self.joint_states_publisher.get_subscription_count()
+                >= self.parameters.values['min_subscribers']
+                and self.command_subscription.get_publisher_count() > 0)
+
+    def start(self) -> None:
+        """Publish the first step (lockstep)."""
+        if not self.started:
+            self.started = True
+            self._publish_step()
+
+    def _lockstep_watchdog(self) -> None:
+        if not self.started:
+            if self.parameters.values['autostart'] and self.ready():
+                self.start()
+            return
+        if self.awaiting_command and \
+                time.monotonic() - self._published_at > self.parameters.values['lockstep_timeout']:
+            self.get_logger().warning(
+                f'no command for t = {self.simulator.time:.3f} s within '
+                f'{self.parameters.values["lockstep_timeout"]:g} s; publishing the step again',
+                throttle_duration_sec=5.0)
+            self._publish_step()
+
+    def _on_command(self, data: bytes) -> None:
+        try:
+            values = decode_float64_array(data)
+        except Exception as error:  # rclpy raises plain exceptions on malformed CDR
+            values = [f'undecodable: {error}']
+        force = values[0] if values else math.nan
+        if not (isinstance(force, float) and math.isfinite(force)):
+            self.get_logger().warning(
+                f'ignored a command with data {values[:4]!r}: need a finite data[0] '
+                f'(trolley force in N); holding {self.command:g} N', throttle_duration_sec=1.0)
+            return
+        self.command = float(force)
+        self.commands_received += 1
+        if self.lockstep and self.awaiting_command:
+            self.awaiting_command = False
+            self._advance()
+            self._publish_step()
+
+    # -- free running ------------------------------------------------------------------
+    def _free_running_step(self) -> None:
+        if self.steps_published:
+            self._advance()
+        self._publish_step()
+
+    # -- shared ------------------------------------------------------------------------
+    def _advance(self) -> None:
+        if self.finished:
+            return
+        try:
+            self.simulator.advance(self.command)
+        except SimulationDiverged as error:
+            self.failed = str(error)
+            self._finish()
+            self.get_logger().error(f'simulation stopped: {error}')
+
+    def _finish(self) -> None:
+        self.finished = True
+        if not self.done.done():
+            self.done.set_result(not self.failed)
+
+    def _publish_step(self) -> None:
+        if self.finished:
+            return
+        config = self.parameters.config
+        simulator = self.simulator
+        if self.parameters.values['stop_at_duration'] and \
+                simulator.time > config.controller.initial_time + config.simulation.duration \
+                + 0.5 * simulator.period:
+            self._finish()
+            self.get_logger().info(f'simulation finished at t = {simulator.time:.3f} s')
+            return
+        if self.sim_time:
+            stamp = int(round(simulator.time * NANOSECONDS))
+            sec, nanosec = split_stamp(stamp)
+            self.clock_publisher.publish(self.clock_encoder.encode((sec,), (nanosec,)))
+            self.get_clock().set_ros_time_override(Time(nanoseconds=stamp))
+        else:
+            sec, nanosec = split_stamp(self.get_clock().now().nanoseconds)
+        q1, dq1, q2, dq2 = simulator.state
+        self.joint_states_publisher.publish(self.joint_state_encoder.encode(
+            (sec,), (nanosec,), (q1, q2), (dq1, dq2), (simulator.applied_force, 0.0)))
+        self.disturbance_publisher.publish(
+            self.float64_encoder.encode((simulator.disturbance_now(),)))
+        self.steps_published += 1
+        self.awaiting_command = self.lockstep
+        self._published_at = time.monotonic()
+
+    def _reconfigure(self, config: CraneConfig, names: set) -> None:
+        """Apply crane and disturbance changes from the next step, from the current state."""
+        if 'joints' in names:
+            self.joint_state_encoder = joint_state_encoder(self.parameters.values['joints'])
+        if any(name.startswith(('crane.', 'disturbance.')) for name in names):
+            self.simulator.retune(config)
+            self.get_logger().info('plant parameters changed; applied from the next step')
+
+
+def main(args=None) -> int:
+    """``ros2 run crane_adaptive plant``."""
+    from .runtime import run_nodes
+    return run_nodes([PlantNode], args)

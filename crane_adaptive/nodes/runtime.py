@@ -1,0 +1,113 @@
+"""
+What every executable shares: network defaults, the executor, the ``main()`` idiom.
+
+Network defaults: DDS discovery stays on this machine (``ROS_AUTOMATIC_DISCOVERY_RANGE=
+LOCALHOST``) in domain 42 unless the environment says otherwise. Set both explicitly to talk
+to a crane on another host, e.g. ``ROS_AUTOMATIC_DISCOVERY_RANGE=SUBNET ROS_DOMAIN_ID=0``.
+"""
+
+import gc
+import os
+import sys
+from typing import Callable, Optional, Sequence
+
+NETWORK_DEFAULTS = {'ROS_AUTOMATIC_DISCOVERY_RANGE': 'LOCALHOST', 'ROS_DOMAIN_ID': '42'}
+EXECUTORS = ('events', 'single', 'multi')
+DEFAULT_EXECUTOR = 'events'
+SPIN_SLICE = 0.2  # s
+
+
+def apply_network_defaults() -> None:
+    """Keep DDS on localhost in an explicit domain, unless the environment sets them."""
+    for name, value in NETWORK_DEFAULTS.items():
+        os.environ.setdefault(name, value)
+
+
+def make_executor(kind: str, context):
+    """Build an executor: ``events`` (rclpy's EventsExecutor, fastest), ``single``, ``multi``."""
+    from rclpy.executors import MultiThreadedExecutor, SingleThreadedExecutor
+    if kind == 'events':
+        from rclpy.experimental import EventsExecutor
+        return EventsExecutor(context=context)
+    if kind == 'single':
+        return SingleThreadedExecutor(context=context)
+    if kind == 'multi':
+        return MultiThreadedExecutor(context=context)
+    raise ValueError(f'executor {kind!r} is not one of {list(EXECUTORS)}')
+
+
+def quiet_garbage_collector() -> None:
+    """
+    Freeze what start-up allocated, so the cyclic collector's pauses stay short.
+
+    Python's collector scans every tracked object in a full collection; the controller's
+    worst update rose to 1.5-2.8 ms from it. Frozen objects are never scanned again.
+    """
+    gc.collect()
+    gc.freeze()
+
+
+def spin_until_shutdown(executor, context, until=None, timeout: Optional[float] = None) -> None:
+    """
+    Spin until ``until`` (a Future) is done, the context shuts down, or ``timeout`` s pass.
+
+    In slices of SPIN_SLICE seconds: the EventsExecutor's ``spin()`` does not return when a
+    signal shuts the context down. SIGINT surfaces as KeyboardInterrupt, SIGTERM as
+    ExternalShutdownException (also when it interrupts a callback that was publishing).
+    """
+    import time
+
+    from rclpy.executors import ExternalShutdownException
+    from rclpy.impl.implementation_singleton import rclpy_implementation
+    from rclpy.task import Future
+
+    future = Future() if until is None else until
+    deadline = None if timeout is None else time.monotonic() + timeout
+    while context.ok() and not future.done():
+        remaining = SPIN_SLICE if deadline is None \
+            else min(SPIN_SLICE, deadline - time.monotonic())
+        if remaining <= 0.0:
+            return
+        try:
+            executor.spin_until_future_complete(future, remaining)
+        except rclpy_implementation.RCLError as error:
+            if context.ok():
+                raise
+            raise ExternalShutdownException() from error
+
+
+def run_nodes(factories: Sequence[Callable], args: Optional[list] = None,
+              executor_kind: Optional[str] = None) -> int:
+    """
+    Run the ``main()`` idiom: init, build the nodes, spin until Ctrl-C, clean up.
+
+    A configuration error while building a node is reported on stderr with exit status 2.
+    """
+    apply_network_defaults()
+    import rclpy
+    from rclpy.executors import ExternalShutdownException
+
+    from ..core.config import ConfigError
+
+    rclpy.init(args=args)
+    kind = executor_kind or os.environ.get('CRANE_ADAPTIVE_EXECUTOR', DEFAULT_EXECUTOR)
+    nodes = []
+    status = 0
+    try:
+        executor = make_executor(kind, rclpy.get_default_context())
+        for factory in factories:
+            node = factory()
+            nodes.append(node)
+            executor.add_node(node)
+        quiet_garbage_collector()
+        spin_until_shutdown(executor, rclpy.get_default_context())
+    except ConfigError as error:
+        print(f'crane_adaptive: invalid parameters: {error}', file=sys.stderr)
+        status = 2
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    finally:
+        for node in nodes:
+            node.destroy_node()
+        rclpy.try_shutdown()
+    return status

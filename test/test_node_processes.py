@@ -1,0 +1,135 @@
+"""The installed executables as separate OS processes over DDS on localhost, and signals."""
+
+import os
+from pathlib import Path
+import signal
+import subprocess
+import sys
+import time
+
+from crane_adaptive import topics
+from crane_adaptive.core.config import CraneConfig
+from crane_adaptive.core.simulator import simulate
+from crane_adaptive.nodes.bringup import PER_STEP_TOPICS
+from crane_adaptive.recording.read import read_topics
+import numpy as np
+import pytest
+
+ROOT = Path(__file__).resolve().parents[1]
+PAPER_YAML = ROOT / 'config' / 'paper.yaml'
+BIN = Path(sys.executable).parent
+DURATION = 5.0
+
+
+def _executable(name: str) -> str:
+    path = BIN / name
+    if not path.exists():
+        pytest.skip(f'{name} is not installed in {BIN} (make install)')
+    return str(path)
+
+
+def _start(command: list, **kwargs) -> subprocess.Popen:
+    # The environment carries ROS_AUTOMATIC_DISCOVERY_RANGE and ROS_DOMAIN_ID (conftest).
+    assert os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] == 'LOCALHOST'
+    return subprocess.Popen(command, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
+                            text=True, **kwargs)
+
+
+def _stop(process: subprocess.Popen, sig=signal.SIGINT, timeout=20.0) -> tuple:
+    process.send_signal(sig)
+    try:
+        output, _ = process.communicate(timeout=timeout)
+    except subprocess.TimeoutExpired:
+        process.kill()
+        output, _ = process.communicate()
+        pytest.fail(f'{process.args[0]} ignored {sig.name}:\n{output}')
+    return process.returncode, output
+
+
+@pytest.mark.slow
+def test_three_processes_close_the_loop_in_sim_time_and_stop_cleanly(ros_context):
+    from rclpy.node import Node
+    from sensor_msgs.msg import JointState
+    from std_msgs.msg import Float64MultiArray
+
+    from crane_adaptive.nodes.runtime import make_executor
+
+    listener = Node('listener', context=ros_context)
+    joint_states, theta_hat = [], []
+    listener.create_subscription(JointState, topics.JOINT_STATES,
+                                 lambda message: joint_states.append(message), 100)
+    listener.create_subscription(Float64MultiArray, topics.THETA_HAT,
+                                 lambda message: theta_hat.append(list(message.data)), 100)
+    executor = make_executor('events', ros_context)
+    executor.add_node(listener)
+    common = ['--ros-args', '--params-file', str(PAPER_YAML), '-p', 'use_sim_time:=true',
+              '-p', f'simulation.duration:={DURATION}']
+    processes = {
+        'reference': _start([_executable('reference'), *common]),
+        'controller': _start([_executable('controller'), *common,
+                              '-p', 'reference_sync:=true']),
+    }
+    steps = int(round(DURATION * 100.0)) + 1
+    try:
+        # The plant starts once the controller and the listener subscribe: no step is missed.
+        processes['plant'] = _start([_executable('plant'), *common, '-p', 'lockstep:=true',
+                                     '-p', 'min_subscribers:=2'])
+        deadline = time.monotonic() + 30.0
+        while len(joint_states) < steps or len(theta_hat) < steps:
+            if time.monotonic() > deadline:
+                outputs = {name: _stop(process)[1] for name, process in processes.items()}
+                pytest.fail(f'{len(joint_states)} joint states, {len(theta_hat)} theta_hat; '
+                            f'outputs: {outputs}')
+            for name, process in processes.items():
+                assert process.poll() is None, f'{name} exited:\n{process.stdout.read()}'
+            executor.spin_once(timeout_sec=0.05)
+        drained = time.monotonic() + 1.0  # the plant stops after the last step: take the rest
+        while time.monotonic() < drained:
+            executor.spin_once(timeout_sec=0.05)
+    finally:
+        results = {name: _stop(process) for name, process in processes.items()}
+        executor.remove_node(listener)
+        listener.destroy_node()
+    for name, (returncode, output) in results.items():
+        assert returncode == 0, f'{name} exited with {returncode}:\n{output}'
+    library = simulate(CraneConfig(), duration=DURATION, rate=100.0)
+    # A step may be published twice while the nodes connect (lockstep_timeout): keep the first.
+    by_stamp = {}
+    for message in joint_states:
+        by_stamp.setdefault(message.header.stamp.sec * 10**9 + message.header.stamp.nanosec,
+                            message)
+    stamps = np.array(sorted(by_stamp))
+    np.testing.assert_array_equal(stamps, np.rint(library['t'] * 1e9).astype(np.int64))
+    position = np.array([list(by_stamp[stamp].position) for stamp in stamps])
+    np.testing.assert_allclose(position[:, 0], library['q1'], rtol=1e-9, atol=1e-12)
+    np.testing.assert_allclose(np.array(theta_hat[-steps:]), library.theta_hat, rtol=1e-9)
+
+
+def _wait_for_steps(path: Path, process: subprocess.Popen, timeout=60.0):
+    """Wait until bringup has logged progress (the recording has begun)."""
+    deadline = time.monotonic() + timeout
+    while not (path.exists() and path.stat().st_size > 0):
+        assert process.poll() is None, process.stdout.read()
+        assert time.monotonic() < deadline
+        time.sleep(0.1)
+    time.sleep(2.0)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize('sig', [signal.SIGINT, signal.SIGTERM])
+def test_bringup_stopped_by_a_signal_leaves_a_valid_complete_recording(tmp_path, sig):
+    out = tmp_path / 'run'
+    process = _start([_executable('bringup'), '--out', str(out), '--ros-args', '-p',
+                      'simulation.duration:=100000.0'])
+    path = out / 'run.mcap'
+    _wait_for_steps(path, process)
+    returncode, output = _stop(process, sig)
+    assert returncode == 1, output  # stopped early: not a completed run
+    assert 'recorded' in output
+    series = read_topics(path)  # reads the summary: the file was closed properly
+    counts = {topic: len(series[topic]) for topic in PER_STEP_TOPICS}
+    assert min(counts.values()) > 100
+    # Every step's messages are there, up to the step in flight when the signal came.
+    assert max(counts.values()) - min(counts.values()) <= 1, counts
+    for topic in PER_STEP_TOPICS:
+        assert np.all(np.diff(series[topic].log_times_ns) >= 0)

@@ -1,0 +1,224 @@
+"""The three nodes in-process: lockstep equals the library run, remapping, parameters."""
+
+import math
+from pathlib import Path
+
+from crane_adaptive import topics
+from crane_adaptive.core.config import ConfigError, CraneConfig, load_config, parameter_specs
+from crane_adaptive.core.simulator import simulate
+from crane_adaptive.nodes.bringup import Bringup, PER_STEP_TOPICS, RECORDED_TOPICS
+from crane_adaptive.nodes.controller import ControllerNode
+from crane_adaptive.nodes.plant import PlantNode
+from crane_adaptive.nodes.recorder import type_name
+from crane_adaptive.nodes.reference import ReferenceNode
+from crane_adaptive.recording.read import read_topics
+from crane_adaptive.recording.replay import result_from_recording
+from mcap.reader import make_reader
+from mcap_ros2.decoder import DecoderFactory
+import numpy as np
+import pytest
+from rcl_interfaces.msg import FloatingPointRange
+from rclpy.parameter import Parameter
+
+ROOT = Path(__file__).resolve().parents[1]
+PAPER_YAML = ROOT / 'config' / 'paper.yaml'
+DURATION = 30.0
+RATE = 100.0
+
+
+@pytest.fixture(scope='module')
+def lockstep_run(tmp_path_factory):
+    """30 s of the paper scenario, lockstep at 100 Hz, three nodes + recorder in-process."""
+    import rclpy
+    from rclpy.context import Context
+
+    context = Context()
+    rclpy.init(context=context)
+    path = tmp_path_factory.mktemp('lockstep') / 'run.mcap'
+    bringup = Bringup(context=context, record_path=path, parameter_overrides=[
+        Parameter('simulation.duration', value=DURATION)])
+    try:
+        completed = bringup.run(wall_timeout=120.0)
+        steps = bringup.plant.steps_published
+    finally:
+        statistics = bringup.close()
+        rclpy.try_shutdown(context=context)
+    library = simulate(CraneConfig(), duration=DURATION, rate=RATE)
+    return {'completed': completed, 'steps': steps, 'path': path, 'statistics': statistics,
+            'series': read_topics(path), 'library': library}
+
+
+def test_the_lockstep_run_completes_every_step(lockstep_run):
+    assert lockstep_run['completed']
+    steps = int(round(DURATION * RATE)) + 1
+    assert lockstep_run['steps'] == steps == len(lockstep_run['library'].log)
+
+
+def test_the_recording_holds_one_message_per_step_on_every_topic(lockstep_run):
+    series, steps = lockstep_run['series'], lockstep_run['steps']
+    assert set(series) == set(RECORDED_TOPICS)
+    for topic in PER_STEP_TOPICS:
+        assert len(series[topic]) == steps, topic
+    # /diagnostics: one per diagnostics_period (1 s) of simulated time, at least.
+    assert len(series[topics.DIAGNOSTICS]) >= DURATION
+    assert lockstep_run['statistics']['message_count'] == sum(len(s) for s in series.values())
+    for topic, recorded in series.items():
+        assert np.all(np.diff(recorded.log_times_ns) >= 0), topic
+        assert recorded.schema_name == type_name(RECORDED_TOPICS[topic])
+    stamps = series[topics.JOINT_STATES].stamps_ns
+    np.testing.assert_array_equal(np.diff(stamps), 10_000_000)
+
+
+def test_lockstep_reproduces_the_library_run(lockstep_run):
+    library = lockstep_run['library']
+    recorded = result_from_recording(lockstep_run['path'], CraneConfig())
+    for column in ('M_hat', 'm_hat', 'q1', 'dq1', 'q2', 'dq2', 'force', 'x1d'):
+        np.testing.assert_allclose(recorded[column], library[column], rtol=1e-9, atol=1e-12,
+                                   err_msg=column)
+    assert np.all(np.isfinite(recorded['force']))
+    assert np.degrees(np.abs(recorded['q2']).max()) < 10.0
+    # theta_hat has left theta_0 towards [M, m]: the estimator runs through ROS.
+    initial, true = CraneConfig().controller.initial_estimate, CraneConfig().crane.theta
+    assert initial[0] + 10.0 < recorded['M_hat'][-1] < true[0]
+
+
+def test_every_recorded_message_decodes_with_its_schema(lockstep_run):
+    seen = {}
+    with open(lockstep_run['path'], 'rb') as stream:
+        reader = make_reader(stream, decoder_factories=[DecoderFactory()])
+        for schema, channel, _, message in reader.iter_decoded_messages():
+            seen.setdefault(channel.topic, message)
+            assert channel.metadata['offered_qos_profiles']
+    assert set(seen) == set(RECORDED_TOPICS)
+    status = seen[topics.DIAGNOSTICS].status[0]
+    assert status.name == 'crane_adaptive: controller' and status.hardware_id == '/controller'
+    assert list(seen[topics.JOINT_STATES].name) == list(topics.JOINT_NAMES)
+
+
+def test_diagnostics_report_ok_while_running(lockstep_run):
+    with open(lockstep_run['path'], 'rb') as stream:
+        reader = make_reader(stream, decoder_factories=[DecoderFactory()])
+        levels = [message.status[0].level for _, _, _, message in
+                  reader.iter_decoded_messages(topics=[topics.DIAGNOSTICS])]
+    assert levels[-1] == 0 and levels.count(0) >= len(levels) - 2  # OK; WARN before start
+
+
+def _spin_until(executor, condition, timeout=30.0):
+    import time
+    deadline = time.monotonic() + timeout
+    while not condition():
+        assert time.monotonic() < deadline, 'timed out'
+        executor.spin_once(timeout_sec=0.01)
+
+
+def test_a_remapped_controller_closes_the_loop_like_a_hardware_driver(ros_context):
+    """The driver's topics are /crane/joint_states and /crane/effort_controller/commands."""
+    from crane_adaptive.nodes.runtime import make_executor
+
+    joints = ['cart', 'rope_angle']
+    remap = ['--ros-args', '-r', 'joint_states:=/crane/joint_states',
+             '-r', 'effort_controller/commands:=/crane/effort_controller/commands']
+    overrides = [Parameter('use_sim_time', value=True), Parameter('lockstep', value=True),
+                 Parameter('reference_sync', value=True), Parameter('joints', value=joints),
+                 Parameter('trolley_joint', value=joints[0]),
+                 Parameter('simulation.duration', value=5.0)]
+    plant = PlantNode(context=ros_context, cli_args=remap, parameter_overrides=overrides)
+    reference = ReferenceNode(context=ros_context, parameter_overrides=overrides)
+    controller = ControllerNode(context=ros_context, cli_args=remap,
+                                parameter_overrides=overrides)
+    outputs = []
+    publish = controller._publish
+    controller._publish = lambda output: (outputs.append(output.theta_hat), publish(output))
+    executor = make_executor('events', ros_context)
+    for node in (plant, reference, controller):
+        executor.add_node(node)
+    try:
+        _spin_until(executor, lambda: plant.finished, timeout=60.0)
+        assert controller.count_publishers('/crane/effort_controller/commands') == 1
+        assert controller.count_publishers('/effort_controller/commands') == 0
+        assert controller.count_subscribers('/crane/joint_states') == 1
+    finally:
+        for node in (plant, reference, controller):
+            executor.remove_node(node)
+            node.destroy_node()
+    library = simulate(CraneConfig(), duration=5.0, rate=RATE)
+    assert plant.steps_published == len(library.log) == len(outputs)
+    np.testing.assert_allclose(np.array(outputs), library.theta_hat, rtol=1e-9)
+    assert plant.simulator.state[0] == pytest.approx(library['q1'][-1], abs=0.05)
+
+
+# -- parameters ------------------------------------------------------------------------------
+
+def test_every_configuration_field_is_declared_with_a_description_and_range(ros_context):
+    node = ControllerNode(context=ros_context)
+    try:
+        for spec in parameter_specs():
+            descriptor = node.describe_parameter(spec.name)
+            assert descriptor.description, spec.name
+            if spec.bound is not None and spec.length == 0:
+                (allowed,) = descriptor.floating_point_range
+                assert isinstance(allowed, FloatingPointRange)
+                assert spec.bound.contains(allowed.from_value), spec.name
+                assert spec.bound.contains(allowed.to_value), spec.name
+    finally:
+        node.destroy_node()
+
+
+@pytest.mark.parametrize('name, value, reason', [
+    ('controller.window', -1.0, 'out of range'),
+    ('controller.gains', [1.0, 2.0, 3.0, 4.0], 'Hurwitz'),
+    ('reference.profile', 'triangle', 'square_wave'),
+    ('simulation.initial_state', [0.0, 0.0, 2.0, 0.0], 'Assumption 1'),
+    ('joints', ['trolley_joint', 'trolley_joint'], 'distinct'),
+    ('controller_kind', 'pid', 'adaptive'),
+])
+def test_an_out_of_range_value_is_refused_at_run_time_with_its_reason(
+        ros_context, name, value, reason):
+    node = ControllerNode(context=ros_context)
+    try:
+        before = node.get_parameter(name).value
+        (result,) = node.set_parameters([Parameter(name, value=value)])
+        assert not result.successful
+        assert reason in result.reason
+        assert node.get_parameter(name).value == before
+    finally:
+        node.destroy_node()
+
+
+def test_an_accepted_change_takes_effect_and_integers_are_taken_as_doubles(ros_context):
+    node = ReferenceNode(context=ros_context)
+    try:
+        (result,) = node.set_parameters([Parameter('reference.amplitude', value=4)])
+        assert result.successful, result.reason
+        assert node.parameters.config.reference.amplitude == 4.0
+        assert node.generator.parameters.amplitude == 4.0
+    finally:
+        node.destroy_node()
+
+
+def test_the_paper_yaml_is_a_params_file_for_all_three_nodes(ros_context):
+    expected = load_config(PAPER_YAML)
+    for kind in (PlantNode, ReferenceNode, ControllerNode):
+        node = kind(context=ros_context, cli_args=['--ros-args', '--params-file',
+                                                   str(PAPER_YAML)])
+        try:
+            assert node.parameters.config == expected
+        finally:
+            node.destroy_node()
+
+
+def test_an_out_of_range_value_is_refused_at_start_up(ros_context, tmp_path):
+    bad = tmp_path / 'bad.yaml'
+    bad.write_text(PAPER_YAML.read_text().replace('window: 10.0', 'window: -10.0'))
+    with pytest.raises(ConfigError, match='controller.window'):
+        ControllerNode(context=ros_context, cli_args=['--ros-args', '--params-file', str(bad)])
+    with pytest.raises(ConfigError, match='Hurwitz'):
+        ControllerNode(context=ros_context, parameter_overrides=[
+            Parameter('controller.gains', value=[16.0, 32.0, 24.0, 8.0])])
+    node = ControllerNode(context=ros_context, cli_args=['--ros-args', '-p',
+                                                         'simulation.rate:=50'])
+    try:
+        assert node.parameters.config.simulation.rate == 50.0
+        assert math.isclose(node.loop.nominal_period, 0.02)
+    finally:
+        node.destroy_node()
