@@ -15,8 +15,8 @@ import numpy as np
 from .recording.read import read_topics
 from .topics import (
     CONTROLLER_STATE as STATE_TOPIC, DISTURBANCE_ESTIMATE as DISTURBANCE_ESTIMATE_TOPIC,
-    JOINT_STATES as JOINT_STATES_TOPIC, PAYLOAD_JOINT, PLANT_DISTURBANCE as DISTURBANCE_TOPIC,
-    REFERENCE as REFERENCE_TOPIC, THETA_HAT as THETA_HAT_TOPIC, TROLLEY_JOINT)
+    JOINT_NAMES, JOINT_STATES as JOINT_STATES_TOPIC, PLANT_DISTURBANCE as DISTURBANCE_TOPIC,
+    REFERENCE as REFERENCE_TOPIC, THETA_HAT as THETA_HAT_TOPIC)
 REQUIRED_TOPICS = (THETA_HAT_TOPIC, STATE_TOPIC, JOINT_STATES_TOPIC, REFERENCE_TOPIC,
                    DISTURBANCE_TOPIC, DISTURBANCE_ESTIMATE_TOPIC)
 
@@ -74,7 +74,8 @@ def _plot_theta_hat(topics, true_theta, out_path):
     figure.savefig(out_path, dpi=120)
 
 
-def _plot_tracking(topics, out_path):
+def _plot_tracking(topics, out_path, joints):
+    trolley_joint, swing_joint = joints
     """Write Fig. 4.2: tracking, error, swing angle, Assumption 2 term, disturbance."""
     joint_states = topics[JOINT_STATES_TOPIC]
     reference = topics[REFERENCE_TOPIC]
@@ -86,7 +87,7 @@ def _plot_tracking(topics, out_path):
     axes = figure.subplots(5, 1, sharex=True)
 
     axis = axes[0]
-    axis.plot(*decimate(joint_states.log_times_s, joint_states.joint(TROLLEY_JOINT)),
+    axis.plot(*decimate(joint_states.log_times_s, joint_states.joint(trolley_joint)),
               label=r'$x_1$')
     axis.plot(*decimate(reference.log_times_s, reference.values), linestyle='--',
               label=r'$x_{1d}$')
@@ -101,7 +102,7 @@ def _plot_tracking(topics, out_path):
     axis.set_title('(b) tracking error')
 
     axis = axes[2]
-    swing_degrees = np.degrees(joint_states.joint(PAYLOAD_JOINT))
+    swing_degrees = np.degrees(joint_states.joint(swing_joint))
     axis.plot(*decimate(joint_states.log_times_s, swing_degrees), label=r'$x_3$')
     axis.set_ylabel(r'$x_3$ [deg]')
     axis.set_title('(c) swing angle')
@@ -128,13 +129,14 @@ def _plot_tracking(topics, out_path):
     figure.savefig(out_path, dpi=120)
 
 
-def make_figures(mcap_path, out_dir, true_theta):
+def make_figures(mcap_path, out_dir, true_theta, joints=JOINT_NAMES):
     """
     Read a closed-loop recording and write the Fig. 4.1 and Fig. 4.2 PNGs.
 
     :param mcap_path: ROS 2 MCAP recording with the topics in :data:`REQUIRED_TOPICS`.
     :param out_dir: output directory (created if needed).
     :param true_theta: true parameters ``(M, m)`` in kg, drawn as dashed lines in Fig. 4.1.
+    :param joints: the JointState names of the trolley and the swing joint.
     :return: the list of written PNG paths.
     :raises ValueError: naming the topic, if a required topic is missing or empty.
     """
@@ -146,5 +148,5 @@ def make_figures(mcap_path, out_dir, true_theta):
     theta_path = out_dir / THETA_HAT_FIGURE
     tracking_path = out_dir / TRACKING_FIGURE
     _plot_theta_hat(topics, tuple(float(value) for value in true_theta), theta_path)
-    _plot_tracking(topics, tracking_path)
+    _plot_tracking(topics, tracking_path, joints)
     return [theta_path, tracking_path]

@@ -15,7 +15,7 @@ STATE_LABELS = ['xi1', 'xi2', 'xi3', 'xi4', 'xi_ref1', 'xi_ref2', 'xi_ref3', 'xi
                 'delta', 'assumption2_term']
 
 
-def synthetic_channels(sample_count=400, skip_topic=None):
+def synthetic_channels(sample_count=400, skip_topic=None, joints=topics.JOINT_NAMES):
     """Return plausible closed-loop signals on the 7 recorded topics (1 kHz)."""
     stamps = np.arange(sample_count, dtype=np.int64) * 1_000_000
     time = stamps / 1e9
@@ -39,7 +39,7 @@ def synthetic_channels(sample_count=400, skip_topic=None):
     joint_state = (ros2_schemas.JOINT_STATE_SCHEMA_NAME, ros2_schemas.JOINT_STATE_SCHEMA)
     channels = [
         FixedSizeChannel('/joint_states', *joint_state, stamps, cdr.joint_state_messages(
-            stamps, list(topics.JOINT_NAMES), np.column_stack([trolley, swing]),
+            stamps, list(joints), np.column_stack([trolley, swing]),
             np.column_stack([xi[:, 1], xi[:, 3]]),
             np.column_stack([force, np.zeros(sample_count)]))),
         FixedSizeChannel('/effort_controller/commands', *multiarray, stamps,
@@ -67,6 +67,15 @@ def test_make_figures_writes_two_pngs(tmp_path):
         content = path.read_bytes()
         assert content.startswith(PNG_MAGIC)
         assert len(content) > 10_000
+
+
+def test_make_figures_reads_the_trolley_joint_by_the_name_given(tmp_path):
+    recording = tmp_path / 'driver.mcap'
+    write_ros2_mcap(recording, synthetic_channels(joints=('cart', 'rope_angle')))
+    with pytest.raises(ValueError, match='no joint'):
+        make_figures(recording, tmp_path / 'default', true_theta=TRUE_THETA)
+    paths = make_figures(recording, tmp_path / 'named', TRUE_THETA, ('cart', 'rope_angle'))
+    assert all(path.read_bytes().startswith(PNG_MAGIC) for path in paths)
 
 
 def test_make_figures_decimates_long_recordings(tmp_path):

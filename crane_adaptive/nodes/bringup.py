@@ -180,7 +180,7 @@ def write_outputs(record_path: Path, out: Path, config, joints=topics.JOINT_NAME
     with open(out / 'summary.json', 'w', encoding='utf-8') as stream:
         json.dump(summary, stream, indent=2)
         stream.write('\n')
-    return [out / 'summary.json'] + make_figures(record_path, out, true_theta=config.crane.theta)
+    return [out / 'summary.json'] + make_figures(record_path, out, config.crane.theta, joints)
 
 
 def build_parser() -> argparse.ArgumentParser:

@@ -129,12 +129,19 @@ class ControllerNode(Node):
         self.state_encoder = labelled_array_encoder(DIAGNOSTIC_LABELS)
         self.float64_encoder = float64_encoder()
 
-    def _on_joint_state(self, data: bytes) -> None:
+    def _decode(self, decode, data: bytes, topic: str):
+        """``decode(data)``, or None after refusing an undecodable message."""
         try:
-            stamp, names, position, velocity, _ = self.joint_state_decoder.decode(data)
+            return decode(data)
         except Exception as error:  # rclpy raises plain exceptions on malformed CDR
-            self._refuse(f'undecodable joint state: {error}')
+            self._refuse(f'undecodable {topic} message: {error}')
+            return None
+
+    def _on_joint_state(self, data: bytes) -> None:
+        decoded = self._decode(self.joint_state_decoder.decode, data, 'joint_states')
+        if decoded is None:
             return
+        stamp, names, position, velocity, _ = decoded
         columns = self._joint_columns(names)
         if columns is None:
             self._refuse(f'joint_states lacks the joints {list(self.parameters.values["joints"])}'
@@ -150,19 +157,15 @@ class ControllerNode(Node):
         self._run(self.loop.on_measurement, stamp, x)
 
     def _on_reference(self, data: bytes) -> None:
-        try:
-            value = decode_float64(data)
-        except Exception as error:
-            self._refuse(f'undecodable reference: {error}')
-            return
-        self._run(self.loop.on_reference, value)
+        value = self._decode(decode_float64, data, 'reference')
+        if value is not None:
+            self._run(self.loop.on_reference, value)
 
     def _on_stamped_reference(self, data: bytes) -> None:
-        try:
-            stamp, _, position, _, _ = self.reference_decoder.decode(data)
-        except Exception as error:
-            self._refuse(f'undecodable reference_stamped: {error}')
+        decoded = self._decode(self.reference_decoder.decode, data, 'reference_stamped')
+        if decoded is None:
             return
+        stamp, _, position, _, _ = decoded
         if len(position) < 1:
             self._refuse('reference_stamped needs position[0] = x1d')
             return
@@ -218,13 +221,15 @@ class ControllerNode(Node):
 
     def _update_status(self) -> None:
         """Publish /diagnostics now if the level changed."""
-        level, self.status_message = self._status()
+        level, message = self._status()
         if level != self.level:
-            self.level = level
-            self._publish_diagnostics(reset=False)
+            self._publish_diagnostics(reset=False, level_message=(level, message))
+        self.status_message = message
 
-    def _publish_diagnostics(self, reset: bool = True) -> None:
-        self.level, self.status_message = self._status()
+    def _publish_diagnostics(self, reset: bool = True,
+                             level_message: tuple | None = None) -> None:
+        self.level, self.status_message = \
+            self._status() if level_message is None else level_message
         status = DiagnosticStatus(level=self.level, name=STATUS_NAME,
                                   message=self.status_message,
                                   hardware_id=self.get_fully_qualified_name())

@@ -142,14 +142,17 @@ class PlantNode(Node):
         try:
             values = decode_float64_array(data)
         except Exception as error:  # rclpy raises plain exceptions on malformed CDR
-            values = [f'undecodable: {error}']
-        force = values[0] if values else math.nan
-        if not (isinstance(force, float) and math.isfinite(force)):
+            values = None
+            problem = f'an undecodable command ({error})'
+        else:
+            problem = f'a command with data {values[:4]!r}'
+        if not (values and math.isfinite(values[0])):
             self.get_logger().warning(
-                f'ignored a command with data {values[:4]!r}: need a finite data[0] '
-                f'(trolley force in N); holding {self.command:g} N', throttle_duration_sec=1.0)
+                f'ignored {problem}: need a finite data[0] (trolley force in N); holding '
+                f'{self.command:g} N', throttle_duration_sec=1.0)
             return
-        self.command = float(force)
+        force = values[0]
+        self.command = force
         self.commands_received += 1
         if self.lockstep and self.awaiting_command:
             self.awaiting_command = False
