@@ -52,14 +52,24 @@ def test_three_processes_close_the_loop_in_sim_time_and_stop_cleanly(ros_context
     from sensor_msgs.msg import JointState
     from std_msgs.msg import Float64MultiArray
 
+    from rclpy.task import Future
+
     from crane_adaptive.nodes.runtime import make_executor
 
+    steps = int(round(DURATION * 100.0)) + 1
     listener = Node('listener', context=ros_context)
     joint_states, theta_hat = [], []
+    complete = Future()  # the listener must keep up: the publishers keep the last 10 only
+
+    def received(store, item):
+        store.append(item)
+        if len(joint_states) >= steps and len(theta_hat) >= steps and not complete.done():
+            complete.set_result(True)
+
     listener.create_subscription(JointState, topics.JOINT_STATES,
-                                 lambda message: joint_states.append(message), 100)
+                                 lambda message: received(joint_states, message), 100)
     listener.create_subscription(Float64MultiArray, topics.THETA_HAT,
-                                 lambda message: theta_hat.append(list(message.data)), 100)
+                                 lambda message: received(theta_hat, list(message.data)), 100)
     executor = make_executor('events', ros_context)
     executor.add_node(listener)
     common = ['--ros-args', '--params-file', str(PAPER_YAML), '-p', 'use_sim_time:=true',
@@ -69,23 +79,21 @@ def test_three_processes_close_the_loop_in_sim_time_and_stop_cleanly(ros_context
         'controller': _start([_executable('controller'), *common,
                               '-p', 'reference_sync:=true']),
     }
-    steps = int(round(DURATION * 100.0)) + 1
     try:
         # The plant starts once the controller and the listener subscribe: no step is missed.
         processes['plant'] = _start([_executable('plant'), *common, '-p', 'lockstep:=true',
                                      '-p', 'min_subscribers:=2'])
         deadline = time.monotonic() + 30.0
-        while len(joint_states) < steps or len(theta_hat) < steps:
+        while not complete.done():
             if time.monotonic() > deadline:
                 outputs = {name: _stop(process)[1] for name, process in processes.items()}
                 pytest.fail(f'{len(joint_states)} joint states, {len(theta_hat)} theta_hat; '
                             f'outputs: {outputs}')
             for name, process in processes.items():
                 assert process.poll() is None, f'{name} exited:\n{process.stdout.read()}'
-            executor.spin_once(timeout_sec=0.05)
-        drained = time.monotonic() + 1.0  # the plant stops after the last step: take the rest
-        while time.monotonic() < drained:
-            executor.spin_once(timeout_sec=0.05)
+            executor.spin_until_future_complete(complete, 0.2)
+        # The plant stops after the last step: take what is still in flight.
+        executor.spin_until_future_complete(Future(), 1.0)
     finally:
         results = {name: _stop(process) for name, process in processes.items()}
         executor.remove_node(listener)

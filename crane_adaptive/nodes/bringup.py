@@ -32,7 +32,7 @@ from .plant import PlantNode
 
 from .reference import ReferenceNode
 from .runtime import apply_network_defaults, DEFAULT_EXECUTOR, EXECUTORS, make_executor
-from .runtime import quiet_garbage_collector, spin_until_shutdown
+from .runtime import follow_clock, quiet_garbage_collector, spin_until_shutdown
 from .. import topics
 
 RECORDED_TOPICS = {
@@ -88,6 +88,7 @@ class Bringup:
                 from rclpy.node import Node
                 recorder_node = self._add(Node('recorder', context=context,
                                                parameter_overrides=overrides[:1]))
+                follow_clock(recorder_node)
                 from .recorder import TopicRecorder
                 self.recorder = TopicRecorder(recorder_node, record_path, RECORDED_TOPICS)
         except Exception:

@@ -30,6 +30,7 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64, Float64MultiArray
 
 from .parameters import joint_names_check, NodeParameter, NodeParameters, positive_check
+from .runtime import follow_clock
 from .wire import decode_float64, float64_encoder, JointStateDecoder, labelled_array_encoder
 from .. import topics
 from ..core.config import Bound, CraneConfig
@@ -71,6 +72,7 @@ class ControllerNode(Node):
     def __init__(self, **kwargs) -> None:
         super().__init__('controller', **kwargs)
         self.parameters = NodeParameters(self, controller_parameters(), self._reconfigure)
+        follow_clock(self)
         self.loop = self._new_loop(self.parameters.config)
         self.samples = 0
         self.refused = 0

@@ -33,6 +33,7 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64, Float64MultiArray
 
 from .parameters import joint_names_check, NodeParameter, NodeParameters, positive_check
+from .runtime import take_over_clock
 from .wire import (
     clock_encoder, decode_float64_array, float64_encoder, joint_state_encoder, split_stamp)
 from .. import topics
@@ -79,7 +80,7 @@ class PlantNode(Node):
         if self.sim_time:
             # The plant is the time source: its clock is set from the simulation, not by a
             # subscription to the /clock it publishes itself.
-            self._time_source.detach_node()
+            take_over_clock(self)
         self.lockstep = self.sim_time and bool(self.parameters.values['lockstep'])
         self.simulator = PlantSimulator(self.parameters.config,
                                         self.parameters.config.simulation.rate)
@@ -196,7 +197,8 @@ class PlantNode(Node):
             stamp = int(round(simulator.time * NANOSECONDS))
             sec, nanosec = split_stamp(stamp)
             self.clock_publisher.publish(self.clock_encoder.encode((sec,), (nanosec,)))
-            self.get_clock().set_ros_time_override(Time(nanoseconds=stamp))
+            self.get_clock().set_ros_time_override(
+                Time(nanoseconds=stamp, clock_type=ClockType.ROS_TIME))
         else:
             sec, nanosec = split_stamp(self.get_clock().now().nanoseconds)
         q1, dq1, q2, dq2 = simulator.state

@@ -15,12 +15,12 @@ jumps backwards (a simulation restart) restarts the profile.
 """
 
 from rclpy.node import Node
-from rosgraph_msgs.msg import Clock as ClockMessage
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64
 
 from .parameters import NodeParameter, NodeParameters, positive_check
-from .wire import decode_clock, float64_encoder, joint_state_encoder, split_stamp
+from .runtime import follow_clock
+from .wire import float64_encoder, joint_state_encoder, split_stamp
 from .. import topics
 from ..core.config import Bound, CraneConfig
 from ..core.reference import SetpointGenerator
@@ -58,8 +58,7 @@ class ReferenceNode(Node):
         self.stamped_encoder = joint_state_encoder([self.parameters.values['trolley_joint']],
                                                    position_only=True)
         if self.sim_time:
-            self.create_subscription(ClockMessage, topics.CLOCK, self._on_clock, QOS_DEPTH,
-                                     raw=True)
+            follow_clock(self, self._publish_at)
             self.timer = None
         else:
             self.timer = self.create_timer(1.0 / self.parameters.values['rate'], self._on_timer)
@@ -74,9 +73,6 @@ class ReferenceNode(Node):
         if not self.sim_time:
             return None
         return int(round(self.parameters.config.controller.initial_time * NANOSECONDS))
-
-    def _on_clock(self, data: bytes) -> None:
-        self._publish_at(decode_clock(data))
 
     def _on_timer(self) -> None:
         self._publish_at(self.get_clock().now().nanoseconds)

@@ -15,6 +15,7 @@ NETWORK_DEFAULTS = {'ROS_AUTOMATIC_DISCOVERY_RANGE': 'LOCALHOST', 'ROS_DOMAIN_ID
 EXECUTORS = ('events', 'single', 'multi')
 DEFAULT_EXECUTOR = 'events'
 SPIN_SLICE = 0.2  # s
+CLOCK_QOS_DEPTH = 10
 
 
 def apply_network_defaults() -> None:
@@ -74,6 +75,43 @@ def spin_until_shutdown(executor, context, until=None, timeout: Optional[float] 
             if context.ok():
                 raise
             raise ExternalShutdownException() from error
+
+
+def take_over_clock(node):
+    """
+    Detach rclpy's TimeSource from ``node`` (the caller sets its clock); return the clock.
+
+    rclpy's TimeSource deserializes every /clock message into Python objects: with three
+    nodes on simulated time that was a third of the lockstep loop's cost. The clock keeps ROS
+    time active; ``use_sim_time`` is then read once, at start-up.
+    """
+    node._time_source.detach_node()
+    return node.get_clock()
+
+
+def follow_clock(node, on_tick: Optional[Callable[[int], None]] = None):
+    """
+    Under ``use_sim_time``, drive ``node``'s clock from /clock (raw, reliable).
+
+    ``on_tick(stamp_ns)`` runs after the clock is set. Returns the subscription, or None on
+    the wall clock.
+    """
+    if not node.get_parameter('use_sim_time').value:
+        return None
+    from rclpy.clock_type import ClockType
+    from rclpy.time import Time
+    from rosgraph_msgs.msg import Clock
+
+    from .wire import decode_clock
+
+    clock = take_over_clock(node)
+
+    def tick(data: bytes) -> None:
+        stamp = decode_clock(data)
+        clock.set_ros_time_override(Time(nanoseconds=stamp, clock_type=ClockType.ROS_TIME))
+        if on_tick is not None:
+            on_tick(stamp)
+    return node.create_subscription(Clock, '/clock', tick, CLOCK_QOS_DEPTH, raw=True)
 
 
 def run_nodes(factories: Sequence[Callable], args: Optional[list] = None,
