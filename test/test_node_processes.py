@@ -36,13 +36,20 @@ def _start(command: list, **kwargs) -> subprocess.Popen:
 
 
 def _stop(process: subprocess.Popen, sig=signal.SIGINT, timeout=20.0) -> tuple:
-    process.send_signal(sig)
+    """
+    Send ``sig``; return (exit status, output).
+
+    A process that ignores the signal is killed and reported with the status 'ignored
+    SIGINT' (or SIGTERM), so that no process outlives the test.
+    """
+    if process.poll() is None:
+        process.send_signal(sig)
     try:
         output, _ = process.communicate(timeout=timeout)
     except subprocess.TimeoutExpired:
         process.kill()
         output, _ = process.communicate()
-        pytest.fail(f'{process.args[0]} ignored {sig.name}:\n{output}')
+        return f'ignored {sig.name}', output
     return process.returncode, output
 
 
@@ -68,8 +75,9 @@ def test_three_processes_close_the_loop_in_sim_time_and_stop_cleanly(ros_context
 
     listener.create_subscription(JointState, topics.JOINT_STATES,
                                  lambda message: received(joint_states, message), 100)
-    listener.create_subscription(Float64MultiArray, topics.THETA_HAT,
-                                 lambda message: received(theta_hat, list(message.data)), 100)
+    theta_hat_subscription = listener.create_subscription(
+        Float64MultiArray, topics.THETA_HAT,
+        lambda message: received(theta_hat, list(message.data)), 100)
     executor = make_executor('events', ros_context)
     executor.add_node(listener)
     common = ['--ros-args', '--params-file', str(PAPER_YAML), '-p', 'use_sim_time:=true',
@@ -80,7 +88,12 @@ def test_three_processes_close_the_loop_in_sim_time_and_stop_cleanly(ros_context
                               '-p', 'reference_sync:=true']),
     }
     try:
-        # The plant starts once the controller and the listener subscribe: no step is missed.
+        # The listener hears the controller, and the plant starts once the controller and the
+        # listener subscribe: no step is missed.
+        deadline = time.monotonic() + 30.0
+        while theta_hat_subscription.get_publisher_count() < 1:
+            assert time.monotonic() < deadline, 'the controller did not connect'
+            executor.spin_until_future_complete(Future(), 0.05)
         processes['plant'] = _start([_executable('plant'), *common, '-p', 'lockstep:=true',
                                      '-p', 'min_subscribers:=2'])
         deadline = time.monotonic() + 30.0
@@ -130,8 +143,10 @@ def test_bringup_stopped_by_a_signal_leaves_a_valid_complete_recording(tmp_path,
     process = _start([_executable('bringup'), '--out', str(out), '--ros-args', '-p',
                       'simulation.duration:=100000.0'])
     path = out / 'run.mcap'
-    _wait_for_steps(path, process)
-    returncode, output = _stop(process, sig)
+    try:
+        _wait_for_steps(path, process)
+    finally:
+        returncode, output = _stop(process, sig)
     assert returncode == 1, output  # stopped early: not a completed run
     assert 'recorded' in output
     series = read_topics(path)  # reads the summary: the file was closed properly
