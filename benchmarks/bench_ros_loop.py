@@ -120,10 +120,13 @@ def main() -> int:
           f'(runs: {", ".join(f"{v:.0f}" for v in results["loop"])})')
     print(f'  with MCAP recording:   {medians["loop_recording"]:8.0f} steps/s '
           f'(runs: {", ".join(f"{v:.0f}" for v in results["loop_recording"])})')
-    print(f'loop / floor: {100 * ratio:.0f} % (target >= 50 %)')
+    pairs = [loop / floor for loop, floor in zip(results['loop'], results['floor'])]
+    print(f'loop / floor: {100 * ratio:.0f} % of the medians (target >= 50 %); run by run '
+          f'{", ".join(f"{100 * value:.0f}" for value in pairs)} %')
     if arguments.json is not None:
         arguments.json.write_text(json.dumps({'runs': results, 'medians': medians,
-                                              'ratio': ratio}, indent=2) + '\n')
+                                              'ratio': ratio, 'pair_ratios': pairs},
+                                             indent=2) + '\n')
     return 0
 
 
