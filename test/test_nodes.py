@@ -222,3 +222,45 @@ def test_an_out_of_range_value_is_refused_at_start_up(ros_context, tmp_path):
         assert math.isclose(node.loop.nominal_period, 0.02)
     finally:
         node.destroy_node()
+
+
+def test_on_the_wall_clock_the_plant_runs_at_its_rate_with_the_last_command_held(
+        ros_context):
+    import time
+
+    from rclpy.node import Node
+    from sensor_msgs.msg import JointState
+    from std_msgs.msg import Float64MultiArray
+
+    from crane_adaptive.nodes.runtime import make_executor
+
+    plant = PlantNode(context=ros_context, parameter_overrides=[
+        Parameter('crane.payload_mass', value=1e-6), Parameter('disturbance.amplitude',
+                                                               value=0.0),
+        Parameter('disturbance.offset', value=0.0)])
+    driver = Node('driver', context=ros_context)
+    received = []
+    driver.create_subscription(JointState, topics.JOINT_STATES, received.append, 100)
+    commands = driver.create_publisher(Float64MultiArray, topics.EFFORT_COMMANDS, 10)
+    executor = make_executor('events', ros_context)
+    executor.add_node(plant)
+    executor.add_node(driver)
+    try:
+        _spin_until(executor, lambda: plant.command_subscription.get_publisher_count() > 0)
+        commands.publish(Float64MultiArray(data=[4660.0]))  # 1 m/s^2 on the trolley, once
+        _spin_until(executor, lambda: plant.commands_received == 1)
+        started, count = time.monotonic(), len(received)
+        _spin_until(executor, lambda: time.monotonic() - started > 1.0)
+        rate = (len(received) - count) / (time.monotonic() - started)
+    finally:
+        for node in (plant, driver):
+            executor.remove_node(node)
+            node.destroy_node()
+    stamps = np.array([m.header.stamp.sec + 1e-9 * m.header.stamp.nanosec for m in received])
+    assert 60.0 < rate < 110.0  # 100 Hz nominal, on a shared machine
+    assert abs(stamps[-1] - time.time()) < 5.0  # stamped with the system clock
+    # The command is held: the trolley keeps accelerating at F / M after it was sent once.
+    velocity = np.array([m.velocity[0] for m in received[count:]])
+    assert np.all(np.diff(velocity) > 0)
+    slope = np.polyfit(stamps[count:], velocity, 1)[0]
+    assert slope == pytest.approx(1.0, rel=0.15)
