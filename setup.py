@@ -53,10 +53,11 @@ setup(
     entry_points={
         'console_scripts': [
             'crane-adaptive = crane_adaptive.cli:main',
-            'plant = crane_adaptive.nodes.plant:main',
-            'controller = crane_adaptive.nodes.controller:main',
-            'reference = crane_adaptive.nodes.reference:main',
-            'bringup = crane_adaptive.nodes.bringup:main',
+            'plant = crane_adaptive.nodes.entry:plant',
+            'controller = crane_adaptive.nodes.entry:controller',
+            'reference = crane_adaptive.nodes.entry:reference',
+            'recorder = crane_adaptive.nodes.entry:recorder',
+            'bringup = crane_adaptive.nodes.entry:bringup',
         ],
     },
 )

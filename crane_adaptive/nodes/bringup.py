@@ -19,7 +19,7 @@ import json
 from pathlib import Path
 import sys
 import time
-from typing import Iterable, Optional
+from typing import Callable, Iterable, Optional
 
 from diagnostic_msgs.msg import DiagnosticArray
 from rclpy.parameter import Parameter
@@ -31,8 +31,8 @@ from .controller import ControllerNode
 from .plant import PlantNode
 
 from .reference import ReferenceNode
-from .runtime import apply_network_defaults, DEFAULT_EXECUTOR, EXECUTORS, make_executor
-from .runtime import follow_clock, quiet_garbage_collector, spin_until_shutdown
+from .runtime import DEFAULT_EXECUTOR, EXECUTORS, follow_clock, init_rclpy, make_executor
+from .runtime import quiet_garbage_collector, spin_until_shutdown
 from .. import topics
 
 RECORDED_TOPICS = {
@@ -117,15 +117,18 @@ class Bringup:
                     return False
         return self.plant.ready() and (self.recorder is None or self.recorder.matched())
 
-    def run(self, connect_timeout: float = 10.0, wall_timeout: Optional[float] = None) -> bool:
+    def run(self, connect_timeout: float = 10.0, wall_timeout: Optional[float] = None,
+            stop: Optional[Callable[[], bool]] = None) -> bool:
         """
         Connect, start the plant, spin until it has simulated simulation.duration.
 
-        Returns True when the run completed, False on a timeout or a shutdown (Ctrl-C).
+        Returns True when the run completed, False on a timeout, a shutdown or ``stop()``
+        becoming true (a stop signal).
         """
+        stop = stop or (lambda: False)
         deadline = time.monotonic() + connect_timeout
         while not self.connected():
-            if time.monotonic() > deadline or not self._spin_once(0.01):
+            if time.monotonic() > deadline or stop() or not self._spin_once(0.01):
                 return False
         quiet_garbage_collector()
         started = time.perf_counter()
@@ -134,7 +137,7 @@ class Bringup:
         try:
             spin_until_shutdown(self.executor, self.context, self.plant.done,
                                 wall_timeout if self.sim_time
-                                else self.config.simulation.duration)
+                                else self.config.simulation.duration, stop=stop)
         except ExternalShutdownException:  # SIGTERM
             return False
         finally:
@@ -152,6 +155,12 @@ class Bringup:
             if time.monotonic() > deadline or not self._spin_once(0.01):
                 return
 
+    def _spin_for(self, seconds: float) -> None:
+        deadline = time.monotonic() + seconds
+        while self._spin_once(max(0.0, min(0.01, deadline - time.monotonic()))) and \
+                time.monotonic() < deadline:
+            pass
+
     def _spin_once(self, timeout: float) -> bool:
         from rclpy.executors import ExternalShutdownException
         try:
@@ -161,7 +170,12 @@ class Bringup:
         return self.context.ok()
 
     def close(self) -> Optional[dict]:
-        """Close the recording (a valid MCAP whatever happened before) and the nodes."""
+        """
+        Stop the controller safely, close the recording (a valid MCAP whatever happened
+        before) and the nodes.
+        """
+        if self.context.ok() and getattr(self, 'controller', None) is not None:
+            self.controller.stop_safely(self._spin_for)
         statistics = self.recorder.close() if self.recorder is not None else None
         for node in self.nodes:
             self.executor.remove_node(node)
@@ -197,10 +211,14 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
-def main(args=None) -> int:
-    """``ros2 run crane_adaptive bringup``."""
-    apply_network_defaults()
-    import rclpy
+def main(args=None, signals=None) -> int:
+    """
+    ``ros2 run crane_adaptive bringup``.
+
+    Exit status 0 when the run completed or was stopped by SIGINT / SIGTERM (the recording is
+    then closed with every step up to the stop), 1 if it failed (diverged, did not connect),
+    2 on invalid parameters.
+    """
     from rclpy.utilities import remove_ros_args
 
     from ..core.config import ConfigError
@@ -211,7 +229,8 @@ def main(args=None) -> int:
     record_path = None if options.no_record else out / 'run.mcap'
     if record_path is not None:
         out.mkdir(parents=True, exist_ok=True)
-    rclpy.init(args=argv)
+    stop = init_rclpy(argv, signals)
+    import rclpy
     bringup = None
     completed = False
     try:
@@ -222,18 +241,17 @@ def main(args=None) -> int:
         print(f'bringup: {config.simulation.duration:g} s at {config.simulation.rate:g} Hz '
               f'({mode}) -> {out}', file=sys.stderr)
         started = time.perf_counter()
-        completed = bringup.run()
+        completed = bringup.run(stop=lambda: stop.requested)
         elapsed = time.perf_counter() - started
         steps = bringup.plant.steps_published
         print(f'bringup: {steps} steps in {elapsed:.2f} s ({steps / elapsed:.0f} steps/s)'
-              + ('' if completed else ', stopped early'), file=sys.stderr)
+              + ('' if completed else f', stopped early ({stop.names or "failed"})'),
+              file=sys.stderr)
         if bringup.plant.failed:
             print(f'bringup: {bringup.plant.failed}', file=sys.stderr)
     except ConfigError as error:
         print(f'bringup: invalid parameters: {error}', file=sys.stderr)
         return 2
-    except KeyboardInterrupt:
-        pass
     finally:
         statistics = bringup.close() if bringup is not None else None
         rclpy.try_shutdown()
@@ -245,4 +263,4 @@ def main(args=None) -> int:
                                     tuple(bringup.controller.parameters.values['joints']))
             print('bringup: outputs:\n' + ''.join(f'  {path}\n' for path in [record_path]
                                                   + written), file=sys.stderr, end='')
-    return 0 if completed else 1
+    return 0 if completed or stop.requested else 1

@@ -335,7 +335,7 @@ class ControllerNode(Node):
                 NANOSECONDS * self.parameters.values['diagnostics_period'])
 
 
-def main(args=None) -> int:
+def main(args=None, signals=None) -> int:
     """``ros2 run crane_adaptive controller``."""
     from .runtime import run_nodes
-    return run_nodes([ControllerNode], args)
+    return run_nodes([ControllerNode], args, signals=signals)

@@ -238,7 +238,7 @@ class PlantNode(Node):
             self.get_logger().info('plant parameters changed; applied from the next step')
 
 
-def main(args=None) -> int:
+def main(args=None, signals=None) -> int:
     """``ros2 run crane_adaptive plant``."""
     from .runtime import run_nodes
-    return run_nodes([PlantNode], args)
+    return run_nodes([PlantNode], args, signals=signals)

@@ -105,7 +105,7 @@ class ReferenceNode(Node):
             self.generator = SetpointGenerator(config.reference, time, value)
 
 
-def main(args=None) -> int:
+def main(args=None, signals=None) -> int:
     """``ros2 run crane_adaptive reference``."""
     from .runtime import run_nodes
-    return run_nodes([ReferenceNode], args)
+    return run_nodes([ReferenceNode], args, signals=signals)

@@ -11,10 +11,12 @@ import os
 import sys
 from typing import Callable, Optional, Sequence
 
+from .signals import install_stop_signals, StopSignals
+
 NETWORK_DEFAULTS = {'ROS_AUTOMATIC_DISCOVERY_RANGE': 'LOCALHOST', 'ROS_DOMAIN_ID': '42'}
 EXECUTORS = ('events', 'single', 'multi')
 DEFAULT_EXECUTOR = 'events'
-SPIN_SLICE = 0.2  # s
+SPIN_SLICE = 0.1  # s: the longest a stop signal waits to be seen
 CLOCK_QOS_DEPTH = 10
 
 
@@ -48,13 +50,16 @@ def quiet_garbage_collector() -> None:
     gc.freeze()
 
 
-def spin_until_shutdown(executor, context, until=None, timeout: Optional[float] = None) -> None:
+def spin_until_shutdown(executor, context, until=None, timeout: Optional[float] = None,
+                        stop: Optional[Callable[[], bool]] = None) -> None:
     """
-    Spin until ``until`` (a Future) is done, the context shuts down, or ``timeout`` s pass.
+    Spin until ``until`` (a Future) is done, ``stop()`` holds, the context shuts down, or
+    ``timeout`` s pass.
 
-    In slices of SPIN_SLICE seconds: the EventsExecutor's ``spin()`` does not return when a
-    signal shuts the context down. SIGINT surfaces as KeyboardInterrupt, SIGTERM as
-    ExternalShutdownException (also when it interrupts a callback that was publishing).
+    In slices of SPIN_SLICE seconds, so that a stop signal (recorded by :mod:`.signals`, seen
+    by ``stop``) ends the spin within one slice: the EventsExecutor's ``spin()`` would not
+    return for it. An RCLError from a context shut down elsewhere surfaces as
+    ExternalShutdownException.
     """
     import time
 
@@ -64,7 +69,7 @@ def spin_until_shutdown(executor, context, until=None, timeout: Optional[float] 
 
     future = Future() if until is None else until
     deadline = None if timeout is None else time.monotonic() + timeout
-    while context.ok() and not future.done():
+    while context.ok() and not future.done() and not (stop is not None and stop()):
         remaining = SPIN_SLICE if deadline is None \
             else min(SPIN_SLICE, deadline - time.monotonic())
         if remaining <= 0.0:
@@ -75,6 +80,22 @@ def spin_until_shutdown(executor, context, until=None, timeout: Optional[float] 
             if context.ok():
                 raise
             raise ExternalShutdownException() from error
+
+
+def init_rclpy(args: Optional[list] = None, signals: Optional[StopSignals] = None,
+               context=None) -> StopSignals:
+    """
+    ``rclpy.init`` without rclpy's signal handlers; ours (:mod:`.signals`) record the stop.
+
+    Returns the installed :class:`StopSignals`.
+    """
+    apply_network_defaults()
+    stop = signals if signals is not None else install_stop_signals()
+    import rclpy
+    from rclpy.signals import SignalHandlerOptions
+
+    rclpy.init(args=args, context=context, signal_handler_options=SignalHandlerOptions.NO)
+    return stop
 
 
 def quiet_after_shutdown(method):
@@ -139,37 +160,69 @@ def follow_clock(node, on_tick: Optional[Callable[[int], None]] = None):
 
 
 def run_nodes(factories: Sequence[Callable], args: Optional[list] = None,
-              executor_kind: Optional[str] = None) -> int:
+              executor_kind: Optional[str] = None,
+              signals: Optional[StopSignals] = None) -> int:
     """
-    Run the ``main()`` idiom: init, build the nodes, spin until Ctrl-C, clean up.
+    Run the ``main()`` idiom: init, build the nodes, spin until stopped, stop safely, clean up.
 
-    A configuration error while building a node is reported on stderr with exit status 2.
+    It stops on SIGINT or SIGTERM (exit status 0), or when a node's ``done`` Future completes
+    (status 0 if its result is true, else 1: the plant at the end of its simulation). Before the
+    nodes are destroyed, each node's ``stop_safely(spin)`` (if it has one) runs with the
+    executor still spinning: the controller sends its safe command there and waits for it to be
+    delivered. A configuration error while building a node is reported on stderr with exit
+    status 2. Neither a signal nor a second one during the stop raises anywhere.
     """
-    apply_network_defaults()
+    stop = init_rclpy(args, signals)
     import rclpy
     from rclpy.executors import ExternalShutdownException
 
     from ..core.config import ConfigError
 
-    rclpy.init(args=args)
+    context = rclpy.get_default_context()
     kind = executor_kind or os.environ.get('CRANE_ADAPTIVE_EXECUTOR', DEFAULT_EXECUTOR)
     nodes = []
     status = 0
+    executor = None
     try:
-        executor = make_executor(kind, rclpy.get_default_context())
+        executor = make_executor(kind, context)
         for factory in factories:
+            if stop.requested:
+                break
             node = factory()
             nodes.append(node)
             executor.add_node(node)
         quiet_garbage_collector()
-        spin_until_shutdown(executor, rclpy.get_default_context())
+        done = [node.done for node in nodes if getattr(node, 'done', None) is not None]
+        spin_until_shutdown(executor, context, done[0] if done else None,
+                            stop=lambda: stop.requested)
+        if done and done[0].done() and not stop.requested:
+            status = 0 if done[0].result() else 1
     except ConfigError as error:
         print(f'crane_adaptive: invalid parameters: {error}', file=sys.stderr)
         status = 2
-    except (KeyboardInterrupt, ExternalShutdownException):
+    except ExternalShutdownException:
         pass
     finally:
         for node in nodes:
+            if hasattr(node, 'stop_safely') and context.ok():
+                node.stop_safely(lambda seconds: _spin_for(executor, context, seconds))
+        for node in nodes:
             node.destroy_node()
+        if executor is not None:
+            executor.shutdown(timeout_sec=1.0)
         rclpy.try_shutdown()
     return status
+
+
+def _spin_for(executor, context, seconds: float) -> None:
+    """Spin ``executor`` for up to ``seconds`` (0: handle what is ready), quietly after shutdown."""
+    from rclpy.executors import ExternalShutdownException
+    from rclpy.impl.implementation_singleton import rclpy_implementation
+    from rclpy.task import Future
+
+    if not context.ok():
+        return
+    try:
+        executor.spin_until_future_complete(Future(), max(seconds, 0.0))
+    except (ExternalShutdownException, rclpy_implementation.RCLError):
+        pass

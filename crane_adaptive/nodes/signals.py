@@ -1,0 +1,67 @@
+"""
+SIGINT and SIGTERM as a request to stop, never as an exception.
+
+rclpy's own handlers shut the context down from inside the signal and then raise
+KeyboardInterrupt wherever Python happens to be. Both are wrong for a controller: a shut-down
+context can no longer publish the safe command, and a KeyboardInterrupt raised inside a callback
+that C++ called (the EventsExecutor) aborts the process (``terminate called after throwing an
+instance of 'pybind11::error_already_set'``). So the executables initialise rclpy with
+``SignalHandlerOptions.NO`` and install these handlers instead: a signal only records itself;
+the spin loop sees it within one slice, sends the safe command, and shuts down in order. A
+second signal (``ros2 launch`` forwards the terminal's Ctrl-C once more) changes nothing.
+
+No rclpy import here: the handlers are installed before rclpy is imported.
+"""
+
+import signal
+import sys
+from typing import Callable, List, Optional
+
+STOP_SIGNALS = (signal.SIGINT, signal.SIGTERM)
+
+
+class StopSignals:
+    """Records SIGINT / SIGTERM; ``requested`` once one has come."""
+
+    def __init__(self) -> None:
+        self.received: List[int] = []
+        self._listeners: List[Callable[[int], None]] = []
+
+    @property
+    def requested(self) -> bool:
+        """Tell whether a stop signal has come."""
+        return bool(self.received)
+
+    @property
+    def names(self) -> str:
+        """The signals received, e.g. 'SIGINT, SIGINT'."""
+        return ', '.join(signal.Signals(number).name for number in self.received)
+
+    def add_listener(self, listener: Callable[[int], None]) -> None:
+        """Call ``listener(signal_number)`` (in the main thread) on every stop signal."""
+        self._listeners.append(listener)
+
+    def install(self) -> 'StopSignals':
+        """Install the handlers for SIGINT and SIGTERM (main thread only); return self."""
+        for number in STOP_SIGNALS:
+            signal.signal(number, self._on_signal)
+        return self
+
+    def _on_signal(self, number: int, frame) -> None:
+        self.received.append(number)
+        for listener in self._listeners:
+            try:
+                listener(number)
+            except Exception as error:  # a handler must never raise into arbitrary code
+                print(f'crane_adaptive: stop listener failed: {error}', file=sys.stderr)
+
+
+_installed: Optional[StopSignals] = None
+
+
+def install_stop_signals() -> StopSignals:
+    """Install the stop handlers once per process and return them."""
+    global _installed
+    if _installed is None:
+        _installed = StopSignals().install()
+    return _installed
