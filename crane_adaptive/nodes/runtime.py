@@ -53,12 +53,11 @@ def quiet_garbage_collector() -> None:
 def spin_until_shutdown(executor, context, until=None, timeout: Optional[float] = None,
                         stop: Optional[Callable[[], bool]] = None) -> None:
     """
-    Spin until ``until`` (a Future) is done, ``stop()`` holds, the context shuts down, or
-    ``timeout`` s pass.
+    Spin until ``until`` is done, ``stop()`` holds, the context ends, or ``timeout`` s pass.
 
-    In slices of SPIN_SLICE seconds, so that a stop signal (recorded by :mod:`.signals`, seen
-    by ``stop``) ends the spin within one slice: the EventsExecutor's ``spin()`` would not
-    return for it. An RCLError from a context shut down elsewhere surfaces as
+    ``until`` is a Future. In slices of SPIN_SLICE seconds, so that a stop signal (recorded
+    by :mod:`.signals`, seen by ``stop``) ends the spin within one slice: the EventsExecutor's
+    ``spin()`` would not return for it. An RCLError from a context shut down elsewhere surfaces as
     ExternalShutdownException.
     """
     import time
@@ -215,7 +214,7 @@ def run_nodes(factories: Sequence[Callable], args: Optional[list] = None,
 
 
 def _spin_for(executor, context, seconds: float) -> None:
-    """Spin ``executor`` for up to ``seconds`` (0: handle what is ready), quietly after shutdown."""
+    """Spin ``executor`` up to ``seconds`` (0: handle what is ready), quietly after shutdown."""
     from rclpy.executors import ExternalShutdownException
     from rclpy.impl.implementation_singleton import rclpy_implementation
     from rclpy.task import Future

@@ -34,7 +34,7 @@ class StopSignals:
 
     @property
     def names(self) -> str:
-        """The signals received, e.g. 'SIGINT, SIGINT'."""
+        """Name the signals received, e.g. 'SIGINT, SIGINT'."""
         return ', '.join(signal.Signals(number).name for number in self.received)
 
     def add_listener(self, listener: Callable[[int], None]) -> None:
@@ -57,6 +57,12 @@ class StopSignals:
 
 
 _installed: Optional[StopSignals] = None
+
+
+def ignore_stop_signals() -> None:
+    """Ignore SIGINT and SIGTERM from now on (finalization leaves an ignored signal alone)."""
+    for number in STOP_SIGNALS:
+        signal.signal(number, signal.SIG_IGN)
 
 
 def install_stop_signals() -> StopSignals:

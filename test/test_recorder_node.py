@@ -1,0 +1,184 @@
+"""The ``recorder`` node: in-process and as its executable, stopped by real signals."""
+
+import os
+from pathlib import Path
+import signal
+import subprocess
+import sys
+import time
+
+from crane_adaptive.core.config import ConfigError
+from geometry_msgs.msg import Point
+from mcap.reader import make_reader
+from mcap_ros2.reader import read_ros2_messages
+import pytest
+from rclpy.executors import SingleThreadedExecutor
+from rclpy.node import Node
+from rclpy.parameter import Parameter
+from rclpy.task import Future
+from rosbags.highlevel import AnyReader
+from sensor_msgs.msg import JointState
+
+BIN = Path(sys.executable).parent
+MESSAGES = 20
+CUSTOM_TOPIC = 'custom/point'  # not a topic of the nodes: its type comes from the graph
+
+
+def _executable(name: str) -> str:
+    path = BIN / name
+    if not path.exists():
+        pytest.skip(f'{name} is not installed in {BIN} (make install)')
+    return str(path)
+
+
+def _spin_until(executor, condition, timeout: float, what: str) -> None:
+    deadline = time.monotonic() + timeout
+    while not condition():
+        assert time.monotonic() < deadline, f'timed out waiting for {what}'
+        executor.spin_until_future_complete(Future(), 0.05)
+
+
+def _publish_both(executor, publisher_node, count: int = MESSAGES) -> None:
+    """Publish ``count`` joint states and points, once both have their subscriber."""
+    joint_states = publisher_node.create_publisher(JointState, 'joint_states', 10)
+    points = publisher_node.create_publisher(Point, CUSTOM_TOPIC, 10)
+    _spin_until(executor, lambda: joint_states.get_subscription_count() > 0
+                and points.get_subscription_count() > 0, 30.0, 'the recorder to subscribe')
+    for index in range(count):
+        joint_states.publish(JointState(name=['trolley_joint'], position=[float(index)]))
+        points.publish(Point(x=float(index), y=-1.0, z=2.0))
+        executor.spin_until_future_complete(Future(), 0.01)
+
+
+def _read_with_mcap(path: Path) -> dict:
+    """Topic -> (type name, decoded messages), read by mcap-ros2-support; summary checked."""
+    recorded = {}
+    with open(path, 'rb') as stream:
+        summary = make_reader(stream).get_summary()  # None if the file was not closed
+        assert summary is not None and summary.statistics is not None
+        stream.seek(0)
+        for message in read_ros2_messages(stream):
+            entry = recorded.setdefault(message.channel.topic, (message.schema.name, []))
+            entry[1].append(message.ros_msg)
+    return recorded
+
+
+def _read_with_rosbags(path: Path) -> dict:
+    """Topic -> (type name, message count), read by the rosbags package."""
+    with AnyReader([path]) as reader:
+        recorded = {connection.topic: [connection.msgtype, 0]
+                    for connection in reader.connections}
+        for connection, _, raw in reader.messages():
+            reader.deserialize(raw, connection.msgtype)
+            recorded[connection.topic][1] += 1
+    return {topic: tuple(entry) for topic, entry in recorded.items()}
+
+
+def _recorder(context, path: Path, topics=None, namespace: str = ''):
+    from crane_adaptive.nodes.recorder import RecorderNode
+
+    overrides = [Parameter('output', value=str(path))]
+    if topics is not None:
+        overrides.append(Parameter('topics', value=topics))
+    return RecorderNode(context=context, namespace=namespace, parameter_overrides=overrides)
+
+
+def test_recorder_node_records_a_known_and_a_graph_typed_topic_readable_by_two_readers(
+        ros_context, tmp_path):
+    path = tmp_path / 'new' / 'folder' / 'run.mcap'  # parent folders are created
+    recorder = _recorder(ros_context, path, ['joint_states', CUSTOM_TOPIC])
+    publisher_node = Node('publisher', context=ros_context)
+    executor = SingleThreadedExecutor(context=ros_context)
+    executor.add_node(recorder)
+    executor.add_node(publisher_node)
+    try:
+        _publish_both(executor, publisher_node)
+        _spin_until(executor, lambda: recorder.message_count >= 2 * MESSAGES, 10.0,
+                    'the messages to arrive')
+    finally:
+        executor.remove_node(recorder)
+        recorder.destroy_node()
+        recorder.destroy_node()  # idempotent
+        publisher_node.destroy_node()
+        executor.shutdown()
+    assert recorder.statistics['message_count'] == 2 * MESSAGES
+    recorded = _read_with_mcap(path)
+    assert set(recorded) == {'/joint_states', '/custom/point'}
+    type_name, joint_states = recorded['/joint_states']
+    assert type_name == 'sensor_msgs/msg/JointState'
+    assert [message.position[0] for message in joint_states] == list(range(MESSAGES))
+    type_name, points = recorded['/custom/point']
+    assert type_name == 'geometry_msgs/msg/Point'
+    assert [(message.x, message.y, message.z) for message in points] == \
+        [(float(index), -1.0, 2.0) for index in range(MESSAGES)]
+    assert _read_with_rosbags(path) == {
+        '/joint_states': ('sensor_msgs/msg/JointState', MESSAGES),
+        '/custom/point': ('geometry_msgs/msg/Point', MESSAGES)}
+
+
+def test_by_default_it_records_the_nodes_topics_in_its_namespace_and_clock_at_the_root(
+        ros_context, tmp_path):
+    path = tmp_path / 'run.mcap'
+    recorder = _recorder(ros_context, path, namespace='crane1')
+    recorder.destroy_node()
+    assert set(_read_with_rosbags(path)) == {
+        '/clock', '/diagnostics', '/crane1/joint_states', '/crane1/plant/disturbance',
+        '/crane1/reference', '/crane1/reference_stamped', '/crane1/effort_controller/commands',
+        '/crane1/controller/theta_hat', '/crane1/controller/disturbance_estimate',
+        '/crane1/controller/state'}
+
+
+def test_an_existing_output_file_is_refused_and_left_as_it_was(ros_context, tmp_path):
+    path = tmp_path / 'run.mcap'
+    path.write_bytes(b'an earlier recording')
+    with pytest.raises(ConfigError, match='already exists'):
+        _recorder(ros_context, path)
+    assert path.read_bytes() == b'an earlier recording'
+
+
+def test_the_executable_exits_with_status_2_on_an_existing_output(tmp_path):
+    path = tmp_path / 'run.mcap'
+    path.write_bytes(b'keep me')
+    completed = subprocess.run([_executable('recorder'), '--ros-args', '-p',
+                                f'output:={path}'], capture_output=True, text=True, timeout=60)
+    assert completed.returncode == 2, completed.stdout + completed.stderr
+    assert f'output {path} already exists' in completed.stderr
+    assert path.read_bytes() == b'keep me'
+
+
+@pytest.mark.parametrize('signals', [('SIGINT',), ('SIGTERM',), ('SIGINT', 'SIGINT')])
+def test_the_executable_stopped_by_signals_leaves_a_valid_mcap_with_every_message(
+        ros_context, tmp_path, signals):
+    path = tmp_path / 'run.mcap'
+    assert os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] == 'LOCALHOST'  # conftest
+    process = subprocess.Popen(
+        [_executable('recorder'), '--ros-args', '-p', f'output:={path}',
+         '-p', f'topics:=[joint_states, {CUSTOM_TOPIC}]'],
+        stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    publisher_node = Node('publisher', context=ros_context)
+    executor = SingleThreadedExecutor(context=ros_context)
+    executor.add_node(publisher_node)
+    try:
+        _publish_both(executor, publisher_node)
+        executor.spin_until_future_complete(Future(), 1.0)  # delivered (reliable, localhost)
+        assert process.poll() is None
+        for index, name in enumerate(signals):
+            if index:
+                time.sleep(0.2)
+            process.send_signal(getattr(signal, name))
+        output, _ = process.communicate(timeout=30)
+    finally:
+        if process.poll() is None:
+            process.kill()
+            process.communicate()
+        publisher_node.destroy_node()
+        executor.shutdown()
+    assert process.returncode == 0, output
+    for failure in ('Traceback', 'FATAL', 'terminate called'):
+        assert failure not in output, output
+    assert f'to {path}' in output and f'recorded {2 * MESSAGES} messages' in output, output
+    assert _read_with_rosbags(path) == {
+        '/joint_states': ('sensor_msgs/msg/JointState', MESSAGES),
+        '/custom/point': ('geometry_msgs/msg/Point', MESSAGES)}
+    type_name, points = _read_with_mcap(path)['/custom/point']
+    assert [message.x for message in points] == [float(index) for index in range(MESSAGES)]
