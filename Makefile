@@ -14,10 +14,13 @@ export MPLBACKEND ?= Agg
 .PHONY: demo test lint bench robustness install clean
 
 install: $(STAMP)
+	$(BIN)/python -m crane_adaptive.ament_layout --prefix $(VENV)
 
 # The simulator's hot path (crane_adaptive/core) is compiled in place with mypyc from the same
 # sources (MYPYC=0 installs pure Python). A compiled module shadows its .py, so the build is
 # redone whenever a core source changes, and a stale one is refused at import.
+# crane_adaptive.ament_layout then gives the venv what `ros2 run` and `ros2 launch` look for
+# (lib/crane_adaptive/<script>, the ament index, share/crane_adaptive), as colcon would.
 MYPYC ?= 1
 CORE_SOURCES := $(wildcard crane_adaptive/core/*.py)
 COMPILED := crane_adaptive/core/*.so crane_adaptive_core__mypyc.*.so
@@ -28,6 +31,7 @@ $(STAMP): requirements.txt setup.py setup.cfg pyproject.toml package.xml $(CORE_
 	rm -f $(COMPILED)
 	CRANE_ADAPTIVE_MYPYC=$(MYPYC) $(BIN)/python -m pip install --quiet \
 		--disable-pip-version-check --no-deps --no-build-isolation -e .
+	$(BIN)/python -m crane_adaptive.ament_layout --prefix $(VENV)
 	touch $(STAMP)
 
 demo: $(STAMP)

@@ -1,28 +1,101 @@
 """
-Start the plant, reference and controller with config/paper.yaml (a full ROS 2 install).
+Start the simulated crane: plant, reference and controller, optionally recorded.
 
-    ros2 launch crane_adaptive crane_sim.launch.py
+    ros2 launch crane_adaptive crane_sim.launch.py [params_file:=FILE] [duration:=S]
+        [controller_kind:=adaptive|oracle|frozen|lqr|energy] [clock:=lockstep|wall]
+        [namespace:=NS] [record:=PATH.mcap]
 
-The nodes run in lockstep on simulated time: the plant publishes /clock, the controller pairs
-each joint state with the set-point of the same stamp. Without launch, ``bringup`` runs the same
-composition in one process.
+``clock:=lockstep`` (the default): the nodes run on simulated time, the plant publishes /clock
+and waits for each step's command, the controller pairs each joint state with the set-point of
+the same stamp; as fast as the loop goes, the same numbers every run. ``clock:=wall``: the
+system clock, the plant at ``simulation.rate`` with the last command held.
+
+``duration`` (default: the params file's ``simulation.duration``) is given to every node.
+``record:=PATH`` starts the ``recorder`` on every topic, and the plant 2 s after it; in
+lockstep the plant then waits for both the controller and the recorder, so the first steps are
+recorded. The launch ends when
+the plant does (at the end of the simulation): the other nodes get SIGINT and stop cleanly.
+Without launch, ``bringup`` runs the same composition in one process.
 """
 
-import os
-
-from ament_index_python.packages import get_package_share_directory
 from launch import LaunchDescription
+from launch.actions import DeclareLaunchArgument, EmitEvent, OpaqueFunction
+from launch.actions import RegisterEventHandler, TimerAction
+from launch.event_handlers import OnProcessExit, OnProcessStart
+from launch.events import Shutdown
+from launch.substitutions import LaunchConfiguration, PathJoinSubstitution
 from launch_ros.actions import Node
+from launch_ros.substitutions import FindPackageShare
+
+CLOCKS = ('lockstep', 'wall')
+RECORDER_HEAD_START = 2.0  # s from the recorder's start to the plant's: DDS discovery
+
+
+def launch_nodes(context):
+    """Build the nodes from the argument values."""
+    def argument(name):
+        return LaunchConfiguration(name).perform(context).strip()
+
+    clock = argument('clock')
+    if clock not in CLOCKS:
+        raise RuntimeError(f'clock:={clock} is not one of {", ".join(CLOCKS)}')
+    lockstep = clock == 'lockstep'
+    record = argument('record')
+    namespace = argument('namespace')
+    common = {'use_sim_time': lockstep}
+    if argument('duration'):
+        common['simulation.duration'] = float(argument('duration'))
+    params_file = argument('params_file')
+
+    def node(executable, *overrides, **options):
+        return Node(package='crane_adaptive', executable=executable, name=executable,
+                    namespace=namespace, output='screen',
+                    parameters=[params_file, common, *overrides], **options)
+
+    plant_parameters = {'lockstep': lockstep}
+    if lockstep and record:
+        plant_parameters['min_subscribers'] = 2  # the controller and the recorder
+    plant = node('plant', plant_parameters)
+    actions = [
+        node('reference'),
+        node('controller', {'controller_kind': argument('controller_kind'),
+                            'reference_sync': lockstep}),
+        RegisterEventHandler(OnProcessExit(
+            target_action=plant,
+            on_exit=[EmitEvent(event=Shutdown(reason='simulation finished'))])),
+    ]
+    if not record:
+        return [plant] + actions
+    # The plant waits for the recorder's joint_states subscription, not for its others:
+    # starting it once the recorder has discovered the other nodes records the first steps.
+    recorder = Node(package='crane_adaptive', executable='recorder', name='recorder',
+                    namespace=namespace, output='screen',
+                    parameters=[{'use_sim_time': lockstep, 'output': record}])
+    return [recorder, RegisterEventHandler(OnProcessStart(
+        target_action=recorder,
+        on_start=[TimerAction(period=RECORDER_HEAD_START, actions=[plant])]))] + actions
 
 
 def generate_launch_description():
-    params = os.path.join(get_package_share_directory('crane_adaptive'), 'config', 'paper.yaml')
-    sim = {'use_sim_time': True}
+    """Declare the arguments; the nodes are built once their values are known."""
     return LaunchDescription([
-        Node(package='crane_adaptive', executable='plant', name='plant', output='screen',
-             parameters=[params, sim, {'lockstep': True}]),
-        Node(package='crane_adaptive', executable='reference', name='reference',
-             output='screen', parameters=[params, sim]),
-        Node(package='crane_adaptive', executable='controller', name='controller',
-             output='screen', parameters=[params, sim, {'reference_sync': True}]),
+        DeclareLaunchArgument(
+            'params_file', description='ROS 2 params file for every node',
+            default_value=PathJoinSubstitution(
+                [FindPackageShare('crane_adaptive'), 'config', 'paper.yaml'])),
+        DeclareLaunchArgument(
+            'duration', default_value='',
+            description="simulated seconds (simulation.duration); '' keeps the params file's"),
+        DeclareLaunchArgument(
+            'controller_kind', default_value='adaptive',
+            description='adaptive, or a baseline: oracle, frozen, lqr, energy'),
+        DeclareLaunchArgument(
+            'clock', default_value='lockstep', choices=list(CLOCKS),
+            description='lockstep: simulated time, deterministic; wall: the system clock'),
+        DeclareLaunchArgument('namespace', default_value='',
+                              description='namespace of every node and its topics'),
+        DeclareLaunchArgument(
+            'record', default_value='',
+            description="MCAP file to record every topic to ('' records nothing)"),
+        OpaqueFunction(function=launch_nodes),
     ])

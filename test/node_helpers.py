@@ -190,6 +190,10 @@ class RecordingPublisher:
         self.messages.append(self.decode(data))
         self.publisher.publish(data)
 
+    def __getattr__(self, name: str):
+        """Everything else (wait_for_all_acked, counts) is the real publisher's."""
+        return getattr(self.publisher, name)
+
 
 def count_callbacks(node) -> dict:
     """

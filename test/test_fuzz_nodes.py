@@ -517,7 +517,8 @@ def test_random_messages_over_dds_to_a_running_controller(ros_context, record_pr
                        what='two more /diagnostics reports')
     counts['commands'] = len(commands)
     assert counts['cases'] >= 4 and counts['messages'] >= 200
-    assert commands == published
+    # The last one is the safe command sent as the controller was destroyed, after the fuzzer.
+    assert commands == published[:-1] and published[-1] == [0.0]
     for command in commands:
         assert len(command) == 1 and math.isfinite(command[0]) and \
             abs(command[0]) <= MAX_EFFORT, command

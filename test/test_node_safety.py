@@ -147,9 +147,9 @@ def test_malformed_joint_states_are_dropped_with_a_warning_and_no_command(rig):
     assert len(bench.sample(stamp, [0.0, 0.0])) == 1
     drops_logged = len(warnings_of(bench.log, 'sample dropped'))
     for name, position, velocity, names, offset, reason in MALFORMED:
-        refused, since = controller.refused, len(bench.diagnostics)
+        refused, since = controller.supervisor.refused, len(bench.diagnostics)
         assert bench.sample(stamp + offset, position, velocity, names=names) == [], name
-        assert controller.refused == refused + 1 and reason in controller.last_reason, name
+        assert controller.supervisor.refused == refused + 1 and reason in controller.supervisor.last_reason, name
         report = bench.wait_for_status(WARN, reason, since)
         assert 'samples dropped' in report.message, name
         stamp += PERIOD  # the next valid sample: exactly one command
@@ -178,7 +178,7 @@ def test_a_repeated_sample_gets_the_same_command_again(rig):
     first = bench.sample(START, [0.0, 0.0], [0.1, 0.0])
     again = bench.sample(START, [0.0, 0.0], [0.1, 0.0])  # a lockstep plant repeating a step
     assert first == again and len(first) == 1 and first[0] != 0.0
-    assert bench.controller.refused == 0
+    assert bench.controller.supervisor.refused == 0
 
 
 # -- restarts ---------------------------------------------------------------------------------
@@ -220,7 +220,7 @@ def test_positions_only_are_refused_with_the_parameter_to_set(rig):
     assert bench.sample(START, [0.0, 0.0], velocity=[]) == []
     report = bench.wait_for_status(WARN, 'velocity_source')
     assert 'safety.velocity_source:=filtered_derivative' in report.message
-    assert 'safety.velocity_source:=filtered_derivative' in bench.controller.last_reason
+    assert 'safety.velocity_source:=filtered_derivative' in bench.controller.supervisor.last_reason
     assert bench.commands == []
 
 
@@ -258,7 +258,7 @@ def test_positions_only_close_the_loop_with_the_filtered_derivative(rig):
     assert controller.count_publishers('/crane/joint_states') == 1
     plant.start()
     rig.spin_until(lambda: plant.finished, timeout=60.0, what='the run to finish')
-    assert not plant.failed and controller.refused == 0
+    assert not plant.failed and controller.supervisor.refused == 0
     steps = int(round(duration * 100.0)) + 1
     assert len(relay.positions) == plant.steps_published == steps == len(theta_hat.messages)
     # The library run with the same setting (its loop ignores the measured velocities).
@@ -311,7 +311,7 @@ def test_stale_input_gives_the_safe_command_until_valid_input_returns(rig, safe_
     since = len(bench.diagnostics)
     drive(0.3)
     bench.wait_for_status(OK, 'running', since)
-    assert controller.loop.mode == RUNNING and controller.safe_timer is None
+    assert controller.loop.mode == RUNNING and not controller.supervisor.sending_safe
     # Normal commands again: one per sample, the controller's own.
     before = len(bench.commands)
     normal = bench.sample(clock.now().nanoseconds, [0.2, 0.0], [speed, 0.0])
@@ -365,7 +365,7 @@ def test_samples_after_a_long_gap_are_controlled(rig):
     for step in range(3):
         (command,) = bench.sample(later + step * PERIOD, [0.2, 0.0], [0.0, 0.0])
         assert math.isfinite(command)
-    assert bench.controller.loop.mode == RUNNING and bench.controller.refused == 0
+    assert bench.controller.loop.mode == RUNNING and bench.controller.supervisor.refused == 0
 
 
 # -- effort limit -----------------------------------------------------------------------------
@@ -415,7 +415,7 @@ def test_a_bad_reference_is_ignored_and_the_previous_set_point_kept(rig):
         topic = topics.REFERENCE_STAMPED if name.startswith('stamped') else topics.REFERENCE
         since = len(bench.diagnostics)
         bench.publish(topic, data)
-        assert reason in controller.last_reason, name
+        assert reason in controller.supervisor.last_reason, name
         assert controller.loop.setpoint == 1.0, name
         bench.wait_for_status(WARN, reason, since)
         (command,) = bench.sample(stamp, [x[0], x[2]], [x[1], x[3]])

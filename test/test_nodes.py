@@ -119,9 +119,10 @@ def test_a_remapped_controller_closes_the_loop_like_a_hardware_driver(ros_contex
     reference = ReferenceNode(context=ros_context, parameter_overrides=overrides)
     controller = ControllerNode(context=ros_context, cli_args=remap,
                                 parameter_overrides=overrides)
-    outputs = []
-    publish = controller._publish
-    controller._publish = lambda output: (outputs.append(output.theta_hat), publish(output))
+    outputs, forces = [], []
+    publish = controller._publish_command
+    controller._publish_command = lambda output: (outputs.append(output.theta_hat),
+                                                  forces.append(output.force), publish(output))
     executor = make_executor('events', ros_context)
     for node in (plant, reference, controller):
         executor.add_node(node)
@@ -135,8 +136,10 @@ def test_a_remapped_controller_closes_the_loop_like_a_hardware_driver(ros_contex
             executor.remove_node(node)
             node.destroy_node()
     library = simulate(CraneConfig(), duration=5.0, rate=RATE)
-    assert plant.steps_published == len(library.log) == len(outputs)
-    np.testing.assert_allclose(np.array(outputs), library.theta_hat, rtol=1e-9)
+    # one command per step, then the safe command (zero) when the controller is destroyed
+    assert plant.steps_published == len(library.log) == len(outputs) - 1
+    assert forces[-1] == 0.0 and abs(forces[-2]) > 0.0
+    np.testing.assert_allclose(np.array(outputs[:-1]), library.theta_hat, rtol=1e-9)
     assert plant.simulator.state[0] == pytest.approx(library['q1'][-1], abs=0.05)
 
 

@@ -28,7 +28,10 @@ brake that decelerates the trolley to rest) and reports why in :attr:`mode`:
 - ``fault``: |q2| > ``safety.swing_limit``; it clears once |q2| < 0.9 swing_limit;
 - ``stale``: no valid measurement for ``safety.input_timeout`` (see :meth:`on_silence`);
 - ``fault`` too if the law fails numerically (only at settings pushed to their extremes): the
-  controller restarts from theta_hat(t0) and the safe command goes out for that sample.
+  controller restarts from theta_hat(t0) and the safe command goes out for that sample;
+- ``stopping``: the controller was told to stop (:meth:`begin_stop`: a signal, a lifecycle
+  deactivate); every sample gets the safe command until :meth:`stopped`, and :meth:`resume`
+  starts commanding again with fresh filters and the theta_hat it had.
 
 The command filter of (3.22) is told the force actually sent, so the estimator stays consistent.
 With ``safety.velocity_source = filtered_derivative`` the velocities are estimated from the
@@ -46,7 +49,10 @@ from .filters import FirstOrderHoldCoefficients, HighPassFilter
 
 NANOSECONDS = 1_000_000_000
 FAULT_CLEAR_FRACTION = 0.9  # hysteresis: a swing fault clears below 0.9 swing_limit
-RUNNING, FAULT, STALE, IDLE = 'running', 'fault', 'stale', 'idle'
+RUNNING, FAULT, STALE, IDLE, STOPPING = 'running', 'fault', 'stale', 'idle', 'stopping'
+# A braking stop ends once the brake is in its last step (|v| <= deceleration * period, where
+# the brake's force is below m a), or after this long at the latest; then the force is zero.
+BRAKE_STOP_LIMIT = 10.0  # s
 
 
 class SafeCommand:
@@ -82,12 +88,13 @@ class SafeCommand:
 class ControlLoop:
     """Supervised ``controller.update`` calls (see the module docstring)."""
 
-    def __init__(self, factory: Callable[[], CraneController], nominal_period: float,
+    def __init__(self, factory: Callable[[tuple[float, float] | None], CraneController],
+                 nominal_period: float,
                  reference_sync: bool = False, safety: SafetyParameters | None = None) -> None:
         if not nominal_period > 0.0:
             raise ValueError(f'nominal period {nominal_period!r} must be positive')
-        self.factory = factory
-        self.controller: CraneController = factory()
+        self.factory = factory  # factory(theta_0): theta_0 None is controller.initial_estimate
+        self.controller: CraneController = factory(None)
         self.nominal_period: float = nominal_period
         self.reference_sync: bool = reference_sync
         limits = safety if safety is not None else SafetyParameters()
@@ -106,6 +113,8 @@ class ControlLoop:
         self.mode: str = IDLE
         self.reason: str = ''
         self.restarts: int = 0
+        self._stop_samples: int = 0
+        self._stop_done: bool = False
         self._clear()
 
     def _clear(self) -> None:
@@ -122,11 +131,76 @@ class ControlLoop:
 
     def restart(self, reason: str) -> None:
         """Start afresh: a new controller from theta_hat(t0), no history."""
-        self.controller = self.factory()
+        self.controller = self.factory(None)
         self.restarts += 1
-        self.mode = IDLE
-        self.reason = reason
+        if self.mode != STOPPING:  # a stop goes on through a restart
+            self.mode = IDLE
+            self.reason = reason
         self._clear()
+
+    def fail(self, reason: str) -> ControllerOutput:
+        """
+        Handle a failure outside the law (a bug, an unforeseen input): the safe command now,
+        and a restart from theta_hat(t0), since no state can be trusted after it.
+        """
+        velocity = self.last_velocity
+        self.restart(reason)
+        if self.mode == STOPPING:  # the stop ends here: nothing to brake on any more
+            self._stop_done = True
+            return self._send_stop(0.0)
+        self.mode = FAULT
+        return self._send_safe(velocity)
+
+    # -- stopping ----------------------------------------------------------------------
+    def begin_stop(self, reason: str) -> ControllerOutput:
+        """
+        Stop commanding: return the first safe command; every later sample gets one too.
+
+        With the zero safe command the stop is complete at once. The brake goes on braking
+        on the measured velocity until the trolley is at rest (see :meth:`stopped`).
+        """
+        if self.mode != STOPPING:
+            self.mode = STOPPING
+            self.reason = f'stopping: {reason}'
+            self._stop_samples = 0
+            self._stop_done = not self.safe_command.brake or self.last_stamp is None
+        return self._send_stop(self.last_velocity)
+
+    @property
+    def stopped(self) -> bool:
+        """Tell whether a stop is complete: its last command is zero force, the drive idle."""
+        return self.mode == STOPPING and self._stop_done
+
+    def finish_stop(self) -> ControllerOutput:
+        """End a stop at once (a bound on its time ran out): the final, zero-force command."""
+        if self.mode != STOPPING:
+            self.begin_stop('finished')
+        self._stop_done = True
+        return self._send_stop(0.0)
+
+    def resume(self) -> None:
+        """
+        Command again after a stop: fresh filters and history, the theta_hat of before.
+
+        The time of the stop is not integrated over (the filters restart from the next
+        sample), and the estimate is neither lost nor reset to theta_hat(t0).
+        """
+        theta = self.last_output.theta_hat if self.last_output is not None \
+            else self.controller.theta_hat
+        self.controller = self.factory(theta)
+        self.mode = IDLE
+        self.reason = ''
+        self._stop_samples = 0
+        self._stop_done = False
+        self._clear()
+
+    def _send_stop(self, velocity: float) -> ControllerOutput:
+        if not self._stop_done:
+            self._stop_samples += 1
+            at_rest = abs(velocity) <= self.safe_command.deceleration * self.nominal_period
+            self._stop_done = at_rest or \
+                self._stop_samples * self.nominal_period >= BRAKE_STOP_LIMIT
+        return self._send_safe(0.0 if self._stop_done else velocity)
 
     @property
     def waiting(self) -> bool:
@@ -193,6 +267,9 @@ class ControlLoop:
         last = self.last_stamp
         if last is None or now - last < self.timeout:
             return None
+        if self.mode == STOPPING:  # no velocity to brake on: the stop ends with zero force
+            self._stop_done = True
+            return self._send_stop(0.0)
         elapsed = (now - last) / NANOSECONDS
         if self.mode != STALE:
             self.mode = STALE
@@ -256,6 +333,8 @@ class ControlLoop:
         self.last_velocity = dq1
         if self.setpoint is None:
             self.setpoint = setpoint
+        if self.mode == STOPPING:
+            return self._send_stop(dq1)
         if abs(q2) > self.swing_limit or \
                 (self.mode == FAULT and abs(q2) >= FAULT_CLEAR_FRACTION * self.swing_limit):
             if self.mode != FAULT:

@@ -25,7 +25,7 @@ from .control import (
     AdaptiveController, ControllerOutput, CraneController, DIAGNOSTIC_LABELS, diagnostic_vector,
     IdealController)
 from .errors import SimulationDiverged
-from .loop import ControlLoop, FAULT, IDLE, NANOSECONDS, RUNNING, STALE
+from .loop import ControlLoop, FAULT, IDLE, NANOSECONDS, RUNNING, STALE, STOPPING
 from .model import CranePlant, Disturbance
 from .reference import SetpointGenerator
 from .transforms import State
@@ -160,7 +160,7 @@ class PlantSimulator:
         self._set_faults(config.faults)
 
 
-MODE_CODES = {RUNNING: 0.0, FAULT: 1.0, STALE: 2.0, IDLE: 3.0}
+MODE_CODES = {RUNNING: 0.0, FAULT: 1.0, STALE: 2.0, IDLE: 3.0, STOPPING: 4.0}
 NO_ESTIMATE = (math.nan, math.nan)  # the log's theta_hat before anything was sent
 NO_DIAGNOSTICS: tuple[float, ...] = (0.0,) * len(DIAGNOSTIC_LABELS)
 
@@ -170,8 +170,13 @@ def make_loop(config: CraneConfig, controller_kind: str = 'adaptive', rate: floa
     """Build the supervised loop around ``make_controller(controller_kind, config)``."""
     frequency = config.simulation.rate if rate is None else rate
     # ControlLoop builds its first controller at once, so an unknown kind fails here.
-    return ControlLoop(lambda: make_controller(controller_kind, config), 1.0 / frequency,
-                       reference_sync, config.safety)
+
+    def factory(theta_0: tuple[float, float] | None) -> CraneController:
+        if theta_0 is None:
+            return make_controller(controller_kind, config)
+        kept = replace(config, controller=replace(config.controller, initial_estimate=theta_0))
+        return make_controller(controller_kind, kept)
+    return ControlLoop(factory, 1.0 / frequency, reference_sync, config.safety)
 
 
 def simulate(config: CraneConfig, duration: float | None = None, rate: float | None = None,

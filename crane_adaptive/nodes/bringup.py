@@ -82,8 +82,10 @@ class Bringup:
             self.plant = self._add(PlantNode(context=context, parameter_overrides=overrides))
             self.reference = self._add(ReferenceNode(context=context,
                                                      parameter_overrides=overrides))
-            self.controller = self._add(ControllerNode(context=context,
-                                                       parameter_overrides=overrides))
+            # the plant's autostart (lockstep) is off; the controller's (lifecycle) is on
+            self.controller = self._add(ControllerNode(
+                context=context,
+                parameter_overrides=overrides + [Parameter('autostart', value=True)]))
             if record_path is not None:
                 from rclpy.node import Node
                 recorder_node = self._add(Node('recorder', context=context,

@@ -25,12 +25,25 @@ are those of :class:`ControlLoop` (docs/robustness.md). A refused sample (malfor
 implausible, out of order) is dropped with a throttled warning and changes nothing; stamps
 jumping back by ``safety.restart_jump`` or more restart the controller from theta_hat(t0).
 Without velocities in joint_states, set ``safety.velocity_source:=filtered_derivative``.
+
+It is a managed node (REP-2002, ``rclpy.lifecycle``): *configure* validates the parameters,
+builds the loop and the subscriptions; *activate* starts commanding; *deactivate* sends the
+safe command (with the brake: brakes the trolley to rest on the measured velocity, then zero),
+stops commanding and keeps theta_hat, which the next *activate* starts from; *cleanup* drops
+the loop; *shutdown* stops like deactivate from any state and ends the process. With
+``autostart`` (default) it configures and activates itself at start. On SIGINT or SIGTERM
+(:func:`runtime.run_nodes`), or when the node is destroyed while commanding, it stops the same
+way and waits (at most ``STOP_DELIVERY_TIMEOUT`` s) until the drive's subscription has
+acknowledged the last command. All decisions are the core's :class:`Supervisor`; this module
+maps messages, timers and transitions to it.
 """
 
 import math
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
-from rclpy.node import Node
+from rclpy.duration import Duration
+from rclpy.lifecycle import LifecycleNode, LifecycleState, TransitionCallbackReturn
+from rclpy.task import Future
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64, Float64MultiArray
 
@@ -38,10 +51,11 @@ from .parameters import joint_names_check, NodeParameter, NodeParameters, positi
 from .runtime import follow_clock, quiet_after_shutdown
 from .wire import decode_float64, float64_encoder, JointStateDecoder, labelled_array_encoder
 from .. import topics
-from ..core.config import Bound, CraneConfig
-from ..core.control import DIAGNOSTIC_LABELS, diagnostic_vector, InvalidMeasurement
-from ..core.loop import ControlLoop, FAULT, RUNNING, STALE
+from ..core.config import Bound, ConfigError, CraneConfig
+from ..core.control import DIAGNOSTIC_LABELS, diagnostic_vector
+from ..core.loop import BRAKE_STOP_LIMIT
 from ..core.simulator import CONTROLLER_KINDS, make_loop
+from ..core.supervisor import Supervisor
 
 QOS_DEPTH = 10
 # A controller that falls behind must act on the newest joint state, not work through a
@@ -49,6 +63,8 @@ QOS_DEPTH = 10
 JOINT_STATE_DEPTH = 1
 NANOSECONDS = 1_000_000_000
 STATUS_NAME = 'crane_adaptive: controller'
+STOP_DELIVERY_TIMEOUT = 1.0  # s to wait for the drive to acknowledge the last command
+LEVELS = {0: DiagnosticStatus.OK, 1: DiagnosticStatus.WARN, 2: DiagnosticStatus.ERROR}
 
 
 def controller_parameters() -> list:
@@ -69,67 +85,205 @@ def controller_parameters() -> list:
                       'latest set-point of either topic.'),
         NodeParameter('diagnostics_period', 1.0, 'Seconds between /diagnostics messages.',
                       positive_check, Bound(low=0.0, low_inclusive=False)),
+        NodeParameter('autostart', True,
+                      'Configure and activate at start (false: wait for the lifecycle '
+                      'transitions, e.g. ros2 lifecycle set /controller configure).'),
     ]
 
 
-class ControllerNode(Node):
-    """The adaptive controller (see the module docstring)."""
+class ControllerNode(LifecycleNode):
+    """The adaptive controller as a managed node (see the module docstring)."""
 
     def __init__(self, **kwargs) -> None:
         super().__init__('controller', **kwargs)
         self.parameters = NodeParameters(self, controller_parameters(), self._reconfigure)
         follow_clock(self)
-        self.loop = self._new_loop(self.parameters.config)
-        self.samples = 0
-        self.refused = 0
-        self.last_reason = ''
-        self.last_valid_time: float | None = None
-        self.restarts_seen = 0
-        self.safe_timer = None
+        self.supervisor: Supervisor | None = None
+        self.commanding = False  # active, or finishing a stop
+        self.done = Future()  # completed at the shutdown transition (the process then ends)
+        self._inputs: list = []
+        self.watch_timer = None
         self.level = DiagnosticStatus.WARN
-        self.status_message = 'waiting for the first valid joint state'
-        self._joint_indices: tuple | None = None
-        self._joint_names_seen: tuple | None = None
-
+        self.status_message = 'unconfigured'
         self._make_codecs()
+        # The command goes out through a plain publisher, not a lifecycle one: the safe command
+        # of a deactivate or shutdown must still reach the drive while the node leaves active.
         self.command_publisher = self.create_publisher(
             Float64MultiArray, topics.relative(topics.EFFORT_COMMANDS), QOS_DEPTH)
-        self.theta_hat_publisher = self.create_publisher(
+        self.theta_hat_publisher = self.create_lifecycle_publisher(
             Float64MultiArray, topics.relative(topics.THETA_HAT), QOS_DEPTH)
-        self.disturbance_publisher = self.create_publisher(
+        self.disturbance_publisher = self.create_lifecycle_publisher(
             Float64, topics.relative(topics.DISTURBANCE_ESTIMATE), QOS_DEPTH)
-        self.state_publisher = self.create_publisher(
+        self.state_publisher = self.create_lifecycle_publisher(
             Float64MultiArray, topics.relative(topics.CONTROLLER_STATE), QOS_DEPTH)
         self.diagnostics_publisher = self.create_publisher(
             DiagnosticArray, topics.DIAGNOSTICS, QOS_DEPTH)
-        self.create_subscription(JointState, topics.relative(topics.JOINT_STATES),
-                                 self._on_joint_state, JOINT_STATE_DEPTH, raw=True)
-        self.create_subscription(JointState, topics.relative(topics.REFERENCE_STAMPED),
-                                 self._on_stamped_reference, QOS_DEPTH, raw=True)
-        if not self.loop.reference_sync:
-            self.create_subscription(Float64, topics.relative(topics.REFERENCE),
-                                     self._on_reference, QOS_DEPTH, raw=True)
-        self._samples_seen = 0
-        self.input_timer = self.create_timer(
-            0.25 * self.parameters.config.safety.input_timeout, self._watch_input)
         self.diagnostics_timer = self.create_timer(
             self.parameters.values['diagnostics_period'], self._publish_diagnostics)
+        if self.parameters.values['autostart']:
+            self._autostart()
 
-    def _new_loop(self, config: CraneConfig) -> ControlLoop:
+    def _autostart(self) -> None:
+        if self.trigger_configure() != TransitionCallbackReturn.SUCCESS:
+            raise ConfigError(f'configure failed: {self.status_message}')
+        if self.trigger_activate() != TransitionCallbackReturn.SUCCESS:
+            raise ConfigError(f'activate failed: {self.status_message}')
+
+    @property
+    def loop(self):
+        """The supervised control loop (None while unconfigured)."""
+        return None if self.supervisor is None else self.supervisor.loop
+
+    # -- lifecycle ---------------------------------------------------------------------
+    def on_configure(self, state: LifecycleState) -> TransitionCallbackReturn:
+        """Validate the parameters, build the loop and the subscriptions."""
+        try:
+            config = CraneConfig.from_parameters(self.parameters.config.to_parameters())
+            self.supervisor = self._new_supervisor(config)
+        except (ConfigError, ValueError, ArithmeticError) as error:
+            self.status_message = f'invalid parameters: {error}'
+            self.get_logger().error(f'configure failed: {error}')
+            return TransitionCallbackReturn.FAILURE
+        self._inputs = [
+            self.create_subscription(JointState, topics.relative(topics.JOINT_STATES),
+                                     self._on_joint_state, JOINT_STATE_DEPTH, raw=True),
+            self.create_subscription(JointState, topics.relative(topics.REFERENCE_STAMPED),
+                                     self._on_stamped_reference, QOS_DEPTH, raw=True)]
+        if not self.supervisor.loop.reference_sync:
+            self._inputs.append(self.create_subscription(
+                Float64, topics.relative(topics.REFERENCE), self._on_reference, QOS_DEPTH,
+                raw=True))
+        self.watch_timer = self.create_timer(self.supervisor.watch_period, self._watch)
+        self._update_status()
+        return super().on_configure(state)
+
+    def on_activate(self, state: LifecycleState) -> TransitionCallbackReturn:
+        """Start commanding (after a deactivate: from the theta_hat it had)."""
+        if self.supervisor.stopping:
+            if not self.supervisor.stopped:
+                self._publish_command(self.supervisor.finish_stop())
+            self.supervisor.resume()
+            self.get_logger().info('activated: commanding again from theta_hat = '
+                                   f'{list(self.supervisor.loop.controller.theta_hat)}')
+        self.commanding = True
+        self._update_status()
+        return super().on_activate(state)
+
+    def on_deactivate(self, state: LifecycleState) -> TransitionCallbackReturn:
+        """Send the safe command and stop commanding; theta_hat is kept."""
+        self._begin_stop('deactivated')
+        return super().on_deactivate(state)
+
+    def on_cleanup(self, state: LifecycleState) -> TransitionCallbackReturn:
+        """Drop the loop and the subscriptions (unconfigured)."""
+        self._finish_stop()
+        self._release()
+        return super().on_cleanup(state)
+
+    def on_shutdown(self, state: LifecycleState) -> TransitionCallbackReturn:
+        """Stop safely from any state, release everything; the process then ends."""
+        if self.supervisor is not None and self.commanding:
+            self._begin_stop('shutdown')
+            self._finish_stop()
+        self._release()
+        if not self.done.done():
+            self.done.set_result(True)
+        return super().on_shutdown(state)
+
+    def on_error(self, state: LifecycleState) -> TransitionCallbackReturn:
+        """A transition failed: zero force if commanding, back to unconfigured."""
+        self.get_logger().error('lifecycle error processing: stopping with the safe command')
+        if self.supervisor is not None and self.commanding:
+            self._begin_stop('lifecycle error')
+            self._finish_stop()
+        self._release()
+        return TransitionCallbackReturn.SUCCESS
+
+    def stop_safely(self, spin) -> None:
+        """
+        Stop commanding before the process exits (SIGINT, SIGTERM, destruction).
+
+        ``spin(seconds)`` keeps the executor going meanwhile: a brake stop brakes on the
+        measured velocity until the trolley is at rest (at most BRAKE_STOP_LIMIT s plus the
+        input timeout). Then the final, zero command is sent and its delivery awaited.
+        """
+        supervisor = self.supervisor
+        if supervisor is None or not self.commanding:
+            return
+        self._begin_stop('the process is stopping')
+        limit = BRAKE_STOP_LIMIT + supervisor.loop.safety.input_timeout
+        waited = 0.0
+        while self.commanding and waited < limit and self.context.ok():
+            spin(0.01)
+            waited += 0.01
+        self._finish_stop()
+
+    def destroy_node(self) -> None:
+        """Stop commanding first (the safe command, delivered), then destroy the node."""
+        if self.commanding and self.context.ok():
+            self._begin_stop('the node is destroyed')
+            self._finish_stop()
+        super().destroy_node()
+
+    def _begin_stop(self, reason: str) -> None:
+        supervisor = self.supervisor
+        if supervisor is None or not self.commanding:
+            return
+        output = supervisor.begin_stop(reason)
+        self._publish_command(output)
+        self.get_logger().info(f'{reason}: safe command {output.force:g} N'
+                               + ('' if supervisor.stopped else ', braking to rest'))
+        self._after_stop_output()
+        self._update_status()
+
+    def _finish_stop(self) -> None:
+        """End a stop that is still braking (zero force), and wait for its delivery."""
+        if self.commanding and self.supervisor is not None and self.supervisor.stopping:
+            self._publish_command(self.supervisor.finish_stop())
+            self._after_stop_output()
+
+    def _after_stop_output(self) -> None:
+        if self.supervisor.stopped:
+            self.commanding = False
+            self._await_delivery()
+
+    @quiet_after_shutdown
+    def _await_delivery(self) -> None:
+        if not self.command_publisher.wait_for_all_acked(
+                Duration(nanoseconds=int(STOP_DELIVERY_TIMEOUT * NANOSECONDS))):
+            self.get_logger().warning(
+                f'the safe command was not acknowledged within {STOP_DELIVERY_TIMEOUT:g} s '
+                f'(no drive subscribed, or it is gone)')
+
+    def _release(self) -> None:
+        for subscription in self._inputs:
+            self.destroy_subscription(subscription)
+        self._inputs = []
+        if self.watch_timer is not None:
+            self.destroy_timer(self.watch_timer)
+            self.watch_timer = None
+        self.supervisor = None
+        self.commanding = False
+        self.status_message = 'unconfigured'
+
+    def _new_supervisor(self, config: CraneConfig) -> Supervisor:
         values = self.parameters.values
-        return make_loop(config, values['controller_kind'],
+        loop = make_loop(config, values['controller_kind'],
                          reference_sync=bool(values['reference_sync']))
+        return Supervisor(loop, values['joints'], 1.0 / config.simulation.rate, self._log)
+
+    def _log(self, event: str, text: str) -> None:
+        logger = self.get_logger()
+        if event == 'refused':
+            logger.warning(f'sample dropped: {text}', throttle_duration_sec=1.0)
+        elif event == 'restarted':
+            logger.warning(text)
+        elif event == 'safe_command':
+            logger.error(text, throttle_duration_sec=1.0)
+        else:
+            logger.error(text)
 
     # -- inputs ------------------------------------------------------------------------
-    def _joint_columns(self, names) -> tuple | None:
-        key = tuple(names)
-        if key != self._joint_names_seen:
-            self._joint_names_seen = key
-            wanted = self.parameters.values['joints']
-            self._joint_indices = tuple(key.index(name) for name in wanted) \
-                if all(name in key for name in wanted) else None
-        return self._joint_indices
-
     def _make_codecs(self) -> None:
         joints = self.parameters.values['joints']
         self.joint_state_decoder = JointStateDecoder(joints)
@@ -144,144 +298,74 @@ class ControllerNode(Node):
         try:
             return decode(data)
         except Exception as error:  # rclpy raises plain exceptions on malformed CDR
-            self._refuse(f'undecodable {topic} message: {error}')
+            self.supervisor.refuse(f'undecodable {topic} message: {error}')
+            self._update_status()
             return None
 
     def _on_joint_state(self, data: bytes) -> None:
+        if not self.commanding:
+            return
         decoded = self._decode(self.joint_state_decoder.decode, data, 'joint_states')
-        if decoded is None:
-            return
-        stamp, names, position, velocity, _ = decoded
-        columns = self._joint_columns(names)
-        if columns is None:
-            self._refuse(f'joint_states lacks the joints {list(self.parameters.values["joints"])}'
-                         f' (it has {list(names)})')
-            return
-        if len(position) != len(names):
-            self._refuse(f'joint_states needs a position per name; got {len(names)} names, '
-                         f'{len(position)} positions')
-            return
-        trolley, swing = columns
-        if len(velocity) == len(names):
-            x = (position[trolley], velocity[trolley], position[swing], velocity[swing])
-        elif self.loop.estimate_velocity:
-            x = (position[trolley], math.nan, position[swing], math.nan)
-        else:
-            self._refuse(f'joint_states needs a velocity per name; got {len(names)} names, '
-                         f'{len(velocity)} velocities (for a driver that publishes positions '
-                         f'only, set safety.velocity_source:=filtered_derivative)')
-            return
-        self._run(self.loop.on_measurement, stamp, x)
+        if decoded is not None:
+            stamp, names, position, velocity, _ = decoded
+            self._publish(self.supervisor.on_joint_state(stamp, names, position, velocity))
 
     def _on_reference(self, data: bytes) -> None:
         value = self._decode(decode_float64, data, 'reference')
         if value is not None:
-            self._run(self.loop.on_reference, value)
+            self._publish(self.supervisor.on_reference(value))
 
     def _on_stamped_reference(self, data: bytes) -> None:
         decoded = self._decode(self.reference_decoder.decode, data, 'reference_stamped')
-        if decoded is None:
-            return
-        stamp, _, position, _, _ = decoded
-        if len(position) < 1:
-            self._refuse('reference_stamped needs position[0] = x1d')
-            return
-        self._run(self.loop.on_reference, position[0], stamp)
-
-    def _run(self, handler, *arguments) -> None:
-        loop = self.loop
-        try:
-            output = handler(*arguments)
-        except InvalidMeasurement as error:
-            self._refuse(str(error))
-            return
-        if loop.restarts != self.restarts_seen:
-            self.restarts_seen = loop.restarts
-            self.get_logger().warning(f'controller restarted from theta_hat(t0): {loop.reason}')
-        if output is not None:
-            self.samples += 1
-            self._publish(output)
-            if loop.mode != RUNNING:
-                self.get_logger().error(f'safe command {output.force:g} N: {loop.reason}',
-                                        throttle_duration_sec=1.0)
-
-    def _refuse(self, reason: str) -> None:
-        self.refused += 1
-        self.last_reason = reason
-        self.get_logger().warning(f'sample dropped: {reason}', throttle_duration_sec=1.0)
-        self._update_status()
+        if decoded is not None:
+            self._publish(self.supervisor.on_stamped_reference(decoded[0], decoded[2]))
 
     # -- outputs -----------------------------------------------------------------------
-    @quiet_after_shutdown
     def _publish(self, output) -> None:
+        """Publish a command the supervisor gave (None: nothing due); refusals update status."""
+        supervisor = self.supervisor
+        if output is None:
+            if supervisor.refused:
+                self._update_status()
+            return
+        if not self.commanding:
+            return
+        self._publish_command(output)
+        if supervisor.stopping:
+            self._after_stop_output()
+        elif self.level != DiagnosticStatus.OK or supervisor.loop.mode != 'running':
+            self._update_status()
+
+    @quiet_after_shutdown
+    def _publish_command(self, output) -> None:
         self.command_publisher.publish(self.command_encoder.encode((output.force,)))
         self.theta_hat_publisher.publish(self.theta_hat_encoder.encode(output.theta_hat))
         self.disturbance_publisher.publish(
             self.float64_encoder.encode((output.disturbance_estimate,)))
         self.state_publisher.publish(self.state_encoder.encode(diagnostic_vector(output)))
-        if self.level != DiagnosticStatus.OK or self.loop.mode != RUNNING:
-            self._update_status()
 
-    def _now(self) -> float:
-        return self.get_clock().now().nanoseconds / NANOSECONDS
+    def _now(self) -> int:
+        return self.get_clock().now().nanoseconds
 
-    def _watch_input(self) -> None:
-        """
-        Note when valid samples last came (cheaper than a clock read per sample).
-
-        Once none has come for safety.input_timeout, start publishing the safe command every
-        control period. The age is measured on the node's clock, so a driver whose stamps are
-        on another clock (or offset) is judged by when its samples arrive.
-        """
-        if self.samples != self._samples_seen:
-            self._samples_seen = self.samples
-            self.last_valid_time = self._now()
-            if self.safe_timer is not None:
-                self.destroy_timer(self.safe_timer)
-                self.safe_timer = None
-        elif self._input_stale() and self.safe_timer is None and \
-                self.loop.last_stamp is not None:
-            self._publish_safe()
-            self.safe_timer = self.create_timer(1.0 / self.parameters.config.simulation.rate,
-                                                self._publish_safe)
+    def _watch(self) -> None:
+        supervisor = self.supervisor
+        if supervisor is None or not self.commanding:
+            return
+        period = supervisor.watch_period
+        self._publish(supervisor.watch(self._now()))
+        if self.supervisor is supervisor and supervisor.watch_period != period:
+            self.watch_timer.timer_period_ns = int(supervisor.watch_period * NANOSECONDS)
+            self.watch_timer.reset()
         self._update_status()
 
-    def _input_stale(self) -> bool:
-        last = self.last_valid_time
-        return last is not None and \
-            self._now() - last > self.parameters.config.safety.input_timeout
-
-    def _publish_safe(self) -> None:
-        """Publish the safe command of stale input (the loop's clock: the last stamp + age)."""
-        loop = self.loop
-        last_stamp, last_time = loop.last_stamp, self.last_valid_time
-        if self.samples != self._samples_seen:  # valid input is back
-            self._watch_input()
-            return
-        if last_stamp is None or last_time is None:
-            return
-        # last_valid_time is noted at a watchdog tick, up to input_timeout / 4 late: at least
-        # input_timeout has passed once the node judged the input stale.
-        age = int((self._now() - last_time) * NANOSECONDS)
-        output = loop.on_silence(last_stamp + max(age, loop.timeout))
-        if output is not None:
-            self._publish(output)
-
     def _status(self) -> tuple:
-        """(level, message): ERROR on a fault or stale input, WARN on dropped samples, else OK."""
-        timeout = self.parameters.config.safety.input_timeout
-        mode = self.loop.mode
-        if mode == FAULT:
-            # a swing fault, or the law failing numerically: the reason says which
-            return DiagnosticStatus.ERROR, f'fault, safe command: {self.loop.reason}'
-        if mode == STALE or (mode != RUNNING and self._input_stale()):
-            return DiagnosticStatus.ERROR, (f'no valid joint state for more than {timeout:g} s, '
-                                            f'safe command')
-        if self.refused:
-            return DiagnosticStatus.WARN, f'{self.refused} samples dropped: {self.last_reason}'
-        if self.last_valid_time is None:
-            return DiagnosticStatus.WARN, 'waiting for the first valid joint state'
-        return DiagnosticStatus.OK, 'running'
+        """(level, message) of the supervisor, or of the lifecycle state when not active."""
+        if self.supervisor is None:
+            return DiagnosticStatus.WARN, 'unconfigured'
+        if not self.commanding and not self.supervisor.stopping:
+            return DiagnosticStatus.WARN, 'inactive, not commanding'
+        level, message = self.supervisor.status(self._now())
+        return LEVELS[level], message
 
     def _update_status(self) -> None:
         """Publish /diagnostics now if the level changed."""
@@ -290,6 +374,7 @@ class ControllerNode(Node):
             self._publish_diagnostics(reset=False, level_message=(level, message))
         self.status_message = message
 
+    @quiet_after_shutdown
     def _publish_diagnostics(self, reset: bool = True,
                              level_message: tuple | None = None) -> None:
         self.level, self.status_message = \
@@ -297,20 +382,13 @@ class ControllerNode(Node):
         status = DiagnosticStatus(level=self.level, name=STATUS_NAME,
                                   message=self.status_message,
                                   hardware_id=self.get_fully_qualified_name())
-        output = self.loop.controller.last_output
-        theta = output.theta_hat if output is not None else (math.nan, math.nan)
-        status.values = [
-            KeyValue(key='controller_kind', value=self.parameters.values['controller_kind']),
-            KeyValue(key='samples', value=str(self.samples)),
-            KeyValue(key='samples_dropped', value=str(self.refused)),
-            KeyValue(key='mode', value=self.loop.mode),
-            KeyValue(key='restarts', value=str(self.loop.restarts)),
-            KeyValue(key='last_drop_reason', value=self.last_reason),
-            KeyValue(key='M_hat', value=repr(theta[0])),
-            KeyValue(key='m_hat', value=repr(theta[1])),
-        ]
-        if reset:  # a periodic report covers the samples dropped since the last one
-            self.refused = 0
+        status.values = [KeyValue(key='controller_kind',
+                                  value=self.parameters.values['controller_kind'])]
+        if self.supervisor is not None:
+            status.values += [KeyValue(key=key, value=value)
+                              for key, value in self.supervisor.report()]
+            if reset:  # a periodic report covers the samples dropped since the last one
+                self.supervisor.refused = 0
         array = DiagnosticArray(status=[status])
         array.header.stamp = self.get_clock().now().to_msg()
         self.diagnostics_publisher.publish(array)
@@ -318,18 +396,19 @@ class ControllerNode(Node):
     def _reconfigure(self, config: CraneConfig, names: set) -> None:
         """Restart the controller from theta_0 on a change of the law, model or gains."""
         if 'joints' in names:
-            self._joint_names_seen = None
             self._make_codecs()
-        if names & {'controller_kind', 'reference_sync'} or \
+        if self.supervisor is not None and (
+                names & {'controller_kind', 'reference_sync', 'joints'} or
                 any(name.startswith(('crane.', 'controller.', 'safety.', 'simulation.rate'))
-                    for name in names):
-            self.loop = self._new_loop(config)
-            self.restarts_seen = 0
+                    for name in names)):
+            stopping = self.supervisor.stopping
+            self.supervisor = self._new_supervisor(config)
+            if stopping:
+                self.supervisor.begin_stop('parameters changed while stopped')
             self.get_logger().warning('controller parameters changed: the controller restarts '
                                       'from theta_hat(t0) at the next joint state')
-        if 'safety.input_timeout' in names:
-            self.input_timer.timer_period_ns = int(
-                0.25 * NANOSECONDS * config.safety.input_timeout)
+        if self.watch_timer is not None and 'safety.input_timeout' in names:
+            self.watch_timer.timer_period_ns = int(self.supervisor.watch_period * NANOSECONDS)
         if 'diagnostics_period' in names:
             self.diagnostics_timer.timer_period_ns = int(
                 NANOSECONDS * self.parameters.values['diagnostics_period'])

@@ -26,12 +26,24 @@ on the published /clock, sees the input go stale.
 
 A command that is not exactly one finite number (one effort joint) is ignored with a throttled
 warning, and the last valid command is held.
+
+The drive watchdog models a drive's safe torque off: once commands have come, ``command_timeout``
+seconds (on the plant's clock) without a valid one set the force to zero with an ERROR log,
+until commands come again. 0 disables it: the last command is held for ever, as ros2_control's
+JointGroupEffortController does. In lockstep the plant does not advance without a command, so
+the watchdog only acts during a sensor dropout, when the controller's own safe command comes
+first (``safety.input_timeout`` < ``command_timeout``).
+
+Run as its own process (``ros2 run crane_adaptive plant``), it exits once the simulation has
+reached ``simulation.duration`` (with ``stop_at_duration``), status 0 (1 if it diverged), after
+its last messages have been acknowledged: so a launch can end with the simulation.
 """
 
 import math
 import time
 
 from rclpy.clock import Clock, ClockType
+from rclpy.duration import Duration
 from rclpy.node import Node
 from rclpy.task import Future
 from rclpy.time import Time
@@ -73,7 +85,13 @@ def plant_parameters() -> list:
                       'Lockstep: publish the first step as soon as a controller is connected '
                       '(false: wait for start()).'),
         NodeParameter('stop_at_duration', True,
-                      'Stop advancing once simulation.duration of simulated time has passed.'),
+                      'Stop advancing once simulation.duration of simulated time has passed '
+                      '(run as its own process: then exit).'),
+        NodeParameter('command_timeout', 1.0,
+                      'Drive watchdog: seconds without a valid command before the force is '
+                      'set to zero (safe torque off); 0 holds the last command for ever.',
+                      lambda value: None if isinstance(value, float) and 0.0 <= value < math.inf
+                      else 'must be a finite number >= 0', Bound(low=0.0)),
     ]
 
 
@@ -102,6 +120,8 @@ class PlantNode(Node):
         self.commands_received = 0
         self.commands_ignored = 0
         self.in_dropout = False
+        self.last_command_time: float | None = None  # plant clock [s]; the watchdog is armed
+        self.watchdog_tripped = False
 
         self.joint_state_encoder = joint_state_encoder(self.parameters.values['joints'])
         self.clock_encoder = clock_encoder()
@@ -170,6 +190,10 @@ class PlantNode(Node):
         force = values[0]
         self.command = force
         self.commands_received += 1
+        self.last_command_time = self._plant_time()
+        if self.watchdog_tripped:
+            self.watchdog_tripped = False
+            self.get_logger().info(f'commands are back: applying {force:g} N')
         if self.lockstep and self.awaiting_command:
             self.awaiting_command = False
             self._advance()
@@ -182,9 +206,27 @@ class PlantNode(Node):
         self._publish_step()
 
     # -- shared ------------------------------------------------------------------------
+    def _plant_time(self) -> float:
+        return self.simulator.time if self.sim_time else time.monotonic()
+
+    def _watch_commands(self) -> None:
+        """The drive watchdog (see the module docstring): zero force on a silent controller."""
+        timeout = self.parameters.values['command_timeout']
+        last = self.last_command_time
+        if timeout <= 0.0 or last is None or self.watchdog_tripped:
+            return
+        silent = self._plant_time() - last
+        if silent > timeout:
+            self.watchdog_tripped = True
+            self.get_logger().error(
+                f'drive watchdog: no valid command for {silent:.3f} s (command_timeout = '
+                f'{timeout:g} s): force {self.command:g} N -> 0 N (safe torque off)')
+            self.command = 0.0
+
     def _advance(self) -> None:
         if self.finished:
             return
+        self._watch_commands()
         try:
             self.simulator.advance(self.command)
         except SimulationDiverged as error:
@@ -228,6 +270,10 @@ class PlantNode(Node):
         self.steps_published += 1
         self.awaiting_command = self.lockstep and measured is not None
         self._published_at = time.monotonic()
+
+    def stop_safely(self, spin) -> None:
+        """Before the process exits: let subscribers acknowledge the last step (1 s at most)."""
+        self.joint_states_publisher.wait_for_all_acked(Duration(seconds=1))
 
     def _reconfigure(self, config: CraneConfig, names: set) -> None:
         """Apply crane and disturbance changes from the next step, from the current state."""

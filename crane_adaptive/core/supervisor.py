@@ -1,0 +1,223 @@
+"""
+What a controller node does around its :class:`ControlLoop`, without ROS.
+
+The ROS node only maps messages, timers and lifecycle transitions to this class; every decision
+is here, where it is unit-tested without DDS (docs/robustness.md):
+
+- **a joint state in**: the two joints are looked up by name, the arrays checked for length,
+  and the values handed to :meth:`ControlLoop.on_measurement`, the one place that validates a
+  sample. A refused message is counted with its reason and changes nothing else.
+- **the stale-input watchdog**: :meth:`watch`, called every :attr:`watch_period` seconds on
+  the node's clock, notes when valid samples last came; once none has come for
+  ``safety.input_timeout`` it returns the safe command, and :attr:`watch_period` becomes the
+  control period so that the node sends it at the control rate until input returns.
+- **the status** shown on /diagnostics (:meth:`status`, :meth:`report`).
+- **the safe stop** (:meth:`begin_stop`): whatever stops the controller (a signal, a lifecycle
+  deactivate or shutdown, a failure) gets the safe command from the loop, and with the brake
+  keeps braking on the measured velocity until the trolley is at rest; :attr:`stopped` tells
+  when the last command, zero force, has been given.
+- **a failure** inside the loop that is not a refusal (:meth:`handle` catches it): the safe
+  command, an error event, and a restart of the controller from theta_hat(t0).
+
+Events worth a log line go to ``log(event, text)``, ``event`` one of :data:`EVENTS`.
+"""
+
+import math
+from typing import Callable, Optional, Sequence
+
+from .control import ControllerOutput, InvalidMeasurement
+from .loop import ControlLoop, FAULT, RUNNING, STALE, STOPPING
+
+NANOSECONDS = 1_000_000_000
+OK, WARN, ERROR = 0, 1, 2  # the levels of diagnostic_msgs/DiagnosticStatus
+EVENTS = ('refused', 'restarted', 'safe_command', 'failed')
+WATCHES_PER_TIMEOUT = 4  # the watchdog looks every input_timeout / 4
+
+
+def _ignore(event: str, text: str) -> None:
+    pass
+
+
+class Supervisor:
+    """The supervision of one :class:`ControlLoop` (see the module docstring)."""
+
+    def __init__(self, loop: ControlLoop, joints: Sequence[str], control_period: float,
+                 log: Callable[[str, str], None] = _ignore) -> None:
+        self.loop = loop
+        self.joints = tuple(joints)
+        self.control_period = control_period
+        self.log = log
+        self.samples = 0  # commands computed from joint states
+        self.refused = 0  # messages refused since the last periodic report
+        self.last_reason = ''
+        self.last_valid_time: Optional[int] = None  # ns on the node's clock, noted by watch()
+        self.sending_safe = False  # the watchdog sends the safe command at the control rate
+        self._samples_seen = 0
+        self._restarts_seen = loop.restarts
+        self._names_seen: Optional[tuple] = None
+        self._columns: Optional[tuple] = None
+
+    # -- inputs ------------------------------------------------------------------------
+    def on_joint_state(self, stamp: int, names: Sequence[str], position: Sequence[float],
+                       velocity: Sequence[float]) -> Optional[ControllerOutput]:
+        """Take a joint state (stamp in ns); return the command to publish, if one is due."""
+        columns = self._joint_columns(names)
+        if columns is None:
+            return self.refuse(f'joint_states lacks the joints {list(self.joints)} '
+                               f'(it has {list(names)})')
+        if len(position) != len(names):
+            return self.refuse(f'joint_states needs a position per name; got {len(names)} '
+                               f'names, {len(position)} positions')
+        trolley, swing = columns
+        if len(velocity) == len(names):
+            x = (position[trolley], velocity[trolley], position[swing], velocity[swing])
+        elif self.loop.estimate_velocity:
+            x = (position[trolley], math.nan, position[swing], math.nan)
+        else:
+            return self.refuse(
+                f'joint_states needs a velocity per name; got {len(names)} names, '
+                f'{len(velocity)} velocities (for a driver that publishes positions only, set '
+                f'safety.velocity_source:=filtered_derivative)')
+        return self.handle(self.loop.on_measurement, stamp, x)
+
+    def on_reference(self, value: float, stamp: Optional[int] = None) -> Optional[
+            ControllerOutput]:
+        """Take a set-point x_1d (stamped in ns, or not); return a command if one is now due."""
+        return self.handle(self.loop.on_reference, value, stamp)
+
+    def on_stamped_reference(self, stamp: int, position: Sequence[float]) -> Optional[
+            ControllerOutput]:
+        """Take a reference_stamped message's stamp and positions (position[0] = x_1d)."""
+        if len(position) < 1:
+            return self.refuse('reference_stamped needs position[0] = x1d')
+        return self.on_reference(position[0], stamp)
+
+    def refuse(self, reason: str) -> None:
+        """Count a refused message with its reason (it changes nothing else)."""
+        self.refused += 1
+        self.last_reason = reason
+        self.log('refused', reason)
+        return None
+
+    def handle(self, handler: Callable, *arguments) -> Optional[ControllerOutput]:
+        """Run a loop handler: refusals counted, failures turned into the safe command."""
+        loop = self.loop
+        try:
+            output = handler(*arguments)
+        except InvalidMeasurement as error:
+            return self.refuse(str(error))
+        except Exception as error:  # a bug or an unforeseen input: never leave a force on
+            output = loop.fail(f'{type(error).__name__}: {error}')
+            self._restarts_seen = loop.restarts
+            self.log('failed', f'the control loop failed ({loop.reason}); safe command '
+                               f'{output.force:g} N, controller restarted from theta_hat(t0)')
+            self.samples += 1
+            return output
+        if loop.restarts != self._restarts_seen:
+            self._restarts_seen = loop.restarts
+            self.log('restarted', f'controller restarted from theta_hat(t0): {loop.reason}')
+        if output is not None:
+            self.samples += 1
+            if loop.mode != RUNNING and loop.mode != STOPPING:
+                self.log('safe_command', f'safe command {output.force:g} N: {loop.reason}')
+        return output
+
+    def _joint_columns(self, names: Sequence[str]) -> Optional[tuple]:
+        key = tuple(names)
+        if key != self._names_seen:
+            self._names_seen = key
+            self._columns = tuple(key.index(name) for name in self.joints) \
+                if all(name in key for name in self.joints) else None
+        return self._columns
+
+    # -- the stale-input watchdog ------------------------------------------------------
+    @property
+    def watch_period(self) -> float:
+        """Seconds until the next :meth:`watch`: the control period while sending safe."""
+        if self.sending_safe:
+            return self.control_period
+        return self.loop.safety.input_timeout / WATCHES_PER_TIMEOUT
+
+    def watch(self, now: int) -> Optional[ControllerOutput]:
+        """
+        Look at the input (``now`` in ns on the node's clock); return the safe command if stale.
+
+        The arrival of valid samples is noted here, not per sample (a clock read per sample
+        costs more). The age of the input is measured on the node's clock, so a driver whose
+        stamps are on another clock (or offset) is judged by when its samples arrive.
+        """
+        loop = self.loop
+        if self.samples != self._samples_seen:
+            self._samples_seen = self.samples
+            self.last_valid_time = now
+            self.sending_safe = False
+            return None
+        if loop.last_stamp is None or not self.input_stale(now):
+            return None
+        self.sending_safe = True
+        # last_valid_time was noted up to a watch period late: at least input_timeout has
+        # passed once the input is judged stale.
+        age = now - (self.last_valid_time or now)
+        return loop.on_silence(loop.last_stamp + max(age, loop.timeout))
+
+    def input_stale(self, now: int) -> bool:
+        """Tell whether no valid sample has come for safety.input_timeout (by the watchdog)."""
+        last = self.last_valid_time
+        return last is not None and (now - last) / NANOSECONDS > self.loop.safety.input_timeout
+
+    # -- stopping ----------------------------------------------------------------------
+    def begin_stop(self, reason: str) -> ControllerOutput:
+        """Stop commanding (see :meth:`ControlLoop.begin_stop`); return the first safe command."""
+        self.sending_safe = False
+        return self.loop.begin_stop(reason)
+
+    @property
+    def stopping(self) -> bool:
+        """Tell whether a stop has begun (and not been resumed from)."""
+        return self.loop.mode == STOPPING
+
+    @property
+    def stopped(self) -> bool:
+        """Tell whether the stop is complete (its last command was zero force)."""
+        return self.loop.stopped
+
+    def finish_stop(self) -> ControllerOutput:
+        """End a stop now, whatever the brake was doing: return the final, zero command."""
+        return self.loop.finish_stop()
+
+    def resume(self) -> None:
+        """Command again after a stop, keeping theta_hat (see :meth:`ControlLoop.resume`)."""
+        self.loop.resume()
+        self._restarts_seen = self.loop.restarts
+        self.sending_safe = False
+        self.last_valid_time = None
+
+    # -- status ------------------------------------------------------------------------
+    def status(self, now: int) -> tuple[int, str]:
+        """(level, message): ERROR on a fault or stale input, WARN on dropped samples, else OK."""
+        loop = self.loop
+        mode = loop.mode
+        timeout = loop.safety.input_timeout
+        if mode == STOPPING:
+            state = 'stopped' if loop.stopped else 'stopping'
+            return WARN, f'{state}, not commanding: {loop.reason}'
+        if mode == FAULT:
+            # a swing fault, or the law failing numerically: the reason says which
+            return ERROR, f'fault, safe command: {loop.reason}'
+        if mode == STALE or (mode != RUNNING and self.input_stale(now)):
+            return ERROR, f'no valid joint state for more than {timeout:g} s, safe command'
+        if self.refused:
+            return WARN, f'{self.refused} samples dropped: {self.last_reason}'
+        if self.last_valid_time is None:
+            return WARN, 'waiting for the first valid joint state'
+        return OK, 'running'
+
+    def report(self) -> list[tuple[str, str]]:
+        """The key-value pairs of the diagnostics report."""
+        loop = self.loop
+        output = loop.last_output
+        theta = output.theta_hat if output is not None else loop.controller.theta_hat
+        return [('samples', str(self.samples)), ('samples_dropped', str(self.refused)),
+                ('mode', loop.mode), ('restarts', str(loop.restarts)),
+                ('last_drop_reason', self.last_reason), ('M_hat', repr(theta[0])),
+                ('m_hat', repr(theta[1]))]
