@@ -42,12 +42,13 @@ def test_colcon_build_installs_console_scripts_into_lib_and_config_into_share(tm
     assert completed.returncode == 0, completed.stdout + completed.stderr
     prefix = tmp_path / 'install' / 'crane_adaptive'
     executable = prefix / 'lib' / 'crane_adaptive' / 'crane-adaptive'
-    for name in ('crane-adaptive', 'plant', 'controller', 'reference', 'bringup'):
+    for name in ('crane-adaptive', 'plant', 'controller', 'reference', 'recorder', 'bringup'):
         script = prefix / 'lib' / 'crane_adaptive' / name  # where `ros2 run` looks
         assert script.is_file() and os.access(script, os.X_OK), name
     share = prefix / 'share' / 'crane_adaptive'
     assert (share / 'package.xml').is_file()
     assert (share / 'launch' / 'crane_sim.launch.py').is_file()
+    assert (share / 'launch' / 'crane_hw.launch.py').is_file()
     assert (share / 'config' / 'paper.yaml').is_file()
     marker = prefix / 'share' / 'ament_index' / 'resource_index' / 'packages' / 'crane_adaptive'
     assert marker.is_file()
@@ -98,3 +99,81 @@ def test_a_compiled_module_older_than_its_source_is_refused(tmp_path):
                                capture_output=True, text=True, cwd=tmp_path,
                                env={**os.environ, 'PYTHONPATH': str(tmp_path)})
     assert completed.returncode == 0, completed.stderr
+
+
+def _pip_route_prefix() -> Path:
+    prefix = Path(sys.prefix)
+    if not (prefix / 'bin' / 'controller').exists():
+        pytest.skip(f'crane_adaptive is not installed in {prefix} (make install)')
+    return prefix
+
+
+def test_make_install_gives_the_venv_the_layout_ros2_run_and_ros2_launch_look_for():
+    prefix = _pip_route_prefix()
+    from importlib.metadata import distribution
+    scripts = {entry.name for entry in distribution('crane_adaptive').entry_points
+               if entry.group == 'console_scripts'}
+    assert {'plant', 'controller', 'reference', 'recorder', 'bringup'} <= scripts
+    for name in scripts:
+        script = prefix / 'lib' / 'crane_adaptive' / name  # where `ros2 run` looks
+        assert script.resolve() == (prefix / 'bin' / name).resolve(), name
+        assert os.access(script, os.X_OK), name
+    share = prefix / 'share' / 'crane_adaptive'
+    for relative in ('package.xml', 'config/paper.yaml', 'launch/crane_sim.launch.py',
+                     'launch/crane_hw.launch.py'):
+        # editable install: links to the tree, file by file (ros2 launch skips linked folders)
+        assert (share / relative).resolve() == ROOT / relative, relative
+        assert not (share / relative).parent.is_symlink(), relative
+    marker = prefix / 'share' / 'ament_index' / 'resource_index' / 'packages' / 'crane_adaptive'
+    assert marker.is_file()
+
+
+def test_the_ament_index_finds_the_venv_with_ament_prefix_path_set_to_it():
+    prefix = _pip_route_prefix()
+    probe = subprocess.run(
+        [sys.executable, '-c', 'from ament_index_python.packages import '
+         'get_package_prefix, get_package_share_directory; '
+         "print(get_package_prefix('crane_adaptive')); "
+         "print(get_package_share_directory('crane_adaptive'))"],
+        capture_output=True, text=True, timeout=60, check=True,
+        env={**os.environ, 'AMENT_PREFIX_PATH': str(prefix)})
+    assert probe.stdout.splitlines() == [str(prefix), str(prefix / 'share' / 'crane_adaptive')]
+
+
+def test_the_script_in_lib_crane_adaptive_runs_a_node_and_stops_cleanly_on_sigint(
+        ros_context):
+    import signal
+    import time
+
+    from rclpy.executors import SingleThreadedExecutor
+    from rclpy.node import Node
+    from rclpy.task import Future
+    from std_msgs.msg import Float64
+
+    prefix = _pip_route_prefix()
+    assert os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] == 'LOCALHOST'  # conftest
+    process = subprocess.Popen(
+        [str(prefix / 'lib' / 'crane_adaptive' / 'reference'), '--ros-args', '-p',
+         'simulation.duration:=1.0'], stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
+        text=True)
+    listener = Node('listener', context=ros_context)
+    received = Future()
+    listener.create_subscription(Float64, 'reference',
+                                 lambda message: received.set_result(message), 10)
+    executor = SingleThreadedExecutor(context=ros_context)
+    executor.add_node(listener)
+    try:
+        deadline = time.monotonic() + 30.0
+        while not received.done() and time.monotonic() < deadline and process.poll() is None:
+            executor.spin_until_future_complete(received, 0.1)
+        assert received.done(), 'no set-point from lib/crane_adaptive/reference'
+        process.send_signal(signal.SIGINT)
+        output, _ = process.communicate(timeout=30)
+    finally:
+        if process.poll() is None:
+            process.kill()
+            process.communicate()
+        listener.destroy_node()
+        executor.shutdown()
+    assert process.returncode == 0, output
+    assert 'Traceback' not in output, output

@@ -1,0 +1,55 @@
+"""
+The launch files compile; with ``launch_ros`` installed, they declare the documented arguments.
+
+The tests do not run ``ros2 launch`` (not installed in CI); README.md shows the measured runs.
+"""
+
+import importlib.util
+from pathlib import Path
+import py_compile
+
+import pytest
+
+LAUNCH = Path(__file__).resolve().parents[1] / 'launch'
+ARGUMENTS = {
+    'crane_sim.launch.py': {'params_file': None, 'duration': '', 'controller_kind': 'adaptive',
+                            'clock': 'lockstep', 'namespace': '', 'record': ''},
+    'crane_hw.launch.py': {'params_file': None, 'namespace': '',
+                           'joints': 'trolley_joint,payload_swing_joint',
+                           'joint_states_topic': '/joint_states',
+                           'command_topic': '/effort_controller/commands'},
+}
+
+
+@pytest.mark.parametrize('name', sorted(ARGUMENTS))
+def test_the_launch_file_compiles(name, tmp_path):
+    py_compile.compile(str(LAUNCH / name), cfile=str(tmp_path / 'compiled.pyc'), doraise=True)
+
+
+def _launch_description(name):
+    pytest.importorskip('launch_ros', reason='launch_ros is not installed (full ROS only)')
+    spec = importlib.util.spec_from_file_location(name.split('.')[0], LAUNCH / name)
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module, module.generate_launch_description()
+
+
+@pytest.mark.parametrize('name', sorted(ARGUMENTS))
+def test_the_launch_file_declares_its_arguments_with_their_defaults(name):
+    from launch.actions import DeclareLaunchArgument
+    _, description = _launch_description(name)
+    declared = {entity.name: entity for entity in description.entities
+                if isinstance(entity, DeclareLaunchArgument)}
+    assert set(declared) == set(ARGUMENTS[name])
+    for argument, default in ARGUMENTS[name].items():
+        if default is not None:
+            assert [text.text for text in declared[argument].default_value] == [default] \
+                or (default == '' and not declared[argument].default_value), argument
+
+
+def test_crane_hw_reads_the_joints_comma_separated_or_as_a_yaml_list():
+    module, _ = _launch_description('crane_hw.launch.py')
+    assert module.joint_names('trolley, pendulum') == ['trolley', 'pendulum']
+    assert module.joint_names("['trolley', 'pendulum']") == ['trolley', 'pendulum']
+    with pytest.raises(RuntimeError, match='two joints'):
+        module.joint_names('trolley')
