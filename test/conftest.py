@@ -3,14 +3,33 @@ Test-wide set-up: keep any DDS traffic on this machine, share simulations betwee
 
 The network rule: every process that imports rclpy runs with discovery limited to localhost
 and an explicit domain. These are set here, before any test module can import rclpy, and the
-node processes the tests start inherit them. The domain is unique to this pytest process
-(derived from its pid), so two test runs on one machine do not hear each other's nodes.
+node processes the tests start inherit them. The domain is reserved for this pytest process by
+ROS 2's domain_coordinator (what launch_testing uses: it holds a port per domain for as long as
+the run lasts), so no other test run on the machine shares it; the search starts at a random
+domain, so a ros2 daemon or another participant left in a low domain is not met either.
 """
 
+from contextlib import ExitStack
 import os
+import random
 
+from domain_coordinator import domain_id
+
+
+class _RandomStart:
+    """domain_coordinator's selector, from a random domain on: 1..100, each once."""
+
+    def __init__(self) -> None:
+        self.value = random.randrange(100)
+
+    def __call__(self) -> int:
+        self.value += 1
+        return self.value % 100 + 1
+
+
+_RESERVATION = ExitStack()  # held until the interpreter exits
 os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
-os.environ['ROS_DOMAIN_ID'] = str(1 + os.getpid() % 100)
+os.environ['ROS_DOMAIN_ID'] = str(_RESERVATION.enter_context(domain_id(_RandomStart())))
 os.environ.setdefault('MPLBACKEND', 'Agg')
 
 from crane_adaptive.core.config import CraneConfig  # noqa: E402
@@ -48,9 +67,13 @@ def ros_context():
 
 
 def pytest_terminal_summary(terminalreporter):
-    """Sum up the fuzz counts the tests recorded with ``record_property('fuzz', counts)``."""
+    """
+    Sum up what the tests recorded: ``record_property('fuzz', counts)`` and
+    ``record_property('trials', (pattern, trials, failures))`` (the signal trials).
+    """
     totals = {'cases': 0, 'messages': 0, 'commands': 0}
     recorded = False
+    trials = []
     for reports in terminalreporter.stats.values():
         for report in reports:
             if getattr(report, 'when', None) != 'call':
@@ -60,7 +83,12 @@ def pytest_terminal_summary(terminalreporter):
                     recorded = True
                     for key in totals:
                         totals[key] += counts.get(key, 0)
+                elif name == 'trials':
+                    trials.append(counts)
     if recorded:
         terminalreporter.write_line(
             f'fuzz: {totals["cases"]} cases, {totals["messages"]} messages, '
             f'{totals["commands"]} commands published')
+    for pattern, count, failures in sorted(trials):
+        terminalreporter.write_line(f'signal trials: {pattern}: {count} trials, '
+                                    f'{failures} failures')

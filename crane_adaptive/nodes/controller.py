@@ -39,6 +39,7 @@ maps messages, timers and transitions to it.
 """
 
 import math
+import time
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from rclpy.duration import Duration
@@ -63,7 +64,7 @@ QOS_DEPTH = 10
 JOINT_STATE_DEPTH = 1
 NANOSECONDS = 1_000_000_000
 STATUS_NAME = 'crane_adaptive: controller'
-STOP_DELIVERY_TIMEOUT = 1.0  # s to wait for the drive to acknowledge the last command
+STOP_DELIVERY_TIMEOUT = 0.5  # s to wait for the drive to acknowledge the last command
 LEVELS = {0: DiagnosticStatus.OK, 1: DiagnosticStatus.WARN, 2: DiagnosticStatus.ERROR}
 
 
@@ -211,11 +212,9 @@ class ControllerNode(LifecycleNode):
         if supervisor is None or not self.commanding:
             return
         self._begin_stop('the process is stopping')
-        limit = BRAKE_STOP_LIMIT + supervisor.loop.safety.input_timeout
-        waited = 0.0
-        while self.commanding and waited < limit and self.context.ok():
+        deadline = time.monotonic() + BRAKE_STOP_LIMIT + supervisor.loop.safety.input_timeout
+        while self.commanding and time.monotonic() < deadline and self.context.ok():
             spin(0.01)
-            waited += 0.01
         self._finish_stop()
 
     def destroy_node(self) -> None:
@@ -252,8 +251,9 @@ class ControllerNode(LifecycleNode):
         if not self.command_publisher.wait_for_all_acked(
                 Duration(nanoseconds=int(STOP_DELIVERY_TIMEOUT * NANOSECONDS))):
             self.get_logger().warning(
-                f'the safe command was not acknowledged within {STOP_DELIVERY_TIMEOUT:g} s '
-                f'(no drive subscribed, or it is gone)')
+                f'the safe command was not acknowledged within {STOP_DELIVERY_TIMEOUT:g} s by '
+                f'the {self.command_publisher.get_subscription_count()} subscriptions '
+                f'(a drive gone, or not answering)')
 
     def _release(self) -> None:
         for subscription in self._inputs:

@@ -1,0 +1,261 @@
+"""
+Every way the executables stop, with real processes over DDS on localhost, signalled here.
+
+- **Safe stop**: a controller process stopped by SIGINT or SIGTERM mid-move, while it commands
+  more than 1 kN, leaves the plant applying the safe command (the plant holds the last command,
+  as ros2_control's JointGroupEffortController does). 20 trials per signal.
+- **Drive watchdog**: a controller killed with SIGKILL (no chance to stop safely) leaves the
+  plant holding its last force without the watchdog, and zero force with it.
+- **Clean exit**: plant, reference, controller and recorder in one process group, as
+  ``ros2 launch`` runs them, signalled as a terminal's Ctrl-C reaches them: exit status 0, no
+  traceback, no abort, no FATAL line, a valid MCAP; for one SIGINT, SIGINT twice 0-500 ms apart,
+  SIGTERM, a signal during start-up and one during the last simulation step. 20 trials each.
+
+The trial counts go to the terminal summary (``signal trials: ...``).
+"""
+
+import os
+from pathlib import Path
+import random
+import signal
+import subprocess
+import sys
+import time
+
+from crane_adaptive.nodes.plant import PlantNode
+from crane_adaptive.nodes.reference import ReferenceNode
+from node_helpers import NodeRig, overrides
+import pytest
+
+ROOT = Path(__file__).resolve().parents[1]
+PAPER_YAML = str(ROOT / 'config' / 'paper.yaml')
+BIN = Path(sys.executable).parent
+TRIALS = int(os.environ.get("CRANE_TRIALS", "20"))
+BAD_OUTPUT = ('Traceback', 'terminate called', '[FATAL]', 'Aborted', 'KeyboardInterrupt')
+RATE = 100.0
+
+
+def _executable(name: str) -> str:
+    path = BIN / name
+    if not path.exists():
+        pytest.skip(f'{name} is not installed in {BIN} (make install)')
+    return str(path)
+
+
+def _start(command: list, **kwargs) -> subprocess.Popen:
+    assert os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] == 'LOCALHOST'
+    return subprocess.Popen(command, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
+                            stdin=subprocess.DEVNULL, text=True, **kwargs)
+
+
+def _finish(process: subprocess.Popen, timeout: float = 20.0) -> tuple:
+    """Wait for ``process``; return (exit status, output); kill it if it does not end."""
+    try:
+        output, _ = process.communicate(timeout=timeout)
+    except subprocess.TimeoutExpired:
+        process.kill()
+        output, _ = process.communicate()
+        return 'did not exit', output
+    return process.returncode, output
+
+
+def _problems(name: str, status, output: str) -> list:
+    found = [f'{name}: exit status {status}'] if status != 0 else []
+    found += [f'{name}: {marker!r} in its output' for marker in BAD_OUTPUT if marker in output]
+    return [f'{problem}\n{output[-3000:]}' for problem in found]
+
+
+# -- safe stop -------------------------------------------------------------------------------
+
+def _crane_on_the_wall_clock(rig, context, command_timeout: float):
+    """The plant (holding the last command unless ``command_timeout``) and the reference."""
+    settings = {'simulation.duration': 10000.0, 'command_timeout': command_timeout}
+    plant = rig.add(PlantNode(context=context, parameter_overrides=overrides(settings)))
+    rig.add(ReferenceNode(context=context, parameter_overrides=overrides(settings)))
+    return plant
+
+
+def _controller_mid_move(rig, plant, *settings: str) -> subprocess.Popen:
+    """Start a controller process; return it once it commands more than 1 kN."""
+    controller = _start([_executable('controller'), '--ros-args', '--params-file', PAPER_YAML,
+                         '-p', 'simulation.duration:=10000.0', *settings])
+    try:
+        rig.spin_until(lambda: abs(plant.command) > 1000.0 or controller.poll() is not None,
+                       timeout=60.0, what='the controller to command more than 1 kN')
+    except AssertionError:
+        controller.kill()
+        raise
+    assert controller.poll() is None, _finish(controller)[1]
+    return controller
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize('sig', [signal.SIGINT, signal.SIGTERM], ids=['SIGINT', 'SIGTERM'])
+def test_a_signalled_controller_leaves_the_plant_applying_the_safe_command(
+        ros_context, record_property, sig):
+    failures = []
+    for trial in range(TRIALS):
+        with NodeRig(ros_context) as rig:
+            plant = _crane_on_the_wall_clock(rig, ros_context, command_timeout=0.0)
+            controller = _controller_mid_move(rig, plant)
+            commanded = plant.command
+            time.sleep(random.uniform(0.0, 0.05))
+            controller.send_signal(sig)
+            rig.spin_until(lambda: controller.poll() is not None, timeout=20.0,
+                           what='the controller to exit')
+            rig.spin_for(0.2)  # the plant applies what it holds over a few steps
+            status, output = _finish(controller)
+            problems = _problems('controller', status, output)
+            if plant.command != 0.0 or plant.simulator.applied_force != 0.0:
+                problems.append(f'trial {trial}: commanded {commanded:.0f} N; after the stop '
+                                f'the plant holds {plant.command!r} N')
+            if 'safe command 0 N' not in output:
+                problems.append(f'trial {trial}: no safe-command log line:\n{output}')
+            failures += problems
+    record_property('trials', (f'safe stop, {sig.name}', TRIALS, len(failures)))
+    assert not failures, '\n'.join(failures)
+
+
+@pytest.mark.slow
+def test_a_signalled_controller_with_the_brake_brakes_to_rest_then_sends_zero(ros_context):
+    with NodeRig(ros_context) as rig:
+        plant = _crane_on_the_wall_clock(rig, ros_context, command_timeout=0.0)
+        controller = _controller_mid_move(rig, plant, '-p', 'safety.safe_command:=brake',
+                                          '-p', 'safety.brake_deceleration:=2.0')
+        rig.spin_until(lambda: abs(plant.simulator.state[1]) > 0.5, timeout=20.0,
+                       what='the trolley to move at more than 0.5 m/s')
+        braking_from = plant.simulator.state[1]
+        controller.send_signal(signal.SIGINT)
+        rig.spin_until(lambda: plant.command == 0.0 or controller.poll() is not None,
+                       timeout=20.0, what='the final zero command')
+        velocity_at_zero = plant.simulator.state[1]
+        rig.spin_until(lambda: controller.poll() is not None, timeout=20.0,
+                       what='the controller to exit')
+        rig.spin_for(0.2)
+        status, output = _finish(controller)
+    assert not _problems('controller', status, output)
+    assert 'braking to rest' in output
+    # It braked on the measured velocity until the last step (|v| <= a h), then sent zero;
+    # the margin is the velocity one late sample and the disturbance add.
+    assert abs(velocity_at_zero) <= 2.0 / RATE + 0.05 < abs(braking_from), output
+    assert plant.command == 0.0
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize('command_timeout', [0.0, 0.5], ids=['hold', 'watchdog'])
+def test_a_killed_controller_leaves_the_force_to_the_drive_watchdog(ros_context,
+                                                                     command_timeout):
+    with NodeRig(ros_context) as rig:
+        plant = _crane_on_the_wall_clock(rig, ros_context, command_timeout=command_timeout)
+        controller = _controller_mid_move(rig, plant)
+        controller.kill()
+        controller.wait()
+        held = plant.command
+        assert abs(held) > 1000.0
+        rig.spin_for(command_timeout + 0.5)
+        if command_timeout == 0.0:  # ros2_control's behaviour: the last command stays
+            assert plant.command == held and not plant.watchdog_tripped
+        else:
+            assert plant.watchdog_tripped and plant.command == 0.0
+            assert plant.simulator.applied_force == 0.0
+
+
+# -- clean exit -------------------------------------------------------------------------------
+
+def _clock_listener(rig, context):
+    """A node that keeps the latest /clock stamp [s] in ``latest[0]``."""
+    from rclpy.node import Node
+    from rosgraph_msgs.msg import Clock
+
+    listener = rig.add(Node('clock_listener', context=context))
+    latest = [-1.0]
+
+    def tick(message) -> None:
+        latest[0] = message.clock.sec + 1e-9 * message.clock.nanosec
+    listener.create_subscription(Clock, '/clock', tick, 10)
+    return latest
+
+
+def _launch_like(record: Path, duration: float) -> dict:
+    """Plant, reference, controller, recorder in one new process group (as ros2 launch)."""
+    common = ['--params-file', PAPER_YAML, '-p', 'use_sim_time:=true',
+              '-p', f'simulation.duration:={duration}']
+    commands = {
+        'plant': [_executable('plant'), '--ros-args', *common],
+        'reference': [_executable('reference'), '--ros-args', *common],
+        'controller': [_executable('controller'), '--ros-args', *common],
+        'recorder': [_executable('recorder'), '--ros-args', '-p', 'use_sim_time:=true',
+                     '-p', f'output:={record}'],
+    }
+    processes = {}
+    for name, command in commands.items():
+        group = processes['plant'].pid if processes else 0  # 0: a new group, the plant's
+        processes[name] = _start(command, process_group=group)
+    return processes
+
+
+def _signal_group(processes: dict, sig) -> None:
+    try:
+        os.killpg(processes['plant'].pid, sig)
+    except ProcessLookupError:  # every process has exited already
+        pass
+
+
+def _valid_mcap(path: Path) -> str:
+    """'' if ``path`` is a complete MCAP whose messages all decode, else the problem."""
+    from mcap.reader import make_reader
+    from mcap_ros2.decoder import DecoderFactory
+
+    try:
+        with open(path, 'rb') as stream:
+            reader = make_reader(stream, decoder_factories=[DecoderFactory()])
+            if reader.get_summary() is None:
+                return f'{path}: no summary'
+            for _ in reader.iter_decoded_messages():
+                pass
+    except Exception as error:
+        return f'{path}: {type(error).__name__}: {error}'
+    return ''
+
+
+PATTERNS = ('SIGINT', 'SIGINT twice', 'SIGTERM', 'during start-up', 'during the last step')
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize('pattern', PATTERNS)
+def test_every_process_exits_cleanly_whatever_the_signal(ros_context, tmp_path,
+                                                         record_property, pattern):
+    failures = []
+    last_step = pattern == 'during the last step'
+    duration = 4.0 if last_step else 10000.0  # free-running sim time: a step is 10 ms
+    for trial in range(TRIALS):
+        record = tmp_path / f'trial{trial}' / 'run.mcap'
+        with NodeRig(ros_context) as rig:
+            latest = _clock_listener(rig, ros_context)
+            processes = _launch_like(record, duration)
+            try:
+                if pattern == 'during start-up':
+                    time.sleep(random.uniform(0.0, 1.2))
+                else:
+                    start = duration - 1.0 / RATE if last_step else random.uniform(0.1, 1.0)
+                    rig.spin_until(lambda: latest[0] >= start, timeout=60.0,
+                                   what=f'the simulation to reach {start:g} s')
+                    time.sleep(random.uniform(0.0, 0.02 if last_step else 0.1))
+                sig = signal.SIGTERM if pattern == 'SIGTERM' else signal.SIGINT
+                _signal_group(processes, sig)
+                if pattern == 'SIGINT twice':
+                    time.sleep(random.uniform(0.0, 0.5))
+                    _signal_group(processes, signal.SIGINT)
+            finally:
+                results = {name: _finish(process) for name, process in processes.items()}
+        for name, (status, output) in results.items():
+            failures += [f'trial {trial}: {problem}'
+                         for problem in _problems(name, status, output)]
+        if record.exists():
+            problem = _valid_mcap(record)
+            if problem:
+                failures.append(f'trial {trial}: {problem}')
+        elif pattern != 'during start-up':
+            failures.append(f'trial {trial}: no recording at {record}')
+    record_property('trials', (f'clean exit, {pattern}', TRIALS, len(failures)))
+    assert not failures, '\n'.join(failures)
