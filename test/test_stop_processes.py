@@ -9,7 +9,10 @@ Every way the executables stop, with real processes over DDS on localhost, signa
 - **Clean exit**: plant, reference, controller and recorder in one process group, as
   ``ros2 launch`` runs them, signalled as a terminal's Ctrl-C reaches them: exit status 0, no
   traceback, no abort, no FATAL line, a valid MCAP; for one SIGINT, SIGINT twice 0-500 ms apart,
-  SIGTERM, a signal during start-up and one during the last simulation step. 20 trials each.
+  SIGTERM, a signal during start-up (from the package's first line on: imports, rclpy, node
+  creation, discovery; in lockstep, the launch file's default) and one during
+  the last simulation step (on free-running simulated time, where a step lasts 10 ms). 20
+  trials each.
 
 The trial counts go to the terminal summary (``signal trials: ...``).
 """
@@ -176,14 +179,19 @@ def _clock_listener(rig, context):
     return latest
 
 
-def _launch_like(record: Path, duration: float) -> dict:
-    """Plant, reference, controller, recorder in one new process group (as ros2 launch)."""
+def _launch_like(record: Path, duration: float, lockstep: bool) -> dict:
+    """
+    Plant, reference, controller, recorder in one new process group, as ros2 launch runs
+    crane_sim.launch.py: in lockstep (its default), or on free-running simulated time.
+    """
     common = ['--params-file', PAPER_YAML, '-p', 'use_sim_time:=true',
               '-p', f'simulation.duration:={duration}']
+    plant = ['-p', 'lockstep:=true', '-p', 'min_subscribers:=2'] if lockstep else []
+    controller = ['-p', 'reference_sync:=true'] if lockstep else []
     commands = {
-        'plant': [_executable('plant'), '--ros-args', *common],
+        'plant': [_executable('plant'), '--ros-args', *common, *plant],
         'reference': [_executable('reference'), '--ros-args', *common],
-        'controller': [_executable('controller'), '--ros-args', *common],
+        'controller': [_executable('controller'), '--ros-args', *common, *controller],
         'recorder': [_executable('recorder'), '--ros-args', '-p', 'use_sim_time:=true',
                      '-p', f'output:={record}'],
     }
@@ -192,6 +200,23 @@ def _launch_like(record: Path, duration: float) -> dict:
         group = processes['plant'].pid if processes else 0  # 0: a new group, the plant's
         processes[name] = _start(command, process_group=group)
     return processes
+
+
+def _handlers_installed(process: subprocess.Popen) -> bool:
+    """
+    Tell whether the package's stop handlers are installed in ``process`` (or it has ended).
+
+    Python itself catches SIGINT only; the package's entry point (nodes/entry.py) catches
+    SIGTERM too, first thing: so the SIGTERM bit of the kernel's SigCgt mask marks the moment
+    the package's own start-up begins.
+    """
+    try:
+        status = Path(f'/proc/{process.pid}/status').read_text()
+    except OSError:
+        return True
+    caught = int(next(line for line in status.splitlines()
+                      if line.startswith('SigCgt:')).split()[1], 16)
+    return bool(caught & (1 << (signal.SIGTERM - 1))) or process.poll() is not None
 
 
 def _signal_group(processes: dict, sig) -> None:
@@ -232,10 +257,14 @@ def test_every_process_exits_cleanly_whatever_the_signal(ros_context, tmp_path,
         record = tmp_path / f'trial{trial}' / 'run.mcap'
         with NodeRig(ros_context) as rig:
             latest = _clock_listener(rig, ros_context)
-            processes = _launch_like(record, duration)
+            processes = _launch_like(record, duration, lockstep=not last_step)
             try:
                 if pattern == 'during start-up':
-                    time.sleep(random.uniform(0.0, 1.2))
+                    # from the first line of the package's code on (imports, rclpy, the
+                    # nodes, discovery); the interpreter's own start-up before it is Python's
+                    rig.spin_until(lambda: all(map(_handlers_installed, processes.values())),
+                                   timeout=30.0, what='the processes to start')
+                    time.sleep(random.uniform(0.0, 1.0))
                 else:
                     start = duration - 1.0 / RATE if last_step else random.uniform(0.1, 1.0)
                     rig.spin_until(lambda: latest[0] >= start, timeout=60.0,

@@ -19,7 +19,7 @@ import json
 from pathlib import Path
 import sys
 import time
-from typing import Callable, Iterable, Optional
+from typing import Iterable, Optional
 
 from diagnostic_msgs.msg import DiagnosticArray
 from rclpy.parameter import Parameter
@@ -32,7 +32,8 @@ from .plant import PlantNode
 
 from .reference import ReferenceNode
 from .runtime import DEFAULT_EXECUTOR, EXECUTORS, follow_clock, init_rclpy, make_executor
-from .runtime import quiet_garbage_collector, spin_until_shutdown
+from .runtime import quiet_garbage_collector, spin_until_shutdown, until_done_or_stopped
+from .signals import StopSignals
 from .. import topics
 
 RECORDED_TOPICS = {
@@ -120,14 +121,15 @@ class Bringup:
         return self.plant.ready() and (self.recorder is None or self.recorder.matched())
 
     def run(self, connect_timeout: float = 10.0, wall_timeout: Optional[float] = None,
-            stop: Optional[Callable[[], bool]] = None) -> bool:
+            signals: Optional[StopSignals] = None) -> bool:
         """
         Connect, start the plant, spin until it has simulated simulation.duration.
 
-        Returns True when the run completed, False on a timeout, a shutdown or ``stop()``
-        becoming true (a stop signal).
+        Returns True when the run completed, False on a timeout, a shutdown or a stop signal
+        (``signals``).
         """
-        stop = stop or (lambda: False)
+        def stop() -> bool:
+            return signals is not None and signals.requested
         deadline = time.monotonic() + connect_timeout
         while not self.connected():
             if time.monotonic() > deadline or stop() or not self._spin_once(0.01):
@@ -137,7 +139,9 @@ class Bringup:
         self.plant.start()
         from rclpy.executors import ExternalShutdownException
         try:
-            spin_until_shutdown(self.executor, self.context, self.plant.done,
+            until = self.plant.done if signals is None \
+                else until_done_or_stopped(self.plant, signals, self.plant.done)
+            spin_until_shutdown(self.executor, self.context, until,
                                 wall_timeout if self.sim_time
                                 else self.config.simulation.duration, stop=stop)
         except ExternalShutdownException:  # SIGTERM
@@ -243,7 +247,7 @@ def main(args=None, signals=None) -> int:
         print(f'bringup: {config.simulation.duration:g} s at {config.simulation.rate:g} Hz '
               f'({mode}) -> {out}', file=sys.stderr)
         started = time.perf_counter()
-        completed = bringup.run(stop=lambda: stop.requested)
+        completed = bringup.run(signals=stop)
         elapsed = time.perf_counter() - started
         steps = bringup.plant.steps_published
         print(f'bringup: {steps} steps in {elapsed:.2f} s ({steps / elapsed:.0f} steps/s)'

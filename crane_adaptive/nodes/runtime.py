@@ -16,7 +16,8 @@ from .signals import install_stop_signals, StopSignals
 NETWORK_DEFAULTS = {'ROS_AUTOMATIC_DISCOVERY_RANGE': 'LOCALHOST', 'ROS_DOMAIN_ID': '42'}
 EXECUTORS = ('events', 'single', 'multi')
 DEFAULT_EXECUTOR = 'events'
-SPIN_SLICE = 0.1  # s: the longest a stop signal waits to be seen
+SPIN_SLICE = 0.1  # s: the longest a stop signal waits to be seen by an idle spin
+STOP_CHECK_PERIOD = 0.05  # s: the same for a spin that is never idle
 CLOCK_QOS_DEPTH = 10
 
 
@@ -79,6 +80,34 @@ def spin_until_shutdown(executor, context, until=None, timeout: Optional[float] 
             if context.ok():
                 raise
             raise ExternalShutdownException() from error
+
+
+def until_done_or_stopped(node, signals: StopSignals, done=None):
+    """
+    Return a Future completed when ``done`` (a Future, optional) completes, with its result, or
+    when a stop signal comes (result None).
+
+    The signal is seen by a timer of ``node`` (STOP_CHECK_PERIOD, steady clock): a spin that is
+    never idle (a lockstep simulation) does not return at its timeout, but it does run the
+    timer, which completes the Future. (The EventsExecutor takes no guard conditions, and
+    completing a Future from inside the signal handler would re-enter the executor.)
+    """
+    from rclpy.clock import Clock, ClockType
+    from rclpy.task import Future
+
+    until = Future()
+
+    def complete(result) -> None:
+        if not until.done():
+            until.set_result(result)
+    if done is not None:
+        done.add_done_callback(lambda future: complete(future.result()))
+    def check() -> None:
+        if signals.requested:
+            complete(None)
+    node.create_timer(STOP_CHECK_PERIOD, check, clock=Clock(clock_type=ClockType.STEADY_TIME))
+    check()
+    return until
 
 
 def init_rclpy(args: Optional[list] = None, signals: Optional[StopSignals] = None,
@@ -192,8 +221,9 @@ def run_nodes(factories: Sequence[Callable], args: Optional[list] = None,
             executor.add_node(node)
         quiet_garbage_collector()
         done = [node.done for node in nodes if getattr(node, 'done', None) is not None]
-        spin_until_shutdown(executor, context, done[0] if done else None,
-                            stop=lambda: stop.requested)
+        if nodes:
+            until = until_done_or_stopped(nodes[0], stop, done[0] if done else None)
+            spin_until_shutdown(executor, context, until, stop=lambda: stop.requested)
         if done and done[0].done() and not stop.requested:
             status = 0 if done[0].result() else 1
     except ConfigError as error:
