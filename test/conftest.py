@@ -32,7 +32,7 @@ os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
 os.environ['ROS_DOMAIN_ID'] = str(_RESERVATION.enter_context(domain_id(_RandomStart())))
 os.environ.setdefault('MPLBACKEND', 'Agg')
 
-from crane_adaptive.core.config import CraneConfig  # noqa: E402
+from crane_adaptive.core.config import CraneConfig  # noqa: E402, I100 (after the domain)
 from crane_adaptive.core.simulator import simulate  # noqa: E402
 import pytest  # noqa: E402
 
@@ -68,8 +68,10 @@ def ros_context():
 
 def pytest_terminal_summary(terminalreporter):
     """
-    Sum up what the tests recorded: ``record_property('fuzz', counts)`` and
-    ``record_property('trials', (pattern, trials, failures))`` (the signal trials).
+    Sum up what the tests recorded.
+
+    ``record_property('fuzz', counts)`` and ``record_property('trials', (pattern, trials,
+    failures))`` (the signal trials).
     """
     totals = {'cases': 0, 'messages': 0, 'commands': 0}
     recorded = False

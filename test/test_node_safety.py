@@ -149,7 +149,8 @@ def test_malformed_joint_states_are_dropped_with_a_warning_and_no_command(rig):
     for name, position, velocity, names, offset, reason in MALFORMED:
         refused, since = controller.supervisor.refused, len(bench.diagnostics)
         assert bench.sample(stamp + offset, position, velocity, names=names) == [], name
-        assert controller.supervisor.refused == refused + 1 and reason in controller.supervisor.last_reason, name
+        supervisor = controller.supervisor
+        assert supervisor.refused == refused + 1 and reason in supervisor.last_reason, name
         report = bench.wait_for_status(WARN, reason, since)
         assert 'samples dropped' in report.message, name
         stamp += PERIOD  # the next valid sample: exactly one command

@@ -33,7 +33,7 @@ import pytest
 ROOT = Path(__file__).resolve().parents[1]
 PAPER_YAML = str(ROOT / 'config' / 'paper.yaml')
 BIN = Path(sys.executable).parent
-TRIALS = int(os.environ.get("CRANE_TRIALS", "20"))
+TRIALS = int(os.environ.get('CRANE_TRIALS', '20'))  # 20: the issue's count
 BAD_OUTPUT = ('Traceback', 'terminate called', '[FATAL]', 'Aborted', 'KeyboardInterrupt')
 RATE = 100.0
 
@@ -71,7 +71,7 @@ def _problems(name: str, status, output: str) -> list:
 # -- safe stop -------------------------------------------------------------------------------
 
 def _crane_on_the_wall_clock(rig, context, command_timeout: float):
-    """The plant (holding the last command unless ``command_timeout``) and the reference."""
+    """Start the plant (holding the last command unless ``command_timeout``) and reference."""
     settings = {'simulation.duration': 10000.0, 'command_timeout': command_timeout}
     plant = rig.add(PlantNode(context=context, parameter_overrides=overrides(settings)))
     rig.add(ReferenceNode(context=context, parameter_overrides=overrides(settings)))
@@ -146,8 +146,8 @@ def test_a_signalled_controller_with_the_brake_brakes_to_rest_then_sends_zero(ro
 
 @pytest.mark.slow
 @pytest.mark.parametrize('command_timeout', [0.0, 0.5], ids=['hold', 'watchdog'])
-def test_a_killed_controller_leaves_the_force_to_the_drive_watchdog(ros_context,
-                                                                     command_timeout):
+def test_a_killed_controller_leaves_the_force_to_the_drive_watchdog(
+        ros_context, command_timeout):
     with NodeRig(ros_context) as rig:
         plant = _crane_on_the_wall_clock(rig, ros_context, command_timeout=command_timeout)
         controller = _controller_mid_move(rig, plant)
@@ -166,7 +166,7 @@ def test_a_killed_controller_leaves_the_force_to_the_drive_watchdog(ros_context,
 # -- clean exit -------------------------------------------------------------------------------
 
 def _clock_listener(rig, context):
-    """A node that keeps the latest /clock stamp [s] in ``latest[0]``."""
+    """Add a node that keeps the latest /clock stamp [s] in ``latest[0]``; return the list."""
     from rclpy.node import Node
     from rosgraph_msgs.msg import Clock
 
@@ -181,8 +181,10 @@ def _clock_listener(rig, context):
 
 def _launch_like(record: Path, duration: float, lockstep: bool) -> dict:
     """
-    Plant, reference, controller, recorder in one new process group, as ros2 launch runs
-    crane_sim.launch.py: in lockstep (its default), or on free-running simulated time.
+    Start plant, reference, controller, recorder in one new process group, as ros2 launch.
+
+    As crane_sim.launch.py runs them: in lockstep (its default), or on free-running simulated
+    time.
     """
     common = ['--params-file', PAPER_YAML, '-p', 'use_sim_time:=true',
               '-p', f'simulation.duration:={duration}']
@@ -196,9 +198,15 @@ def _launch_like(record: Path, duration: float, lockstep: bool) -> dict:
                      '-p', f'output:={record}'],
     }
     processes = {}
-    for name, command in commands.items():
-        group = processes['plant'].pid if processes else 0  # 0: a new group, the plant's
-        processes[name] = _start(command, process_group=group)
+    try:
+        for name, command in commands.items():
+            group = processes['plant'].pid if processes else 0  # 0: a new group, the plant's
+            processes[name] = _start(command, process_group=group)
+    except BaseException:
+        for process in processes.values():  # none may outlive the test
+            process.kill()
+            process.wait()
+        raise
     return processes
 
 

@@ -140,8 +140,10 @@ class ControlLoop:
 
     def fail(self, reason: str) -> ControllerOutput:
         """
-        Handle a failure outside the law (a bug, an unforeseen input): the safe command now,
-        and a restart from theta_hat(t0), since no state can be trusted after it.
+        Handle a failure outside the law (a bug, an unforeseen input).
+
+        The safe command now, and a restart from theta_hat(t0), since no state can be trusted
+        after it.
         """
         velocity = self.last_velocity
         self.restart(reason)

@@ -213,7 +213,7 @@ class Supervisor:
         return OK, 'running'
 
     def report(self) -> list[tuple[str, str]]:
-        """The key-value pairs of the diagnostics report."""
+        """Return the key-value pairs of the diagnostics report."""
         loop = self.loop
         output = loop.last_output
         theta = output.theta_hat if output is not None else loop.controller.theta_hat

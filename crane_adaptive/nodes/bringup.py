@@ -177,8 +177,9 @@ class Bringup:
 
     def close(self) -> Optional[dict]:
         """
-        Stop the controller safely, close the recording (a valid MCAP whatever happened
-        before) and the nodes.
+        Stop the controller safely, then close the recording and the nodes.
+
+        The recording is a valid MCAP whatever happened before.
         """
         if self.context.ok() and getattr(self, 'controller', None) is not None:
             self.controller.stop_safely(self._spin_for)

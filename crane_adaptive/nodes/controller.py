@@ -38,7 +38,6 @@ acknowledged the last command. All decisions are the core's :class:`Supervisor`;
 maps messages, timers and transitions to it.
 """
 
-import math
 import time
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
@@ -132,7 +131,7 @@ class ControllerNode(LifecycleNode):
 
     @property
     def loop(self):
-        """The supervised control loop (None while unconfigured)."""
+        """Return the supervised ControlLoop (None while unconfigured)."""
         return None if self.supervisor is None else self.supervisor.loop
 
     # -- lifecycle ---------------------------------------------------------------------
@@ -192,7 +191,7 @@ class ControllerNode(LifecycleNode):
         return super().on_shutdown(state)
 
     def on_error(self, state: LifecycleState) -> TransitionCallbackReturn:
-        """A transition failed: zero force if commanding, back to unconfigured."""
+        """Handle a failed transition: zero force if commanding, back to unconfigured."""
         self.get_logger().error('lifecycle error processing: stopping with the safe command')
         if self.supervisor is not None and self.commanding:
             self._begin_stop('lifecycle error')

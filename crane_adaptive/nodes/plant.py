@@ -210,7 +210,7 @@ class PlantNode(Node):
         return self.simulator.time if self.sim_time else time.monotonic()
 
     def _watch_commands(self) -> None:
-        """The drive watchdog (see the module docstring): zero force on a silent controller."""
+        """Run the drive watchdog (see the module docstring): zero force on a silent controller."""
         timeout = self.parameters.values['command_timeout']
         last = self.last_command_time
         if timeout <= 0.0 or last is None or self.watchdog_tripped:

@@ -84,8 +84,7 @@ def spin_until_shutdown(executor, context, until=None, timeout: Optional[float] 
 
 def until_done_or_stopped(node, signals: StopSignals, done=None):
     """
-    Return a Future completed when ``done`` (a Future, optional) completes, with its result, or
-    when a stop signal comes (result None).
+    Return a Future completed by ``done`` (with its result) or by a stop signal (with None).
 
     The signal is seen by a timer of ``node`` (STOP_CHECK_PERIOD, steady clock): a spin that is
     never idle (a lockstep simulation) does not return at its timeout, but it does run the
@@ -100,11 +99,14 @@ def until_done_or_stopped(node, signals: StopSignals, done=None):
     def complete(result) -> None:
         if not until.done():
             until.set_result(result)
+
     if done is not None:
         done.add_done_callback(lambda future: complete(future.result()))
+
     def check() -> None:
         if signals.requested:
             complete(None)
+
     node.create_timer(STOP_CHECK_PERIOD, check, clock=Clock(clock_type=ClockType.STEADY_TIME))
     check()
     return until
