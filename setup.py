@@ -35,6 +35,7 @@ setup(
     name=package_name,
     version='0.1.0',
     packages=find_packages(exclude=['test', 'test.*']),
+    package_data={'crane_adaptive.nodes': ['fastdds_profiles.xml']},
     ext_modules=mypyc_extensions(),
     data_files=[
         ('share/ament_index/resource_index/packages', ['resource/' + package_name]),

@@ -3,7 +3,8 @@ Every way the executables stop, with real processes over DDS on localhost, signa
 
 - **Safe stop**: a controller process stopped by SIGINT or SIGTERM mid-move, while it commands
   more than 1 kN, leaves the plant applying the safe command (the plant holds the last command,
-  as ros2_control's JointGroupEffortController does). 20 trials per signal.
+  as ros2_control's JointGroupEffortController does), and the plant acknowledged it before the
+  controller exited. 20 trials per signal.
 - **Drive watchdog**: a controller killed with SIGKILL (no chance to stop safely) leaves the
   plant holding its last force without the watchdog, and zero force with it.
 - **Clean exit**: plant, reference, controller and recorder in one process group, as
@@ -114,6 +115,8 @@ def test_a_signalled_controller_leaves_the_plant_applying_the_safe_command(
                                 f'the plant holds {plant.command!r} N')
             if 'safe command 0 N' not in output:
                 problems.append(f'trial {trial}: no safe-command log line:\n{output}')
+            if 'not acknowledged' in output:  # the plant is there: it must acknowledge
+                problems.append(f'trial {trial}: the safe command was not acknowledged')
             failures += problems
     record_property('trials', (f'safe stop, {sig.name}', TRIALS, len(failures)))
     assert not failures, '\n'.join(failures)

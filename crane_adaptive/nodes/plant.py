@@ -249,7 +249,8 @@ class PlantNode(Node):
                 simulator.time > config.controller.initial_time + config.simulation.duration \
                 + 0.5 * simulator.period:
             self._finish()
-            self.get_logger().info(f'simulation finished at t = {simulator.time:.3f} s')
+            self.get_logger().info(f'simulation finished: the last step was t = '
+                                   f'{simulator.time - simulator.period:.3f} s')
             return
         if self.sim_time:
             stamp = int(round(simulator.time * NANOSECONDS))

@@ -8,11 +8,14 @@ to a crane on another host, e.g. ``ROS_AUTOMATIC_DISCOVERY_RANGE=SUBNET ROS_DOMA
 
 import gc
 import os
+from pathlib import Path
 import sys
 from typing import Callable, Optional, Sequence
 
 from .signals import install_stop_signals, StopSignals
 
+FASTDDS_PROFILES_VARIABLE = 'FASTRTPS_DEFAULT_PROFILES_FILE'  # Fast DDS 2.x (Jazzy)
+FASTDDS_PROFILES = Path(__file__).with_name('fastdds_profiles.xml')
 NETWORK_DEFAULTS = {'ROS_AUTOMATIC_DISCOVERY_RANGE': 'LOCALHOST', 'ROS_DOMAIN_ID': '42'}
 EXECUTORS = ('events', 'single', 'multi')
 DEFAULT_EXECUTOR = 'events'
@@ -22,9 +25,16 @@ CLOCK_QOS_DEPTH = 10
 
 
 def apply_network_defaults() -> None:
-    """Keep DDS on localhost in an explicit domain, unless the environment sets them."""
+    """
+    Keep DDS on localhost in an explicit domain, unless the environment sets them.
+
+    Also point Fast DDS at the package's profiles (a 50 ms heartbeat, so that the safe command
+    is acknowledged within the controller's bound; fastdds_profiles.xml says why), unless the
+    environment names a profiles file of its own.
+    """
     for name, value in NETWORK_DEFAULTS.items():
         os.environ.setdefault(name, value)
+    os.environ.setdefault(FASTDDS_PROFILES_VARIABLE, str(FASTDDS_PROFILES))
 
 
 def make_executor(kind: str, context):
