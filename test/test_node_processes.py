@@ -1,6 +1,5 @@
 """The installed executables as separate OS processes over DDS on localhost, and signals."""
 
-import os
 from pathlib import Path
 import signal
 import subprocess
@@ -13,44 +12,13 @@ from crane_adaptive.core.simulator import simulate
 from crane_adaptive.nodes.bringup import PER_STEP_TOPICS
 from crane_adaptive.recording.read import read_topics
 import numpy as np
+from process_helpers import executable, problems, start, stop
 import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
 PAPER_YAML = ROOT / 'config' / 'paper.yaml'
 BIN = Path(sys.executable).parent
 DURATION = 5.0
-
-
-def _executable(name: str) -> str:
-    path = BIN / name
-    if not path.exists():
-        pytest.skip(f'{name} is not installed in {BIN} (make install)')
-    return str(path)
-
-
-def _start(command: list, **kwargs) -> subprocess.Popen:
-    # The environment carries ROS_AUTOMATIC_DISCOVERY_RANGE and ROS_DOMAIN_ID (conftest).
-    assert os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] == 'LOCALHOST'
-    return subprocess.Popen(command, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
-                            text=True, **kwargs)
-
-
-def _stop(process: subprocess.Popen, sig=signal.SIGINT, timeout=20.0) -> tuple:
-    """
-    Send ``sig``; return (exit status, output).
-
-    A process that ignores the signal is killed and reported with the status 'ignored
-    SIGINT' (or SIGTERM), so that no process outlives the test.
-    """
-    if process.poll() is None:
-        process.send_signal(sig)
-    try:
-        output, _ = process.communicate(timeout=timeout)
-    except subprocess.TimeoutExpired:
-        process.kill()
-        output, _ = process.communicate()
-        return f'ignored {sig.name}', output
-    return process.returncode, output
 
 
 @pytest.mark.slow
@@ -74,9 +42,9 @@ def test_three_processes_close_the_loop_in_sim_time_and_stop_cleanly(ros_context
     common = ['--ros-args', '--params-file', str(PAPER_YAML), '-p', 'use_sim_time:=true',
               '-p', f'simulation.duration:={DURATION}']
     processes = {
-        'reference': _start([_executable('reference'), *common]),
-        'controller': _start([_executable('controller'), *common,
-                              '-p', 'reference_sync:=true']),
+        'reference': start([executable('reference'), *common]),
+        'controller': start([executable('controller'), *common,
+                             '-p', 'reference_sync:=true']),
     }
     try:
         # The listener hears the controller, and the plant starts once the controller and the
@@ -85,8 +53,8 @@ def test_three_processes_close_the_loop_in_sim_time_and_stop_cleanly(ros_context
         while theta_hat_subscription.get_publisher_count() < 1:
             assert time.monotonic() < deadline, 'the controller did not connect'
             executor.spin_until_future_complete(Future(), 0.05)
-        processes['plant'] = _start([_executable('plant'), *common, '-p', 'lockstep:=true',
-                                     '-p', 'min_subscribers:=2'])
+        processes['plant'] = start([executable('plant'), *common, '-p', 'lockstep:=true',
+                                    '-p', 'min_subscribers:=2'])
         # The plant process ends by itself after the last step (and its acknowledgement).
         deadline = time.monotonic() + 60.0
         while processes['plant'].poll() is None:
@@ -97,12 +65,10 @@ def test_three_processes_close_the_loop_in_sim_time_and_stop_cleanly(ros_context
             executor.spin_until_future_complete(Future(), 0.1)
         executor.spin_until_future_complete(Future(), 1.0)  # what is still in flight
     finally:
-        results = {name: _stop(process) for name, process in processes.items()}
+        results = {name: stop(process, signal.SIGINT) for name, process in processes.items()}
         executor.remove_node(listener)
         listener.destroy_node()
-    for name, (returncode, output) in results.items():
-        assert returncode == 0, f'{name} exited with {returncode}:\n{output}'
-        assert 'Traceback' not in output and '[FATAL]' not in output, output
+    assert not sum((problems(name, *result) for name, result in results.items()), [])
     library = simulate(CraneConfig(), duration=DURATION, rate=100.0)
     expected_stamps = np.rint(library['t'] * 1e9).astype(np.int64)
     # Deterministic whatever the load: a step published twice (lockstep_timeout) has one
@@ -153,13 +119,13 @@ def test_bringup_stopped_by_a_signal_leaves_a_valid_complete_recording(tmp_path,
     from mcap.reader import make_reader
 
     out = tmp_path / 'run'
-    process = _start([_executable('bringup'), '--out', str(out), '--ros-args', '-p',
-                      'simulation.duration:=100000.0'])
+    process = start([executable('bringup'), '--out', str(out), '--ros-args', '-p',
+                     'simulation.duration:=100000.0'])
     path = out / 'run.mcap'
     try:
         _wait_for_steps(path, process)
     finally:
-        returncode, output = _stop(process, sig)
+        returncode, output = stop(process, sig)
     assert returncode == 0, output  # a stop asked for is a clean exit
     assert f'stopped early ({sig.name})' in output and 'recorded' in output
     series = read_topics(path)  # reads the summary: the file was closed properly

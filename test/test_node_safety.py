@@ -206,7 +206,8 @@ def test_stamps_jumping_back_restart_the_controller_from_theta_hat_t0(rig):
     for step in range(1, 6):  # it keeps controlling
         assert len(bench.sample(restart + step * PERIOD, [0.0, 0.0])) == 1
     assert controller.loop.mode == RUNNING
-    assert warnings_of(bench.log, 'controller restarted from theta_hat(t0)')
+    bench.rig.spin_until(lambda: warnings_of(bench.log, 'controller restarted from theta_hat(t0)'),
+                         what='the restart warning on /rosout')
     since = len(bench.diagnostics)
     bench.rig.spin_until(lambda: len(bench.diagnostics) > since, what='a /diagnostics report')
     assert bench.diagnostics[-1].values['restarts'] == '1'
@@ -421,7 +422,8 @@ def test_a_bad_reference_is_ignored_and_the_previous_set_point_kept(rig):
         bench.wait_for_status(WARN, reason, since)
         (command,) = bench.sample(stamp, [x[0], x[2]], [x[1], x[3]])
         assert command == twin.on_measurement(stamp, x).force, name
-    assert warnings_of(bench.log, 'sample dropped: non-finite set-point')
+    bench.rig.spin_until(lambda: warnings_of(bench.log, 'sample dropped: non-finite set-point'),
+                         what='the warning on /rosout')
 
 
 def test_the_reference_node_refuses_an_invalid_profile_at_start_up(ros_context, capfd):

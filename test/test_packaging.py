@@ -150,12 +150,11 @@ def test_the_script_in_lib_crane_adaptive_runs_a_node_and_stops_cleanly_on_sigin
     from rclpy.task import Future
     from std_msgs.msg import Float64
 
+    from process_helpers import problems, start, stop
+
     prefix = _pip_route_prefix()
-    assert os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] == 'LOCALHOST'  # conftest
-    process = subprocess.Popen(
-        [str(prefix / 'lib' / 'crane_adaptive' / 'reference'), '--ros-args', '-p',
-         'simulation.duration:=1.0'], stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
-        text=True)
+    process = start([str(prefix / 'lib' / 'crane_adaptive' / 'reference'), '--ros-args',
+                     '-p', 'simulation.duration:=1.0'])
     listener = Node('listener', context=ros_context)
     received = Future()
     listener.create_subscription(Float64, 'reference',
@@ -167,13 +166,8 @@ def test_the_script_in_lib_crane_adaptive_runs_a_node_and_stops_cleanly_on_sigin
         while not received.done() and time.monotonic() < deadline and process.poll() is None:
             executor.spin_until_future_complete(received, 0.1)
         assert received.done(), 'no set-point from lib/crane_adaptive/reference'
-        process.send_signal(signal.SIGINT)
-        output, _ = process.communicate(timeout=30)
     finally:
-        if process.poll() is None:
-            process.kill()
-            process.communicate()
+        status, output = stop(process, signal.SIGINT, timeout=30)
         listener.destroy_node()
         executor.shutdown()
-    assert process.returncode == 0, output
-    assert 'Traceback' not in output, output
+    assert not problems('lib/crane_adaptive/reference', status, output)

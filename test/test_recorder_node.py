@@ -1,16 +1,15 @@
 """The ``recorder`` node: in-process and as its executable, stopped by real signals."""
 
-import os
 from pathlib import Path
 import signal
 import subprocess
-import sys
 import time
 
 from crane_adaptive.core.config import ConfigError
 from geometry_msgs.msg import Point
 from mcap.reader import make_reader
 from mcap_ros2.reader import read_ros2_messages
+from process_helpers import executable, finish, problems, start
 import pytest
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
@@ -19,16 +18,8 @@ from rclpy.task import Future
 from rosbags.highlevel import AnyReader
 from sensor_msgs.msg import JointState
 
-BIN = Path(sys.executable).parent
 MESSAGES = 20
 CUSTOM_TOPIC = 'custom/point'  # not a topic of the nodes: its type comes from the graph
-
-
-def _executable(name: str) -> str:
-    path = BIN / name
-    if not path.exists():
-        pytest.skip(f'{name} is not installed in {BIN} (make install)')
-    return str(path)
 
 
 def _spin_until(executor, condition, timeout: float, what: str) -> None:
@@ -44,6 +35,9 @@ def _publish_both(executor, publisher_node, count: int = MESSAGES) -> None:
     points = publisher_node.create_publisher(Point, CUSTOM_TOPIC, 10)
     _spin_until(executor, lambda: joint_states.get_subscription_count() > 0
                 and points.get_subscription_count() > 0, 30.0, 'the recorder to subscribe')
+    # The writer sees the reader first; a sample sent before the reader has matched the writer
+    # in turn is lost to a volatile subscription. Discovery on localhost completes in ms.
+    executor.spin_until_future_complete(Future(), 0.5)
     for index in range(count):
         joint_states.publish(JointState(name=['trolley_joint'], position=[float(index)]))
         points.publish(Point(x=float(index), y=-1.0, z=2.0))
@@ -139,7 +133,7 @@ def test_an_existing_output_file_is_refused_and_left_as_it_was(ros_context, tmp_
 def test_the_executable_exits_with_status_2_on_an_existing_output(tmp_path):
     path = tmp_path / 'run.mcap'
     path.write_bytes(b'keep me')
-    completed = subprocess.run([_executable('recorder'), '--ros-args', '-p',
+    completed = subprocess.run([executable('recorder'), '--ros-args', '-p',
                                 f'output:={path}'], capture_output=True, text=True, timeout=60)
     assert completed.returncode == 2, completed.stdout + completed.stderr
     assert f'output {path} already exists' in completed.stderr
@@ -150,11 +144,8 @@ def test_the_executable_exits_with_status_2_on_an_existing_output(tmp_path):
 def test_the_executable_stopped_by_signals_leaves_a_valid_mcap_with_every_message(
         ros_context, tmp_path, signals):
     path = tmp_path / 'run.mcap'
-    assert os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] == 'LOCALHOST'  # conftest
-    process = subprocess.Popen(
-        [_executable('recorder'), '--ros-args', '-p', f'output:={path}',
-         '-p', f'topics:=[joint_states, {CUSTOM_TOPIC}]'],
-        stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    process = start([executable('recorder'), '--ros-args', '-p', f'output:={path}',
+                     '-p', f'topics:=[joint_states, {CUSTOM_TOPIC}]'])
     publisher_node = Node('publisher', context=ros_context)
     executor = SingleThreadedExecutor(context=ros_context)
     executor.add_node(publisher_node)
@@ -166,16 +157,11 @@ def test_the_executable_stopped_by_signals_leaves_a_valid_mcap_with_every_messag
             if index:
                 time.sleep(0.2)
             process.send_signal(getattr(signal, name))
-        output, _ = process.communicate(timeout=30)
     finally:
-        if process.poll() is None:
-            process.kill()
-            process.communicate()
+        status, output = finish(process, timeout=30)
         publisher_node.destroy_node()
         executor.shutdown()
-    assert process.returncode == 0, output
-    for failure in ('Traceback', 'FATAL', 'terminate called'):
-        assert failure not in output, output
+    assert not problems('recorder', status, output)
     assert f'to {path}' in output and f'recorded {2 * MESSAGES} messages' in output, output
     assert _read_with_rosbags(path) == {
         '/joint_states': ('sensor_msgs/msg/JointState', MESSAGES),

@@ -23,50 +23,18 @@ from pathlib import Path
 import random
 import signal
 import subprocess
-import sys
 import time
 
 from crane_adaptive.nodes.plant import PlantNode
 from crane_adaptive.nodes.reference import ReferenceNode
 from node_helpers import NodeRig, overrides
+from process_helpers import executable, finish, problems, start
 import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
 PAPER_YAML = str(ROOT / 'config' / 'paper.yaml')
-BIN = Path(sys.executable).parent
 TRIALS = int(os.environ.get('CRANE_TRIALS', '20'))  # 20: the issue's count
-BAD_OUTPUT = ('Traceback', 'terminate called', '[FATAL]', 'Aborted', 'KeyboardInterrupt')
 RATE = 100.0
-
-
-def _executable(name: str) -> str:
-    path = BIN / name
-    if not path.exists():
-        pytest.skip(f'{name} is not installed in {BIN} (make install)')
-    return str(path)
-
-
-def _start(command: list, **kwargs) -> subprocess.Popen:
-    assert os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] == 'LOCALHOST'
-    return subprocess.Popen(command, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
-                            stdin=subprocess.DEVNULL, text=True, **kwargs)
-
-
-def _finish(process: subprocess.Popen, timeout: float = 20.0) -> tuple:
-    """Wait for ``process``; return (exit status, output); kill it if it does not end."""
-    try:
-        output, _ = process.communicate(timeout=timeout)
-    except subprocess.TimeoutExpired:
-        process.kill()
-        output, _ = process.communicate()
-        return 'did not exit', output
-    return process.returncode, output
-
-
-def _problems(name: str, status, output: str) -> list:
-    found = [f'{name}: exit status {status}'] if status != 0 else []
-    found += [f'{name}: {marker!r} in its output' for marker in BAD_OUTPUT if marker in output]
-    return [f'{problem}\n{output[-3000:]}' for problem in found]
 
 
 # -- safe stop -------------------------------------------------------------------------------
@@ -81,15 +49,15 @@ def _crane_on_the_wall_clock(rig, context, command_timeout: float):
 
 def _controller_mid_move(rig, plant, *settings: str) -> subprocess.Popen:
     """Start a controller process; return it once it commands more than 1 kN."""
-    controller = _start([_executable('controller'), '--ros-args', '--params-file', PAPER_YAML,
-                         '-p', 'simulation.duration:=10000.0', *settings])
+    controller = start([executable('controller'), '--ros-args', '--params-file', PAPER_YAML,
+                        '-p', 'simulation.duration:=10000.0', *settings])
     try:
         rig.spin_until(lambda: abs(plant.command) > 1000.0 or controller.poll() is not None,
                        timeout=60.0, what='the controller to command more than 1 kN')
     except AssertionError:
         controller.kill()
         raise
-    assert controller.poll() is None, _finish(controller)[1]
+    assert controller.poll() is None, finish(controller)[1]
     return controller
 
 
@@ -108,16 +76,16 @@ def test_a_signalled_controller_leaves_the_plant_applying_the_safe_command(
             rig.spin_until(lambda: controller.poll() is not None, timeout=20.0,
                            what='the controller to exit')
             rig.spin_for(0.2)  # the plant applies what it holds over a few steps
-            status, output = _finish(controller)
-            problems = _problems('controller', status, output)
+            status, output = finish(controller)
+            found = problems('controller', status, output)
             if plant.command != 0.0 or plant.simulator.applied_force != 0.0:
-                problems.append(f'trial {trial}: commanded {commanded:.0f} N; after the stop '
-                                f'the plant holds {plant.command!r} N')
+                found.append(f'trial {trial}: commanded {commanded:.0f} N; after the stop '
+                             f'the plant holds {plant.command!r} N')
             if 'safe command 0 N' not in output:
-                problems.append(f'trial {trial}: no safe-command log line:\n{output}')
+                found.append(f'trial {trial}: no safe-command log line:\n{output}')
             if 'not acknowledged' in output:  # the plant is there: it must acknowledge
-                problems.append(f'trial {trial}: the safe command was not acknowledged')
-            failures += problems
+                found.append(f'trial {trial}: the safe command was not acknowledged')
+            failures += found
     record_property('trials', (f'safe stop, {sig.name}', TRIALS, len(failures)))
     assert not failures, '\n'.join(failures)
 
@@ -138,8 +106,8 @@ def test_a_signalled_controller_with_the_brake_brakes_to_rest_then_sends_zero(ro
         rig.spin_until(lambda: controller.poll() is not None, timeout=20.0,
                        what='the controller to exit')
         rig.spin_for(0.2)
-        status, output = _finish(controller)
-    assert not _problems('controller', status, output)
+        status, output = finish(controller)
+    assert not problems('controller', status, output)
     assert 'braking to rest' in output
     # It braked on the measured velocity until the last step (|v| <= a h), then sent zero;
     # the margin is the velocity one late sample and the disturbance add.
@@ -194,17 +162,17 @@ def _launch_like(record: Path, duration: float, lockstep: bool) -> dict:
     plant = ['-p', 'lockstep:=true', '-p', 'min_subscribers:=2'] if lockstep else []
     controller = ['-p', 'reference_sync:=true'] if lockstep else []
     commands = {
-        'plant': [_executable('plant'), '--ros-args', *common, *plant],
-        'reference': [_executable('reference'), '--ros-args', *common],
-        'controller': [_executable('controller'), '--ros-args', *common, *controller],
-        'recorder': [_executable('recorder'), '--ros-args', '-p', 'use_sim_time:=true',
+        'plant': [executable('plant'), '--ros-args', *common, *plant],
+        'reference': [executable('reference'), '--ros-args', *common],
+        'controller': [executable('controller'), '--ros-args', *common, *controller],
+        'recorder': [executable('recorder'), '--ros-args', '-p', 'use_sim_time:=true',
                      '-p', f'output:={record}'],
     }
     processes = {}
     try:
         for name, command in commands.items():
             group = processes['plant'].pid if processes else 0  # 0: a new group, the plant's
-            processes[name] = _start(command, process_group=group)
+            processes[name] = start(command, process_group=group)
     except BaseException:
         for process in processes.values():  # none may outlive the test
             process.kill()
@@ -287,10 +255,10 @@ def test_every_process_exits_cleanly_whatever_the_signal(ros_context, tmp_path,
                     time.sleep(random.uniform(0.0, 0.5))
                     _signal_group(processes, signal.SIGINT)
             finally:
-                results = {name: _finish(process) for name, process in processes.items()}
+                results = {name: finish(process) for name, process in processes.items()}
         for name, (status, output) in results.items():
             failures += [f'trial {trial}: {problem}'
-                         for problem in _problems(name, status, output)]
+                         for problem in problems(name, status, output)]
         if record.exists():
             problem = _valid_mcap(record)
             if problem:

@@ -48,7 +48,7 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64, Float64MultiArray
 
 from .parameters import joint_names_check, NodeParameter, NodeParameters, positive_check
-from .runtime import follow_clock, quiet_after_shutdown
+from .runtime import destroy_on_failure, follow_clock, quiet_after_shutdown
 from .wire import decode_float64, float64_encoder, JointStateDecoder, labelled_array_encoder
 from .. import topics
 from ..core.config import Bound, ConfigError, CraneConfig
@@ -94,6 +94,7 @@ def controller_parameters() -> list:
 class ControllerNode(LifecycleNode):
     """The adaptive controller as a managed node (see the module docstring)."""
 
+    @destroy_on_failure
     def __init__(self, **kwargs) -> None:
         super().__init__('controller', **kwargs)
         self.parameters = NodeParameters(self, controller_parameters(), self._reconfigure)
@@ -218,7 +219,7 @@ class ControllerNode(LifecycleNode):
 
     def destroy_node(self) -> None:
         """Stop commanding first (the safe command, delivered), then destroy the node."""
-        if self.commanding and self.context.ok():
+        if getattr(self, 'commanding', False) and self.context.ok():
             self._begin_stop('the node is destroyed')
             self._finish_stop()
         super().destroy_node()

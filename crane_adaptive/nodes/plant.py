@@ -52,7 +52,7 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64, Float64MultiArray
 
 from .parameters import joint_names_check, NodeParameter, NodeParameters, positive_check
-from .runtime import quiet_after_shutdown, take_over_clock
+from .runtime import destroy_on_failure, quiet_after_shutdown, take_over_clock
 from .wire import (
     clock_encoder, decode_float64_array, float64_encoder, joint_state_encoder, split_stamp)
 from .. import topics
@@ -98,6 +98,7 @@ def plant_parameters() -> list:
 class PlantNode(Node):
     """The simulated crane (see the module docstring)."""
 
+    @destroy_on_failure
     def __init__(self, **kwargs) -> None:
         super().__init__('plant', **kwargs)
         self.parameters = NodeParameters(self, plant_parameters(), self._reconfigure)

@@ -26,7 +26,7 @@ from typing import Mapping, Optional
 from rclpy.node import Node
 from rclpy.qos import QoSProfile
 
-from .runtime import follow_clock
+from .runtime import destroy_on_failure, follow_clock
 from .. import topics as topic_names
 from ..core.config import ConfigError
 from ..recording.mcap_writer import McapWriter
@@ -128,6 +128,7 @@ class RecorderNode(Node):
     resolved names. :meth:`destroy_node` closes the file (summary written) on every exit path.
     """
 
+    @destroy_on_failure
     def __init__(self, node_name: str = 'recorder', **kwargs) -> None:
         super().__init__(node_name, **kwargs)
         known = known_topic_types()

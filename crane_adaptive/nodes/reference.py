@@ -19,7 +19,7 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64
 
 from .parameters import NodeParameter, NodeParameters, positive_check
-from .runtime import follow_clock, quiet_after_shutdown
+from .runtime import destroy_on_failure, follow_clock, quiet_after_shutdown
 from .wire import float64_encoder, joint_state_encoder, split_stamp
 from .. import topics
 from ..core.config import Bound, CraneConfig
@@ -43,6 +43,7 @@ def reference_parameters() -> list:
 class ReferenceNode(Node):
     """The set-point generator (see the module docstring)."""
 
+    @destroy_on_failure
     def __init__(self, **kwargs) -> None:
         super().__init__('reference', **kwargs)
         self.parameters = NodeParameters(self, reference_parameters(), self._reconfigure)

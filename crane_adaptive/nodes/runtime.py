@@ -138,6 +138,30 @@ def init_rclpy(args: Optional[list] = None, signals: Optional[StopSignals] = Non
     return stop
 
 
+def destroy_on_failure(init):
+    """
+    Wrap a node's ``__init__``: if it raises once the node exists, destroy the node, re-raise.
+
+    A half-built node that is left to the garbage collector unregisters its name's /rosout
+    publisher whenever it is collected, so that the logs of a later node of the same name
+    (a controller started again in-process) silently stop reaching /rosout.
+    """
+    import functools
+
+    @functools.wraps(init)
+    def guarded(node, *arguments, **keywords):
+        try:
+            init(node, *arguments, **keywords)
+        except BaseException:
+            try:
+                node.destroy_node()
+            except Exception:  # the node did not get far enough to have anything to destroy
+                pass
+            raise
+
+    return guarded
+
+
 def quiet_after_shutdown(method):
     """
     Wrap a node method that publishes: after the context is shut down, drop its RCLError.

@@ -13,11 +13,14 @@ second signal (``ros2 launch`` forwards the terminal's Ctrl-C once more) changes
 No rclpy import here: the handlers are installed before rclpy is imported.
 """
 
+import faulthandler
 import signal
-import sys
-from typing import Callable, List, Optional
+from typing import List, Optional
 
 STOP_SIGNALS = (signal.SIGINT, signal.SIGTERM)
+# s from the first stop signal to the end of the process at the latest: a brake stop (10 s at
+# most, core/loop.py BRAKE_STOP_LIMIT), the delivery of its last command, the shutdown.
+EXIT_LIMIT = 15.0
 
 
 class StopSignals:
@@ -25,7 +28,6 @@ class StopSignals:
 
     def __init__(self) -> None:
         self.received: List[int] = []
-        self._listeners: List[Callable[[int], None]] = []
 
     @property
     def requested(self) -> bool:
@@ -37,10 +39,6 @@ class StopSignals:
         """Name the signals received, e.g. 'SIGINT, SIGINT'."""
         return ', '.join(signal.Signals(number).name for number in self.received)
 
-    def add_listener(self, listener: Callable[[int], None]) -> None:
-        """Call ``listener(signal_number)`` (in the main thread) on every stop signal."""
-        self._listeners.append(listener)
-
     def install(self) -> 'StopSignals':
         """Install the handlers for SIGINT and SIGTERM (main thread only); return self."""
         for number in STOP_SIGNALS:
@@ -48,12 +46,11 @@ class StopSignals:
         return self
 
     def _on_signal(self, number: int, frame) -> None:
+        if not self.received:
+            # The last resort: should the orderly stop hang (in DDS, say), the stack of every
+            # thread goes to stderr and the process ends with status 1 after EXIT_LIMIT.
+            faulthandler.dump_traceback_later(EXIT_LIMIT, exit=True)
         self.received.append(number)
-        for listener in self._listeners:
-            try:
-                listener(number)
-            except Exception as error:  # a handler must never raise into arbitrary code
-                print(f'crane_adaptive: stop listener failed: {error}', file=sys.stderr)
 
 
 _installed: Optional[StopSignals] = None
