@@ -36,8 +36,9 @@ def _launch_description(name):
 
 @pytest.mark.parametrize('name', sorted(ARGUMENTS))
 def test_the_launch_file_declares_its_arguments_with_their_defaults(name):
+    _, description = _launch_description(name)  # skips without launch_ros
+    # imported after the skip: without ROS's launch, `launch` is this repository's folder
     from launch.actions import DeclareLaunchArgument
-    _, description = _launch_description(name)
     declared = {entity.name: entity for entity in description.entities
                 if isinstance(entity, DeclareLaunchArgument)}
     assert set(declared) == set(ARGUMENTS[name])
