@@ -53,7 +53,7 @@ from .wire import decode_float64, float64_encoder, JointStateDecoder, labelled_a
 from .. import topics
 from ..core.config import Bound, ConfigError, CraneConfig
 from ..core.control import DIAGNOSTIC_LABELS, diagnostic_vector
-from ..core.loop import BRAKE_STOP_LIMIT
+from ..core.loop import BRAKE_STOP_LIMIT, RUNNING
 from ..core.simulator import CONTROLLER_KINDS, make_loop
 from ..core.supervisor import Supervisor
 
@@ -276,6 +276,7 @@ class ControllerNode(LifecycleNode):
         logger = self.get_logger()
         if event == 'refused':
             logger.warning(f'sample dropped: {text}', throttle_duration_sec=1.0)
+            self._update_status()
         elif event == 'restarted':
             logger.warning(text)
         elif event == 'safe_command':
@@ -299,7 +300,6 @@ class ControllerNode(LifecycleNode):
             return decode(data)
         except Exception as error:  # rclpy raises plain exceptions on malformed CDR
             self.supervisor.refuse(f'undecodable {topic} message: {error}')
-            self._update_status()
             return None
 
     def _on_joint_state(self, data: bytes) -> None:
@@ -322,18 +322,14 @@ class ControllerNode(LifecycleNode):
 
     # -- outputs -----------------------------------------------------------------------
     def _publish(self, output) -> None:
-        """Publish a command the supervisor gave (None: nothing due); refusals update status."""
+        """Publish a command the supervisor gave (None: nothing is due)."""
+        if output is None or not self.commanding:
+            return
         supervisor = self.supervisor
-        if output is None:
-            if supervisor.refused:
-                self._update_status()
-            return
-        if not self.commanding:
-            return
         self._publish_command(output)
         if supervisor.stopping:
             self._after_stop_output()
-        elif self.level != DiagnosticStatus.OK or supervisor.loop.mode != 'running':
+        elif self.level != DiagnosticStatus.OK or supervisor.loop.mode != RUNNING:
             self._update_status()
 
     @quiet_after_shutdown
