@@ -295,7 +295,14 @@ class ControllerNode(LifecycleNode):
         self.float64_encoder = float64_encoder()
 
     def _decode(self, decode, data: bytes, topic: str):
-        """``decode(data)``, or None after refusing an undecodable message."""
+        """
+        Return ``decode(data)``, or None after refusing an undecodable message.
+
+        None too once the node is unconfigured: a message the executor had already taken
+        before cleanup or shutdown destroyed the subscription is dropped.
+        """
+        if self.supervisor is None:
+            return None
         try:
             return decode(data)
         except Exception as error:  # rclpy raises plain exceptions on malformed CDR
