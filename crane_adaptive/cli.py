@@ -112,13 +112,18 @@ def run_simulate(arguments, stream=sys.stderr) -> Path:
     written = [out / 'summary.json']
     if not arguments.no_record:
         from .figures import make_figures
-        from .recording.simulation import record_simulation
+        from .recording.mcap_writer import write_ros2_mcap
+        from .recording.read import series_of_channels
+        from .recording.simulation import simulation_channels
 
         started = time.perf_counter()
-        mcap_path = record_simulation(result, out / 'run.mcap')
+        mcap_path = out / 'run.mcap'
+        channels = simulation_channels(result)
+        write_ros2_mcap(mcap_path, channels)
         summary['recording_wall_time_s'] = time.perf_counter() - started
         written.append(mcap_path)
-        written.extend(make_figures(mcap_path, out, true_theta=config.crane.theta))
+        written.extend(make_figures(mcap_path, out, true_theta=config.crane.theta,
+                                    topics=series_of_channels(channels)))
     with open(out / 'summary.json', 'w', encoding='utf-8') as stream_out:
         json.dump(summary, stream_out, indent=2)
         stream_out.write('\n')

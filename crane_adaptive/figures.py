@@ -129,7 +129,7 @@ def _plot_tracking(topics, out_path, joints):
     figure.savefig(out_path, dpi=120)
 
 
-def make_figures(mcap_path, out_dir, true_theta, joints=JOINT_NAMES):
+def make_figures(mcap_path, out_dir, true_theta, joints=JOINT_NAMES, topics=None):
     """
     Read a closed-loop recording and write the Fig. 4.1 and Fig. 4.2 PNGs.
 
@@ -137,11 +137,12 @@ def make_figures(mcap_path, out_dir, true_theta, joints=JOINT_NAMES):
     :param out_dir: output directory (created if needed).
     :param true_theta: true parameters ``(M, m)`` in kg, drawn as dashed lines in Fig. 4.1.
     :param joints: the JointState names of the trolley and the swing joint.
+    :param topics: the recording's topics if already read (``read_topics(mcap_path)``).
     :return: the list of written PNG paths.
     :raises ValueError: naming the topic, if a required topic is missing or empty.
     """
     matplotlib.use('Agg')
-    topics = read_topics(mcap_path)
+    topics = read_topics(mcap_path) if topics is None else topics
     _require_topics(topics, mcap_path)
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)

@@ -12,8 +12,8 @@ import time
 from typing import Callable, Optional, Sequence
 
 from crane_adaptive import topics
+from crane_adaptive.codec import decode_float64_array, split_stamp
 from crane_adaptive.nodes.runtime import make_executor
-from crane_adaptive.nodes.wire import decode_float64_array, split_stamp
 from diagnostic_msgs.msg import DiagnosticArray
 from rcl_interfaces.msg import Log
 from rclpy.node import Node

@@ -1,8 +1,7 @@
 """Tests of the Fig. 4.1 / Fig. 4.2 reproduction from a synthetic recording."""
 
-from crane_adaptive import topics
+from crane_adaptive import codec, topics
 from crane_adaptive.figures import make_figures, REQUIRED_TOPICS
-from crane_adaptive.recording import cdr, ros2_schemas
 from crane_adaptive.recording.mcap_writer import FixedSizeChannel, write_ros2_mcap
 import numpy as np
 import pytest
@@ -33,26 +32,23 @@ def synthetic_channels(sample_count=400, skip_topic=None, joints=topics.JOINT_NA
                                  TRUE_THETA[1] * (1 - np.exp(-6 * time))])
     disturbance = 0.5 * np.sin(2 * np.pi * time)
 
-    float64 = (ros2_schemas.FLOAT64_SCHEMA_NAME, ros2_schemas.FLOAT64_SCHEMA)
-    multiarray = (ros2_schemas.FLOAT64_MULTIARRAY_SCHEMA_NAME,
-                  ros2_schemas.FLOAT64_MULTIARRAY_SCHEMA)
-    joint_state = (ros2_schemas.JOINT_STATE_SCHEMA_NAME, ros2_schemas.JOINT_STATE_SCHEMA)
+    float64, multiarray, joint_state = codec.FLOAT64, codec.FLOAT64_MULTIARRAY, codec.JOINT_STATE
     channels = [
-        FixedSizeChannel('/joint_states', *joint_state, stamps, cdr.joint_state_messages(
+        FixedSizeChannel('/joint_states', joint_state, stamps, codec.joint_state_messages(
             stamps, list(joints), np.column_stack([trolley, swing]),
             np.column_stack([xi[:, 1], xi[:, 3]]),
             np.column_stack([force, np.zeros(sample_count)]))),
-        FixedSizeChannel('/effort_controller/commands', *multiarray, stamps,
-                         cdr.float64_multiarray_messages(force[:, None], topics.EFFORT_LABELS)),
-        FixedSizeChannel('/controller/theta_hat', *multiarray, stamps,
-                         cdr.float64_multiarray_messages(theta_hat, ['M_hat', 'm_hat'])),
-        FixedSizeChannel('/controller/disturbance_estimate', *float64, stamps,
-                         cdr.float64_messages(0.9 * disturbance)),
-        FixedSizeChannel('/controller/state', *multiarray, stamps,
-                         cdr.float64_multiarray_messages(state, STATE_LABELS)),
-        FixedSizeChannel('/plant/disturbance', *float64, stamps,
-                         cdr.float64_messages(disturbance)),
-        FixedSizeChannel('/reference', *float64, stamps, cdr.float64_messages(reference)),
+        FixedSizeChannel('/effort_controller/commands', multiarray, stamps,
+                         codec.float64_multiarray_messages(force[:, None], topics.EFFORT_LABELS)),
+        FixedSizeChannel('/controller/theta_hat', multiarray, stamps,
+                         codec.float64_multiarray_messages(theta_hat, ['M_hat', 'm_hat'])),
+        FixedSizeChannel('/controller/disturbance_estimate', float64, stamps,
+                         codec.float64_messages(0.9 * disturbance)),
+        FixedSizeChannel('/controller/state', multiarray, stamps,
+                         codec.float64_multiarray_messages(state, STATE_LABELS)),
+        FixedSizeChannel('/plant/disturbance', float64, stamps,
+                         codec.float64_messages(disturbance)),
+        FixedSizeChannel('/reference', float64, stamps, codec.float64_messages(reference)),
     ]
     return [channel for channel in channels if channel.topic != skip_topic]
 
@@ -97,7 +93,7 @@ def test_missing_topic_raises_value_error_naming_it(tmp_path, missing_topic):
 def test_required_column_missing_raises_value_error(tmp_path):
     channels = synthetic_channels(sample_count=50)
     state = next(channel for channel in channels if channel.topic == '/controller/state')
-    state.payloads = cdr.float64_multiarray_messages(np.zeros((50, 2)), ['xi1', 'xi_ref1'])
+    state.payloads = codec.float64_multiarray_messages(np.zeros((50, 2)), ['xi1', 'xi_ref1'])
     recording = tmp_path / 'no_assumption2.mcap'
     write_ros2_mcap(recording, channels)
     with pytest.raises(ValueError, match='assumption2_term'):

@@ -49,8 +49,8 @@ from std_msgs.msg import Float64, Float64MultiArray
 
 from .parameters import joint_names_check, NodeParameter, NodeParameters, positive_check
 from .runtime import destroy_on_failure, follow_clock, quiet_after_shutdown
-from .wire import decode_float64, float64_encoder, JointStateDecoder, labelled_array_encoder
 from .. import topics
+from ..codec import decode_float64, float64_encoder, JointStateDecoder, labelled_array_encoder
 from ..core.config import Bound, ConfigError, CraneConfig
 from ..core.control import DIAGNOSTIC_LABELS, diagnostic_vector
 from ..core.loop import BRAKE_STOP_LIMIT

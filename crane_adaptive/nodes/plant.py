@@ -53,9 +53,9 @@ from std_msgs.msg import Float64, Float64MultiArray
 
 from .parameters import joint_names_check, NodeParameter, NodeParameters, positive_check
 from .runtime import destroy_on_failure, quiet_after_shutdown, take_over_clock
-from .wire import (
-    clock_encoder, decode_float64_array, float64_encoder, joint_state_encoder, split_stamp)
 from .. import topics
+from ..codec import (
+    clock_encoder, decode_float64_array, float64_encoder, joint_state_encoder, split_stamp)
 from ..core.config import Bound, CraneConfig
 from ..core.errors import SimulationDiverged
 from ..core.simulator import PlantSimulator

@@ -2,9 +2,9 @@
 Record ROS 2 topics to MCAP from inside a process, as rosbag2 would.
 
 :class:`TopicRecorder` subscribes to each topic with ``raw=True`` (the serialized CDR bytes,
-no deserialization) and writes every message through :class:`McapWriter`, the writer that
-``crane-adaptive simulate`` uses too: ros2 profile, full ``ros2msg`` schemas, rosbag2's
-channel metadata. The log time is the recorder node's clock at reception (simulated time under
+no deserialization) and passes the bytes to :class:`McapWriter` (on ``mcap``'s writer), as
+``crane-adaptive simulate`` does: ros2 profile, full ``ros2msg`` schemas, rosbag2's channel
+metadata. The log time is the recorder node's clock at reception (simulated time under
 ``use_sim_time``), kept non-decreasing. :meth:`close` writes the summary; the bringup calls
 it on every exit path, Ctrl-C and SIGTERM included, so the file is always a valid MCAP.
 
@@ -30,7 +30,6 @@ from .runtime import destroy_on_failure, follow_clock
 from .. import topics as topic_names
 from ..core.config import ConfigError
 from ..recording.mcap_writer import McapWriter
-from ..recording.ros2_schemas import message_definition, rosbag2_qos_metadata
 
 QOS_DEPTH = 10
 ABSOLUTE_TOPICS = (topic_names.CLOCK, topic_names.DIAGNOSTICS)  # never namespaced
@@ -86,9 +85,7 @@ class TopicRecorder:
     def add(self, topic: str, message_type: type) -> None:
         """Record ``topic`` (named as in the file) from now on."""
         name = type_name(message_type)
-        channel = self.writer.register_channel(
-            topic, name, message_definition(name),
-            rosbag2_qos_metadata(self._qos, type_name=name))
+        channel = self.writer.register_channel(topic, name, self._qos.depth)
         self.counts[topic] = 0
         self.subscriptions.append(self.node.create_subscription(
             message_type, topic, self._writer_for(topic, channel), self._qos, raw=True))

@@ -20,8 +20,8 @@ from std_msgs.msg import Float64
 
 from .parameters import NodeParameter, NodeParameters, positive_check
 from .runtime import destroy_on_failure, follow_clock, quiet_after_shutdown
-from .wire import float64_encoder, joint_state_encoder, split_stamp
 from .. import topics
+from ..codec import float64_encoder, joint_state_encoder, split_stamp
 from ..core.config import Bound, CraneConfig
 from ..core.reference import SetpointGenerator
 

@@ -1,0 +1,109 @@
+"""The package's CDR codec agrees with rclpy's serializer and deserializer."""
+
+from builtin_interfaces.msg import Time
+from crane_adaptive import codec
+import numpy as np
+import pytest
+from rclpy.serialization import deserialize_message, serialize_message
+from rosgraph_msgs.msg import Clock
+from sensor_msgs.msg import JointState
+from std_msgs.msg import Float64, Float64MultiArray, MultiArrayDimension
+
+NAMES = ['trolley_joint', 'payload_swing_joint']
+VALUES = [0.0, -0.0, 1.5, -2.25e300, float('inf'), 5e-324]
+
+
+def assert_same_message(ours, message):
+    """
+    Assert that rclpy reads ``ours`` as ``message``.
+
+    Bytes are not compared: rclpy leaves the alignment padding uninitialised, and pads an
+    empty float64 sequence to 8 bytes where the codec (and rclpy's reader) does not.
+    """
+    assert deserialize_message(ours, type(message)) == message
+
+
+def joint_state(stamp_ns, position, velocity=(), effort=(), names=NAMES):
+    """Return the rclpy JointState of these values."""
+    sec, nanosec = divmod(stamp_ns, codec.NANOSECONDS)
+    message = JointState(name=list(names), position=list(position), velocity=list(velocity),
+                         effort=list(effort))
+    message.header.stamp = Time(sec=sec, nanosec=nanosec)
+    return message
+
+
+def multiarray(values, labels):
+    """Return the rclpy Float64MultiArray with one dimension labelled as the codec does."""
+    message = Float64MultiArray(data=list(values))
+    message.layout.dim = [MultiArrayDimension(label=','.join(labels), size=len(labels),
+                                              stride=len(labels))]
+    return message
+
+
+def test_float64_bulk_single_and_decoders_agree_with_rclpy():
+    rows = codec.float64_messages(VALUES)
+    for row, value in zip(rows, VALUES):
+        expected = serialize_message(Float64(data=value))
+        assert row.tobytes() == expected == codec.float64_encoder().encode((value,))  # no padding
+        assert codec.decode_float64(expected) == value
+    np.testing.assert_array_equal(codec.decode_float64_messages(rows), VALUES)
+
+
+@pytest.mark.parametrize('labels', [['trolley_joint'], ['M_hat', 'm_hat'], ['a'] * 7])
+def test_float64_multiarray_agrees_with_rclpy(labels):
+    data = np.arange(3 * len(labels), dtype=float).reshape(3, len(labels)) - 1.5
+    rows = codec.float64_multiarray_messages(data, labels)
+    for row, values in zip(rows, data):
+        expected = serialize_message(multiarray(values, labels))
+        assert_same_message(row.tobytes(), multiarray(values, labels))
+        assert codec.labelled_array_encoder(labels).encode(values) == row.tobytes()
+        assert codec.decode_float64_array(expected) == list(values)
+        decoded = deserialize_message(row.tobytes(), Float64MultiArray)
+        assert codec.parse_layout_labels(decoded) == labels
+    np.testing.assert_array_equal(codec.decode_float64_multiarray_messages(rows, labels), data)
+
+
+def test_joint_state_agrees_with_rclpy_both_ways_negative_stamps_included():
+    stamps = np.array([0, 1_700_000_000, -1_700_000_000, 2 ** 31 * codec.NANOSECONDS - 1])
+    position, velocity, effort = (np.arange(8, dtype=float).reshape(4, 2) * sign
+                                  for sign in (1.0, -0.5, 2.0))
+    rows = codec.joint_state_messages(stamps, NAMES, position, velocity, effort)
+    decoder = codec.JointStateDecoder(NAMES)
+    for index, row in enumerate(rows):
+        message = joint_state(int(stamps[index]), position[index], velocity[index],
+                              effort[index])
+        expected = serialize_message(message)
+        assert_same_message(row.tobytes(), message)
+        sec, nanosec = codec.split_stamp(int(stamps[index]))
+        assert codec.joint_state_encoder(NAMES).encode(
+            (sec,), (nanosec,), position[index], velocity[index], effort[index]) == row.tobytes()
+        assert decoder.decode(expected) == (int(stamps[index]), tuple(NAMES),
+                                            tuple(position[index]), tuple(velocity[index]),
+                                            tuple(effort[index]))
+    arrays = codec.decode_joint_state_messages(rows, NAMES)
+    np.testing.assert_array_equal(arrays.stamps_ns, stamps)
+    np.testing.assert_array_equal(arrays.effort, effort)
+
+
+def test_position_only_joint_states_and_other_layouts_decode_like_rclpy():
+    expected = serialize_message(joint_state(5, [1.0, 2.0]))
+    assert_same_message(codec.joint_state_encoder(NAMES, position_only=True).encode(
+        (0,), (5,), [1.0, 2.0]), joint_state(5, [1.0, 2.0]))
+    assert codec.JointStateDecoder(NAMES, position_only=True).decode(expected) == (
+        5, tuple(NAMES), (1.0, 2.0), (), ())
+    other = serialize_message(joint_state(7, [3.0], [4.0], [], names=['x']))
+    assert codec.JointStateDecoder(NAMES).decode(other) == (7, ('x',), (3.0,), (4.0,), ())
+
+
+def test_clock_agrees_with_rclpy():
+    expected = serialize_message(Clock(clock=Time(sec=42, nanosec=999_999_999)))
+    assert codec.clock_encoder().encode((42,), (999_999_999,)) == expected
+    assert codec.decode_clock(expected) == 42_999_999_999
+
+
+def test_bulk_decoders_refuse_another_layout():
+    rows = codec.float64_multiarray_messages(np.zeros((2, 2)), ['a', 'b'])
+    with pytest.raises(ValueError, match='layout'):
+        codec.decode_float64_multiarray_messages(rows, ['a', 'c'])
+    with pytest.raises(ValueError, match='separator'):
+        codec.float64_multiarray_messages(np.zeros((1, 1)), ['a,b'])
