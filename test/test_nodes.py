@@ -96,6 +96,19 @@ def test_every_recorded_message_decodes_with_its_schema(lockstep_run):
     assert list(seen[topics.JOINT_STATES].name) == list(topics.JOINT_NAMES)
 
 
+def test_the_recording_is_read_by_mcap_ros2_and_rosbags_with_every_message(lockstep_run):
+    from test_recording import read_with_mcap_ros2, read_with_rosbags
+
+    counts = {topic: len(series) for topic, series in lockstep_run['series'].items()}
+    assert read_with_mcap_ros2(lockstep_run['path']) == counts
+    assert read_with_rosbags(lockstep_run['path']) == counts
+    with open(lockstep_run['path'], 'rb') as stream:
+        summary = make_reader(stream).get_summary()
+    assert {index.compression for index in summary.chunk_indexes} == {'lz4'}
+    for channel in summary.channels.values():
+        assert channel.metadata['topic_type_hash'].startswith('RIHS01_'), channel.topic
+
+
 def test_diagnostics_report_ok_while_running(lockstep_run):
     with open(lockstep_run['path'], 'rb') as stream:
         reader = make_reader(stream, decoder_factories=[DecoderFactory()])
