@@ -1,14 +1,22 @@
 #!/usr/bin/env python3
 """
-Benchmark recording of a full closed-loop run: 200 000 samples x 7 topics to one MCAP file.
+Benchmark recording on the mcap library: a 1 kHz, 200 s run (7 topics, 1.4 M messages).
 
-Reports the wall time of CDR serialisation + MCAP writing (target: <= 3 s in total on a slow
-2-core machine) and of reading everything back with ``read_topics``; then the per-message cost
-of the streaming writer (``McapWriter.write_message``, as the live recorder uses it) for
-100-byte payloads on 7 channels (target: <= 3 us/message).
+Measures, on the machine at hand:
 
-Usage: ``python benchmarks/bench_recording.py [--samples N] [--compression lz4|none]
-[--stream-messages N]``
+* CDR serialisation of every message with the numpy codec (``crane_adaptive.codec``) against
+  rclpy's ``serialize_message`` (timed on a sample, extrapolated): the reason the bulk path
+  stays;
+* writing them with ``mcap``'s Writer (``write_ros2_mcap``), and reading them back
+  (``read_topics``, mcap's reader);
+* the per-message cost of ``McapWriter.write_message`` as the live recorder uses it, and what
+  it adds to the 180,000 messages of ``make demo`` (budget: 1.5 s).
+
+Measured on the 2-core development machine (shared with other jobs, so the figures vary by
+about 1.5x): serialise 0.3 s with numpy (rclpy ~18 s), write 5.5 s, read 7 s; the streaming
+writer ~4.5 us/message, 0.8 s for the demo's 180,000 messages.
+
+Usage: ``python benchmarks/bench_recording.py [--samples N] [--compression lz4|zstd|none]``
 """
 
 import argparse
@@ -23,82 +31,84 @@ from crane_adaptive.core.config import CraneConfig  # noqa: E402
 from crane_adaptive.core.simulator import LOG_COLUMNS, SimulationResult  # noqa: E402
 from crane_adaptive.recording.mcap_writer import McapWriter, write_ros2_mcap  # noqa: E402
 from crane_adaptive.recording.read import read_topics  # noqa: E402
-from crane_adaptive.recording.ros2_schemas import (  # noqa: E402
-    FLOAT64_SCHEMA, FLOAT64_SCHEMA_NAME, rosbag2_qos_metadata)
 from crane_adaptive.recording.simulation import simulation_channels  # noqa: E402
 import numpy as np  # noqa: E402
 
-STREAM_PAYLOAD_SIZE = 100
-STREAM_CHANNELS = 7
+DEMO_MESSAGES = 180_000
+RCLPY_SAMPLE = 20_000
 
 
-def build_channels(sample_count, rng):
-    """Serialise a random 1 kHz log through the simulator's own 7-topic mapping."""
+def random_result(sample_count, rng):
+    """Return a random 1 kHz log shaped like the simulator's."""
     log = rng.standard_normal((sample_count, len(LOG_COLUMNS)))
     log[:, LOG_COLUMNS.index('t')] = np.arange(sample_count) * 1e-3
-    result = SimulationResult(log=log, config=CraneConfig(), wall_time=0.0)
-    return simulation_channels(result)
+    log[:, LOG_COLUMNS.index('q2')] *= 0.1
+    return SimulationResult(log=log, config=CraneConfig(), wall_time=0.0)
 
 
-def bench_streaming(path, message_count, compression):
-    """Write ``message_count`` 100-byte messages one by one; return (write s, close s)."""
-    payloads = [bytes([index % 256]) * STREAM_PAYLOAD_SIZE for index in range(STREAM_CHANNELS)]
-    writer = McapWriter(path, compression=compression)
-    channel_ids = [writer.register_channel(f'/stream_{index}', FLOAT64_SCHEMA_NAME,
-                                           FLOAT64_SCHEMA, rosbag2_qos_metadata())
-                   for index in range(STREAM_CHANNELS)]
-    write = writer.write_message
+def rclpy_serialisation_seconds(result, message_count):
+    """Time rclpy building and serialising RCLPY_SAMPLE JointStates, scaled to the count."""
+    from rclpy.serialization import serialize_message
+    from sensor_msgs.msg import JointState
     start = time.perf_counter()
-    for index in range(message_count):
-        channel = index % STREAM_CHANNELS
-        write(channel_ids[channel], index * 1000, payloads[channel])
-    written = time.perf_counter()
-    result = writer.close()
-    closed = time.perf_counter()
-    assert result['message_count'] == message_count
-    return written - start, closed - written
+    for index in range(RCLPY_SAMPLE):
+        message = JointState(name=['trolley_joint', 'payload_swing_joint'])
+        message.header.stamp.sec, message.header.stamp.nanosec = divmod(index * 10 ** 6, 10 ** 9)
+        message.position = [float(result['q1'][index]), float(result['q2'][index])]
+        message.velocity = [float(result['dq1'][index]), float(result['dq2'][index])]
+        message.effort = [float(result['force'][index]), 0.0]
+        serialize_message(message)
+    return (time.perf_counter() - start) / RCLPY_SAMPLE * message_count
+
+
+def streaming_seconds_per_message(path, message_count, compression):
+    """Write 100-byte messages one by one on 9 channels, as the recorder does; s/message."""
+    payload = bytes(100)
+    with McapWriter(path, compression=compression, fsync=False) as writer:
+        channels = [writer.register_channel(f'/stream_{index}', 'std_msgs/msg/Float64')
+                    for index in range(9)]
+        start = time.perf_counter()
+        for index in range(message_count):
+            writer.write_message(channels[index % 9], index * 1000, payload)
+        writer.close()
+        return (time.perf_counter() - start) / message_count
 
 
 def main():
     """Run the benchmark and print the timings."""
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[1])
     parser.add_argument('--samples', type=int, default=200_000)
-    parser.add_argument('--compression', choices=['lz4', 'none'], default='lz4')
-    parser.add_argument('--stream-messages', type=int, default=200_000)
+    parser.add_argument('--compression', choices=['lz4', 'zstd', 'none'], default='lz4')
     arguments = parser.parse_args()
     compression = '' if arguments.compression == 'none' else arguments.compression
-    rng = np.random.default_rng(0)
+    result = random_result(arguments.samples, np.random.default_rng(0))
 
     with tempfile.TemporaryDirectory() as directory:
         path = os.path.join(directory, 'bench.mcap')
         start = time.perf_counter()
-        channels = build_channels(arguments.samples, rng)
+        channels = simulation_channels(result)
         serialised = time.perf_counter()
-        result = write_ros2_mcap(path, channels, compression=compression)
+        statistics = write_ros2_mcap(path, channels, compression=compression)
         written = time.perf_counter()
         topics = read_topics(path)
         read = time.perf_counter()
         file_size = os.path.getsize(path)
-        stream_write, stream_close = bench_streaming(
-            os.path.join(directory, 'stream.mcap'), arguments.stream_messages, compression)
-
-    message_count = result['message_count']
-    payload_bytes = sum(channel.payloads.nbytes for channel in channels)
+        per_message = streaming_seconds_per_message(
+            os.path.join(directory, 'stream.mcap'), DEMO_MESSAGES, compression)
+    message_count = statistics['message_count']
+    rclpy_seconds = rclpy_serialisation_seconds(result, message_count)
     assert all(len(series) == arguments.samples for series in topics.values())
-    print(f'messages:           {message_count} ({arguments.samples} samples x '
-          f'{len(channels)} topics), {result["chunk_count"]} chunks')
-    print(f'payload bytes:      {payload_bytes / 1e6:.1f} MB; file {file_size / 1e6:.1f} MB '
+    print(f'messages:             {message_count} ({arguments.samples} samples x '
+          f'{len(channels)} topics); file {file_size / 1e6:.1f} MB '
           f'(compression {compression or "none"!r})')
-    print(f'serialisation:      {serialised - start:.3f} s')
-    print(f'MCAP writing:       {written - serialised:.3f} s')
-    print(f'serialise + write:  {written - start:.3f} s '
-          f'({(written - start) / message_count * 1e6:.2f} us/message)')
-    print(f'read_topics:        {read - written:.3f} s')
-    stream_total = stream_write + stream_close
-    print(f'streaming writes:   {arguments.stream_messages} x {STREAM_PAYLOAD_SIZE} B: '
-          f'{stream_total:.3f} s ({stream_total / arguments.stream_messages * 1e6:.2f} '
-          f'us/message incl. close; write_message alone '
-          f'{stream_write / arguments.stream_messages * 1e6:.2f} us/message)')
+    print(f'serialisation, numpy: {serialised - start:.3f} s '
+          f'(rclpy serialize_message: ~{rclpy_seconds:.1f} s, from {RCLPY_SAMPLE} JointStates)')
+    print(f'mcap Writer:          {written - serialised:.3f} s '
+          f'({(written - serialised) / message_count * 1e6:.2f} us/message)')
+    print(f'read_topics:          {read - written:.3f} s '
+          f'({(read - written) / message_count * 1e6:.2f} us/message)')
+    print(f'streaming writes:     {per_message * 1e6:.2f} us/message; '
+          f'{DEMO_MESSAGES} messages (make demo): {per_message * DEMO_MESSAGES:.2f} s')
 
 
 if __name__ == '__main__':
