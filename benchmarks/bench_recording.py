@@ -13,8 +13,9 @@ Measures, on the machine at hand:
   it adds to the 180,000 messages of ``make demo`` (budget: 1.5 s).
 
 Measured on the 2-core development machine (shared with other jobs, so the figures vary by
-about 1.5x): serialise 0.3 s with numpy (rclpy ~18 s), write 5.5 s, read 7 s; the streaming
-writer ~4.5 us/message, 0.8 s for the demo's 180,000 messages.
+about 1.5x): serialisation 0.5 s with numpy (rclpy ~20 s), mcap's Writer 5.8 s (4.1
+us/message), read_topics 7.8 s (5.6 us/message); the streaming writer 3.5-4.5 us/message,
+0.6-0.8 s for the demo's 180,000 messages.
 
 Usage: ``python benchmarks/bench_recording.py [--samples N] [--compression lz4|zstd|none]``
 """

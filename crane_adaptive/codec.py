@@ -9,9 +9,9 @@ fields.  Two users need it, for speed:
 
 * ``crane-adaptive simulate`` records 1.4 M messages (200 s at 1 kHz, 7 topics).  Built as
   rclpy messages and serialized one by one (``rclpy.serialization.serialize_message``) they
-  take about 14 us each, ~20 s, twice the 10 s budget of the whole run
+  take about 15 us each, ~20 s, twice the 10 s budget of the whole run
   (``benchmarks/bench_recording.py``); the numpy encoders here (:func:`float64_messages`...)
-  broadcast the template and fill the fields column-wise in ~0.1 s, and ``read_topics``
+  broadcast the template and fill the fields column-wise in ~0.5 s, and ``read_topics``
   decodes the recorded payloads back column-wise the same way.
 * The nodes publish and take raw bytes (the per-message :class:`FixedEncoder` and decoders
   below): rclpy turns every message into Python objects and back (a JointState is a Header,

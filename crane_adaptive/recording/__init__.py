@@ -1,1 +1,1 @@
-"""Fast, numpy-vectorised recording of fixed-size ROS 2 messages to MCAP files."""
+"""ROS 2 MCAP recordings on the mcap library, as rosbag2 writes them."""

@@ -6,8 +6,10 @@ the statistics and the CRCs.  This module adds what makes the file a rosbag2 rec
 ``ros2`` profile, ``cdr`` messages, ``ros2msg`` schemas with the full definitions and the
 channel metadata (see ``ros2_schemas``), and per-channel sequence numbers 0, 1, 2...
 
-The library costs about 4 us per message (``benchmarks/bench_recording.py``), so the 180,000
-messages of ``make demo`` take ~0.8 s and the 1.4 M of ``crane-adaptive simulate`` ~6 s.
+The library costs about 4 us per message (``benchmarks/bench_recording.py``: 3.5-4.5 us), so
+the 180,000 messages of ``make demo`` take 0.6-0.8 s and the 1.4 M of ``crane-adaptive
+simulate`` 5.8-6.7 s of its 8.8-10.1 s (budget 10 s; 3.8-4.1 s with the former hand-written
+writer).
 """
 
 from dataclasses import dataclass, field
