@@ -196,13 +196,16 @@ def write_outputs(record_path: Path, out: Path, config, joints=topics.JOINT_NAME
     """summary.json and the figures, from the recording; return the written paths."""
     from ..core.metrics import summarize
     from ..figures import make_figures
+    from ..recording.read import read_topics
     from ..recording.replay import result_from_recording
 
-    summary = summarize(result_from_recording(record_path, config, joints))
+    series = read_topics(record_path)  # once: mcap's reader takes ~1 s for 180,000 messages
+    summary = summarize(result_from_recording(record_path, config, joints, series))
     with open(out / 'summary.json', 'w', encoding='utf-8') as stream:
         json.dump(summary, stream, indent=2)
         stream.write('\n')
-    return [out / 'summary.json'] + make_figures(record_path, out, config.crane.theta, joints)
+    return [out / 'summary.json'] + make_figures(record_path, out, config.crane.theta, joints,
+                                                 topics=series)
 
 
 def build_parser() -> argparse.ArgumentParser:
