@@ -6,8 +6,8 @@ from setuptools import find_packages, setup
 package_name = 'crane_adaptive'
 
 # The hot path of the simulator, compiled with mypyc when CRANE_ADAPTIVE_MYPYC=1 (the same
-# sources, which stay importable as pure Python). config.py and __init__.py stay interpreted.
-MYPYC_MODULES = ['transforms', 'model', 'filters', 'reference', 'estimator', 'control',
+# sources, which stay importable as pure Python). The other core modules stay interpreted.
+MYPYC_MODULES = ['units', 'transforms', 'model', 'filters', 'reference', 'estimator', 'control',
                  'baselines', 'loop', 'simulator']
 
 

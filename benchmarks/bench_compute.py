@@ -23,9 +23,10 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from crane_adaptive.core import compiled_modules  # noqa: E402
 from crane_adaptive.core.config import CraneConfig  # noqa: E402
+from crane_adaptive.core.controllers import CONTROLLER_KINDS, make_controller  # noqa: E402
+from crane_adaptive.core.plant import PlantSimulator  # noqa: E402
 from crane_adaptive.core.reference import SetpointGenerator  # noqa: E402
-from crane_adaptive.core.simulator import (  # noqa: E402
-    CONTROLLER_KINDS, make_controller, PlantSimulator, simulate)
+from crane_adaptive.core.simulator import simulate  # noqa: E402
 
 FLOOR = 'lqr'
 

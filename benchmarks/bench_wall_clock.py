@@ -59,12 +59,12 @@ import time
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
+from crane_adaptive.core.units import NANOSECONDS  # noqa: E402
 from crane_adaptive.nodes.runtime import apply_network_defaults, EXECUTORS  # noqa: E402
 import numpy as np  # noqa: E402
 
 INHERIT = 'inherit'
 DEFAULT_DOMAIN = 61  # not the package's 42: a bringup running on this machine is not heard
-NANOSECONDS = 1_000_000_000
 CONNECT_TIMEOUT = 30.0  # s for a worker to start and the loop to close
 TAIL = 0.3  # s the plant runs past the window
 SILENCE = 1.0  # s without joint states after which the controller worker stops

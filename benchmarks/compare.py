@@ -20,10 +20,11 @@ os.environ.setdefault('MPLBACKEND', 'Agg')
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from crane_adaptive.core import compiled_modules  # noqa: E402
-from crane_adaptive.core.errors import SimulationDiverged  # noqa: E402
+from crane_adaptive.core.controllers import CONTROLLER_KINDS  # noqa: E402
 from crane_adaptive.core.metrics import benchmark_metrics  # noqa: E402
+from crane_adaptive.core.plant import SimulationDiverged  # noqa: E402
 from crane_adaptive.core.scenarios import scenario  # noqa: E402
-from crane_adaptive.core.simulator import CONTROLLER_KINDS, simulate  # noqa: E402
+from crane_adaptive.core.simulator import simulate  # noqa: E402
 import numpy as np  # noqa: E402
 
 SCENARIOS = ('paper', 'no_disturbance', 'heavy_payload', 'noise', 'sampling_50ms',

@@ -16,10 +16,11 @@ import sys
 import time
 
 from .core.config import ConfigError, load_config
-from .core.errors import SimulationDiverged
+from .core.controllers import CONTROLLER_KINDS
 from .core.metrics import summarize
+from .core.plant import SimulationDiverged
 from .core.scenarios import SCENARIOS
-from .core.simulator import CONTROLLER_KINDS, simulate
+from .core.simulator import simulate
 
 
 def _new_run_folder(root: Path) -> Path:

@@ -23,7 +23,6 @@ from rclpy.serialization import serialize_message
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64, Float64MultiArray
 
-NANOSECONDS = 1_000_000_000
 OK, WARN, ERROR = 0, 1, 2  # diagnostic_msgs/DiagnosticStatus levels
 LOG_WARN, LOG_ERROR = 30, 40  # rcl_interfaces/Log levels
 # /rosout is transient local: a late subscriber still gets what was logged before.

@@ -4,8 +4,9 @@ import math
 
 from crane_adaptive.core.baselines import EnergyController, LqrController
 from crane_adaptive.core.control import InvalidMeasurement
+from crane_adaptive.core.controllers import make_controller
 from crane_adaptive.core.model import accelerations
-from crane_adaptive.core.simulator import make_controller, simulate
+from crane_adaptive.core.simulator import simulate
 import numpy as np
 import pytest
 from scipy.linalg import expm

@@ -21,14 +21,15 @@ import struct
 from crane_adaptive import topics
 from crane_adaptive.core.config import CraneConfig
 from crane_adaptive.core.loop import RUNNING
+from crane_adaptive.core.units import NANOSECONDS
 from crane_adaptive.nodes.controller import ControllerNode
 from crane_adaptive.nodes.plant import PlantNode
 from crane_adaptive.nodes.wire import (
     decode_float64, decode_float64_array, JointStateDecoder, labelled_array_encoder)
 from hypothesis import assume, given, HealthCheck, note, settings, strategies as st
 from node_helpers import (
-    command_bytes, count_callbacks, ERROR, float64_bytes, joint_state_bytes, Listener,
-    NANOSECONDS, NodeRig, overrides, RecordingPublisher)
+    command_bytes, count_callbacks, ERROR, float64_bytes, joint_state_bytes, Listener, NodeRig,
+    overrides, RecordingPublisher)
 import pytest
 from rclpy.serialization import deserialize_message, serialize_message
 from sensor_msgs.msg import JointState

@@ -10,8 +10,10 @@ import math
 
 from crane_adaptive import topics
 from crane_adaptive.core.config import ConfigError, CraneConfig
+from crane_adaptive.core.controllers import make_loop
 from crane_adaptive.core.loop import FAULT, RUNNING
-from crane_adaptive.core.simulator import make_loop, PlantSimulator, simulate
+from crane_adaptive.core.plant import PlantSimulator
+from crane_adaptive.core.simulator import simulate
 from crane_adaptive.nodes.bringup import Bringup
 from crane_adaptive.nodes.controller import ControllerNode
 from crane_adaptive.nodes.plant import PlantNode

@@ -4,11 +4,13 @@ import math
 
 from crane_adaptive.core.config import ConfigError, CraneConfig, load_config
 from crane_adaptive.core.control import InvalidMeasurement
-from crane_adaptive.core.errors import SimulationDiverged
+from crane_adaptive.core.controllers import make_controller, make_loop
 from crane_adaptive.core.filters import FirstOrderHoldCoefficients, HighPassFilter
-from crane_adaptive.core.loop import FAULT, NANOSECONDS, RUNNING, STALE
+from crane_adaptive.core.loop import FAULT, RUNNING, STALE
+from crane_adaptive.core.plant import PlantSimulator, SimulationDiverged
 from crane_adaptive.core.reference import SetpointGenerator
-from crane_adaptive.core.simulator import make_controller, make_loop, PlantSimulator, simulate
+from crane_adaptive.core.simulator import simulate
+from crane_adaptive.core.units import NANOSECONDS
 import numpy as np
 import pytest
 

@@ -1,8 +1,9 @@
 """The controller node's supervision, without DDS: core/supervisor.py and the loop's stop."""
 
 from crane_adaptive.core.config import CraneConfig
+from crane_adaptive.core.controllers import make_loop
 from crane_adaptive.core.loop import BRAKE_STOP_LIMIT, FAULT, RUNNING, STALE, STOPPING
-from crane_adaptive.core.simulator import make_loop, PlantSimulator
+from crane_adaptive.core.plant import PlantSimulator
 from crane_adaptive.core.supervisor import ERROR, OK, Supervisor, WARN
 import pytest
 

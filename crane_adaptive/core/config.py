@@ -16,6 +16,8 @@ from typing import Any, Mapping
 
 import numpy as np
 
+from .units import ASSUMPTION_1_SWING_BOUND, satisfies_assumption_1
+
 PACKAGE_CONFIG_DIR = Path(__file__).resolve().parents[2] / 'config'
 
 
@@ -197,7 +199,7 @@ class SimulationParameters(_Section):
                                   doc='x(t0) = [q1, dq1, q2, dq2]')
 
     def _check_relations(self):
-        if not abs(self.initial_state[2]) < 0.5 * math.pi:
+        if not satisfies_assumption_1(self.initial_state[2]):
             raise ConfigError(
                 f'simulation.initial_state[2] = {self.initial_state[2]!r} is out of range: '
                 f'allowed (-pi/2, pi/2) (Assumption 1)')
@@ -214,9 +216,10 @@ class SafetyParameters(_Section):
     SECTION = 'safety'
     max_effort: float = _param(2.0e4, POSITIVE,
                                doc='|tau| limit [N]; the filters (3.22) take the saturated tau')
-    swing_limit: float = _param(1.0, Bound(low=0.0, high=0.5 * math.pi, low_inclusive=False,
-                                           high_inclusive=False),
-                                doc='|q2| [rad] beyond which the controller faults (safe command)')
+    swing_limit: float = _param(1.0, Bound(low=0.0, high=ASSUMPTION_1_SWING_BOUND,
+                                           low_inclusive=False, high_inclusive=False),
+                                doc='fault threshold: |q2| [rad] beyond which the controller '
+                                    'faults (safe command); below the pi/2 of Assumption 1')
     velocity_source: str = _choice(
         'measured', VELOCITY_SOURCES,
         doc='measured: joint_states velocities; filtered_derivative: estimated from positions')

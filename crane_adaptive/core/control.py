@@ -15,8 +15,7 @@ from .filters import FilteredRegressor, FirstOrderHoldCoefficients, HeldInputLow
 from .model import force_regressor, inertia_regressor
 from .reference import ReferenceModel
 from .transforms import as_state, assumption2_term, drift, input_gain, State, state_to_xi
-
-SWING_LIMIT = 0.5 * math.pi
+from .units import satisfies_assumption_1
 
 
 class InvalidMeasurement(ValueError):
@@ -154,7 +153,7 @@ class CraneController:
         if not finite:
             raise InvalidMeasurement(f'non-finite measurement x={tuple(x)!r}, '
                                      f'x1d={setpoint!r}, dt={dt!r}')
-        if not abs(q2) < SWING_LIMIT:
+        if not satisfies_assumption_1(q2):
             raise InvalidMeasurement(f'swing angle q2 = {q2!r} rad is outside (-pi/2, pi/2) '
                                      f'(Assumption 1)')
         if not dt > 0.0:

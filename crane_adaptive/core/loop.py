@@ -46,8 +46,8 @@ from typing import Callable, Sequence
 from .config import SafetyParameters
 from .control import ControllerOutput, CraneController, InvalidMeasurement
 from .filters import FirstOrderHoldCoefficients, HighPassFilter
+from .units import NANOSECONDS, satisfies_assumption_1
 
-NANOSECONDS = 1_000_000_000
 FAULT_CLEAR_FRACTION = 0.9  # hysteresis: a swing fault clears below 0.9 swing_limit
 RUNNING, FAULT, STALE, IDLE, STOPPING = 'running', 'fault', 'stale', 'idle', 'stopping'
 # A braking stop ends once the brake is in its last step (|v| <= deceleration * period, where
@@ -295,7 +295,7 @@ class ControlLoop:
         if not abs(q1) <= self.position_limit:
             raise InvalidMeasurement(f'implausible trolley position q1 = {q1!r} m (|q1| > '
                                      f'safety.position_limit = {self.position_limit:g})')
-        if not abs(q2) < 0.5 * math.pi:
+        if not satisfies_assumption_1(q2):
             raise InvalidMeasurement(f'swing angle q2 = {q2!r} rad is outside (-pi/2, pi/2) '
                                      f'(Assumption 1)')
         if self.estimate_velocity:

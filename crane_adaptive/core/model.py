@@ -13,6 +13,7 @@ from typing import Sequence
 
 from .config import CraneParameters, DisturbanceParameters
 from .transforms import as_state, State
+from .units import satisfies_assumption_1
 
 
 def inertia_regressor(x3: float, cable_length: float) -> tuple[float, float]:
@@ -68,7 +69,7 @@ class CranePlant:
     def __init__(self, crane: CraneParameters, disturbance: Disturbance,
                  initial_state: Sequence[float], max_step: float, filter_gain: float = 1.0,
                  initial_time: float = 0.0) -> None:
-        if not abs(initial_state[2]) < 0.5 * math.pi:
+        if not satisfies_assumption_1(initial_state[2]):
             raise ValueError(f'initial swing angle {initial_state[2]!r} outside (-pi/2, pi/2)')
         self.crane = crane
         self.disturbance = disturbance

@@ -27,8 +27,8 @@ from typing import Callable, Optional, Sequence
 
 from .control import ControllerOutput, InvalidMeasurement
 from .loop import ControlLoop, FAULT, RUNNING, STALE, STOPPING
+from .units import NANOSECONDS
 
-NANOSECONDS = 1_000_000_000
 OK, WARN, ERROR = 0, 1, 2  # the levels of diagnostic_msgs/DiagnosticStatus
 EVENTS = ('refused', 'restarted', 'safe_command', 'failed')
 WATCHES_PER_TIMEOUT = 4  # the watchdog looks every input_timeout / 4

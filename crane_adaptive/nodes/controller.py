@@ -48,20 +48,19 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64, Float64MultiArray
 
 from .parameters import joint_names_check, NodeParameter, NodeParameters, positive_check
-from .runtime import destroy_on_failure, follow_clock, quiet_after_shutdown
+from .runtime import destroy_on_failure, follow_clock, QOS_DEPTH, quiet_after_shutdown
 from .wire import decode_float64, float64_encoder, JointStateDecoder, labelled_array_encoder
 from .. import topics
 from ..core.config import Bound, ConfigError, CraneConfig
 from ..core.control import DIAGNOSTIC_LABELS, diagnostic_vector
+from ..core.controllers import CONTROLLER_KINDS, make_loop
 from ..core.loop import BRAKE_STOP_LIMIT
-from ..core.simulator import CONTROLLER_KINDS, make_loop
 from ..core.supervisor import Supervisor
+from ..core.units import NANOSECONDS
 
-QOS_DEPTH = 10
 # A controller that falls behind must act on the newest joint state, not work through a
 # backlog of old ones (each an update with a stale state): keep only the latest.
 JOINT_STATE_DEPTH = 1
-NANOSECONDS = 1_000_000_000
 STATUS_NAME = 'crane_adaptive: controller'
 STOP_DELIVERY_TIMEOUT = 0.5  # s to wait for the drive to acknowledge the last command
 LEVELS = {0: DiagnosticStatus.OK, 1: DiagnosticStatus.WARN, 2: DiagnosticStatus.ERROR}

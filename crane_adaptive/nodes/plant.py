@@ -52,16 +52,13 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64, Float64MultiArray
 
 from .parameters import joint_names_check, NodeParameter, NodeParameters, positive_check
-from .runtime import destroy_on_failure, quiet_after_shutdown, take_over_clock
+from .runtime import destroy_on_failure, QOS_DEPTH, quiet_after_shutdown, take_over_clock
 from .wire import (
     clock_encoder, decode_float64_array, float64_encoder, joint_state_encoder, split_stamp)
 from .. import topics
 from ..core.config import Bound, CraneConfig
-from ..core.errors import SimulationDiverged
-from ..core.simulator import PlantSimulator
-
-QOS_DEPTH = 10
-NANOSECONDS = 1_000_000_000
+from ..core.plant import PlantSimulator, SimulationDiverged
+from ..core.units import NANOSECONDS
 
 
 def plant_parameters() -> list:

@@ -19,14 +19,12 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64
 
 from .parameters import NodeParameter, NodeParameters, positive_check
-from .runtime import destroy_on_failure, follow_clock, quiet_after_shutdown
+from .runtime import destroy_on_failure, follow_clock, QOS_DEPTH, quiet_after_shutdown
 from .wire import float64_encoder, joint_state_encoder, split_stamp
 from .. import topics
 from ..core.config import Bound, CraneConfig
 from ..core.reference import SetpointGenerator
-
-QOS_DEPTH = 10
-NANOSECONDS = 1_000_000_000
+from ..core.units import NANOSECONDS
 
 
 def reference_parameters() -> list:

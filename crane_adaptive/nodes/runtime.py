@@ -21,7 +21,7 @@ EXECUTORS = ('events', 'single', 'multi')
 DEFAULT_EXECUTOR = 'events'
 SPIN_SLICE = 0.1  # s: the longest a stop signal waits to be seen by an idle spin
 STOP_CHECK_PERIOD = 0.05  # s: the same for a spin that is never idle
-CLOCK_QOS_DEPTH = 10
+QOS_DEPTH = 10  # the history depth of the nodes' publishers and subscriptions
 
 
 def apply_network_defaults() -> None:
@@ -220,7 +220,7 @@ def follow_clock(node, on_tick: Optional[Callable[[int], None]] = None):
         clock.set_ros_time_override(Time(nanoseconds=stamp, clock_type=ClockType.ROS_TIME))
         if on_tick is not None:
             on_tick(stamp)
-    return node.create_subscription(Clock, '/clock', tick, CLOCK_QOS_DEPTH, raw=True)
+    return node.create_subscription(Clock, '/clock', tick, QOS_DEPTH, raw=True)
 
 
 def run_nodes(factories: Sequence[Callable], args: Optional[list] = None,

@@ -1,0 +1,51 @@
+"""
+The registry of control laws: every controller kind by name, and the supervised loop around one.
+
+The controller node and the simulator build their laws here; the plant imports none of them.
+"""
+
+from dataclasses import replace
+
+from .baselines import EnergyController, LqrController
+from .config import CraneConfig
+from .control import AdaptiveController, CraneController, IdealController
+from .loop import ControlLoop
+
+CONTROLLER_KINDS = ('adaptive', 'oracle', 'frozen', 'lqr', 'energy')
+CONTROLLER_ALIASES = {'ideal': 'oracle'}  # the name before the baselines came
+
+
+def make_controller(kind: str, config: CraneConfig) -> CraneController:
+    """
+    Build the controller named ``kind`` (one of CONTROLLER_KINDS) for ``config``.
+
+    adaptive: (3.31)-(3.32); oracle: (3.23) with the true theta; frozen: (3.23) with
+    theta_hat(t0); lqr and energy: the baselines of :mod:`.baselines`.
+    """
+    kind = CONTROLLER_ALIASES.get(kind, kind)
+    crane, controller, safety = config.crane, config.controller, config.safety
+    if kind == 'adaptive':
+        return AdaptiveController(crane, controller, safety)
+    if kind == 'oracle':
+        return IdealController(crane, controller, safety)
+    if kind == 'frozen':
+        return IdealController(crane, controller, safety, controller.initial_estimate)
+    if kind == 'lqr':
+        return LqrController(crane, controller, safety)
+    if kind == 'energy':
+        return EnergyController(crane, controller, safety)
+    raise ValueError(f'controller kind {kind!r} is not one of {list(CONTROLLER_KINDS)}')
+
+
+def make_loop(config: CraneConfig, controller_kind: str = 'adaptive', rate: float | None = None,
+              reference_sync: bool = False) -> ControlLoop:
+    """Build the supervised loop around ``make_controller(controller_kind, config)``."""
+    frequency = config.simulation.rate if rate is None else rate
+    # ControlLoop builds its first controller at once, so an unknown kind fails here.
+
+    def factory(theta_0: tuple[float, float] | None) -> CraneController:
+        if theta_0 is None:
+            return make_controller(controller_kind, config)
+        kept = replace(config, controller=replace(config.controller, initial_estimate=theta_0))
+        return make_controller(controller_kind, kept)
+    return ControlLoop(factory, 1.0 / frequency, reference_sync, config.safety)
