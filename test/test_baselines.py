@@ -2,8 +2,7 @@
 
 import math
 
-from crane_adaptive.core.baselines import EnergyController, LqrController
-from crane_adaptive.core.control import InvalidMeasurement
+from crane_adaptive.core.baselines import LqrController
 from crane_adaptive.core.controllers import make_controller
 from crane_adaptive.core.model import accelerations
 from crane_adaptive.core.simulator import simulate
@@ -212,23 +211,3 @@ def test_lqr_first_sample_does_not_integrate(paper_config):
     output = controller.update((0.05, 0.0, 0.0, 0.0), 0.0, 0.02)
     assert abs(output.force) < paper_config.safety.max_effort
     assert math.isclose(controller.integral, 0.05 * 0.02)  # with the actual period
-
-
-@pytest.mark.parametrize('kind', (LqrController, EnergyController))
-@pytest.mark.parametrize('x, setpoint, dt', [((float('nan'), 0.0, 0.0, 0.0), 0.0, 0.01),
-                                             ((0.0, 0.0, 1.6, 0.0), 0.0, 0.01),
-                                             ((0.0, 0.0, 0.0, 0.0), 0.0, 0.0)])
-def test_baselines_refuse_bad_samples_and_change_nothing(paper_config, kind, x, setpoint, dt):
-    def controller_after_warm_up():
-        controller = kind(paper_config.crane, paper_config.controller, paper_config.safety)
-        for n in range(50):
-            controller.update((0.01 * n, 0.1, 0.02, -0.01), 1.0, 0.01)
-        return controller
-
-    refusing = controller_after_warm_up()
-    untouched = controller_after_warm_up()
-    with pytest.raises(InvalidMeasurement):
-        refusing.update(x, setpoint, dt)
-    good = (0.5, 0.1, 0.02, -0.01)
-    assert refusing.update(good, 1.0, 0.01) == untouched.update(good, 1.0, 0.01)
-    assert refusing.time == untouched.time

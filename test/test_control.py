@@ -2,7 +2,6 @@
 
 import math
 
-from crane_adaptive.core.control import AdaptiveController, IdealController, InvalidMeasurement
 from crane_adaptive.core.metrics import hold_phase_cycles, summarize
 from crane_adaptive.core.simulator import simulate
 import numpy as np
@@ -59,37 +58,6 @@ def test_summary_reports_the_run(paper_run_200s):
                         np.degrees(np.abs(paper_run_200s['q2']).max()))
     assert summary['max_abs_force'] == np.abs(paper_run_200s['force']).max()
     assert [row['cycle'] for row in summary['hold_phases']] == [1, 2, 3, 4, 5]
-
-
-BAD_SAMPLES = [
-    ((float('nan'), 0.0, 0.0, 0.0), 0.0, 0.01, 'non-finite'),
-    ((0.0, float('inf'), 0.0, 0.0), 0.0, 0.01, 'non-finite'),
-    ((0.0, 0.0, 0.0, 0.0), float('nan'), 0.01, 'non-finite'),
-    ((0.0, 0.0, 1.58, 0.0), 0.0, 0.01, 'outside'),
-    ((0.0, 0.0, -math.pi / 2, 0.0), 0.0, 0.01, 'outside'),
-    ((0.0, 0.0, 0.0, 0.0), 0.0, 0.0, 'sample period'),
-    ((0.0, 0.0, 0.0, 0.0), 0.0, -0.01, 'sample period'),
-    ((0.0, 0.0, 0.0), 0.0, 0.01, '4 numbers'),
-    (('0', 0.0, 0.0, 0.0), 0.0, 0.01, '4 numbers'),
-]
-
-
-@pytest.mark.parametrize('kind', [AdaptiveController, IdealController])
-@pytest.mark.parametrize('x, setpoint, dt, message', BAD_SAMPLES)
-def test_bad_samples_are_refused_and_change_nothing(paper_config, kind, x, setpoint, dt,
-                                                    message):
-    def controller_after_warm_up():
-        controller = kind(paper_config.crane, paper_config.controller)
-        for n in range(50):
-            controller.update((0.01 * n, 0.1, 0.02, -0.01), 1.0, 0.01)
-        return controller
-
-    refusing = controller_after_warm_up()
-    untouched = controller_after_warm_up()
-    with pytest.raises(InvalidMeasurement, match=message):
-        refusing.update(x, setpoint, dt)
-    good = (0.5, 0.1, 0.02, -0.01)
-    assert refusing.update(good, 1.0, 0.01) == untouched.update(good, 1.0, 0.01)
 
 
 def test_residual_swing_is_small_once_the_reference_has_settled(paper_run_200s):

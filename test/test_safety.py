@@ -3,10 +3,9 @@
 import math
 
 from crane_adaptive.core.config import ConfigError, CraneConfig, load_config
-from crane_adaptive.core.control import InvalidMeasurement
-from crane_adaptive.core.controllers import make_controller, make_loop
+from crane_adaptive.core.controllers import CONTROLLER_KINDS, make_controller, make_loop
 from crane_adaptive.core.filters import FirstOrderHoldCoefficients, HighPassFilter
-from crane_adaptive.core.loop import FAULT, RUNNING, STALE
+from crane_adaptive.core.loop import FAULT, InvalidMeasurement, RUNNING, STALE
 from crane_adaptive.core.plant import PlantSimulator, SimulationDiverged
 from crane_adaptive.core.reference import SetpointGenerator
 from crane_adaptive.core.simulator import simulate
@@ -146,19 +145,31 @@ def run_steps(loop, states, first=0, setpoint=0.0):
 STILL = (0.0, 0.0, 0.0, 0.0)
 
 
-def test_a_refused_sample_changes_nothing(paper):
-    reference, probed = make_loop(paper), make_loop(paper)
-    states = [(0.01 * k, 0.1, 0.001 * k, 0.0) for k in range(5)]
-    expected = run_steps(reference, states, setpoint=1.0)
-    run_steps(probed, states[:3], setpoint=1.0)
-    bad = [((math.nan, 0, 0, 0), stamp(3)), ((1e300, 0, 0, 0), stamp(3)),
-           ((0, math.inf, 0, 0), stamp(3)), ((0, 0, 1.6, 0), stamp(3)), ((0, 0), stamp(3)),
-           (('a', 0, 0, 0), stamp(3)), (states[1], stamp(1)), ((9, 9, 0, 0), stamp(2))]
-    for x, when in bad:
-        with pytest.raises(InvalidMeasurement):
-            probed.on_measurement(when, x)
-    outputs = run_steps(probed, states[3:], first=3, setpoint=1.0)
-    assert [output.force for output in outputs] == [output.force for output in expected[3:]]
+STATES = [(0.01 * k, 0.1, 0.001 * k, 0.0) for k in range(5)]
+REFUSED = [  # (x, its step, what the refusal says), after the steps 0, 1, 2
+    ((math.nan, 0, 0, 0), 3, 'non-finite position'),
+    ((1e300, 0, 0, 0), 3, 'implausible trolley position'),
+    ((0, math.inf, 0, 0), 3, 'implausible velocity'),
+    ((0, 0, 1.58, 0), 3, 'outside'),
+    ((0, 0, -math.pi / 2, 0), 3, 'outside'),
+    ((0, 0), 3, '4 numbers'),
+    (('a', 0, 0, 0), 3, '4 numbers'),
+    (STATES[1], 1, 'older than the last'),
+    ((9, 9, 0, 0), 2, 'a second, different measurement'),
+]
+
+
+@pytest.mark.parametrize('kind', CONTROLLER_KINDS)
+def test_a_refused_sample_changes_nothing(paper, kind):
+    reference, probed = make_loop(paper, kind), make_loop(paper, kind)
+    expected = run_steps(reference, STATES, setpoint=1.0)
+    run_steps(probed, STATES[:3], setpoint=1.0)
+    for x, step, message in REFUSED:
+        with pytest.raises(InvalidMeasurement, match=message):
+            probed.on_measurement(stamp(step), x)
+    with pytest.raises(InvalidMeasurement, match='non-finite set-point'):
+        probed.on_reference(math.nan)
+    assert run_steps(probed, STATES[3:], first=3, setpoint=1.0) == expected[3:]
 
 
 def test_the_same_stamp_with_the_same_values_replays_the_command(paper):

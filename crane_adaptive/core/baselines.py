@@ -23,6 +23,7 @@ from scipy.linalg import solve_continuous_are
 
 from .config import ControllerParameters, CraneParameters, SafetyParameters
 from .control import ControllerOutput, CraneController
+from .transforms import State
 
 Gains5 = tuple[float, float, float, float, float]
 
@@ -145,8 +146,8 @@ class LqrController(CraneController):
         self.integral: float = 0.0
         self.anchor: float = 0.0  # x_1d(t0), set by the first sample
 
-    def update(self, x: Sequence[float], setpoint: float, dt: float) -> ControllerOutput:
-        q1, dq1, q2, dq2 = self._validate(x, setpoint, dt)
+    def update(self, x: State, setpoint: float, dt: float) -> ControllerOutput:
+        q1, dq1, q2, dq2 = x
         first = self.time is None
         if first:
             self.anchor = setpoint
@@ -232,8 +233,8 @@ class EnergyController(CraneController):
         self.damping_gain: float = damping_gain
         self.swing_coupling: float = swing_coupling
 
-    def update(self, x: Sequence[float], setpoint: float, dt: float) -> ControllerOutput:
-        q1, dq1, q2, dq2 = self._validate(x, setpoint, dt)
+    def update(self, x: State, setpoint: float, dt: float) -> ControllerOutput:
+        q1, dq1, q2, dq2 = x
         coupling = self.swing_coupling
         output_error = q1 - setpoint - coupling * math.sin(q2)
         output_rate = dq1 - coupling * math.cos(q2) * dq2

@@ -5,9 +5,8 @@ Both controllers take the measured state x = [q1, q1', q2, q2'], the set-point x
 sample period, and return the trolley force tau, which the plant holds until the next sample.
 """
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 import math
-from typing import Sequence
 
 from .config import ControllerParameters, CraneParameters, SafetyParameters
 from .estimator import IvDremEstimator
@@ -15,11 +14,9 @@ from .filters import FilteredRegressor, FirstOrderHoldCoefficients, HeldInputLow
 from .model import force_regressor, inertia_regressor
 from .reference import ReferenceModel
 from .transforms import as_state, assumption2_term, drift, input_gain, State, state_to_xi
-from .units import satisfies_assumption_1
 
-
-class InvalidMeasurement(ValueError):
-    """A sample the controller refuses: non-finite, |q2| >= pi/2, or a bad period."""
+NO_VECTOR: tuple[float, float] = (0.0, 0.0)
+NO_STATE: State = (0.0, 0.0, 0.0, 0.0)
 
 
 def baseline_input(xi: State, setpoint: float, gains: State, gravity: float) -> float:
@@ -49,42 +46,31 @@ def control_force(theta: tuple[float, float], x3: float, x4: float, tau_b: float
         - (omega1 + varphi[0]) * theta1 - (omega2 + varphi[1]) * theta2 + z
 
 
-@dataclass(slots=True, init=False)
+@dataclass(slots=True)
 class ControllerOutput:
-    """What one update produced, for the command and the diagnostics topics."""
+    """
+    What one update produced, for the command and the diagnostics topics.
+
+    The diagnostics default to zero, for the laws that do not compute them (the baselines)
+    and for a safe command sent before any update.
+    """
 
     force: float
     theta_hat: tuple[float, float]
-    disturbance_estimate: float
-    xi: State
-    xi_ref: State
-    delta: float
-    mixed: tuple[float, float]
-    assumption2_term: float
-    varphi: tuple[float, float]
-    z: float
-    x_ref: State
     demanded_force: float
+    disturbance_estimate: float = 0.0
+    xi: State = NO_STATE
+    xi_ref: State = NO_STATE
+    delta: float = 0.0
+    mixed: tuple[float, float] = NO_VECTOR
+    assumption2_term: float = 0.0
+    varphi: tuple[float, float] = NO_VECTOR
+    z: float = 0.0
+    x_ref: State = NO_STATE
 
-    # Written out (the dataclass would generate the same): compiled, a generated __init__
-    # stays interpreted and costs ~1.3 us per sample; this one is native.
-    def __init__(self, force: float, theta_hat: tuple[float, float],
-                 disturbance_estimate: float, xi: State, xi_ref: State, delta: float,
-                 mixed: tuple[float, float], assumption2_term: float,
-                 varphi: tuple[float, float], z: float, x_ref: State,
-                 demanded_force: float) -> None:
-        self.force = force
-        self.theta_hat = theta_hat
-        self.disturbance_estimate = disturbance_estimate
-        self.xi = xi
-        self.xi_ref = xi_ref
-        self.delta = delta
-        self.mixed = mixed
-        self.assumption2_term = assumption2_term
-        self.varphi = varphi
-        self.z = z
-        self.x_ref = x_ref
-        self.demanded_force = demanded_force
+    def commanding(self, force: float, theta_hat: tuple[float, float]) -> 'ControllerOutput':
+        """Return these diagnostics with another command (a safe one, sent as demanded)."""
+        return replace(self, force=force, theta_hat=theta_hat, demanded_force=force)
 
 
 DIAGNOSTIC_LABELS = ('xi1', 'xi2', 'xi3', 'xi4', 'xi_ref1', 'xi_ref2', 'xi_ref3', 'xi_ref4',
@@ -107,10 +93,11 @@ def diagnostic_vector(output: ControllerOutput) -> tuple[float, ...]:
 
 class CraneController:
     """
-    Shared per-sample machinery: validation, xi, the regression (3.22), the reference model.
+    Shared per-sample machinery: xi, the regression (3.22), the reference model.
 
-    ``update(x, x1d, dt)`` refuses a bad sample with :class:`InvalidMeasurement` before it
-    changes any state, so the next good sample continues as if the bad one never came.
+    ``update(x, x1d, dt)`` trusts its sample: x four finite floats with |q2| < pi/2
+    (Assumption 1), x_1d finite, dt > 0. :meth:`ControlLoop.on_measurement` is the one place
+    that validates a sample, and refuses a bad one before any state changes.
     The command is saturated to ``safety.max_effort``, and the saturated value is the one the
     command filter z = k/(s+k)[tau] of (3.22) takes, so the regression stays that of the
     force actually applied.
@@ -141,28 +128,9 @@ class CraneController:
         """Return the [M_hat, m_hat] the law uses now (before its first update too)."""
         return self.theta
 
-    def _validate(self, x: Sequence[float], setpoint: float, dt: float) -> State:
-        """Refuse a bad sample (InvalidMeasurement); return x as a 4-tuple of floats."""
-        try:
-            q1, dq1, q2, dq2 = x
-            # A sum is finite only if every term is (inf - inf is nan); ~1e308 is refused too.
-            finite = math.isfinite(q1 + dq1 + q2 + dq2 + setpoint + dt)
-        except (TypeError, ValueError):
-            raise InvalidMeasurement(f'state must be 4 numbers [q1, dq1, q2, dq2] and x1d, dt '
-                                     f'numbers; got x={x!r}, x1d={setpoint!r}, dt={dt!r}')
-        if not finite:
-            raise InvalidMeasurement(f'non-finite measurement x={tuple(x)!r}, '
-                                     f'x1d={setpoint!r}, dt={dt!r}')
-        if not satisfies_assumption_1(q2):
-            raise InvalidMeasurement(f'swing angle q2 = {q2!r} rad is outside (-pi/2, pi/2) '
-                                     f'(Assumption 1)')
-        if not dt > 0.0:
-            raise InvalidMeasurement(f'sample period {dt!r} must be positive and finite')
-        return (float(q1), float(dq1), float(q2), float(dq2))
-
     def _advance_clock(self, x: State,
                        dt: float) -> tuple[State, tuple[float, float], float]:
-        """Validate, advance the time, filter; return (xi, varphi, z)."""
+        """Advance the time, filter; return (xi, varphi, z)."""
         xi = state_to_xi(x, self.cable_length, self.gravity)
         time = self.time
         if time is None:
@@ -177,8 +145,8 @@ class CraneController:
         varphi = self.regressor.update(x[1], x[2], x[3])
         return xi, varphi, z
 
-    def update(self, x: Sequence[float], setpoint: float, dt: float) -> ControllerOutput:
-        """Take one sample: measured x, set-point x_1d, sample period; return the command."""
+    def update(self, x: State, setpoint: float, dt: float) -> ControllerOutput:
+        """Take one (valid) sample: measured x, set-point x_1d, sample period; return tau."""
         raise NotImplementedError
 
     def saturate(self, force: float) -> float:
@@ -201,11 +169,11 @@ class CraneController:
         self.reference_model.advance(setpoint, dt)
         self.last_force = force
         self.last_output = ControllerOutput(
-            force=force, theta_hat=theta,
+            force, theta, demanded,
             disturbance_estimate=varphi[0] * theta[0] + varphi[1] * theta[1] - z,
             xi=xi, xi_ref=xi_ref, delta=delta, mixed=mixed,
             assumption2_term=assumption2_term(xi[2], xi[3], self.cable_length, self.gravity),
-            varphi=varphi, z=z, x_ref=x_ref, demanded_force=demanded)
+            varphi=varphi, z=z, x_ref=x_ref)
         return self.last_output
 
     def _finish_plain(self, setpoint: float, dt: float, demanded: float,
@@ -220,11 +188,8 @@ class CraneController:
         self.time = self.initial_time if time is None else time + dt
         force = self.saturate(demanded)
         self.last_force = force
-        zero = (0.0, 0.0)
-        self.last_output = ControllerOutput(
-            force=force, theta_hat=theta, disturbance_estimate=0.0, xi=(0.0, 0.0, 0.0, 0.0),
-            xi_ref=(0.0, 0.0, 0.0, 0.0), delta=0.0, mixed=zero, assumption2_term=0.0,
-            varphi=zero, z=0.0, x_ref=(setpoint, 0.0, 0.0, 0.0), demanded_force=demanded)
+        self.last_output = ControllerOutput(force, theta, demanded,
+                                            x_ref=(setpoint, 0.0, 0.0, 0.0))
         return self.last_output
 
 
@@ -243,10 +208,9 @@ class IdealController(CraneController):
         mass, payload = crane.theta if theta is None else theta
         self.theta: tuple[float, float] = (float(mass), float(payload))
 
-    def update(self, x: Sequence[float], setpoint: float, dt: float) -> ControllerOutput:
-        state = self._validate(x, setpoint, dt)
-        xi, varphi, z = self._advance_clock(state, dt)
-        return self._finish(state, xi, varphi, z, setpoint, dt, self.theta, 0.0, (0.0, 0.0),
+    def update(self, x: State, setpoint: float, dt: float) -> ControllerOutput:
+        xi, varphi, z = self._advance_clock(x, dt)
+        return self._finish(x, xi, varphi, z, setpoint, dt, self.theta, 0.0, (0.0, 0.0),
                             self.reference_model.state_estimate())
 
 
@@ -274,14 +238,13 @@ class AdaptiveController(CraneController):
         """Return the current IV-DREM estimate (the initial one before the first update)."""
         return self.estimator.theta_hat
 
-    def update(self, x: Sequence[float], setpoint: float, dt: float) -> ControllerOutput:
-        state = self._validate(x, setpoint, dt)
+    def update(self, x: State, setpoint: float, dt: float) -> ControllerOutput:
         first = self.time is None
-        xi, varphi, z = self._advance_clock(state, dt)
+        xi, varphi, z = self._advance_clock(x, dt)
         time = self.time
         assert time is not None  # set by _advance_clock
         x_ref = self.reference_model.state_estimate()
         zeta = self.instrument.update(x_ref[1], x_ref[2], x_ref[3])
         theta_hat = self.estimator.update(time, 0.0 if first else dt, zeta, z, varphi)
-        return self._finish(state, xi, varphi, z, setpoint, dt, theta_hat,
+        return self._finish(x, xi, varphi, z, setpoint, dt, theta_hat,
                             self.estimator.delta, self.estimator.mixed, x_ref)

@@ -14,7 +14,8 @@ dt)`` calls and decides what is safe to send (docs/robustness.md):
   Set-points are assumed to arrive in stamp order. That makes a lockstep simulation
   deterministic whatever order the two messages of a step arrive in.
 
-What it refuses, with :class:`InvalidMeasurement` and no change of state: non-finite or
+It is the one place that validates a sample: the controller trusts what it is given. What it
+refuses, with :class:`InvalidMeasurement` and no change of state: non-finite or
 implausible values (beyond ``safety.position_limit`` / ``velocity_limit``; a set-point beyond
 ``position_limit`` too, which the reference model could not follow), a stamp older than
 the last by less than ``safety.restart_jump`` (out of order), the same stamp with other values.
@@ -44,9 +45,14 @@ import math
 from typing import Callable, Sequence
 
 from .config import SafetyParameters
-from .control import ControllerOutput, CraneController, InvalidMeasurement
+from .control import ControllerOutput, CraneController
 from .filters import FirstOrderHoldCoefficients, HighPassFilter
 from .units import NANOSECONDS, satisfies_assumption_1
+
+
+class InvalidMeasurement(ValueError):
+    """A sample or set-point the loop refuses: malformed, non-finite, implausible, out of order."""
+
 
 FAULT_CLEAR_FRACTION = 0.9  # hysteresis: a swing fault clears below 0.9 swing_limit
 RUNNING, FAULT, STALE, IDLE, STOPPING = 'running', 'fault', 'stale', 'idle', 'stopping'
@@ -371,19 +377,8 @@ class ControlLoop:
         theta = reference.theta_hat if reference is not None else controller.theta_hat
         force = controller.saturate(self.safe_command.force(velocity, theta[0] + theta[1]))
         controller.hold_applied(force)
-        output = safe_output(force, theta, reference)
+        # The diagnostics of the last update stay (zeros before the first one).
+        output = ControllerOutput(force, theta, force) if reference is None \
+            else reference.commanding(force, theta)
         self.last_output = output
         return output
-
-
-def safe_output(force: float, theta: tuple[float, float],
-                reference: ControllerOutput | None) -> ControllerOutput:
-    """Build a command of ``force`` that keeps the diagnostics of ``reference`` (zeros if none)."""
-    if reference is None:
-        zero4 = (0.0, 0.0, 0.0, 0.0)
-        return ControllerOutput(force, theta, 0.0, zero4, zero4, 0.0, (0.0, 0.0), 0.0,
-                                (0.0, 0.0), 0.0, zero4, force)
-    return ControllerOutput(force, theta, reference.disturbance_estimate, reference.xi,
-                            reference.xi_ref, reference.delta, reference.mixed,
-                            reference.assumption2_term, reference.varphi, reference.z,
-                            reference.x_ref, force)

@@ -25,8 +25,8 @@ Events worth a log line go to ``log(event, text)``, ``event`` one of :data:`EVEN
 import math
 from typing import Callable, Optional, Sequence
 
-from .control import ControllerOutput, InvalidMeasurement
-from .loop import ControlLoop, FAULT, RUNNING, STALE, STOPPING
+from .control import ControllerOutput
+from .loop import ControlLoop, FAULT, InvalidMeasurement, RUNNING, STALE, STOPPING
 from .units import NANOSECONDS
 
 OK, WARN, ERROR = 0, 1, 2  # the levels of diagnostic_msgs/DiagnosticStatus
