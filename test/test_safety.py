@@ -4,7 +4,7 @@ import math
 
 from crane_adaptive.core.config import ConfigError, CraneConfig, load_config
 from crane_adaptive.core.controllers import CONTROLLER_KINDS, make_controller, make_loop
-from crane_adaptive.core.filters import FirstOrderHoldCoefficients, HighPassFilter
+from crane_adaptive.core.filters import HighPassFilter
 from crane_adaptive.core.loop import FAULT, InvalidMeasurement, RUNNING, STALE
 from crane_adaptive.core.plant import PlantSimulator, SimulationDiverged
 from crane_adaptive.core.reference import SetpointGenerator
@@ -101,15 +101,15 @@ def test_invalid_safety_settings_are_refused(safety, message):
 
 # -- velocity estimation ----------------------------------------------------------------
 def test_the_filtered_derivative_is_exact_on_a_ramp_and_matches_its_frequency_response():
-    estimator = HighPassFilter(FirstOrderHoldCoefficients(20.0, 0.01))
+    estimator = HighPassFilter(20.0, 0.01)
     for step in range(200):
-        velocity = estimator.update(0.3 * step * 0.01)
+        velocity = estimator.update(0.3 * step * 0.01, 0.01)
     assert velocity == pytest.approx(0.3, rel=1e-12)
 
     cutoff, frequency, dt = 20.0, 3.0, 0.001
-    estimator = HighPassFilter(FirstOrderHoldCoefficients(cutoff, dt))
+    estimator = HighPassFilter(cutoff, dt)
     t = np.arange(0.0, 10.0, dt)
-    estimates = np.array([estimator.update(math.sin(frequency * time)) for time in t])
+    estimates = np.array([estimator.update(math.sin(frequency * time), dt) for time in t])
     response = cutoff * 1j * frequency / (1j * frequency + cutoff)
     expected = np.abs(response) * np.sin(frequency * t + np.angle(response))
     settled = t > 2.0

@@ -10,7 +10,7 @@ import math
 
 from .config import ControllerParameters, CraneParameters, SafetyParameters
 from .estimator import IvDremEstimator
-from .filters import FilteredRegressor, FirstOrderHoldCoefficients, HeldInputLowPassFilter
+from .filters import FilteredRegressor, HeldInputLowPassFilter
 from .model import force_regressor, inertia_regressor
 from .reference import ReferenceModel
 from .transforms import as_state, assumption2_term, drift, input_gain, State, state_to_xi
@@ -111,9 +111,9 @@ class CraneController:
         self.gravity: float = crane.gravity
         self.gains: State = as_state(controller.gains)
         self.initial_time: float = controller.initial_time
-        self._coefficients = FirstOrderHoldCoefficients(controller.filter_gain, 1.0)
-        self.regressor = FilteredRegressor(self._coefficients, crane.cable_length)
-        self.command_filter = HeldInputLowPassFilter(self._coefficients)
+        # Each filter is given the actual period with every sample; 1 s is a placeholder.
+        self.regressor = FilteredRegressor(controller.filter_gain, 1.0, crane.cable_length)
+        self.command_filter = HeldInputLowPassFilter(controller.filter_gain, 1.0)
         self.reference_model = ReferenceModel(controller.gains, crane.cable_length,
                                               crane.gravity)
         self.time: float | None = None
@@ -138,11 +138,9 @@ class CraneController:
             self.reference_model.reset(xi)
             z = self.command_filter.output
         else:
-            if dt != self._coefficients.dt:
-                self._coefficients.set_period(dt)
             self.time = time + dt
-            z = self.command_filter.update(self.last_force)
-        varphi = self.regressor.update(x[1], x[2], x[3])
+            z = self.command_filter.update(self.last_force, dt)
+        varphi = self.regressor.update(x[1], x[2], x[3], dt)
         return xi, varphi, z
 
     def update(self, x: State, setpoint: float, dt: float) -> ControllerOutput:
@@ -227,7 +225,7 @@ class AdaptiveController(CraneController):
                  safety: SafetyParameters | None = None) -> None:
         super().__init__(crane, controller, safety)
         limits = safety if safety is not None else SafetyParameters()
-        self.instrument = FilteredRegressor(self._coefficients, crane.cable_length)
+        self.instrument = FilteredRegressor(controller.filter_gain, 1.0, crane.cable_length)
         self.estimator = IvDremEstimator(
             controller.window, controller.averaging_offset, controller.averaging_power,
             controller.initial_time, controller.adaptation_gain, controller.initial_estimate,
@@ -244,7 +242,7 @@ class AdaptiveController(CraneController):
         time = self.time
         assert time is not None  # set by _advance_clock
         x_ref = self.reference_model.state_estimate()
-        zeta = self.instrument.update(x_ref[1], x_ref[2], x_ref[3])
+        zeta = self.instrument.update(x_ref[1], x_ref[2], x_ref[3], dt)
         theta_hat = self.estimator.update(time, 0.0 if first else dt, zeta, z, varphi)
         return self._finish(x, xi, varphi, z, setpoint, dt, theta_hat,
                             self.estimator.delta, self.estimator.mixed, x_ref)

@@ -42,7 +42,7 @@ class SlidingWindowIntegral:
         self.width: float = width
         self.size: int = WINDOW_ENTRIES
         # (start time of the period, its integral of the 6 integrands)
-        self._periods: deque[tuple[float, tuple[float, ...]]] = deque()
+        self._periods: deque[tuple[float, list[float]]] = deque()
         self._sum: list[float] = [0.0] * WINDOW_ENTRIES
         self._fresh: list[float] = [0.0] * WINDOW_ENTRIES  # periods added since the restart
         self._older_periods: int = 0  # periods in the buffer added before the restart
@@ -61,58 +61,28 @@ class SlidingWindowIntegral:
             self._has_last = True
             return self._sum
         half = 0.5 * dt
-        n0, n1, n2, n3, n4, n5 = sample
-        b0, b1, b2, b3, b4, b5 = last
-        i0 = half * (n0 + b0)
-        i1 = half * (n1 + b1)
-        i2 = half * (n2 + b2)
-        i3 = half * (n3 + b3)
-        i4 = half * (n4 + b4)
-        i5 = half * (n5 + b5)
-        increment: tuple[float, ...] = (i0, i1, i2, i3, i4, i5)
+        increment = [half * (new + old) for new, old in zip(sample, last)]
         periods = self._periods
         periods.append((t - dt, increment))
         total = self._sum
         fresh = self._fresh
-        # Six entries written out: this runs every sample (compiled, no boxing, no loop).
-        s0, s1, s2, s3, s4, s5 = total
-        f0, f1, f2, f3, f4, f5 = fresh
-        s0 += i0
-        s1 += i1
-        s2 += i2
-        s3 += i3
-        s4 += i4
-        s5 += i5
-        f0 += i0
-        f1 += i1
-        f2 += i2
-        f3 += i3
-        f4 += i4
-        f5 += i5
+        for index in range(WINDOW_ENTRIES):
+            total[index] += increment[index]
+            fresh[index] += increment[index]
         horizon = t - self.width - 0.5 * dt
         while periods and periods[0][0] < horizon:
-            i0, i1, i2, i3, i4, i5 = periods.popleft()[1]
-            s0 -= i0
-            s1 -= i1
-            s2 -= i2
-            s3 -= i3
-            s4 -= i4
-            s5 -= i5
+            dropped = periods.popleft()[1]
+            for index in range(WINDOW_ENTRIES):
+                total[index] -= dropped[index]
             if self._older_periods > 0:
                 self._older_periods -= 1
             else:  # the window shrank past the restart (a longer period): drop it from both
-                f0 -= i0
-                f1 -= i1
-                f2 -= i2
-                f3 -= i3
-                f4 -= i4
-                f5 -= i5
+                for index in range(WINDOW_ENTRIES):
+                    fresh[index] -= dropped[index]
         if self._older_periods == 0:
-            s0, s1, s2, s3, s4, s5 = f0, f1, f2, f3, f4, f5
-            f0 = f1 = f2 = f3 = f4 = f5 = 0.0
+            total[:] = fresh
+            fresh[:] = [0.0] * WINDOW_ENTRIES
             self._older_periods = len(periods)
-        total[0], total[1], total[2], total[3], total[4], total[5] = s0, s1, s2, s3, s4, s5
-        fresh[0], fresh[1], fresh[2], fresh[3], fresh[4], fresh[5] = f0, f1, f2, f3, f4, f5
         return total
 
 

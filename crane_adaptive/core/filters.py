@@ -11,7 +11,8 @@ This is exact for piecewise-linear inputs; for a smooth input the error is bound
 h^2/8 max|u''| (the interpolation error; the filter has unit DC gain and a positive kernel).
 The command tau is held constant over each period (zero-order hold), so z = k/(s+k)[tau] uses
 the exact ZOH form y[n] = a y[n-1] + (1 - a) u[n-1]. The high-pass is ks/(s+k)[u] = k (u - y).
-See docs/derivation.md, "Discretisation".
+See docs/derivation.md, "Discretisation". Each filter keeps its own coefficients, and every
+update is given the period it closes (the coefficients are recomputed when it changes).
 """
 
 import math
@@ -34,7 +35,7 @@ class FirstOrderHoldCoefficients:
         self.set_period(dt)
 
     def set_period(self, dt: float) -> None:
-        """Recompute for a new sample period (the filters sharing this object follow)."""
+        """Recompute for a new sample period."""
         if not dt > 0.0:
             raise ValueError(f'sample period {dt!r} must be positive')
         gain = self.gain
@@ -51,8 +52,8 @@ class FirstOrderHoldCoefficients:
 class LowPassFilter:
     """k/(s+k)[u] of a sampled, linearly interpolated signal (exact discretisation)."""
 
-    def __init__(self, coefficients: FirstOrderHoldCoefficients) -> None:
-        self.coefficients = coefficients
+    def __init__(self, gain: float, dt: float) -> None:
+        self.coefficients = FirstOrderHoldCoefficients(gain, dt)
         self.output: float | None = None
         self.last_input: float = 0.0
 
@@ -65,12 +66,15 @@ class LowPassFilter:
         """Forget the history: the next sample starts the filter at its steady state."""
         self.output = None
 
-    def update(self, value: float) -> float:
+    def update(self, value: float, dt: float) -> float:
+        """Take the sample ``value``, ``dt`` after the previous one; return the output."""
         previous = self.output
         if previous is None:
             self.reset(value)
             return value
         c = self.coefficients
+        if dt != c.dt:
+            c.set_period(dt)
         output = c.decay * previous + c.current_weight * value \
             + c.previous_weight * self.last_input
         self.output = output
@@ -86,21 +90,23 @@ class HighPassFilter(LowPassFilter):
     (u[n] - u[n-1]) / h: a low-pass of the finite difference (docs/derivation.md, D11).
     """
 
-    def update(self, value: float) -> float:
-        return self.coefficients.gain * (value - LowPassFilter.update(self, value))
+    def update(self, value: float, dt: float) -> float:
+        """Take the sample ``value``, ``dt`` after the previous one; return the output."""
+        return self.coefficients.gain * (value - LowPassFilter.update(self, value, dt))
 
 
 class HeldInputLowPassFilter:
     """k/(s+k)[u] of a zero-order-held input, exact: y[n] = a y[n-1] + (1 - a) u[n-1]."""
 
-    def __init__(self, coefficients: FirstOrderHoldCoefficients,
-                 initial_output: float = 0.0) -> None:
-        self.coefficients = coefficients
+    def __init__(self, gain: float, dt: float, initial_output: float = 0.0) -> None:
+        self.coefficients = FirstOrderHoldCoefficients(gain, dt)
         self.output: float = initial_output
 
-    def update(self, held_input: float) -> float:
-        """Advance one period during which ``held_input`` was applied."""
+    def update(self, held_input: float, dt: float) -> float:
+        """Advance one period ``dt`` during which ``held_input`` was applied."""
         c = self.coefficients
+        if dt != c.dt:
+            c.set_period(dt)
         output = c.decay * self.output + c.hold_weight * held_input
         self.output = output
         return output
@@ -120,20 +126,21 @@ class FilteredRegressor:
     at rest before).
     """
 
-    def __init__(self, coefficients: FirstOrderHoldCoefficients, cable_length: float) -> None:
+    def __init__(self, gain: float, dt: float, cable_length: float) -> None:
         self.cable_length: float = cable_length
-        self.trolley_velocity = HighPassFilter(coefficients)
-        self.swing_velocity = HighPassFilter(coefficients)
-        self.coupling = LowPassFilter(coefficients)
+        self.gain: float = gain
+        self.trolley_velocity = HighPassFilter(gain, dt)
+        self.swing_velocity = HighPassFilter(gain, dt)
+        self.coupling = LowPassFilter(gain, dt)
         self.varphi: tuple[float, float] = (0.0, 0.0)
         self.varphi_bar: float = 0.0
 
-    def update(self, x2: float, x3: float, x4: float) -> tuple[float, float]:
-        """Filter one sample of (x2, x3, x4); return varphi = (varphi_1, varphi_2)."""
-        filtered_x2 = self.trolley_velocity.update(x2)
-        filtered_x4 = self.swing_velocity.update(x4)
-        gain = self.swing_velocity.coefficients.gain
-        coupled = self.coupling.update(math.sin(x3) * (x4 * filtered_x4 / gain - x4 * x4))
+    def update(self, x2: float, x3: float, x4: float, dt: float) -> tuple[float, float]:
+        """Filter one sample of (x2, x3, x4), ``dt`` after the last; return varphi."""
+        filtered_x2 = self.trolley_velocity.update(x2, dt)
+        filtered_x4 = self.swing_velocity.update(x4, dt)
+        coupled = self.coupling.update(
+            math.sin(x3) * (x4 * filtered_x4 / self.gain - x4 * x4), dt)
         self.varphi_bar = varphi_bar = math.cos(x3) * filtered_x4 + coupled
         self.varphi = (filtered_x2, filtered_x2 + self.cable_length * varphi_bar)
         return self.varphi

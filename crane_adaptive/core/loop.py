@@ -46,7 +46,7 @@ from typing import Callable, Sequence
 
 from .config import SafetyParameters
 from .control import ControllerOutput, CraneController
-from .filters import FirstOrderHoldCoefficients, HighPassFilter
+from .filters import HighPassFilter
 from .units import NANOSECONDS, satisfies_assumption_1
 
 
@@ -111,10 +111,8 @@ class ControlLoop:
         self.restart_jump: int = int(round(limits.restart_jump * NANOSECONDS))
         self.timeout: int = int(round(limits.input_timeout * NANOSECONDS))
         self.estimate_velocity: bool = limits.velocity_source == 'filtered_derivative'
-        self._velocity_coefficients = FirstOrderHoldCoefficients(limits.velocity_cutoff,
-                                                                 nominal_period)
-        self.trolley_velocity = HighPassFilter(self._velocity_coefficients)
-        self.swing_velocity = HighPassFilter(self._velocity_coefficients)
+        self.trolley_velocity = HighPassFilter(limits.velocity_cutoff, nominal_period)
+        self.swing_velocity = HighPassFilter(limits.velocity_cutoff, nominal_period)
         self.safe_command = SafeCommand(limits, nominal_period)
         self.mode: str = IDLE
         self.reason: str = ''
@@ -332,10 +330,8 @@ class ControlLoop:
         step = self.nominal_period if last is None else (stamp - last) / NANOSECONDS
         q1, dq1, q2, dq2 = values
         if self.estimate_velocity:
-            if step != self._velocity_coefficients.dt:
-                self._velocity_coefficients.set_period(step)
-            dq1 = self.trolley_velocity.update(q1)
-            dq2 = self.swing_velocity.update(q2)
+            dq1 = self.trolley_velocity.update(q1, step)
+            dq2 = self.swing_velocity.update(q2, step)
         self.last_stamp = stamp
         self.last_values = values
         self.last_velocity = dq1
