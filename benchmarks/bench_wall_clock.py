@@ -124,19 +124,16 @@ def plant_worker(options) -> int:
             self.command_times = array('q')  # monotonic ns at each valid command's receipt
             self.command_wall = array('q')  # the same on the system clock (the stamps' clock)
             self.command_values = array('d')
+            self.tick_hook = self.note_tick
+            self.command_hook = self.note_command
 
-        def _free_running_step(self) -> None:
+        def note_tick(self) -> None:
             self.tick_times.append(time.monotonic_ns())
-            super()._free_running_step()
 
-        def _on_command(self, data: bytes) -> None:
-            received, wall = time.monotonic_ns(), time.time_ns()
-            count = self.commands_received
-            super()._on_command(data)
-            if self.commands_received != count:
-                self.command_times.append(received)
-                self.command_wall.append(wall)
-                self.command_values.append(self.command)
+        def note_command(self, force: float) -> None:
+            self.command_times.append(time.monotonic_ns())
+            self.command_wall.append(time.time_ns())
+            self.command_values.append(force)
 
     rclpy.init()
     context = rclpy.get_default_context()
@@ -195,18 +192,18 @@ def controller_worker(options) -> int:
             self.answered_wall = array('q')  # per command: that joint state's receipt
             self.sent_wall = array('q')  # per command: just before it is published
             self.sent_values = array('d')
+            self.joint_state_hook = self.note_joint_state
+            self.output_hook = self.note_command
 
-        def _on_joint_state(self, data: bytes) -> None:
+        def note_joint_state(self) -> None:
             self.received_times.append(time.monotonic_ns())
             self.received_wall = time.time_ns()
-            super()._on_joint_state(data)
 
-        def _publish(self, output) -> None:
+        def note_command(self, output) -> None:
             self.sent_wall.append(time.time_ns())
             self.answered_wall.append(self.received_wall)
             self.answered_stamps.append(self.loop.last_stamp or 0)
             self.sent_values.append(output.force)
-            super()._publish(output)
 
     rclpy.init()
     context = rclpy.get_default_context()
@@ -232,7 +229,7 @@ def controller_worker(options) -> int:
                  sent_wall=np.array(controller.sent_wall),
                  sent_values=np.array(controller.sent_values),
                  slices=np.array(slices),
-                 counts=np.array([controller.samples, len(controller.received_times)]))
+                 counts=np.array([controller.supervisor.samples, len(controller.received_times)]))
         return 0
     finally:
         if controller is not None:

@@ -120,9 +120,8 @@ def test_a_remapped_controller_closes_the_loop_like_a_hardware_driver(ros_contex
     controller = ControllerNode(context=ros_context, cli_args=remap,
                                 parameter_overrides=overrides)
     outputs, forces = [], []
-    publish = controller._publish_command
-    controller._publish_command = lambda output: (outputs.append(output.theta_hat),
-                                                  forces.append(output.force), publish(output))
+    controller.output_hook = lambda output: (outputs.append(output.theta_hat),
+                                             forces.append(output.force))
     executor = make_executor('events', ros_context)
     for node in (plant, reference, controller):
         executor.add_node(node)

@@ -39,6 +39,7 @@ maps messages, timers and transitions to it.
 """
 
 import time
+from typing import Callable
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from rclpy.duration import Duration
@@ -52,7 +53,7 @@ from .runtime import destroy_on_failure, follow_clock, QOS_DEPTH, quiet_after_sh
 from .wire import decode_float64, float64_encoder, JointStateDecoder, labelled_array_encoder
 from .. import topics
 from ..core.config import Bound, ConfigError, CraneConfig
-from ..core.control import DIAGNOSTIC_LABELS, diagnostic_vector
+from ..core.control import ControllerOutput, DIAGNOSTIC_LABELS, diagnostic_vector
 from ..core.controllers import CONTROLLER_KINDS, make_loop
 from ..core.loop import BRAKE_STOP_LIMIT
 from ..core.supervisor import Supervisor
@@ -105,6 +106,10 @@ class ControllerNode(LifecycleNode):
         self.watch_timer = None
         self.level = DiagnosticStatus.WARN
         self.status_message = 'unconfigured'
+        # Seams for tests and benchmarks: called on each joint state's arrival, and with each
+        # command just before it is published.
+        self.joint_state_hook: Callable[[], None] | None = None
+        self.output_hook: Callable[[ControllerOutput], None] | None = None
         self._make_codecs()
         # The command goes out through a plain publisher, not a lifecycle one: the safe command
         # of a deactivate or shutdown must still reach the drive while the node leaves active.
@@ -302,6 +307,8 @@ class ControllerNode(LifecycleNode):
             return None
 
     def _on_joint_state(self, data: bytes) -> None:
+        if self.joint_state_hook is not None:
+            self.joint_state_hook()
         if not self.commanding:
             return
         decoded = self._decode(self.joint_state_decoder.decode, data, 'joint_states')
@@ -336,7 +343,9 @@ class ControllerNode(LifecycleNode):
             self._update_status()
 
     @quiet_after_shutdown
-    def _publish_command(self, output) -> None:
+    def _publish_command(self, output: ControllerOutput) -> None:
+        if self.output_hook is not None:
+            self.output_hook(output)
         self.command_publisher.publish(self.command_encoder.encode((output.force,)))
         self.theta_hat_publisher.publish(self.theta_hat_encoder.encode(output.theta_hat))
         self.disturbance_publisher.publish(

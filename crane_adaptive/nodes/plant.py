@@ -41,6 +41,7 @@ its last messages have been acknowledged: so a launch can end with the simulatio
 
 import math
 import time
+from typing import Callable
 
 from rclpy.clock import Clock, ClockType
 from rclpy.duration import Duration
@@ -120,6 +121,10 @@ class PlantNode(Node):
         self.in_dropout = False
         self.last_command_time: float | None = None  # plant clock [s]; the watchdog is armed
         self.watchdog_tripped = False
+        # Seams for tests and benchmarks: called at each free-running tick, and with each
+        # valid command as soon as it is taken.
+        self.tick_hook: Callable[[], None] | None = None
+        self.command_hook: Callable[[float], None] | None = None
 
         self.joint_state_encoder = joint_state_encoder(self.parameters.values['joints'])
         self.clock_encoder = clock_encoder()
@@ -186,6 +191,8 @@ class PlantNode(Node):
                 f'holding {self.command:g} N', throttle_duration_sec=1.0)
             return
         force = values[0]
+        if self.command_hook is not None:
+            self.command_hook(force)
         self.command = force
         self.commands_received += 1
         self.last_command_time = self._plant_time()
@@ -199,6 +206,8 @@ class PlantNode(Node):
 
     # -- free running ------------------------------------------------------------------
     def _free_running_step(self) -> None:
+        if self.tick_hook is not None:
+            self.tick_hook()
         if self.steps_published:
             self._advance()
         self._publish_step()
