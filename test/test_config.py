@@ -106,3 +106,14 @@ def test_numbers_in_exponent_notation_are_numbers_as_in_ros2(tmp_path):
     assert config.controller.adaptation_gain == 1e4
     assert config.controller.window == 15.0
     assert config.disturbance.offset == -250.0
+
+
+@pytest.mark.parametrize('safety, message', [
+    ({'theta_min': (0.0, 0.0)}, 'M_min > 0'),
+    ({'theta_min': (100.0, 10.0), 'theta_max': (1e5, 5.0)}, 'must be below'),
+    ({'swing_limit': 1.6}, 'safety.swing_limit'),
+    ({'velocity_source': 'kalman'}, 'safety.velocity_source'),
+])
+def test_invalid_safety_settings_are_refused(safety, message):
+    with pytest.raises(ConfigError, match=message):
+        CraneConfig().with_parameters(safety=safety)

@@ -66,3 +66,17 @@ def test_residual_swing_is_small_once_the_reference_has_settled(paper_run_200s):
     assert summary['residual_swing_deg'] == max(last['positive']['residual_swing_deg'],
                                                 last['negative']['residual_swing_deg'])
     assert summary['residual_swing_deg'] < 0.1 * summary['max_abs_swing_deg']
+
+
+def test_the_command_is_saturated_and_the_filter_takes_the_saturated_value(paper_config):
+    limit = 1500.0
+    run = simulate(paper_config.with_parameters(safety={'max_effort': limit}), duration=30.0)
+    force, demanded = run['force'], run['demanded_force']
+    assert np.abs(force).max() <= limit
+    assert np.abs(demanded).max() > 2 * limit  # the limit bites
+    # z = k/(s+k)[tau] with tau held: z[n] = a z[n-1] + (1 - a) tau[n-1] (filters.py)
+    decay = math.exp(-paper_config.controller.filter_gain * 0.01)
+    expected = np.zeros_like(force)
+    for index in range(1, force.size):
+        expected[index] = decay * expected[index - 1] + (1 - decay) * force[index - 1]
+    assert np.allclose(run['z'], expected, rtol=1e-9, atol=1e-9)

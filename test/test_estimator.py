@@ -2,8 +2,12 @@
 
 import math
 
+from crane_adaptive.core.controllers import make_controller
 from crane_adaptive.core.estimator import (
     AveragingFilter, gradient_step, IvDremEstimator, mix, SlidingWindowIntegral)
+from crane_adaptive.core.plant import PlantSimulator, SimulationDiverged
+from crane_adaptive.core.reference import SetpointGenerator
+from crane_adaptive.core.simulator import simulate
 import numpy as np
 import pytest
 from scipy.linalg import expm
@@ -156,3 +160,51 @@ def test_theta_hat_does_not_depend_on_the_sample_rate(paper_config, paper_run_20
     fine = simulate(paper_config, duration=200.0, rate=1000.0).theta_hat[-1]
     coarse = paper_run_200s.theta_hat[-1]
     assert np.all(np.abs(fine - coarse) / np.abs(fine) < 0.01)
+
+
+# -- the projection (D10) ----------------------------------------------------------------
+def test_the_projection_changes_nothing_on_the_paper_scenario(paper_config):
+    bounded = simulate(paper_config, duration=200.0)
+    loose = simulate(paper_config.with_parameters(
+        safety={'theta_min': (1e-9, 0.0), 'theta_max': (1e12, 1e12)}), duration=200.0)
+    assert np.array_equal(bounded.theta_hat, loose.theta_hat)
+    assert np.array_equal(bounded['force'], loose['force'])
+    low, high = paper_config.safety.theta_min, paper_config.safety.theta_max
+    assert (bounded['M_hat'] > low[0]).all() and (bounded['M_hat'] < high[0]).all()
+    assert (bounded['m_hat'] > low[1]).all() and (bounded['m_hat'] < high[1]).all()
+
+
+def closed_loop_without_supervision(config, unbounded, seconds=60.0):
+    """Run controller and plant directly (no swing fault), the estimator unbounded or not."""
+    controller = make_controller('adaptive', config)
+    if unbounded:
+        controller.estimator.lower_bound = (-math.inf, -math.inf)
+        controller.estimator.upper_bound = (math.inf, math.inf)
+    plant = PlantSimulator(config, 100.0)
+    setpoint = SetpointGenerator(config.reference, 0.0, 0.0)
+    x, x1d, lowest_mass, largest_swing = plant.state, setpoint.value, math.inf, 0.0
+    for _ in range(int(seconds * 100)):
+        output = controller.update(x, x1d, 0.01)
+        lowest_mass = min(lowest_mass, output.theta_hat[0])
+        x = plant.advance(output.force)
+        largest_swing = max(largest_swing, abs(x[2]))
+        x1d = setpoint.advance(0.01)
+    return lowest_mass, largest_swing
+
+
+def test_the_projection_prevents_a_blow_up_from_a_bad_initial_estimate(paper_config):
+    # m_hat(t0) 25 times too large and a fast adaptation drive M_hat negative without bounds:
+    # phi^T theta_hat changes sign, the law pushes the wrong way and the payload swings over.
+    bad = paper_config.with_parameters(controller={'initial_estimate': (2330.0, 20000.0),
+                                                   'adaptation_gain': 1.0e6},
+                                       safety={'max_effort': 1.0e9})
+    with pytest.raises(SimulationDiverged):
+        closed_loop_without_supervision(bad, unbounded=True)
+    lowest_mass, largest_swing = closed_loop_without_supervision(bad, unbounded=False)
+    assert lowest_mass >= bad.safety.theta_min[0]
+    assert largest_swing < math.radians(60.0)
+
+
+def test_the_initial_estimate_is_projected_too(paper_config):
+    config = paper_config.with_parameters(safety={'theta_min': (3000.0, 100.0)})
+    assert make_controller('adaptive', config).theta_hat == (3000.0, 100.0)

@@ -91,3 +91,19 @@ def test_varphi_bar_equals_high_pass_of_x4_cos_x3_by_the_swapping_lemma(k):
         scale = max(scale, abs(reference))
     assert scale > 0.1
     assert worst < 1e-5 * scale  # both O(dt^2) approximations of the same continuous signal
+
+
+def test_the_filtered_derivative_is_exact_on_a_ramp_and_matches_its_frequency_response():
+    estimator = HighPassFilter(20.0, 0.01)
+    for step in range(200):
+        velocity = estimator.update(0.3 * step * 0.01, 0.01)
+    assert velocity == pytest.approx(0.3, rel=1e-12)
+
+    cutoff, frequency, dt = 20.0, 3.0, 0.001
+    estimator = HighPassFilter(cutoff, dt)
+    t = np.arange(0.0, 10.0, dt)
+    estimates = np.array([estimator.update(math.sin(frequency * time), dt) for time in t])
+    response = cutoff * 1j * frequency / (1j * frequency + cutoff)
+    expected = np.abs(response) * np.sin(frequency * t + np.angle(response))
+    settled = t > 2.0
+    assert np.abs(estimates[settled] - expected[settled]).max() < 0.01 * abs(response)
