@@ -43,7 +43,7 @@
       # Not in the paper: what the controller refuses, limits, and does when it cannot
       # control (docs/robustness.md). None of it is active on the paper's run.
       max_effort: 20000.0
-      swing_limit: 1.0
+      swing_limit: 1.0  # the fault threshold [rad], below the pi/2 of Assumption 1
       velocity_source: measured
       velocity_cutoff: 20.0
       input_timeout: 0.5

@@ -132,8 +132,6 @@ class LqrController(CraneController):
         super().__init__(crane, controller, safety)
         if not 0.0 <= setpoint_weight <= 1.0:
             raise ValueError(f'setpoint_weight {setpoint_weight!r} must be in [0, 1]')
-        mass, payload = controller.initial_estimate
-        self.theta: tuple[float, float] = (float(mass), float(payload))
         gains = lqr_gains(self.theta[0], self.theta[1], crane.cable_length, crane.gravity,
                           max_deviations, max_force)
         self.gain: Gains5 = gains
@@ -227,8 +225,6 @@ class EnergyController(CraneController):
                 and math.isfinite(position_gain + damping_gain + swing_coupling)):
             raise ValueError(f'energy regulator needs k_p > 0, k_d > 0, lambda >= 0; got '
                              f'{position_gain!r}, {damping_gain!r}, {swing_coupling!r}')
-        mass, payload = controller.initial_estimate
-        self.theta: tuple[float, float] = (float(mass), float(payload))
         self.position_gain: float = position_gain
         self.damping_gain: float = damping_gain
         self.swing_coupling: float = swing_coupling

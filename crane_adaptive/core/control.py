@@ -80,15 +80,8 @@ DIAGNOSTIC_LABELS = ('xi1', 'xi2', 'xi3', 'xi4', 'xi_ref1', 'xi_ref2', 'xi_ref3'
 
 def diagnostic_vector(output: ControllerOutput) -> tuple[float, ...]:
     """Return the entries of /controller/state, in the order of DIAGNOSTIC_LABELS."""
-    # Written out, not *-unpacked: compiled, each *-unpacked field would be boxed first.
-    xi1, xi2, xi3, xi4 = output.xi
-    ref1, ref2, ref3, ref4 = output.xi_ref
-    ycal1, ycal2 = output.mixed
-    varphi1, varphi2 = output.varphi
-    x_ref = output.x_ref
-    return (xi1, xi2, xi3, xi4, ref1, ref2, ref3, ref4, output.delta, ycal1, ycal2,
-            output.assumption2_term, varphi1, varphi2, output.z, x_ref[0], x_ref[2],
-            output.demanded_force)
+    return (*output.xi, *output.xi_ref, output.delta, *output.mixed, output.assumption2_term,
+            *output.varphi, output.z, output.x_ref[0], output.x_ref[2], output.demanded_force)
 
 
 class CraneController:
@@ -208,7 +201,7 @@ class IdealController(CraneController):
 
     def update(self, x: State, setpoint: float, dt: float) -> ControllerOutput:
         xi, varphi, z = self._advance_clock(x, dt)
-        return self._finish(x, xi, varphi, z, setpoint, dt, self.theta, 0.0, (0.0, 0.0),
+        return self._finish(x, xi, varphi, z, setpoint, dt, self.theta, 0.0, NO_VECTOR,
                             self.reference_model.state_estimate())
 
 

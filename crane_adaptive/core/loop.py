@@ -105,7 +105,7 @@ class ControlLoop:
         self.reference_sync: bool = reference_sync
         limits = safety if safety is not None else SafetyParameters()
         self.safety: SafetyParameters = limits
-        self.swing_limit: float = limits.swing_limit
+        self.swing_fault_threshold: float = limits.swing_limit
         self.position_limit: float = limits.position_limit
         self.velocity_limit: float = limits.velocity_limit
         self.restart_jump: int = int(round(limits.restart_jump * NANOSECONDS))
@@ -339,12 +339,13 @@ class ControlLoop:
             self.setpoint = setpoint
         if self.mode == STOPPING:
             return self._send_stop(dq1)
-        if abs(q2) > self.swing_limit or \
-                (self.mode == FAULT and abs(q2) >= FAULT_CLEAR_FRACTION * self.swing_limit):
+        threshold = self.swing_fault_threshold
+        if abs(q2) > threshold or \
+                (self.mode == FAULT and abs(q2) >= FAULT_CLEAR_FRACTION * threshold):
             if self.mode != FAULT:
                 self.mode = FAULT
                 self.reason = (f'swing fault: |q2| = {abs(q2):.3f} rad beyond '
-                               f'safety.swing_limit = {self.swing_limit:g} rad')
+                               f'safety.swing_limit = {threshold:g} rad')
             return self._send_safe(dq1)
         previous = self.last_update_stamp
         dt = self.nominal_period if previous is None else (stamp - previous) / NANOSECONDS
