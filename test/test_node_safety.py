@@ -14,6 +14,7 @@ from crane_adaptive.core.controllers import make_loop
 from crane_adaptive.core.loop import FAULT, RUNNING
 from crane_adaptive.core.plant import PlantSimulator
 from crane_adaptive.core.simulator import simulate
+from crane_adaptive.core.units import NANOSECONDS
 from crane_adaptive.nodes.bringup import Bringup
 from crane_adaptive.nodes.controller import ControllerNode
 from crane_adaptive.nodes.plant import PlantNode
@@ -21,7 +22,7 @@ from crane_adaptive.nodes.reference import main as reference_main, ReferenceNode
 from crane_adaptive.recording.read import read_topics
 from node_helpers import (
     command_bytes, count_callbacks, ERROR, float64_bytes, joint_state_bytes, Listener, LOG_WARN,
-    NANOSECONDS, NodeRig, OK, overrides, RecordingPublisher, WARN)
+    NodeRig, OK, overrides, RecordingPublisher, WARN)
 import numpy as np
 import pytest
 from rclpy.node import Node
