@@ -114,7 +114,7 @@ def test_energy_law_linearised_closed_loop_is_hurwitz_with_the_plant_masses(pape
     law = make_controller('energy', paper_config)
 
     def field(x):
-        force = law.update(x, 0.0, 0.01).demanded_force
+        force = law.update(tuple(x), 0.0, 0.01).demanded_force  # a sample is a 4-tuple
         ddq1, ddq2 = accelerations(x, force, crane.trolley_mass, crane.payload_mass,
                                    crane.cable_length, crane.gravity)
         return np.array([x[1], ddq1, x[3], ddq2])

@@ -317,11 +317,15 @@ class ControllerNode(LifecycleNode):
             self._publish(self.supervisor.on_joint_state(stamp, names, position, velocity))
 
     def _on_reference(self, data: bytes) -> None:
+        if self.supervisor is None:  # taken just before a cleanup dropped the subscription
+            return
         value = self._decode(decode_float64, data, 'reference')
         if value is not None:
             self._publish(self.supervisor.on_reference(value))
 
     def _on_stamped_reference(self, data: bytes) -> None:
+        if self.supervisor is None:  # taken just before a cleanup dropped the subscription
+            return
         decoded = self._decode(self.reference_decoder.decode, data, 'reference_stamped')
         if decoded is not None:
             self._publish(self.supervisor.on_stamped_reference(decoded[0], decoded[2]))
