@@ -2,7 +2,6 @@
 
 import math
 
-from crane_adaptive.core.control import AdaptiveController, IdealController, InvalidMeasurement
 from crane_adaptive.core.metrics import hold_phase_cycles, summarize
 from crane_adaptive.core.simulator import simulate
 import numpy as np
@@ -61,40 +60,23 @@ def test_summary_reports_the_run(paper_run_200s):
     assert [row['cycle'] for row in summary['hold_phases']] == [1, 2, 3, 4, 5]
 
 
-BAD_SAMPLES = [
-    ((float('nan'), 0.0, 0.0, 0.0), 0.0, 0.01, 'non-finite'),
-    ((0.0, float('inf'), 0.0, 0.0), 0.0, 0.01, 'non-finite'),
-    ((0.0, 0.0, 0.0, 0.0), float('nan'), 0.01, 'non-finite'),
-    ((0.0, 0.0, 1.58, 0.0), 0.0, 0.01, 'outside'),
-    ((0.0, 0.0, -math.pi / 2, 0.0), 0.0, 0.01, 'outside'),
-    ((0.0, 0.0, 0.0, 0.0), 0.0, 0.0, 'sample period'),
-    ((0.0, 0.0, 0.0, 0.0), 0.0, -0.01, 'sample period'),
-    ((0.0, 0.0, 0.0), 0.0, 0.01, '4 numbers'),
-    (('0', 0.0, 0.0, 0.0), 0.0, 0.01, '4 numbers'),
-]
-
-
-@pytest.mark.parametrize('kind', [AdaptiveController, IdealController])
-@pytest.mark.parametrize('x, setpoint, dt, message', BAD_SAMPLES)
-def test_bad_samples_are_refused_and_change_nothing(paper_config, kind, x, setpoint, dt,
-                                                    message):
-    def controller_after_warm_up():
-        controller = kind(paper_config.crane, paper_config.controller)
-        for n in range(50):
-            controller.update((0.01 * n, 0.1, 0.02, -0.01), 1.0, 0.01)
-        return controller
-
-    refusing = controller_after_warm_up()
-    untouched = controller_after_warm_up()
-    with pytest.raises(InvalidMeasurement, match=message):
-        refusing.update(x, setpoint, dt)
-    good = (0.5, 0.1, 0.02, -0.01)
-    assert refusing.update(good, 1.0, 0.01) == untouched.update(good, 1.0, 0.01)
-
-
 def test_residual_swing_is_small_once_the_reference_has_settled(paper_run_200s):
     summary = summarize(paper_run_200s)
     last = summary['hold_phases'][-1]
     assert summary['residual_swing_deg'] == max(last['positive']['residual_swing_deg'],
                                                 last['negative']['residual_swing_deg'])
     assert summary['residual_swing_deg'] < 0.1 * summary['max_abs_swing_deg']
+
+
+def test_the_command_is_saturated_and_the_filter_takes_the_saturated_value(paper_config):
+    limit = 1500.0
+    run = simulate(paper_config.with_parameters(safety={'max_effort': limit}), duration=30.0)
+    force, demanded = run['force'], run['demanded_force']
+    assert np.abs(force).max() <= limit
+    assert np.abs(demanded).max() > 2 * limit  # the limit bites
+    # z = k/(s+k)[tau] with tau held: z[n] = a z[n-1] + (1 - a) tau[n-1] (filters.py)
+    decay = math.exp(-paper_config.controller.filter_gain * 0.01)
+    expected = np.zeros_like(force)
+    for index in range(1, force.size):
+        expected[index] = decay * expected[index - 1] + (1 - decay) * force[index - 1]
+    assert np.allclose(run['z'], expected, rtol=1e-9, atol=1e-9)

@@ -23,6 +23,7 @@ from scipy.linalg import solve_continuous_are
 
 from .config import ControllerParameters, CraneParameters, SafetyParameters
 from .control import ControllerOutput, CraneController
+from .transforms import State
 
 Gains5 = tuple[float, float, float, float, float]
 
@@ -131,8 +132,6 @@ class LqrController(CraneController):
         super().__init__(crane, controller, safety)
         if not 0.0 <= setpoint_weight <= 1.0:
             raise ValueError(f'setpoint_weight {setpoint_weight!r} must be in [0, 1]')
-        mass, payload = controller.initial_estimate
-        self.theta: tuple[float, float] = (float(mass), float(payload))
         gains = lqr_gains(self.theta[0], self.theta[1], crane.cable_length, crane.gravity,
                           max_deviations, max_force)
         self.gain: Gains5 = gains
@@ -145,8 +144,8 @@ class LqrController(CraneController):
         self.integral: float = 0.0
         self.anchor: float = 0.0  # x_1d(t0), set by the first sample
 
-    def update(self, x: Sequence[float], setpoint: float, dt: float) -> ControllerOutput:
-        q1, dq1, q2, dq2 = self._validate(x, setpoint, dt)
+    def update(self, x: State, setpoint: float, dt: float) -> ControllerOutput:
+        q1, dq1, q2, dq2 = x
         first = self.time is None
         if first:
             self.anchor = setpoint
@@ -226,14 +225,12 @@ class EnergyController(CraneController):
                 and math.isfinite(position_gain + damping_gain + swing_coupling)):
             raise ValueError(f'energy regulator needs k_p > 0, k_d > 0, lambda >= 0; got '
                              f'{position_gain!r}, {damping_gain!r}, {swing_coupling!r}')
-        mass, payload = controller.initial_estimate
-        self.theta: tuple[float, float] = (float(mass), float(payload))
         self.position_gain: float = position_gain
         self.damping_gain: float = damping_gain
         self.swing_coupling: float = swing_coupling
 
-    def update(self, x: Sequence[float], setpoint: float, dt: float) -> ControllerOutput:
-        q1, dq1, q2, dq2 = self._validate(x, setpoint, dt)
+    def update(self, x: State, setpoint: float, dt: float) -> ControllerOutput:
+        q1, dq1, q2, dq2 = x
         coupling = self.swing_coupling
         output_error = q1 - setpoint - coupling * math.sin(q2)
         output_rate = dq1 - coupling * math.cos(q2) * dq2

@@ -14,7 +14,8 @@ dt)`` calls and decides what is safe to send (docs/robustness.md):
   Set-points are assumed to arrive in stamp order. That makes a lockstep simulation
   deterministic whatever order the two messages of a step arrive in.
 
-What it refuses, with :class:`InvalidMeasurement` and no change of state: non-finite or
+It is the one place that validates a sample: the controller trusts what it is given. What it
+refuses, with :class:`InvalidMeasurement` and no change of state: non-finite or
 implausible values (beyond ``safety.position_limit`` / ``velocity_limit``; a set-point beyond
 ``position_limit`` too, which the reference model could not follow), a stamp older than
 the last by less than ``safety.restart_jump`` (out of order), the same stamp with other values.
@@ -44,10 +45,15 @@ import math
 from typing import Callable, Sequence
 
 from .config import SafetyParameters
-from .control import ControllerOutput, CraneController, InvalidMeasurement
-from .filters import FirstOrderHoldCoefficients, HighPassFilter
+from .control import ControllerOutput, CraneController
+from .filters import HighPassFilter
+from .units import NANOSECONDS, satisfies_assumption_1
 
-NANOSECONDS = 1_000_000_000
+
+class InvalidMeasurement(ValueError):
+    """A sample or set-point the loop refuses: malformed, non-finite, implausible, out of order."""
+
+
 FAULT_CLEAR_FRACTION = 0.9  # hysteresis: a swing fault clears below 0.9 swing_limit
 RUNNING, FAULT, STALE, IDLE, STOPPING = 'running', 'fault', 'stale', 'idle', 'stopping'
 # A braking stop ends once the brake is in its last step (|v| <= deceleration * period, where
@@ -99,16 +105,14 @@ class ControlLoop:
         self.reference_sync: bool = reference_sync
         limits = safety if safety is not None else SafetyParameters()
         self.safety: SafetyParameters = limits
-        self.swing_limit: float = limits.swing_limit
+        self.swing_fault_threshold: float = limits.swing_limit
         self.position_limit: float = limits.position_limit
         self.velocity_limit: float = limits.velocity_limit
         self.restart_jump: int = int(round(limits.restart_jump * NANOSECONDS))
         self.timeout: int = int(round(limits.input_timeout * NANOSECONDS))
         self.estimate_velocity: bool = limits.velocity_source == 'filtered_derivative'
-        self._velocity_coefficients = FirstOrderHoldCoefficients(limits.velocity_cutoff,
-                                                                 nominal_period)
-        self.trolley_velocity = HighPassFilter(self._velocity_coefficients)
-        self.swing_velocity = HighPassFilter(self._velocity_coefficients)
+        self.trolley_velocity = HighPassFilter(limits.velocity_cutoff, nominal_period)
+        self.swing_velocity = HighPassFilter(limits.velocity_cutoff, nominal_period)
         self.safe_command = SafeCommand(limits, nominal_period)
         self.mode: str = IDLE
         self.reason: str = ''
@@ -295,7 +299,7 @@ class ControlLoop:
         if not abs(q1) <= self.position_limit:
             raise InvalidMeasurement(f'implausible trolley position q1 = {q1!r} m (|q1| > '
                                      f'safety.position_limit = {self.position_limit:g})')
-        if not abs(q2) < 0.5 * math.pi:
+        if not satisfies_assumption_1(q2):
             raise InvalidMeasurement(f'swing angle q2 = {q2!r} rad is outside (-pi/2, pi/2) '
                                      f'(Assumption 1)')
         if self.estimate_velocity:
@@ -326,10 +330,8 @@ class ControlLoop:
         step = self.nominal_period if last is None else (stamp - last) / NANOSECONDS
         q1, dq1, q2, dq2 = values
         if self.estimate_velocity:
-            if step != self._velocity_coefficients.dt:
-                self._velocity_coefficients.set_period(step)
-            dq1 = self.trolley_velocity.update(q1)
-            dq2 = self.swing_velocity.update(q2)
+            dq1 = self.trolley_velocity.update(q1, step)
+            dq2 = self.swing_velocity.update(q2, step)
         self.last_stamp = stamp
         self.last_values = values
         self.last_velocity = dq1
@@ -337,12 +339,13 @@ class ControlLoop:
             self.setpoint = setpoint
         if self.mode == STOPPING:
             return self._send_stop(dq1)
-        if abs(q2) > self.swing_limit or \
-                (self.mode == FAULT and abs(q2) >= FAULT_CLEAR_FRACTION * self.swing_limit):
+        threshold = self.swing_fault_threshold
+        if abs(q2) > threshold or \
+                (self.mode == FAULT and abs(q2) >= FAULT_CLEAR_FRACTION * threshold):
             if self.mode != FAULT:
                 self.mode = FAULT
                 self.reason = (f'swing fault: |q2| = {abs(q2):.3f} rad beyond '
-                               f'safety.swing_limit = {self.swing_limit:g} rad')
+                               f'safety.swing_limit = {threshold:g} rad')
             return self._send_safe(dq1)
         previous = self.last_update_stamp
         dt = self.nominal_period if previous is None else (stamp - previous) / NANOSECONDS
@@ -371,19 +374,8 @@ class ControlLoop:
         theta = reference.theta_hat if reference is not None else controller.theta_hat
         force = controller.saturate(self.safe_command.force(velocity, theta[0] + theta[1]))
         controller.hold_applied(force)
-        output = safe_output(force, theta, reference)
+        # The diagnostics of the last update stay (zeros before the first one).
+        output = ControllerOutput(force, theta, force) if reference is None \
+            else reference.commanding(force, theta)
         self.last_output = output
         return output
-
-
-def safe_output(force: float, theta: tuple[float, float],
-                reference: ControllerOutput | None) -> ControllerOutput:
-    """Build a command of ``force`` that keeps the diagnostics of ``reference`` (zeros if none)."""
-    if reference is None:
-        zero4 = (0.0, 0.0, 0.0, 0.0)
-        return ControllerOutput(force, theta, 0.0, zero4, zero4, 0.0, (0.0, 0.0), 0.0,
-                                (0.0, 0.0), 0.0, zero4, force)
-    return ControllerOutput(force, theta, reference.disturbance_estimate, reference.xi,
-                            reference.xi_ref, reference.delta, reference.mixed,
-                            reference.assumption2_term, reference.varphi, reference.z,
-                            reference.x_ref, force)

@@ -25,10 +25,10 @@ Events worth a log line go to ``log(event, text)``, ``event`` one of :data:`EVEN
 import math
 from typing import Callable, Optional, Sequence
 
-from .control import ControllerOutput, InvalidMeasurement
-from .loop import ControlLoop, FAULT, RUNNING, STALE, STOPPING
+from .control import ControllerOutput
+from .loop import ControlLoop, FAULT, InvalidMeasurement, RUNNING, STALE, STOPPING
+from .units import NANOSECONDS
 
-NANOSECONDS = 1_000_000_000
 OK, WARN, ERROR = 0, 1, 2  # the levels of diagnostic_msgs/DiagnosticStatus
 EVENTS = ('refused', 'restarted', 'safe_command', 'failed')
 WATCHES_PER_TIMEOUT = 4  # the watchdog looks every input_timeout / 4

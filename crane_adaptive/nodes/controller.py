@@ -39,6 +39,7 @@ maps messages, timers and transitions to it.
 """
 
 import time
+from typing import Callable
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from rclpy.duration import Duration
@@ -48,20 +49,19 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64, Float64MultiArray
 
 from .parameters import joint_names_check, NodeParameter, NodeParameters, positive_check
-from .runtime import destroy_on_failure, follow_clock, quiet_after_shutdown
+from .runtime import destroy_on_failure, follow_clock, QOS_DEPTH, quiet_after_shutdown
 from .. import topics
 from ..codec import decode_float64, float64_encoder, JointStateDecoder, labelled_array_encoder
 from ..core.config import Bound, ConfigError, CraneConfig
-from ..core.control import DIAGNOSTIC_LABELS, diagnostic_vector
+from ..core.control import ControllerOutput, DIAGNOSTIC_LABELS, diagnostic_vector
+from ..core.controllers import CONTROLLER_KINDS, make_loop
 from ..core.loop import BRAKE_STOP_LIMIT, RUNNING
-from ..core.simulator import CONTROLLER_KINDS, make_loop
 from ..core.supervisor import Supervisor
+from ..core.units import NANOSECONDS
 
-QOS_DEPTH = 10
 # A controller that falls behind must act on the newest joint state, not work through a
 # backlog of old ones (each an update with a stale state): keep only the latest.
 JOINT_STATE_DEPTH = 1
-NANOSECONDS = 1_000_000_000
 STATUS_NAME = 'crane_adaptive: controller'
 STOP_DELIVERY_TIMEOUT = 0.5  # s to wait for the drive to acknowledge the last command
 LEVELS = {0: DiagnosticStatus.OK, 1: DiagnosticStatus.WARN, 2: DiagnosticStatus.ERROR}
@@ -106,6 +106,10 @@ class ControllerNode(LifecycleNode):
         self.watch_timer = None
         self.level = DiagnosticStatus.WARN
         self.status_message = 'unconfigured'
+        # Seams for tests and benchmarks: called on each joint state's arrival, and with each
+        # command just before it is published.
+        self.joint_state_hook: Callable[[], None] | None = None
+        self.output_hook: Callable[[ControllerOutput], None] | None = None
         self._make_codecs()
         # The command goes out through a plain publisher, not a lifecycle one: the safe command
         # of a deactivate or shutdown must still reach the drive while the node leaves active.
@@ -310,6 +314,8 @@ class ControllerNode(LifecycleNode):
             return None
 
     def _on_joint_state(self, data: bytes) -> None:
+        if self.joint_state_hook is not None:
+            self.joint_state_hook()
         if not self.commanding:
             return
         decoded = self._decode(self.joint_state_decoder.decode, data, 'joint_states')
@@ -340,7 +346,9 @@ class ControllerNode(LifecycleNode):
             self._update_status()
 
     @quiet_after_shutdown
-    def _publish_command(self, output) -> None:
+    def _publish_command(self, output: ControllerOutput) -> None:
+        if self.output_hook is not None:
+            self.output_hook(output)
         self.command_publisher.publish(self.command_encoder.encode((output.force,)))
         self.theta_hat_publisher.publish(self.theta_hat_encoder.encode(output.theta_hat))
         self.disturbance_publisher.publish(

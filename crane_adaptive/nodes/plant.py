@@ -41,6 +41,7 @@ its last messages have been acknowledged: so a launch can end with the simulatio
 
 import math
 import time
+from typing import Callable
 
 from rclpy.clock import Clock, ClockType
 from rclpy.duration import Duration
@@ -52,16 +53,13 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64, Float64MultiArray
 
 from .parameters import joint_names_check, NodeParameter, NodeParameters, positive_check
-from .runtime import destroy_on_failure, quiet_after_shutdown, take_over_clock
+from .runtime import destroy_on_failure, QOS_DEPTH, quiet_after_shutdown, take_over_clock
 from .. import topics
 from ..codec import (
     clock_encoder, decode_float64_array, float64_encoder, joint_state_encoder, split_stamp)
 from ..core.config import Bound, CraneConfig
-from ..core.errors import SimulationDiverged
-from ..core.simulator import PlantSimulator
-
-QOS_DEPTH = 10
-NANOSECONDS = 1_000_000_000
+from ..core.plant import PlantSimulator, SimulationDiverged
+from ..core.units import NANOSECONDS
 
 
 def plant_parameters() -> list:
@@ -123,6 +121,10 @@ class PlantNode(Node):
         self.in_dropout = False
         self.last_command_time: float | None = None  # plant clock [s]; the watchdog is armed
         self.watchdog_tripped = False
+        # Seams for tests and benchmarks: called at each free-running tick, and with each
+        # valid command as soon as it is taken.
+        self.tick_hook: Callable[[], None] | None = None
+        self.command_hook: Callable[[float], None] | None = None
 
         self.joint_state_encoder = joint_state_encoder(self.parameters.values['joints'])
         self.clock_encoder = clock_encoder()
@@ -189,6 +191,8 @@ class PlantNode(Node):
                 f'holding {self.command:g} N', throttle_duration_sec=1.0)
             return
         force = values[0]
+        if self.command_hook is not None:
+            self.command_hook(force)
         self.command = force
         self.commands_received += 1
         self.last_command_time = self._plant_time()
@@ -202,6 +206,8 @@ class PlantNode(Node):
 
     # -- free running ------------------------------------------------------------------
     def _free_running_step(self) -> None:
+        if self.tick_hook is not None:
+            self.tick_hook()
         if self.steps_published:
             self._advance()
         self._publish_step()
