@@ -46,13 +46,21 @@ class Bench:
     publish), so :meth:`settle` can wait until everything published has arrived.
     """
 
+    count = 0
+
     def __init__(self, rig: NodeRig, parameters: dict) -> None:
         values = {'safety.input_timeout': 5.0, 'diagnostics_period': 0.1}
         values.update(parameters)
         self.rig = rig
         context = rig.context
+        # A name of its own: rcl sends a node's logs to /rosout through one publisher per node
+        # name, and a same-named node of an earlier test that is destroyed late (collected)
+        # would unregister it, so that this controller's log lines never reach /rosout.
+        Bench.count += 1
+        self.name = f'controller_{Bench.count}'
         self.controller = controller = rig.add(ControllerNode(
-            context=context, parameter_overrides=overrides(values)))
+            context=context, parameter_overrides=overrides(values),
+            cli_args=['--ros-args', '-r', f'__node:={self.name}']))
         self.published = {}
         for name in ('command', 'theta_hat', 'state'):
             recorder = RecordingPublisher(getattr(controller, f'{name}_publisher'))
@@ -70,7 +78,7 @@ class Bench:
         self.theta_hat = driver.listen(topics.THETA_HAT, Float64MultiArray, array)
         self.state = driver.listen(topics.CONTROLLER_STATE, Float64MultiArray, array)
         self.diagnostics = driver.diagnostics()
-        self.log = driver.log('controller')
+        self.log = driver.log(self.name)
         rig.wait_connected()
 
     def publish(self, topic: str, data: bytes) -> None:
