@@ -29,6 +29,8 @@
   <exec_depend>python3-matplotlib</exec_depend>
   <exec_depend>python3-lz4</exec_depend>
   <!-- mcap and mcap-ros2-support come from pip (requirements.txt): no rosdep key. -->
+  <!-- crane-adaptive evaluate / tune: dask, distributed, optuna (with SQLAlchemy and alembic)
+       come from pip (requirements.txt): no rosdep key. -->
 
   <test_depend>ament_flake8</test_depend>
   <test_depend>ament_pep257</test_depend>

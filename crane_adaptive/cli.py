@@ -5,7 +5,8 @@
                             [--controller KIND] [--scenario NAME]
 
 runs the closed loop of the paper's Section 4 and writes ``run.mcap``, ``summary.json`` and the
-figures into a new folder under ``runs/`` (or ``--out``).
+figures into a new folder under ``runs/`` (or ``--out``). ``crane-adaptive evaluate`` and
+``crane-adaptive tune`` work on a family of cranes (:mod:`.identification_cli`).
 """
 
 import argparse
@@ -92,6 +93,8 @@ def build_parser() -> argparse.ArgumentParser:
     run.add_argument('--scenario', choices=sorted(SCENARIOS), default=None,
                      help='apply a named scenario on top of the configuration, e.g. '
                           'delay_100ms (docs/robustness.md)')
+    from .identification_cli import add_commands
+    add_commands(commands)  # evaluate, tune
     return parser
 
 
@@ -139,6 +142,12 @@ def main(argv=None) -> int:
     try:
         if arguments.command == 'simulate':
             run_simulate(arguments)
+        elif arguments.command == 'evaluate':
+            from .identification_cli import run_evaluate
+            run_evaluate(arguments)
+        elif arguments.command == 'tune':
+            from .identification_cli import run_tune
+            run_tune(arguments)
     except ConfigError as error:
         print(f'crane-adaptive: configuration error: {error}', file=sys.stderr)
         return 2

@@ -1,0 +1,462 @@
+"""
+Monte Carlo evaluation of controller settings on a family of cranes (``crane-adaptive evaluate``).
+
+Each accepted crane of the family (:mod:`.core.family`) runs once per setting with the chosen
+controller kind and once with the oracle (the same law with the true masses, the same
+settings) on the same crane. Per crane: identification time
+(:mod:`.core.identification`), settled hold error (:func:`.core.metrics.settled_hold_error`,
+over the last 20 % of the run) and its ratio to the oracle's, max swing, max |tau|, and a
+failure (:class:`SimulationDiverged`) with its reason. Distributions: median, 90th percentile
+and max, with the *inverted-CDF* quantile (an actual sample, so ``inf`` = never identified
+stays ``inf`` instead of turning into NaN).
+
+Runs are independent and deterministic, so the back-end does not change the numbers: serial
+(``workers=1``), a local process pool (default, ``forkserver`` start: no fork of a process
+that may hold DDS threads) or Dask distributed (a LocalCluster, or a scheduler's address).
+Results are put back in crane order.
+"""
+
+from concurrent.futures import as_completed, ProcessPoolExecutor
+from dataclasses import dataclass, field
+import math
+import multiprocessing
+import os
+from pathlib import Path
+import sys
+import time
+from typing import Any, Callable, Mapping, Sequence
+
+import numpy as np
+
+from .core.config import CraneConfig, parse_params_document
+from .core.errors import SimulationDiverged
+from .core.family import CraneFamily, generate_family
+from .core.identification import IDENTIFICATION_TOLERANCE, result_identification_time
+from .core.metrics import settled_hold_error
+
+# Estimator-only parameters: they change nothing in the oracle's run (cached across them).
+ESTIMATOR_ONLY = ('controller.window', 'controller.adaptation_gain', 'controller.averaging_power',
+                  'controller.averaging_offset', 'controller.initial_estimate',
+                  'controller.forgetting')
+SETTLED_FRACTION = 0.8  # the settled hold error is taken over t >= 80 % of the run
+HOLD_SETTLE = 5.0  # s into each hold phase
+QUANTILE_METHOD = 'inverted_cdf'
+
+
+@dataclass(frozen=True)
+class Setting:
+    """A named set of parameter overrides (dotted names), run with one controller kind."""
+
+    name: str
+    overrides: Mapping[str, Any] = field(default_factory=dict)
+    controller_kind: str = 'adaptive'
+
+
+def load_setting(path, controller_kind: str = 'adaptive') -> Setting:
+    """Load a :class:`Setting` from a ROS 2 params file (only the parameters it gives)."""
+    import yaml
+
+    from .core.config import _params_loader, ConfigError
+
+    path = Path(path)
+    try:
+        with open(path, encoding='utf-8') as stream:
+            document = yaml.load(stream, Loader=_params_loader())  # a SafeLoader subclass
+    except OSError as error:
+        raise ConfigError(f'cannot read settings {path}: {error.strerror}') from error
+    overrides = parse_params_document(document, str(path))
+    CraneConfig.from_parameters(overrides)  # refuse an unknown or invalid value now
+    return Setting(path.stem, overrides, controller_kind)
+
+
+def apply_overrides(config: CraneConfig, overrides: Mapping[str, Any]) -> CraneConfig:
+    """Return ``config`` with the dotted ``overrides`` (validated)."""
+    parameters = config.to_parameters()
+    parameters.update(overrides)
+    return CraneConfig.from_parameters(parameters)
+
+
+def parse_assignment(text: str) -> tuple:
+    """Parse ``controller.window=40`` (a YAML value: number, list, string)."""
+    import yaml
+
+    from .core.config import _params_loader, ConfigError
+
+    name, separator, value = text.partition('=')
+    if not separator or not name.strip():
+        raise ConfigError(f'--set expects NAME=VALUE, got {text!r}')
+    return name.strip(), yaml.load(value, Loader=_params_loader())
+
+
+@dataclass(frozen=True)
+class RunTask:
+    """One closed-loop run: picklable, executed by :func:`run_task` in any process."""
+
+    key: tuple
+    parameters: Mapping[str, Any]  # the whole configuration, dotted names
+    controller_kind: str
+    duration: float
+    rate: float
+    tolerance: tuple = IDENTIFICATION_TOLERANCE
+
+
+def run_task(task: RunTask) -> dict:
+    """Run one crane; return its figures (a failure is a result, not an exception)."""
+    from .core.simulator import simulate
+
+    config = CraneConfig.from_parameters(task.parameters)
+    started = time.perf_counter()
+    try:
+        result = simulate(config, duration=task.duration, rate=task.rate,
+                          controller_kind=task.controller_kind)
+    except SimulationDiverged as error:
+        return {'failed': True, 'failure': str(error), 'identification_time': math.inf,
+                'settled_hold_error': math.nan, 'max_swing_deg': math.nan,
+                'max_force': math.nan, 'wall_time': time.perf_counter() - started}
+    t = result['t']
+    after = t[0] + SETTLED_FRACTION * (t[-1] - t[0])
+    theta = np.array(config.crane.theta)
+    final = result.theta_hat[-1]
+    return {
+        'failed': False, 'failure': None,
+        'identification_time': result_identification_time(result, task.tolerance),
+        'settled_hold_error': settled_hold_error(result, HOLD_SETTLE, after),
+        'max_swing_deg': float(np.degrees(np.abs(result['q2']).max())),
+        'max_force': float(np.abs(result['force']).max()),
+        'theta_final_relative_error': [float(value) for value in (final - theta) / theta],
+        'wall_time': time.perf_counter() - started,
+    }
+
+
+class Runner:
+    """
+    Runs :class:`RunTask` lists: serially, in a process pool or on Dask; reusable.
+
+    ``backend``: 'serial', 'pool' or 'dask'; for Dask, ``scheduler`` is a scheduler's address
+    (None: a LocalCluster of ``workers`` single-threaded processes, started here).
+    """
+
+    def __init__(self, backend: str = 'pool', workers: int | None = None,
+                 scheduler: str | None = None):
+        if backend not in ('serial', 'pool', 'dask'):
+            raise ValueError(f'backend {backend!r} is not serial, pool or dask')
+        self.workers = max(1, workers or os.cpu_count() or 1)
+        self.backend = 'serial' if backend == 'pool' and self.workers == 1 else backend
+        self._pool = None
+        self._client = None
+        self._cluster = None
+        if self.backend == 'pool':
+            context = multiprocessing.get_context('forkserver')
+            context.set_forkserver_preload(['crane_adaptive.evaluate',
+                                            'crane_adaptive.core.simulator'])
+            self._pool = ProcessPoolExecutor(self.workers, mp_context=context)
+        elif self.backend == 'dask':
+            from distributed import Client, LocalCluster
+
+            if scheduler is None:
+                self._cluster = LocalCluster(n_workers=self.workers, threads_per_worker=1,
+                                             processes=True, dashboard_address=None)
+                self._client = Client(self._cluster)
+            else:
+                self._client = Client(scheduler)
+
+    def describe(self) -> str:
+        if self.backend == 'serial':
+            return 'serial'
+        if self.backend == 'pool':
+            return f'process pool of {self.workers}'
+        return f'dask ({self._client.scheduler.address})'
+
+    def run(self, tasks: Sequence[RunTask],
+            progress: Callable[[int, int], object] | None = None) -> list:
+        """Run ``tasks``; return their results in the same order."""
+        results: list = [None] * len(tasks)
+        done = 0
+        if progress is not None:
+            progress(0, len(tasks))
+        if self.backend == 'serial':
+            for index, task in enumerate(tasks):
+                results[index] = run_task(task)
+                done += 1
+                if progress is not None:
+                    progress(done, len(tasks))
+            return results
+        if self.backend == 'pool':
+            futures = {self._pool.submit(run_task, task): index
+                       for index, task in enumerate(tasks)}
+            completed = as_completed(futures)
+        else:
+            from distributed import as_completed as dask_as_completed
+
+            submitted = self._client.map(run_task, list(tasks), pure=False)
+            futures = {future: index for index, future in enumerate(submitted)}
+            completed = dask_as_completed(submitted)
+        for future in completed:
+            results[futures[future]] = future.result()
+            done += 1
+            if progress is not None:
+                progress(done, len(tasks))
+        return results
+
+    def close(self) -> None:
+        if self._pool is not None:
+            self._pool.shutdown(cancel_futures=True)
+            self._pool = None
+        if self._client is not None:
+            self._client.close()
+            self._client = None
+        if self._cluster is not None:
+            self._cluster.close()
+            self._cluster = None
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc_info):
+        self.close()
+
+
+def _oracle_key(parameters: Mapping[str, Any]) -> tuple:
+    items = []
+    for name in sorted(parameters):
+        if name in ESTIMATOR_ONLY:
+            continue
+        value = parameters[name]
+        items.append((name, tuple(value) if isinstance(value, list) else value))
+    return tuple(items)
+
+
+def quantile(values: Sequence[float], q: float) -> float:
+    """Return the q-quantile of ``values`` (an actual sample: inverted CDF); NaN if none."""
+    array = np.asarray([value for value in values if not math.isnan(value)], dtype=float)
+    if array.size == 0:
+        return math.nan
+    return float(np.quantile(array, q, method=QUANTILE_METHOD))
+
+
+def distribution(values: Sequence[float]) -> dict:
+    """Return median, p90, max, mean (finite values), count of inf and NaN of ``values``."""
+    array = np.asarray(values, dtype=float)
+    finite = array[np.isfinite(array)]
+    return {
+        'median': quantile(values, 0.5), 'p90': quantile(values, 0.9),
+        'max': float(np.max(array[~np.isnan(array)])) if (~np.isnan(array)).any() else math.nan,
+        'mean_finite': float(finite.mean()) if finite.size else math.nan,
+        'count': int(array.size), 'inf': int(np.isinf(array).sum()),
+        'nan': int(np.isnan(array).sum()),
+    }
+
+
+@dataclass
+class Evaluation:
+    """The outcome of :func:`evaluate`: per setting, per crane rows and distributions."""
+
+    seed: int
+    duration: float
+    rate: float
+    family: CraneFamily
+    accepted: list
+    rejected: list
+    settings: list  # of dicts: name, controller_kind, overrides, cranes, summary
+    wall_time: float = 0.0
+    backend: str = 'serial'
+
+    def to_json(self) -> dict:
+        """Return a JSON-safe dict (inf and NaN become null)."""
+        return _json_safe({
+            'seed': self.seed, 'duration': self.duration, 'rate': self.rate,
+            'family': self.family.to_mapping(), 'backend': self.backend,
+            'wall_time_s': self.wall_time, 'cranes': len(self.accepted),
+            'rejected': [{'index': member.index, 'reason': member.rejection,
+                          'drawn': dict(member.changes)} for member in self.rejected],
+            'settings': self.settings,
+        })
+
+
+def _json_safe(value):
+    if isinstance(value, float):
+        return value if math.isfinite(value) else None
+    if isinstance(value, Mapping):
+        return {key: _json_safe(item) for key, item in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [_json_safe(item) for item in value]
+    return value
+
+
+def evaluate(family: CraneFamily, base: CraneConfig, settings: Sequence[Setting], seed: int,
+             count: int, duration: float, rate: float, runner: Runner | None = None,
+             progress: Callable[[int, int], object] | None = None,
+             oracle_cache: dict | None = None,
+             tolerance: Sequence[float] = IDENTIFICATION_TOLERANCE) -> Evaluation:
+    """
+    Run ``count`` accepted cranes of family seed ``seed`` for every setting, and the oracle.
+
+    ``oracle_cache`` (a dict kept by the caller, e.g. across tuning trials) holds oracle
+    results by configuration, estimator-only parameters aside.
+    """
+    started = time.perf_counter()
+    accepted, rejected = generate_family(family, base, seed, count)
+    cache = oracle_cache if oracle_cache is not None else {}
+    tasks: list[RunTask] = []
+    plan = []  # per setting, per crane: (task index, oracle key)
+    oracle_tasks: dict[tuple, int] = {}
+    for setting in settings:
+        configured = apply_overrides(base, setting.overrides)
+        rows = []
+        for member in accepted:
+            config = member.config_for(configured)
+            parameters = config.to_parameters()
+            index = len(tasks)
+            tasks.append(RunTask(('run', setting.name, member.index), parameters,
+                                 setting.controller_kind, duration, rate, tuple(tolerance)))
+            oracle_key = (_oracle_key(parameters), duration, rate)
+            if oracle_key not in cache and oracle_key not in oracle_tasks:
+                oracle_tasks[oracle_key] = len(tasks)
+                tasks.append(RunTask(('oracle', member.index), parameters, 'oracle', duration,
+                                     rate, tuple(tolerance)))
+            rows.append((index, oracle_key))
+        plan.append(rows)
+    own = runner is None
+    runner = runner or Runner('serial')
+    try:
+        results = runner.run(tasks, progress)
+    finally:
+        if own:
+            runner.close()
+    for oracle_key, index in oracle_tasks.items():
+        cache[oracle_key] = results[index]
+    outcome = []
+    for setting, rows in zip(settings, plan):
+        cranes = []
+        for member, (index, oracle_key) in zip(accepted, rows):
+            run, oracle = results[index], cache[oracle_key]
+            ratio = run['settled_hold_error'] / oracle['settled_hold_error'] \
+                if oracle['settled_hold_error'] > 0.0 else math.nan
+            cranes.append({
+                'index': member.index, 'drawn': dict(member.changes), **run,
+                'oracle_settled_hold_error': oracle['settled_hold_error'],
+                'oracle_failed': oracle['failed'], 'hold_error_ratio': ratio,
+            })
+        outcome.append({'name': setting.name, 'controller_kind': setting.controller_kind,
+                        'overrides': dict(setting.overrides), 'cranes': cranes,
+                        'summary': summarize_cranes(cranes)})
+    return Evaluation(seed, duration, rate, family, accepted, rejected, outcome,
+                      time.perf_counter() - started, runner.describe())
+
+
+def summarize_cranes(cranes: Sequence[Mapping[str, Any]]) -> dict:
+    """Return the distributions over the cranes of one setting."""
+    def column(name):
+        return [row[name] for row in cranes]
+    return {
+        'identification_time': distribution(column('identification_time')),
+        'settled_hold_error': distribution(column('settled_hold_error')),
+        'oracle_settled_hold_error': distribution(column('oracle_settled_hold_error')),
+        'hold_error_ratio': distribution(column('hold_error_ratio')),
+        'max_swing_deg': distribution(column('max_swing_deg')),
+        'max_force': distribution(column('max_force')),
+        'failures': sum(1 for row in cranes if row['failed']),
+        'failure_reasons': [f'crane {row["index"]}: {row["failure"]}'
+                            for row in cranes if row['failed']],
+    }
+
+
+class CountProgress:
+    """A one-line progress bar of runs done on a terminal; a line per 10 % otherwise."""
+
+    def __init__(self, stream=sys.stderr, label: str = 'runs'):
+        self.stream = stream
+        self.label = label
+        self.interactive = hasattr(stream, 'isatty') and stream.isatty()
+        self.started = time.perf_counter()
+        self.last_decile = -1
+
+    def __call__(self, done: int, total: int):
+        fraction = done / total if total else 1.0
+        elapsed = time.perf_counter() - self.started
+        if self.interactive:
+            bar = '#' * int(30 * fraction)
+            self.stream.write(f'\r  [{bar:<30}] {done}/{total} {self.label}, '
+                              f'{elapsed:6.1f} s')
+            if done >= total:
+                self.stream.write('\n')
+        elif int(10 * fraction) > self.last_decile:
+            self.last_decile = int(10 * fraction)
+            self.stream.write(f'  {done}/{total} {self.label} in {elapsed:.1f} s\n')
+        self.stream.flush()
+
+
+def _seconds(value: float) -> str:
+    if value is None or (isinstance(value, float) and math.isnan(value)):
+        return '-'
+    return 'never' if math.isinf(value) else f'{value:.0f}'
+
+
+def _number(value: float, digits: int = 3) -> str:
+    if value is None or not math.isfinite(value):
+        return '-'
+    return f'{value:.{digits}g}'
+
+
+def crane_table(setting: Mapping[str, Any]) -> str:
+    """Return the per-crane table of one setting (Markdown, readable in a terminal)."""
+    rows = [f'setting {setting["name"]} ({setting["controller_kind"]})',
+            '| crane | M [kg] | m [kg] | l [m] | ident. time [s] | hold err [m] | oracle [m] '
+            '| ratio | max swing [deg] | max abs tau [N] | failure |',
+            '|---|---|---|---|---|---|---|---|---|---|---|']
+    for row in setting['cranes']:
+        drawn = row['drawn']
+        rows.append(
+            f'| {row["index"]} | {drawn["crane.trolley_mass"]:.0f} | '
+            f'{drawn["crane.payload_mass"]:.0f} | {drawn["crane.cable_length"]:.2f} | '
+            f'{_seconds(row["identification_time"])} | {_number(row["settled_hold_error"])} | '
+            f'{_number(row["oracle_settled_hold_error"])} | '
+            f'{_number(row["hold_error_ratio"])} | {_number(row["max_swing_deg"])} | '
+            f'{_number(row["max_force"], 4)} | {row["failure"] or ""} |')
+    return '\n'.join(rows)
+
+
+def summary_table(settings: Sequence[Mapping[str, Any]]) -> str:
+    """Return the distributions of every setting, one row each (Markdown)."""
+    rows = ['| setting | cranes | ident. median [s] | ident. p90 [s] | never | '
+            'hold err / oracle median | max | max swing [deg] | max abs tau [N] | failures |',
+            '|---|---|---|---|---|---|---|---|---|---|']
+    for setting in settings:
+        summary = setting['summary']
+        ident = summary['identification_time']
+        ratio = summary['hold_error_ratio']
+        rows.append(
+            f'| {setting["name"]} | {ident["count"]} | {_seconds(ident["median"])} | '
+            f'{_seconds(ident["p90"])} | {ident["inf"]} | {_number(ratio["median"])} | '
+            f'{_number(ratio["max"])} | {_number(summary["max_swing_deg"]["max"])} | '
+            f'{_number(summary["max_force"]["max"], 4)} | {summary["failures"]} |')
+    return '\n'.join(rows)
+
+
+def plot_cdf(evaluation: Evaluation, path) -> None:
+    """Plot the empirical CDF of identification time, one curve per setting."""
+    import matplotlib
+    matplotlib.use('Agg')
+    import matplotlib.pyplot as plt
+
+    figure, axes = plt.subplots(figsize=(7.0, 4.5))
+    for setting in evaluation.settings:
+        times = np.sort(np.asarray([row['identification_time'] for row in setting['cranes']],
+                                   dtype=float))
+        count = times.size
+        finite = times[np.isfinite(times)]
+        fractions = np.arange(1, finite.size + 1) / max(count, 1)
+        axes.step(np.concatenate([[0.0], finite, [evaluation.duration]]),
+                  np.concatenate([[0.0], fractions, [fractions[-1] if fractions.size else 0.0]]),
+                  where='post', label=f'{setting["name"]} ({finite.size}/{count} identified)')
+    axes.set_xlim(0.0, evaluation.duration)
+    axes.set_ylim(0.0, 1.0)
+    axes.set_xlabel('identification time [s] (theta_hat within 2 % / 5 % to the end)')
+    axes.set_ylabel('fraction of cranes')
+    axes.set_title(f'{len(evaluation.accepted)} cranes, family seed {evaluation.seed}, '
+                   f'{evaluation.duration:g} s at {evaluation.rate:g} Hz')
+    axes.grid(True, alpha=0.3)
+    axes.legend(loc='lower right')
+    figure.tight_layout()
+    figure.savefig(path, dpi=120)
+    plt.close(figure)

@@ -1,0 +1,277 @@
+"""
+``crane-adaptive evaluate`` and ``crane-adaptive tune``: the family-wide commands.
+
+    crane-adaptive evaluate [--family FILE] [--config FILE] [--settings FILE ...]
+                            [--set NAME=VALUE ...] [--controller KIND] [--cranes N] [--seed S]
+                            [--duration S] [--rate HZ] [--workers N | --dask |
+                            --scheduler ADDRESS] [--json PATH] [--plot PATH] [--markdown PATH]
+    crane-adaptive tune [--family FILE] [--config FILE] [--set NAME=VALUE ...] [--cranes N]
+                        [--seed S] [--holdout-seed S] [--trials N] [--storage URL]
+                        [--study NAME] [--out FILE] [--duration S] [--rate HZ] [--workers N |
+                        --dask | --scheduler ADDRESS] [--json PATH]
+
+See README.md (Identification on a crane family) and docs/identification.md.
+"""
+
+import argparse
+import json
+from pathlib import Path
+import sys
+import time
+
+from .core.config import load_config
+from .core.family import load_family
+from .core.simulator import CONTROLLER_KINDS
+from .evaluate import (
+    apply_overrides, CountProgress, crane_table, evaluate, load_setting, parse_assignment,
+    plot_cdf, Runner, Setting, summary_table)
+
+DEFAULT_CRANES = 20
+DEFAULT_DURATION = 600.0
+DEFAULT_STORAGE = 'sqlite:///runs/tune.db'
+
+
+def _positive_float(text: str) -> float:
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f'{text!r} is not a number')
+    if not value > 0.0 or value == float('inf'):
+        raise argparse.ArgumentTypeError(f'{text!r} must be a positive, finite number')
+    return value
+
+
+def _positive_int(text: str) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f'{text!r} is not an integer')
+    if value < 1:
+        raise argparse.ArgumentTypeError(f'{text!r} must be at least 1')
+    return value
+
+
+def _common(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument('--family', type=Path, default=None,
+                        help='YAML file with a "family" block of ranges (default: the '
+                             'built-in ranges, the same as config/family.yaml)')
+    parser.add_argument('--config', type=Path, default=None,
+                        help='base ROS 2 params file (default: config/paper.yaml)')
+    parser.add_argument('--set', action='append', default=[], metavar='NAME=VALUE',
+                        dest='assignments',
+                        help='override a parameter for every setting, e.g. '
+                             'controller.window=40 (repeatable)')
+    parser.add_argument('--cranes', type=_positive_int, default=DEFAULT_CRANES,
+                        help=f'number of accepted cranes (default {DEFAULT_CRANES})')
+    parser.add_argument('--seed', type=int, default=1, help='family seed (default 1)')
+    parser.add_argument('--duration', type=_positive_float, default=DEFAULT_DURATION,
+                        help=f'simulated time per run in s (default {DEFAULT_DURATION:g})')
+    parser.add_argument('--rate', type=_positive_float, default=None,
+                        help='control rate in Hz (default: simulation.rate)')
+    engine = parser.add_mutually_exclusive_group()
+    engine.add_argument('--workers', type=_positive_int, default=None,
+                        help='local process pool size (default: the CPU count; 1: serial)')
+    engine.add_argument('--dask', action='store_true',
+                        help='run on a Dask LocalCluster (of --workers processes)')
+    engine.add_argument('--scheduler', default=None, metavar='ADDRESS',
+                        help='run on the Dask cluster of this scheduler, e.g. '
+                             'tcp://10.0.0.5:8786')
+    parser.add_argument('--json', type=Path, default=None, help='write the results as JSON')
+
+
+def add_commands(commands) -> None:
+    """Add the evaluate and tune subcommands to crane-adaptive's subparsers."""
+    run = commands.add_parser(
+        'evaluate', help='run N cranes of a family with given settings; distributions',
+        description='Monte Carlo evaluation of controller settings on a crane family: '
+                    'identification time, settled hold error against the oracle, max swing, '
+                    'max |tau|, failures.')
+    _common(run)
+    run.add_argument('--settings', type=Path, action='append', default=[], metavar='FILE',
+                     help='a params file of settings to evaluate (repeatable; default: the '
+                          'base configuration)')
+    run.add_argument('--controller', choices=CONTROLLER_KINDS, default='adaptive',
+                     help='control law of the evaluated runs (the oracle runs beside it)')
+    run.add_argument('--plot', type=Path, default=None,
+                     help='write the CDF of identification time (PNG)')
+    run.add_argument('--markdown', type=Path, default=None,
+                     help='write the tables as a Markdown report')
+    tune = commands.add_parser(
+        'tune', help='Optuna search of the estimator settings on a crane family',
+        description='Search the estimator settings (crane_adaptive.tune.SEARCH_SPACE) for the '
+                    'smallest 90th percentile of identification time on one family seed, '
+                    "subject to a settled hold error within 1.1x the oracle's on every "
+                    'crane; write the best as a params file and evaluate it on another seed.')
+    _common(tune)
+    tune.add_argument('--trials', type=_positive_int, default=20,
+                      help='trials to add to the study (default 20)')
+    tune.add_argument('--storage', default=DEFAULT_STORAGE,
+                      help=f'Optuna storage URL (default {DEFAULT_STORAGE}); an existing '
+                           f'study resumes')
+    tune.add_argument('--study', default='crane-tune', help='study name (default crane-tune)')
+    tune.add_argument('--holdout-seed', type=int, default=None,
+                      help='family seed of the held-apart evaluation (default: --seed + 1000)')
+    tune.add_argument('--out', type=Path, default=Path('runs/tuned.yaml'),
+                      help='params file of the tuned values (default runs/tuned.yaml)')
+    tune.add_argument('--sampler-seed', type=int, default=0, help='TPE sampler seed')
+    tune.add_argument('--hold-ratio', type=_positive_float, default=1.1,
+                      help="constraint: settled hold error <= this x the oracle's on every "
+                           'crane (default 1.1)')
+
+
+def _runner(arguments) -> Runner:
+    if arguments.scheduler is not None:
+        return Runner('dask', arguments.workers, arguments.scheduler)
+    if arguments.dask:
+        return Runner('dask', arguments.workers)
+    return Runner('pool', arguments.workers)
+
+
+def _base(arguments):
+    config = load_config(arguments.config)
+    overrides = dict(parse_assignment(text) for text in arguments.assignments)
+    return config, overrides
+
+
+def run_evaluate(arguments, stream=sys.stderr, out=sys.stdout):
+    """Run ``crane-adaptive evaluate``; return the :class:`Evaluation`."""
+    family = load_family(arguments.family)
+    config, overrides = _base(arguments)
+    rate = arguments.rate or config.simulation.rate
+    if arguments.settings:
+        settings = []
+        for path in arguments.settings:
+            setting = load_setting(path, arguments.controller)
+            settings.append(Setting(setting.name, {**setting.overrides, **overrides},
+                                    arguments.controller))
+    else:
+        name = arguments.config.stem if arguments.config else 'paper'
+        settings = [Setting(name, overrides, arguments.controller)]
+    for setting in settings:
+        apply_overrides(config, setting.overrides)  # refuse a bad value before running
+    with _runner(arguments) as runner:
+        stream.write(f'crane-adaptive evaluate: {arguments.cranes} cranes of family seed '
+                     f'{arguments.seed}, {len(settings)} setting(s), {arguments.duration:g} s '
+                     f'at {rate:g} Hz, {runner.describe()}\n')
+        evaluation = evaluate(family, config, settings, arguments.seed, arguments.cranes,
+                              arguments.duration, rate, runner, CountProgress(stream))
+    for member in evaluation.rejected:
+        stream.write(f'  rejected crane {member.index}: {member.rejection}\n')
+    for setting in evaluation.settings:
+        out.write(crane_table(setting) + '\n\n')
+    out.write(summary_table(evaluation.settings) + '\n')
+    out.write(f'{len(evaluation.accepted)} cranes ({len(evaluation.rejected)} rejected) in '
+              f'{evaluation.wall_time:.1f} s ({evaluation.backend})\n')
+    if arguments.json is not None:
+        _write_json(arguments.json, evaluation.to_json())
+    if arguments.plot is not None:
+        arguments.plot.parent.mkdir(parents=True, exist_ok=True)
+        plot_cdf(evaluation, arguments.plot)
+    if arguments.markdown is not None:
+        write_markdown(arguments.markdown, evaluation, arguments)
+    return evaluation
+
+
+def _write_json(path: Path, document) -> None:
+    path.parent.mkdir(parents=True, exist_ok=True)
+    with open(path, 'w', encoding='utf-8') as stream:
+        json.dump(document, stream, indent=2, allow_nan=False)
+        stream.write('\n')
+
+
+def write_markdown(path: Path, evaluation, arguments) -> None:
+    """Write the tables of an evaluation as a Markdown report (docs/identification.md)."""
+    from .core.family import family_documentation
+
+    settings = ', '.join(f'`{setting["name"]}`' for setting in evaluation.settings)
+    lines = [
+        '# Identification on a crane family',
+        '',
+        'Generated by `make identification` (`crane-adaptive evaluate --markdown`); do not edit.',
+        '',
+        f'{len(evaluation.accepted)} cranes of family seed {evaluation.seed} (a seed held '
+        f'apart from tuning), {evaluation.duration:g} s at {evaluation.rate:g} Hz, settings '
+        f'{settings}; {len(evaluation.rejected)} drawn cranes rejected (assumptions). '
+        f'Identification time: the first time after which theta_hat stays within 2 % (M) / '
+        f'5 % (m) of the truth to the end of the run ("never": outside at the end). Hold '
+        f'error: the settled hold error (max |x1 - x1d| from 5 s into each hold, over the '
+        f"last 20 % of the run) divided by the oracle's on the same crane. Quantiles are "
+        f'samples (inverted CDF). Wall time {evaluation.wall_time:.0f} s '
+        f'({evaluation.backend}).',
+        '',
+        summary_table(evaluation.settings),
+        '',
+    ]
+    if arguments.plot is not None:
+        try:
+            relative = arguments.plot.resolve().relative_to(path.resolve().parent)
+        except ValueError:
+            relative = arguments.plot
+        lines += [f'![CDF of identification time]({relative.as_posix()})', '']
+    lines += ['## Family', '', family_documentation(), '']
+    for setting in evaluation.settings:
+        lines += [f'## Setting `{setting["name"]}`', '',
+                  'Overrides: ' + (', '.join(f'`{key} = {value}`'
+                                             for key, value in setting['overrides'].items()
+                                             if key.startswith('controller.'))
+                                   or 'none (the base configuration)'),
+                  '', crane_table(setting), '']
+    path.parent.mkdir(parents=True, exist_ok=True)
+    path.write_text('\n'.join(lines), encoding='utf-8')
+
+
+def run_tune(arguments, stream=sys.stderr, out=sys.stdout):
+    """Run ``crane-adaptive tune``; return (TuneResult, evaluations by seed)."""
+    from .tune import tune, write_params_file
+
+    family = load_family(arguments.family)
+    config, overrides = _base(arguments)
+    config = apply_overrides(config, overrides)
+    rate = arguments.rate or config.simulation.rate
+    holdout = arguments.holdout_seed if arguments.holdout_seed is not None \
+        else arguments.seed + 1000
+    if holdout == arguments.seed:
+        raise SystemExit('crane-adaptive tune: --holdout-seed must differ from --seed')
+    if arguments.storage.startswith('sqlite:///'):
+        Path(arguments.storage[len('sqlite:///'):]).parent.mkdir(parents=True, exist_ok=True)
+    started = time.perf_counter()
+    with _runner(arguments) as runner:
+        stream.write(f'crane-adaptive tune: study {arguments.study!r} in {arguments.storage}, '
+                     f'{arguments.trials} trial(s) of {arguments.cranes} cranes of family '
+                     f'seed {arguments.seed}, {arguments.duration:g} s at {rate:g} Hz, '
+                     f'{runner.describe()}\n')
+        result = tune(family, config, arguments.seed, arguments.cranes, arguments.duration,
+                      rate, arguments.trials, arguments.storage, arguments.study, runner,
+                      arguments.sampler_seed, arguments.hold_ratio, stream=stream)
+        out.write(f'study {result.study_name!r}: {result.trials} trials in total\n')
+        if result.best_values is None:
+            out.write('no feasible trial: nothing written\n')
+            return result, {}
+        header = (f'Tuned by crane-adaptive tune (study {result.study_name}, trial '
+                  f'{result.best_trial} of {result.trials}) on {arguments.cranes} cranes of '
+                  f'family seed {arguments.seed}, {arguments.duration:g} s at {rate:g} Hz:\n'
+                  f'p90 identification time {result.best_objective:.0f} s, settled hold error '
+                  f"within {arguments.hold_ratio:g}x the oracle's on every crane.\n"
+                  f'Load on top of config/paper.yaml: --params-file config/paper.yaml '
+                  f'--params-file <this file>, or crane-adaptive simulate --config <this file>.')
+        write_params_file(arguments.out, result.best_values, header)
+        out.write(f'best trial {result.best_trial}: p90 identification time '
+                  f'{result.best_objective:.0f} s; wrote {arguments.out}\n')
+        base_name = arguments.config.stem if arguments.config else 'paper'
+        settings = [Setting(base_name, {}), Setting('tuned', dict(result.best_values))]
+        evaluations = {}
+        for seed, label in ((arguments.seed, 'tuned on'), (holdout, 'held apart')):
+            evaluation = evaluate(family, config, settings, seed, arguments.cranes,
+                                  arguments.duration, rate, runner)
+            evaluations[seed] = evaluation
+            out.write(f'\nfamily seed {seed} ({label}):\n'
+                      + summary_table(evaluation.settings) + '\n')
+    out.write(f'tune finished in {time.perf_counter() - started:.0f} s\n')
+    if arguments.json is not None:
+        _write_json(arguments.json, {
+            'study': result.study_name, 'storage': result.storage, 'trials': result.trials,
+            'best_trial': result.best_trial, 'best_objective': result.best_objective,
+            'best_values': result.best_values,
+            'evaluations': {str(seed): evaluation.to_json()
+                            for seed, evaluation in evaluations.items()}})
+    return result, evaluations
