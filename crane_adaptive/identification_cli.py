@@ -245,18 +245,23 @@ def run_tune(arguments, stream=sys.stderr, out=sys.stdout):
                       arguments.sampler_seed, arguments.hold_ratio, stream=stream)
         out.write(f'study {result.study_name!r}: {result.trials} trials in total\n')
         if result.best_values is None:
-            out.write('no feasible trial: nothing written\n')
+            out.write('no completed trial: nothing written\n')
             return result, {}
+        constraint = (f"settled hold error within {arguments.hold_ratio:g}x the oracle's on "
+                      f'every crane' if result.feasible else
+                      f'NO FEASIBLE TRIAL: the least infeasible, settled hold error up to '
+                      f"{arguments.hold_ratio + result.violation:.3g}x the oracle's")
         header = (f'Tuned by crane-adaptive tune (study {result.study_name}, trial '
                   f'{result.best_trial} of {result.trials}) on {arguments.cranes} cranes of '
                   f'family seed {arguments.seed}, {arguments.duration:g} s at {rate:g} Hz:\n'
-                  f'p90 identification time {result.best_objective:.0f} s, settled hold error '
-                  f"within {arguments.hold_ratio:g}x the oracle's on every crane.\n"
+                  f'p90 identification score {result.best_objective:.0f} s, {constraint}.\n'
                   f'Load on top of config/paper.yaml: --params-file config/paper.yaml '
                   f'--params-file <this file>, or crane-adaptive simulate --config <this file>.')
         write_params_file(arguments.out, result.best_values, header)
-        out.write(f'best trial {result.best_trial}: p90 identification time '
-                  f'{result.best_objective:.0f} s; wrote {arguments.out}\n')
+        status = 'feasible' if result.feasible else 'none feasible: least infeasible'
+        out.write(f'best trial {result.best_trial} ({status}): p90 '
+                  f'identification score {result.best_objective:.0f} s, '
+                  f'{result.best_values}; wrote {arguments.out}\n')
         base_name = arguments.config.stem if arguments.config else 'paper'
         settings = [Setting(base_name, {}), Setting('tuned', dict(result.best_values))]
         evaluations = {}
@@ -271,6 +276,7 @@ def run_tune(arguments, stream=sys.stderr, out=sys.stdout):
         _write_json(arguments.json, {
             'study': result.study_name, 'storage': result.storage, 'trials': result.trials,
             'best_trial': result.best_trial, 'best_objective': result.best_objective,
+            'feasible': result.feasible, 'violation': result.violation,
             'best_values': result.best_values,
             'evaluations': {str(seed): evaluation.to_json()
                             for seed, evaluation in evaluations.items()}})

@@ -6,11 +6,13 @@ parameter the configuration does not know (``controller.forgetting`` until it la
 skipped, so a new estimator parameter is searched by adding one line.
 
 Objective (minimised): the 90th percentile (inverted CDF) of the identification time over the
-family's cranes, a crane never identified counting as ``NEVER_FACTOR`` x the run's duration.
+family's cranes. A crane not identified by the end of the run counts as T (1 + ln r), T the
+run's duration and r >= 1 its final error in tolerances, max(|e_M| / 2 %, |e_m| / 5 %), so that
+trials where few cranes identify still differ (:func:`crane_score`).
 Constraint: on every crane the settled hold error stays within ``hold_ratio`` (1.1) x the
 oracle's on the same crane, and no run diverges; a trial that breaks it is *infeasible*
-(``Trial.set_constraint``, which the TPE sampler takes into account) and never chosen as the
-result.
+(``Trial.set_constraint``, which the TPE sampler takes into account). The result is the best
+feasible trial; when no trial is feasible, the least infeasible one, said so.
 
 The study lives in Optuna's storage (``sqlite:///runs/tune.db`` by default, any RDB URL to spread
 trials over machines), so a tune that is interrupted or run again continues the same study.
@@ -23,6 +25,7 @@ from typing import Any, Mapping, Sequence
 
 from .core.config import CraneConfig, load_config, parameter_names
 from .core.family import CraneFamily
+from .core.identification import IDENTIFICATION_TOLERANCE
 from .evaluate import (
     apply_overrides, evaluate, Evaluation, quantile, Runner, Setting)
 
@@ -45,7 +48,7 @@ SEARCH_SPACE = (
     SearchParameter('controller.filter_gain', 0.2, 10.0),
     SearchParameter('controller.forgetting', 1.0e-4, 1.0e-1),  # once the parameter exists
 )
-NEVER_FACTOR = 2.0
+NEVER_FACTOR = 5.0  # cap of a crane's score, and a diverged run's, in run durations
 HOLD_RATIO = 1.1
 INFEASIBLE = 1.0e3  # constraint value of a diverged run
 
@@ -56,13 +59,22 @@ def active_search_space(space: Sequence[SearchParameter] = SEARCH_SPACE) -> list
     return [parameter for parameter in space if parameter.name in known]
 
 
+def crane_score(row: Mapping[str, Any], duration: float,
+                tolerance: Sequence[float] = IDENTIFICATION_TOLERANCE) -> float:
+    """Return the identification time of a crane, or T (1 + ln r) if not identified."""
+    if math.isfinite(row['identification_time']):
+        return row['identification_time']
+    errors = row.get('theta_final_relative_error')
+    if row['failed'] or not errors or not all(math.isfinite(value) for value in errors):
+        return NEVER_FACTOR * duration
+    ratio = max(abs(errors[0]) / tolerance[0], abs(errors[1]) / tolerance[1], 1.0)
+    return min(duration * (1.0 + math.log(ratio)), NEVER_FACTOR * duration)
+
+
 def objective_value(evaluation: Evaluation, quantile_level: float = 0.9) -> float:
-    """Return the quantile of identification time (never: NEVER_FACTOR x the run)."""
+    """Return the quantile of the crane scores (:func:`crane_score`) of the first setting."""
     cranes = evaluation.settings[0]['cranes']
-    never = NEVER_FACTOR * evaluation.duration
-    times = [row['identification_time'] if math.isfinite(row['identification_time'])
-             else never for row in cranes]
-    return quantile(times, quantile_level)
+    return quantile([crane_score(row, evaluation.duration) for row in cranes], quantile_level)
 
 
 def constraint_value(evaluation: Evaluation, hold_ratio: float = HOLD_RATIO) -> float:
@@ -98,7 +110,7 @@ def write_params_file(path, values: Mapping[str, Any], header: str = '') -> Path
 
 @dataclass
 class TuneResult:
-    """The best feasible trial (None if none is feasible) and the study's size."""
+    """The best trial (:func:`best_trial`; None: no trial completed) and the study's size."""
 
     study_name: str
     storage: str
@@ -106,6 +118,8 @@ class TuneResult:
     best_values: dict | None
     best_objective: float | None
     best_trial: int | None
+    feasible: bool = False
+    violation: float | None = None  # the largest constraint value (<= 0: feasible)
 
 
 def _feasible(trial) -> bool:
@@ -113,13 +127,24 @@ def _feasible(trial) -> bool:
     return bool(constraints) and all(value <= 0.0 for value in constraints.values())
 
 
-def best_feasible(study):
-    """Return the completed feasible trial with the smallest objective, or None."""
+def best_trial(study):
+    """
+    Return the best completed trial and whether it is feasible (None, False if none).
+
+    The feasible trial with the smallest objective; if none is feasible, the one with the
+    smallest constraint violation.
+    """
     import optuna
 
-    trials = [trial for trial in study.get_trials(states=(optuna.trial.TrialState.COMPLETE,))
-              if _feasible(trial)]
-    return min(trials, key=lambda trial: (trial.value, trial.number)) if trials else None
+    trials = study.get_trials(states=(optuna.trial.TrialState.COMPLETE,))
+    feasible = [trial for trial in trials if _feasible(trial)]
+    if feasible:
+        return min(feasible, key=lambda trial: (trial.value, trial.number)), True
+    constrained = [trial for trial in trials if trial.constraints]
+    if not constrained:
+        return None, False
+    return min(constrained, key=lambda trial: (max(trial.constraints.values()), trial.value,
+                                                trial.number)), False
 
 
 def tune(family: CraneFamily, base: CraneConfig, seed: int, count: int, duration: float,
@@ -161,7 +186,7 @@ def tune(family: CraneFamily, base: CraneConfig, seed: int, count: int, duration
         trial.set_user_attr('never_identified', summary['identification_time']['inf'])
         trial.set_user_attr('failures', summary['failures'])
         if stream is not None:
-            stream.write(f'  trial {trial.number}: p90 identification {value:.0f} s, '
+            stream.write(f'  trial {trial.number}: p90 score {value:.0f} s, '
                          f'hold ratio - {hold_ratio:g} = {constraint:+.3f} '
                          f'({"feasible" if constraint <= 0.0 else "infeasible"}), '
                          f'{evaluation.wall_time:.1f} s\n')
@@ -169,11 +194,12 @@ def tune(family: CraneFamily, base: CraneConfig, seed: int, count: int, duration
         return value
 
     study.optimize(objective, n_trials=trials)
-    best = best_feasible(study)
+    best, feasible = best_trial(study)
     return TuneResult(study_name, storage, len(study.trials),
                       dict(best.params) if best is not None else None,
                       best.value if best is not None else None,
-                      best.number if best is not None else None)
+                      best.number if best is not None else None, feasible,
+                      max(best.constraints.values()) if best is not None else None)
 
 
 def _finite_or_none(value: float):
