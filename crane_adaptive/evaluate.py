@@ -364,8 +364,8 @@ def summarize_cranes(cranes: Sequence[Mapping[str, Any]]) -> dict:
 class CountProgress:
     """A one-line progress bar of runs done on a terminal; a line per 10 % otherwise."""
 
-    def __init__(self, stream=sys.stderr, label: str = 'runs'):
-        self.stream = stream
+    def __init__(self, stream=None, label: str = 'runs'):
+        self.stream = sys.stderr if stream is None else stream
         self.label = label
         self.interactive = hasattr(stream, 'isatty') and stream.isatty()
         self.started = time.perf_counter()

@@ -133,8 +133,10 @@ def _base(arguments):
     return config, overrides
 
 
-def run_evaluate(arguments, stream=sys.stderr, out=sys.stdout):
+def run_evaluate(arguments, stream=None, out=None):
     """Run ``crane-adaptive evaluate``; return the :class:`Evaluation`."""
+    stream = sys.stderr if stream is None else stream
+    out = sys.stdout if out is None else out
     family = load_family(arguments.family)
     config, overrides = _base(arguments)
     rate = arguments.rate or config.simulation.rate
@@ -220,8 +222,10 @@ def write_markdown(path: Path, evaluation, arguments) -> None:
     path.write_text('\n'.join(lines), encoding='utf-8')
 
 
-def run_tune(arguments, stream=sys.stderr, out=sys.stdout):
+def run_tune(arguments, stream=None, out=None):
     """Run ``crane-adaptive tune``; return (TuneResult, evaluations by seed)."""
+    stream = sys.stderr if stream is None else stream
+    out = sys.stdout if out is None else out
     from .tune import tune, write_params_file
 
     family = load_family(arguments.family)

@@ -143,8 +143,8 @@ def best_trial(study):
     constrained = [trial for trial in trials if trial.constraints]
     if not constrained:
         return None, False
-    return min(constrained, key=lambda trial: (max(trial.constraints.values()), trial.value,
-                                                trial.number)), False
+    return min(constrained, key=lambda trial: (
+        max(trial.constraints.values()), trial.value, trial.number)), False
 
 
 def tune(family: CraneFamily, base: CraneConfig, seed: int, count: int, duration: float,

@@ -5,8 +5,8 @@ from pathlib import Path
 
 from crane_adaptive.core.config import ConfigError, CraneConfig
 from crane_adaptive.core.family import (
-    assumption_violations, CraneFamily, DEFAULT_FAMILY, draw_changes, FAMILY_PARAMETERS,
-    family_member, generate_family, load_family, reference_model_extremes)
+    assumption_violations, CraneFamily, DEFAULT_FAMILY, draw_changes, family_member,
+    FAMILY_PARAMETERS, generate_family, load_family, reference_model_extremes)
 import pytest
 
 ROOT = Path(__file__).resolve().parents[1]

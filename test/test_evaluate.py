@@ -1,0 +1,124 @@
+"""crane-adaptive evaluate: the same numbers serially, in a process pool and on Dask."""
+
+import json
+import math
+from pathlib import Path
+
+from crane_adaptive.cli import main
+from crane_adaptive.core.config import CraneConfig
+from crane_adaptive.core.family import DEFAULT_FAMILY
+from crane_adaptive.evaluate import (
+    distribution, evaluate, parse_assignment, quantile, Runner, Setting)
+import pytest
+
+ROOT = Path(__file__).resolve().parents[1]
+PAPER = CraneConfig()
+SETTINGS = [Setting('paper'), Setting('fast', {'controller.window': 40.0,
+                                               'controller.adaptation_gain': 1.0e5})]
+CRANES, DURATION, RATE = 3, 60.0, 50.0
+
+
+def _without_wall_times(value):
+    if isinstance(value, dict):
+        return {key: _without_wall_times(item) for key, item in value.items()
+                if key not in ('wall_time', 'wall_time_s', 'backend')}
+    if isinstance(value, list):
+        return [_without_wall_times(item) for item in value]
+    return value
+
+
+def _run(runner):
+    with runner:
+        evaluation = evaluate(DEFAULT_FAMILY, PAPER, SETTINGS, 11, CRANES, DURATION, RATE,
+                              runner)
+    return _without_wall_times(evaluation.to_json())
+
+
+@pytest.fixture(scope='module')
+def serial():
+    return _run(Runner('serial'))
+
+
+def test_an_evaluation_reports_every_crane_of_every_setting(serial):
+    assert serial['cranes'] == CRANES
+    assert [setting['name'] for setting in serial['settings']] == ['paper', 'fast']
+    for setting in serial['settings']:
+        assert len(setting['cranes']) == CRANES
+        for row in setting['cranes']:
+            assert not row['failed']
+            assert row['max_swing_deg'] > 0.0 and row['max_force'] > 0.0
+            assert row['oracle_settled_hold_error'] > 0.0
+            assert row['hold_error_ratio'] == pytest.approx(
+                row['settled_hold_error'] / row['oracle_settled_hold_error'])
+    paper, fast = serial['settings']
+    # The oracle depends on the crane, not on the estimator's settings: the same per crane.
+    assert [row['oracle_settled_hold_error'] for row in paper['cranes']] == \
+        [row['oracle_settled_hold_error'] for row in fast['cranes']]
+    assert [row['settled_hold_error'] for row in paper['cranes']] != \
+        [row['settled_hold_error'] for row in fast['cranes']]
+    assert fast['overrides'] == {'controller.window': 40.0, 'controller.adaptation_gain': 1e5}
+
+
+def test_a_process_pool_gives_the_serial_results(serial):
+    assert _run(Runner('pool', workers=2)) == serial
+
+
+@pytest.mark.slow
+def test_a_dask_local_cluster_gives_the_serial_results(serial):
+    assert _run(Runner('dask', workers=2)) == serial
+
+
+def test_a_diverged_run_is_a_failure_with_its_reason():
+    unstable = Setting('delayed', {'faults.input_delay': 1.0})  # a dead time of 1 s
+    evaluation = evaluate(DEFAULT_FAMILY, PAPER, [unstable], 2, 3, 30.0, 50.0)
+    summary = evaluation.settings[0]['summary']
+    assert summary['failures'] == 3
+    assert all('swung past' in reason for reason in summary['failure_reasons'])
+    row = evaluation.settings[0]['cranes'][0]
+    assert row['failed'] and math.isinf(row['identification_time'])
+    assert json.dumps(evaluation.to_json(), allow_nan=False)  # inf and NaN become null
+
+
+def test_quantiles_keep_never_identified_cranes():
+    times = [10.0, 20.0, math.inf, 30.0]
+    assert quantile(times, 0.5) == 20.0
+    assert quantile(times, 0.9) == math.inf  # an actual sample, not a NaN interpolation
+    stats = distribution(times)
+    assert stats['inf'] == 1 and stats['count'] == 4 and stats['mean_finite'] == 20.0
+    assert math.isnan(quantile([math.nan], 0.5))
+
+
+def test_set_assignments_are_yaml_values():
+    assert parse_assignment('controller.window=40') == ('controller.window', 40.0)
+    assert parse_assignment('controller.adaptation_gain=1e5')[1] == 1.0e5
+    assert parse_assignment('controller.initial_estimate=[1, 2]')[1] == [1, 2]
+
+
+def test_the_command_writes_json_a_plot_and_a_report(tmp_path, capsys):
+    tuned = tmp_path / 'fast.yaml'
+    tuned.write_text('/**:\n  ros__parameters:\n    controller:\n      window: 40.0\n')
+    out = tmp_path / 'out'
+    code = main(['evaluate', '--cranes', '2', '--duration', '40', '--rate', '50',
+                 '--workers', '1', '--seed', '4', '--settings', str(ROOT / 'config/paper.yaml'),
+                 '--settings', str(tuned), '--set', 'controller.adaptation_gain=2e4',
+                 '--json', str(out / 'e.json'), '--plot', str(out / 'cdf.png'),
+                 '--markdown', str(out / 'report.md')])
+    assert code == 0
+    document = json.loads((out / 'e.json').read_text())
+    assert [setting['name'] for setting in document['settings']] == ['paper', 'fast']
+    fast = document['settings'][1]
+    assert fast['overrides']['controller.window'] == 40.0
+    assert fast['overrides']['controller.adaptation_gain'] == 2e4  # --set applies to all
+    assert document['settings'][0]['overrides']['controller.adaptation_gain'] == 2e4
+    assert (out / 'cdf.png').read_bytes()[:8] == b'\x89PNG\r\n\x1a\n'
+    report = (out / 'report.md').read_text()
+    assert '| paper | 2 |' in report and '| fast | 2 |' in report and 'cdf.png' in report
+    printed = capsys.readouterr().out
+    assert 'setting fast (adaptive)' in printed and 'ident. p90' in printed
+
+
+def test_a_bad_override_is_refused_before_running(capsys):
+    code = main(['evaluate', '--cranes', '1', '--duration', '10', '--workers', '1',
+                 '--set', 'controller.window=-1'])
+    assert code == 2
+    assert 'controller.window' in capsys.readouterr().err
