@@ -11,7 +11,7 @@ export ROS_AUTOMATIC_DISCOVERY_RANGE ?= LOCALHOST
 export ROS_DOMAIN_ID ?= 42
 export MPLBACKEND ?= Agg
 
-.PHONY: demo test lint bench robustness install clean
+.PHONY: demo test lint bench robustness identification install clean
 
 install: $(STAMP)
 	$(BIN)/python -m crane_adaptive.ament_layout --prefix $(VENV)
@@ -45,6 +45,18 @@ lint: $(STAMP)
 
 robustness: $(STAMP)
 	$(BIN)/python benchmarks/robustness.py --write docs/robustness.md
+
+# docs/identification.md: the paper's settings against the tuned ones (config/tuned.yaml, if
+# present; `crane-adaptive tune` writes it) on a family seed held apart from tuning.
+IDENT_SEED ?= 1001
+IDENT_CRANES ?= 40
+IDENT_DURATION ?= 2000
+IDENT_SETTINGS := config/paper.yaml $(wildcard config/tuned.yaml)
+identification: $(STAMP)
+	$(BIN)/crane-adaptive evaluate --seed $(IDENT_SEED) --cranes $(IDENT_CRANES) \
+		--duration $(IDENT_DURATION) $(addprefix --settings ,$(IDENT_SETTINGS)) \
+		--json docs/identification/evaluate.json --plot docs/identification/cdf.png \
+		--markdown docs/identification.md
 
 # Regenerates docs/benchmarks.md (and its plots and the README summary) from measured runs.
 RESULTS := docs/benchmarks

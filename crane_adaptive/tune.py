@@ -12,7 +12,9 @@ trials where few cranes identify still differ (:func:`crane_score`).
 Constraint: on every crane the settled hold error stays within ``hold_ratio`` (1.1) x the
 oracle's on the same crane, and no run diverges; a trial that breaks it is *infeasible*
 (``Trial.set_constraint``, which the TPE sampler takes into account). The result is the best
-feasible trial; when no trial is feasible, the least infeasible one, said so.
+feasible trial; when no trial is feasible, the least infeasible one, said so. A new study's
+first trial is the base configuration's values (the paper's), so the result is never worse
+than those on the tuning seed.
 
 The study lives in Optuna's storage (``sqlite:///runs/tune.db`` by default, any RDB URL to spread
 trials over machines), so a tune that is interrupted or run again continues the same study.
@@ -164,6 +166,11 @@ def tune(family: CraneFamily, base: CraneConfig, seed: int, count: int, duration
     sampler = optuna.samplers.TPESampler(seed=sampler_seed + existing, n_startup_trials=8)
     study = optuna.create_study(study_name=study_name, storage=storage, direction='minimize',
                                 sampler=sampler, load_if_exists=True)
+    if existing == 0:  # the base settings first: the result is never worse than they are
+        parameters = base.to_parameters()
+        study.enqueue_trial({parameter.name: float(parameters[parameter.name])
+                             for parameter in space
+                             if parameter.low <= parameters[parameter.name] <= parameter.high})
     study.set_user_attr('family_seed', seed)
     study.set_user_attr('cranes', count)
     study.set_user_attr('duration', duration)
