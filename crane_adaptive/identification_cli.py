@@ -3,12 +3,12 @@
 
     crane-adaptive evaluate [--family FILE] [--config FILE] [--settings FILE ...]
                             [--set NAME=VALUE ...] [--controller KIND] [--cranes N] [--seed S]
-                            [--duration S] [--rate HZ] [--workers N | --dask |
+                            [--duration S] [--rate HZ] [--workers N] [--dask |
                             --scheduler ADDRESS] [--json PATH] [--plot PATH] [--markdown PATH]
     crane-adaptive tune [--family FILE] [--config FILE] [--set NAME=VALUE ...] [--cranes N]
                         [--seed S] [--holdout-seed S] [--trials N] [--storage URL]
-                        [--study NAME] [--out FILE] [--duration S] [--rate HZ] [--workers N |
-                        --dask | --scheduler ADDRESS] [--json PATH]
+                        [--study NAME] [--out FILE] [--duration S] [--rate HZ] [--workers N]
+                        [--dask | --scheduler ADDRESS] [--json PATH]
 
 See README.md (Identification on a crane family) and docs/identification.md.
 """
@@ -68,9 +68,10 @@ def _common(parser: argparse.ArgumentParser) -> None:
                         help=f'simulated time per run in s (default {DEFAULT_DURATION:g})')
     parser.add_argument('--rate', type=_positive_float, default=None,
                         help='control rate in Hz (default: simulation.rate)')
+    parser.add_argument('--workers', type=_positive_int, default=None,
+                        help='local process pool size, or LocalCluster workers with --dask '
+                             '(default: the CPU count; 1 without --dask: serial)')
     engine = parser.add_mutually_exclusive_group()
-    engine.add_argument('--workers', type=_positive_int, default=None,
-                        help='local process pool size (default: the CPU count; 1: serial)')
     engine.add_argument('--dask', action='store_true',
                         help='run on a Dask LocalCluster (of --workers processes)')
     engine.add_argument('--scheduler', default=None, metavar='ADDRESS',

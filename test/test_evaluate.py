@@ -122,3 +122,15 @@ def test_a_bad_override_is_refused_before_running(capsys):
                  '--set', 'controller.window=-1'])
     assert code == 2
     assert 'controller.window' in capsys.readouterr().err
+
+
+@pytest.mark.slow
+def test_the_command_on_dask_prints_and_writes_the_serial_numbers(tmp_path):
+    common = ['evaluate', '--cranes', '2', '--duration', '30', '--rate', '50', '--seed', '6']
+    assert main([*common, '--workers', '1', '--json', str(tmp_path / 'serial.json')]) == 0
+    assert main([*common, '--dask', '--workers', '2', '--json', str(tmp_path / 'dask.json')]) \
+        == 0
+    serial = json.loads((tmp_path / 'serial.json').read_text())
+    on_dask = json.loads((tmp_path / 'dask.json').read_text())
+    assert serial['backend'] == 'serial' and on_dask['backend'].startswith('dask')
+    assert _without_wall_times(on_dask) == _without_wall_times(serial)
