@@ -29,10 +29,10 @@ from typing import Any, Callable, Mapping, Sequence
 import numpy as np
 
 from .core.config import CraneConfig, parse_params_document
-from .core.errors import SimulationDiverged
 from .core.family import CraneFamily, generate_family
 from .core.identification import IDENTIFICATION_TOLERANCE, result_identification_time
 from .core.metrics import settled_hold_error
+from .core.plant import SimulationDiverged
 
 # Estimator-only parameters: they change nothing in the oracle's run (cached across them).
 ESTIMATOR_ONLY = ('controller.window', 'controller.adaptation_gain', 'controller.averaging_power',

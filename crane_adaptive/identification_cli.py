@@ -20,8 +20,8 @@ import sys
 import time
 
 from .core.config import load_config
+from .core.controllers import CONTROLLER_KINDS
 from .core.family import load_family
-from .core.simulator import CONTROLLER_KINDS
 from .evaluate import (
     apply_overrides, CountProgress, crane_table, evaluate, load_setting, parse_assignment,
     plot_cdf, Runner, Setting, summary_table)
