@@ -60,7 +60,8 @@ class Progress:
         self.stream.flush()
 
 
-def _positive_float(text: str) -> float:
+def positive_float(text: str) -> float:
+    """Parse a positive, finite number (an argparse type)."""
     try:
         value = float(text)
     except ValueError:
@@ -78,9 +79,9 @@ def build_parser() -> argparse.ArgumentParser:
     run = commands.add_parser(
         'simulate', help='run the closed loop and write run.mcap, summary.json and figures',
         description="Run the closed-loop simulation (the paper's Section 4 by default).")
-    run.add_argument('--duration', type=_positive_float, default=None,
+    run.add_argument('--duration', type=positive_float, default=None,
                      help='simulated time in s (default: simulation.duration, 200 s)')
-    run.add_argument('--rate', type=_positive_float, default=None,
+    run.add_argument('--rate', type=positive_float, default=None,
                      help='control rate in Hz (default: simulation.rate, 100 Hz)')
     run.add_argument('--config', type=Path, default=None,
                      help='ROS 2 params file (default: the paper scenario, config/paper.yaml)')

@@ -19,6 +19,7 @@ from pathlib import Path
 import sys
 import time
 
+from .cli import positive_float
 from .core.config import load_config
 from .core.controllers import CONTROLLER_KINDS
 from .core.family import load_family
@@ -29,16 +30,6 @@ from .evaluate import (
 DEFAULT_CRANES = 20
 DEFAULT_DURATION = 600.0
 DEFAULT_STORAGE = 'sqlite:///runs/tune.db'
-
-
-def _positive_float(text: str) -> float:
-    try:
-        value = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f'{text!r} is not a number')
-    if not value > 0.0 or value == float('inf'):
-        raise argparse.ArgumentTypeError(f'{text!r} must be a positive, finite number')
-    return value
 
 
 def _positive_int(text: str) -> int:
@@ -64,9 +55,9 @@ def _common(parser: argparse.ArgumentParser) -> None:
     parser.add_argument('--cranes', type=_positive_int, default=DEFAULT_CRANES,
                         help=f'number of accepted cranes (default {DEFAULT_CRANES})')
     parser.add_argument('--seed', type=int, default=1, help='family seed (default 1)')
-    parser.add_argument('--duration', type=_positive_float, default=DEFAULT_DURATION,
+    parser.add_argument('--duration', type=positive_float, default=DEFAULT_DURATION,
                         help=f'simulated time per run in s (default {DEFAULT_DURATION:g})')
-    parser.add_argument('--rate', type=_positive_float, default=None,
+    parser.add_argument('--rate', type=positive_float, default=None,
                         help='control rate in Hz (default: simulation.rate)')
     parser.add_argument('--workers', type=_positive_int, default=None,
                         help='local process pool size, or LocalCluster workers with --dask '
@@ -115,7 +106,7 @@ def add_commands(commands) -> None:
     tune.add_argument('--out', type=Path, default=Path('runs/tuned.yaml'),
                       help='params file of the tuned values (default runs/tuned.yaml)')
     tune.add_argument('--sampler-seed', type=int, default=0, help='TPE sampler seed')
-    tune.add_argument('--hold-ratio', type=_positive_float, default=1.1,
+    tune.add_argument('--hold-ratio', type=positive_float, default=1.1,
                       help="constraint: settled hold error <= this x the oracle's on every "
                            'crane (default 1.1)')
 

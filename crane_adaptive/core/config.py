@@ -439,19 +439,23 @@ def _params_loader():
     return ParamsLoader
 
 
-def load_config(path=None) -> CraneConfig:
-    """Load and validate a params file; ``None`` loads the paper's ``config/paper.yaml``."""
+def read_yaml(path, what: str = 'configuration'):
+    """Read a YAML file with the params-file loader; ConfigError if unreadable or invalid."""
     import yaml
 
-    path = Path(path) if path is not None else default_config_path()
     try:
         with open(path, encoding='utf-8') as stream:
-            document = yaml.load(stream, Loader=_params_loader())  # a SafeLoader subclass
+            return yaml.load(stream, Loader=_params_loader())  # a SafeLoader subclass
     except OSError as error:
-        raise ConfigError(f'cannot read configuration {path}: {error.strerror}') from error
+        raise ConfigError(f'cannot read {what} {path}: {error.strerror}') from error
     except yaml.YAMLError as error:
         raise ConfigError(f'{path}: invalid YAML: {error}') from error
-    return CraneConfig.from_parameters(parse_params_document(document, str(path)))
+
+
+def load_config(path=None) -> CraneConfig:
+    """Load and validate a params file; ``None`` loads the paper's ``config/paper.yaml``."""
+    path = Path(path) if path is not None else default_config_path()
+    return CraneConfig.from_parameters(parse_params_document(read_yaml(path), str(path)))
 
 
 def default_config_path() -> Path:

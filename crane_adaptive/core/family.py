@@ -144,17 +144,9 @@ def load_family(path=None) -> CraneFamily:
     """Load the ``family`` block of a YAML file; ``None`` gives :data:`DEFAULT_FAMILY`."""
     if path is None:
         return DEFAULT_FAMILY
-    import yaml
+    from .config import read_yaml
 
-    from .config import _params_loader
-
-    try:
-        with open(path, encoding='utf-8') as stream:
-            document = yaml.load(stream, Loader=_params_loader())  # a SafeLoader subclass
-    except OSError as error:
-        raise ConfigError(f'cannot read family {path}: {error.strerror}') from error
-    except yaml.YAMLError as error:
-        raise ConfigError(f'{path}: invalid YAML: {error}') from error
+    document = read_yaml(path, 'family')
     if not isinstance(document, Mapping) or set(document) != {'family'}:
         raise ConfigError(f'{path}: expected a file with one top-level key, "family"')
     return family_from_mapping(document['family'])
