@@ -11,6 +11,7 @@ plots into ``--out``; ``benchmarks/report.py`` turns them into docs/benchmarks.m
 import argparse
 from concurrent.futures import ProcessPoolExecutor
 import json
+import multiprocessing
 import os
 from pathlib import Path
 import sys
@@ -150,7 +151,9 @@ def main(argv=None) -> int:
     arguments.out.mkdir(parents=True, exist_ok=True)
     cases = [(name, kind) for name in arguments.scenarios for kind in arguments.controllers]
     started = time.perf_counter()
-    with ProcessPoolExecutor(max_workers=arguments.jobs) as pool:
+    # forkserver: a fork of a process that has run DDS threads (the test suite) can die
+    with ProcessPoolExecutor(max_workers=arguments.jobs,
+                             mp_context=multiprocessing.get_context('forkserver')) as pool:
         futures = [pool.submit(run, name, kind, arguments.duration) for name, kind in cases]
         records = []
         for future in futures:

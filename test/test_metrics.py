@@ -4,7 +4,6 @@ import json
 import math
 from pathlib import Path
 import shutil
-import sys
 
 from crane_adaptive.core.config import CraneConfig
 from crane_adaptive.core.metrics import (
@@ -82,13 +81,11 @@ def test_the_settled_hold_error_skips_the_approach_and_the_ramp():
     assert metrics['theta_relative_error'] == [0.0, 0.0]
 
 
-def test_the_benchmark_runner_and_report_fill_every_block(tmp_path):
-    sys.path.insert(0, str(ROOT / 'benchmarks'))
-    try:
-        import compare
-        import report
-    finally:
-        sys.path.remove(str(ROOT / 'benchmarks'))
+def test_the_benchmark_runner_and_report_fill_every_block(tmp_path, monkeypatch):
+    # on the path while the runner's worker processes (forkserver) import `compare` too
+    monkeypatch.syspath_prepend(str(ROOT / 'benchmarks'))
+    import compare
+    import report
     results = tmp_path / 'results'
     assert compare.main(['--duration', '45', '--jobs', '1', '--scenarios', 'paper',
                          'no_disturbance', '--controllers', 'adaptive', 'lqr',

@@ -271,10 +271,15 @@ def run_nodes(factories: Sequence[Callable], args: Optional[list] = None,
         for node in nodes:
             if hasattr(node, 'stop_safely') and context.ok():
                 node.stop_safely(lambda seconds: _spin_for(executor, context, seconds))
+        # The executor lets go of the nodes before they are destroyed: destroying a node that
+        # the EventsExecutor still holds could wait for ever on an entity's handle (seen once
+        # in 100 trials, in rclpy's event_handler.__exit__).
+        if executor is not None:
+            for node in nodes:
+                executor.remove_node(node)
+            executor.shutdown(timeout_sec=1.0)
         for node in nodes:
             node.destroy_node()
-        if executor is not None:
-            executor.shutdown(timeout_sec=1.0)
         rclpy.try_shutdown()
     return status
 
