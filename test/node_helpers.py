@@ -12,7 +12,7 @@ import time
 from typing import Callable, Optional, Sequence
 
 from crane_adaptive import topics
-from crane_adaptive.codec import decode_float64_array, split_stamp
+from crane_adaptive.nodes.messages import decode_float64_array, split_stamp
 from crane_adaptive.nodes.runtime import make_executor
 from diagnostic_msgs.msg import DiagnosticArray
 from rcl_interfaces.msg import Log

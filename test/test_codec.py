@@ -2,6 +2,7 @@
 
 from builtin_interfaces.msg import Time
 from crane_adaptive import codec
+from crane_adaptive.nodes import messages
 import numpy as np
 import pytest
 from rclpy.serialization import deserialize_message, serialize_message
@@ -44,8 +45,9 @@ def test_float64_bulk_single_and_decoders_agree_with_rclpy():
     rows = codec.float64_messages(VALUES)
     for row, value in zip(rows, VALUES):
         expected = serialize_message(Float64(data=value))
-        assert row.tobytes() == expected == codec.float64_encoder().encode((value,))  # no padding
-        assert codec.decode_float64(expected) == value
+        # no padding
+        assert row.tobytes() == expected == messages.float64_encoder().encode((value,))
+        assert messages.decode_float64(expected) == value
     np.testing.assert_array_equal(codec.decode_float64_messages(rows), VALUES)
 
 
@@ -56,8 +58,8 @@ def test_float64_multiarray_agrees_with_rclpy(labels):
     for row, values in zip(rows, data):
         expected = serialize_message(multiarray(values, labels))
         assert_same_message(row.tobytes(), multiarray(values, labels))
-        assert codec.labelled_array_encoder(labels).encode(values) == row.tobytes()
-        assert codec.decode_float64_array(expected) == list(values)
+        assert messages.labelled_array_encoder(labels).encode(values) == row.tobytes()
+        assert messages.decode_float64_array(expected) == list(values)
         decoded = deserialize_message(row.tobytes(), Float64MultiArray)
         assert codec.parse_layout_labels(decoded) == labels
     np.testing.assert_array_equal(codec.decode_float64_multiarray_messages(rows, labels), data)
@@ -68,14 +70,14 @@ def test_joint_state_agrees_with_rclpy_both_ways_negative_stamps_included():
     position, velocity, effort = (np.arange(8, dtype=float).reshape(4, 2) * sign
                                   for sign in (1.0, -0.5, 2.0))
     rows = codec.joint_state_messages(stamps, NAMES, position, velocity, effort)
-    decoder = codec.JointStateDecoder(NAMES)
+    decoder = messages.JointStateDecoder(NAMES)
     for index, row in enumerate(rows):
         message = joint_state(int(stamps[index]), position[index], velocity[index],
                               effort[index])
         expected = serialize_message(message)
         assert_same_message(row.tobytes(), message)
-        sec, nanosec = codec.split_stamp(int(stamps[index]))
-        assert codec.joint_state_encoder(NAMES).encode(
+        sec, nanosec = messages.split_stamp(int(stamps[index]))
+        assert messages.joint_state_encoder(NAMES).encode(
             (sec,), (nanosec,), position[index], velocity[index], effort[index]) == row.tobytes()
         assert decoder.decode(expected) == (int(stamps[index]), tuple(NAMES),
                                             tuple(position[index]), tuple(velocity[index]),
@@ -87,18 +89,18 @@ def test_joint_state_agrees_with_rclpy_both_ways_negative_stamps_included():
 
 def test_position_only_joint_states_and_other_layouts_decode_like_rclpy():
     expected = serialize_message(joint_state(5, [1.0, 2.0]))
-    assert_same_message(codec.joint_state_encoder(NAMES, position_only=True).encode(
+    assert_same_message(messages.joint_state_encoder(NAMES, position_only=True).encode(
         (0,), (5,), [1.0, 2.0]), joint_state(5, [1.0, 2.0]))
-    assert codec.JointStateDecoder(NAMES, position_only=True).decode(expected) == (
+    assert messages.JointStateDecoder(NAMES, position_only=True).decode(expected) == (
         5, tuple(NAMES), (1.0, 2.0), (), ())
     other = serialize_message(joint_state(7, [3.0], [4.0], [], names=['x']))
-    assert codec.JointStateDecoder(NAMES).decode(other) == (7, ('x',), (3.0,), (4.0,), ())
+    assert messages.JointStateDecoder(NAMES).decode(other) == (7, ('x',), (3.0,), (4.0,), ())
 
 
 def test_clock_agrees_with_rclpy():
     expected = serialize_message(Clock(clock=Time(sec=42, nanosec=999_999_999)))
-    assert codec.clock_encoder().encode((42,), (999_999_999,)) == expected
-    assert codec.decode_clock(expected) == 42_999_999_999
+    assert messages.clock_encoder().encode((42,), (999_999_999,)) == expected
+    assert messages.decode_clock(expected) == 42_999_999_999
 
 
 def test_bulk_decoders_refuse_another_layout():

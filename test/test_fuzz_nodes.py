@@ -19,12 +19,12 @@ import math
 import struct
 
 from crane_adaptive import topics
-from crane_adaptive.codec import (
-    decode_float64, decode_float64_array, JointStateDecoder, labelled_array_encoder)
 from crane_adaptive.core.config import CraneConfig
 from crane_adaptive.core.loop import RUNNING
 from crane_adaptive.core.units import NANOSECONDS
 from crane_adaptive.nodes.controller import ControllerNode
+from crane_adaptive.nodes.messages import (
+    decode_float64, decode_float64_array, JointStateDecoder, labelled_array_encoder)
 from crane_adaptive.nodes.plant import PlantNode
 from hypothesis import assume, given, HealthCheck, note, settings, strategies as st
 from node_helpers import (

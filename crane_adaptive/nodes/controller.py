@@ -48,10 +48,10 @@ from rclpy.task import Future
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64, Float64MultiArray
 
+from .messages import decode_float64, float64_encoder, JointStateDecoder, labelled_array_encoder
 from .parameters import joint_names_check, NodeParameter, NodeParameters, positive_check
 from .runtime import destroy_on_failure, follow_clock, QOS_DEPTH, quiet_after_shutdown
 from .. import topics
-from ..codec import decode_float64, float64_encoder, JointStateDecoder, labelled_array_encoder
 from ..core.config import Bound, ConfigError, CraneConfig
 from ..core.control import ControllerOutput, DIAGNOSTIC_LABELS, diagnostic_vector
 from ..core.controllers import CONTROLLER_KINDS, make_loop

@@ -52,11 +52,11 @@ from rosgraph_msgs.msg import Clock as ClockMessage
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64, Float64MultiArray
 
+from .messages import (
+    clock_encoder, decode_float64_array, float64_encoder, joint_state_encoder, split_stamp)
 from .parameters import joint_names_check, NodeParameter, NodeParameters, positive_check
 from .runtime import destroy_on_failure, QOS_DEPTH, quiet_after_shutdown, take_over_clock
 from .. import topics
-from ..codec import (
-    clock_encoder, decode_float64_array, float64_encoder, joint_state_encoder, split_stamp)
 from ..core.config import Bound, CraneConfig
 from ..core.plant import PlantSimulator, SimulationDiverged
 from ..core.units import NANOSECONDS

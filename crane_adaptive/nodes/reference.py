@@ -18,10 +18,10 @@ from rclpy.node import Node
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64
 
+from .messages import float64_encoder, joint_state_encoder, split_stamp
 from .parameters import NodeParameter, NodeParameters, positive_check
 from .runtime import destroy_on_failure, follow_clock, QOS_DEPTH, quiet_after_shutdown
 from .. import topics
-from ..codec import float64_encoder, joint_state_encoder, split_stamp
 from ..core.config import Bound, CraneConfig
 from ..core.reference import SetpointGenerator
 from ..core.units import NANOSECONDS

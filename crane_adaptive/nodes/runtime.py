@@ -211,7 +211,7 @@ def follow_clock(node, on_tick: Optional[Callable[[int], None]] = None):
     from rclpy.time import Time
     from rosgraph_msgs.msg import Clock
 
-    from ..codec import decode_clock
+    from .messages import decode_clock
 
     clock = take_over_clock(node)
 
