@@ -5,7 +5,8 @@ Benchmark the three-node lockstep loop against the bare rclpy floor, in the same
 1. The floor: two nodes on one executor echo a round trip, JointState -> Float64MultiArray
    -> the next JointState, with plain rclpy messages: the least a ROS control loop can cost.
 2. The loop: plant, reference and controller (``Bringup``, lockstep, simulated time) on one
-   executor, without and with the MCAP recorder; steps per second of wall time.
+   executor, without and with the MCAP recording; steps per second of wall time, and the
+   seconds recording adds (``--steps 20001`` is the demo: 200 s at 100 Hz, 180,000 messages).
 
 Target: the loop (without recording) reaches >= 50 % of the floor's round trips per second.
 Both use the same executor (``--executor``, default rclpy's EventsExecutor). Measurements are
@@ -79,8 +80,12 @@ def echo_floor(round_trips: int, executor_kind: str) -> float:
         rclpy.try_shutdown(context=context)
 
 
-def lockstep_loop(steps: int, executor_kind: str, record: bool) -> float:
-    """Measure steps per second of the three-node lockstep loop (optionally recording)."""
+def lockstep_loop(steps: int, executor_kind: str, record: bool) -> tuple:
+    """
+    Run the three-node lockstep loop (optionally recording) for ``steps`` steps.
+
+    Returns (steps per second of the loop, seconds of the loop and of closing the recording).
+    """
     context = Context()
     rclpy.init(context=context)
     folder = tempfile.mkdtemp(prefix='crane-bench-')
@@ -91,9 +96,12 @@ def lockstep_loop(steps: int, executor_kind: str, record: bool) -> float:
                               Parameter('simulation.duration', value=(steps - 1) / 100.0)])
         try:
             assert bringup.run(wall_timeout=600.0), 'the loop did not complete'
-            return bringup.plant.steps_published / bringup.run_wall_time
         finally:
+            started = time.perf_counter()
             bringup.close()
+            closing = time.perf_counter() - started if record else 0.0
+        return (bringup.plant.steps_published / bringup.run_wall_time,
+                bringup.run_wall_time + closing)
     finally:
         rclpy.try_shutdown(context=context)
 
@@ -106,12 +114,16 @@ def main() -> int:
     parser.add_argument('--json', type=Path, default=None, help='also write the results here')
     arguments = parser.parse_args()
     results = {'floor': [], 'loop': [], 'loop_recording': []}
+    added = []  # s that recording adds to the run, closing the file included
     for _ in range(arguments.repeat):
         results['floor'].append(echo_floor(arguments.steps, arguments.executor))
-        results['loop'].append(lockstep_loop(arguments.steps, arguments.executor, False))
-        results['loop_recording'].append(lockstep_loop(arguments.steps, arguments.executor,
-                                                       True))
+        rate, plain = lockstep_loop(arguments.steps, arguments.executor, False)
+        results['loop'].append(rate)
+        rate, recorded = lockstep_loop(arguments.steps, arguments.executor, True)
+        results['loop_recording'].append(rate)
+        added.append(recorded - plain)
     medians = {name: statistics.median(values) for name, values in results.items()}
+    medians['recording_adds_s'] = statistics.median(added)
     ratio = medians['loop'] / medians['floor']
     print(f'executor: {arguments.executor}; compiled core modules: {compiled_modules()}')
     print(f'bare rclpy echo floor:   {medians["floor"]:8.0f} round trips/s '
@@ -120,10 +132,14 @@ def main() -> int:
           f'(runs: {", ".join(f"{v:.0f}" for v in results["loop"])})')
     print(f'  with MCAP recording:   {medians["loop_recording"]:8.0f} steps/s '
           f'(runs: {", ".join(f"{v:.0f}" for v in results["loop_recording"])})')
+    print(f'  recording adds:        {medians["recording_adds_s"]:8.2f} s to {arguments.steps} '
+          f'steps, {9 * arguments.steps} messages (runs: {", ".join(f"{v:.2f}" for v in added)};'
+          f' budget for the demo, 20001 steps: 1.5 s)')
     pairs = [loop / floor for loop, floor in zip(results['loop'], results['floor'])]
     print(f'loop / floor: {100 * ratio:.0f} % of the medians (target >= 50 %); run by run '
           f'{", ".join(f"{100 * value:.0f}" for value in pairs)} %')
     if arguments.json is not None:
+        results['recording_adds_s'] = added
         arguments.json.write_text(json.dumps({'runs': results, 'medians': medians,
                                               'ratio': ratio, 'pair_ratios': pairs},
                                              indent=2) + '\n')

@@ -395,7 +395,8 @@ def test_every_command_stays_within_the_effort_limit_while_more_is_demanded(
     series = read_topics(path)
     force = series[topics.EFFORT_COMMANDS].values[:, 0]
     demanded = series[topics.CONTROLLER_STATE].column('demanded_force')
-    assert len(force) == len(demanded) == 501
+    assert len(force) == len(demanded) == 502 and force[-1] == 0.0  # the safe stop's last
+    force, demanded = force[:-1], demanded[:-1]
     assert np.abs(force).max() == 500.0
     beyond = np.abs(demanded) > 500.0
     assert beyond.sum() > 100

@@ -58,8 +58,12 @@ def test_the_lockstep_run_completes_every_step(lockstep_run):
 def test_the_recording_holds_one_message_per_step_on_every_topic(lockstep_run):
     series, steps = lockstep_run['series'], lockstep_run['steps']
     assert set(series) == set(RECORDED_TOPICS)
+    stop_outputs = {topics.EFFORT_COMMANDS, topics.THETA_HAT, topics.DISTURBANCE_ESTIMATE,
+                    topics.CONTROLLER_STATE}
     for topic in PER_STEP_TOPICS:
-        assert len(series[topic]) == steps, topic
+        # the controller's topics end with the safe stop's outputs, at the last step's time
+        assert len(series[topic]) == steps + (topic in stop_outputs), topic
+    assert series[topics.EFFORT_COMMANDS].values[-1, 0] == 0.0
     # /diagnostics: one per diagnostics_period (1 s) of simulated time, at least.
     assert len(series[topics.DIAGNOSTICS]) >= DURATION
     assert lockstep_run['statistics']['message_count'] == sum(len(s) for s in series.values())
@@ -112,9 +116,12 @@ def test_the_recording_is_read_by_mcap_ros2_and_rosbags_with_every_message(locks
 def test_diagnostics_report_ok_while_running(lockstep_run):
     with open(lockstep_run['path'], 'rb') as stream:
         reader = make_reader(stream, decoder_factories=[DecoderFactory()])
-        levels = [message.status[0].level for _, _, _, message in
-                  reader.iter_decoded_messages(topics=[topics.DIAGNOSTICS])]
-    assert levels[-1] == 0 and levels.count(0) >= len(levels) - 2  # OK; WARN before start
+        statuses = [(message.status[0].level, message.status[0].message) for _, _, _, message
+                    in reader.iter_decoded_messages(topics=[topics.DIAGNOSTICS])]
+    levels = [level for level, _ in statuses]
+    running = levels[levels.index(0):-1]  # WARN before start, and once stopped at the end
+    assert len(running) >= DURATION and set(running) == {0}
+    assert statuses[-1][0] == 1 and 'stop' in statuses[-1][1], statuses[-1]
 
 
 def test_a_remapped_controller_closes_the_loop_like_a_hardware_driver(ros_context):

@@ -6,6 +6,7 @@ import subprocess
 import time
 
 from crane_adaptive.core.config import ConfigError
+from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import Point
 from mcap.reader import make_reader
 from mcap_ros2.reader import read_ros2_messages
@@ -14,6 +15,7 @@ import pytest
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
+from rclpy.serialization import deserialize_message
 from rclpy.task import Future
 from rosbags.highlevel import AnyReader
 from sensor_msgs.msg import JointState
@@ -168,3 +170,68 @@ def test_the_executable_stopped_by_signals_leaves_a_valid_mcap_with_every_messag
         '/custom/point': ('geometry_msgs/msg/Point', MESSAGES)}
     type_name, points = _read_with_mcap(path)['/custom/point']
     assert [message.x for message in points] == [float(index) for index in range(MESSAGES)]
+
+
+def _payloads(path: Path) -> dict:
+    """Topic -> [(log time, CDR bytes)] in file order, read by mcap's reader."""
+    recorded: dict = {}
+    with open(path, 'rb') as stream:
+        for _, channel, message in make_reader(stream).iter_messages(log_time_order=False):
+            recorded.setdefault(channel.topic, []).append((message.log_time, message.data))
+    return recorded
+
+
+def test_recording_at_the_source_is_the_dds_recording(tmp_path):
+    """
+    Record at the source what a TopicRecorder in the same run takes over DDS.
+
+    The bringup records what its nodes publish (PublicationRecorder). Both files hold the same
+    bytes, message by message, and the source's log times are the step stamps.
+    """
+    import rclpy
+    from rclpy.context import Context
+    from crane_adaptive.nodes.bringup import Bringup, PER_STEP_TOPICS, RECORDED_TOPICS
+    from crane_adaptive.nodes.recorder import TopicRecorder
+    from crane_adaptive.nodes.runtime import follow_clock
+
+    context = Context()
+    rclpy.init(context=context)
+    at_source, over_dds = tmp_path / 'source.mcap', tmp_path / 'dds.mcap'
+    try:
+        bringup = Bringup(context=context, record_path=at_source, parameter_overrides=[
+            Parameter('simulation.duration', value=5.0)])
+        try:
+            listener = bringup.add(Node('dds_recorder', context=context,
+                                        parameter_overrides=[Parameter('use_sim_time',
+                                                                       value=True)]))
+            follow_clock(listener)
+            dds = TopicRecorder(listener, over_dds, RECORDED_TOPICS)
+            assert bringup.run(wall_timeout=60.0)
+            steps = bringup.plant.steps_published
+            _spin_until(bringup.executor,
+                        lambda: all(dds.counts[topic] >= steps for topic in PER_STEP_TOPICS),
+                        10.0, 'the DDS recorder to take the last step')
+            dds.close()
+        finally:
+            bringup.close()
+    finally:
+        rclpy.try_shutdown(context=context)
+    source, received = _payloads(at_source), _payloads(over_dds)
+    assert steps == 501 and set(source) == set(received) == set(RECORDED_TOPICS)
+    for topic in PER_STEP_TOPICS:
+        sent = [data for _, data in source[topic]]
+        taken = [data for _, data in received[topic]]
+        assert len(taken) == steps and taken == sent[:steps], topic
+        # after the run, the safe stop's outputs, which the DDS recorder is closed before
+        assert len(sent) - steps <= 1, topic
+    # /diagnostics (a message object, serialized by rclpy, whose padding bytes are not zeroed)
+    # also goes out before the run, maybe before the DDS recorder has matched: what it took
+    # is a subsequence of what was published.
+    published = iter(deserialize_message(data, DiagnosticArray)
+                     for _, data in source['/diagnostics'])
+    taken = [deserialize_message(data, DiagnosticArray) for _, data in received['/diagnostics']]
+    assert len(taken) >= 5 and all(any(message == sent for sent in published)
+                                   for message in taken)
+    stamps = [10_000_000 * step for step in range(steps)]
+    assert [time for time, _ in source['/joint_states']] == stamps
+    assert [time for time, _ in source['/clock']] == stamps

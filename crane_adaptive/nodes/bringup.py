@@ -31,7 +31,7 @@ from .controller import ControllerNode
 from .plant import PlantNode
 
 from .reference import ReferenceNode
-from .runtime import DEFAULT_EXECUTOR, EXECUTORS, follow_clock, init_rclpy, make_executor
+from .runtime import DEFAULT_EXECUTOR, EXECUTORS, init_rclpy, make_executor
 from .runtime import quiet_garbage_collector, spin_until_shutdown, until_done_or_stopped
 from .signals import StopSignals
 from .. import topics
@@ -80,25 +80,25 @@ class Bringup:
         self.run_wall_time = 0.0  # s from the first step to the last (after connecting)
         self.executor = make_executor(executor_kind, context)
         try:
-            self.plant = self._add(PlantNode(context=context, parameter_overrides=overrides))
-            self.reference = self._add(ReferenceNode(context=context,
-                                                     parameter_overrides=overrides))
+            self.plant = self.add(PlantNode(context=context, parameter_overrides=overrides))
+            self.reference = self.add(ReferenceNode(context=context,
+                                                    parameter_overrides=overrides))
             # the plant's autostart (lockstep) is off; the controller's (lifecycle) is on
-            self.controller = self._add(ControllerNode(
+            self.controller = self.add(ControllerNode(
                 context=context,
                 parameter_overrides=overrides + [Parameter('autostart', value=True)]))
             if record_path is not None:
-                from rclpy.node import Node
-                recorder_node = self._add(Node('recorder', context=context,
-                                               parameter_overrides=overrides[:1]))
-                follow_clock(recorder_node)
-                from .recorder import TopicRecorder
-                self.recorder = TopicRecorder(recorder_node, record_path, RECORDED_TOPICS)
+                from .recorder import PublicationRecorder
+                now = (lambda: self.plant.stamp) if sim_time else time.time_ns
+                self.recorder = PublicationRecorder(now, record_path, RECORDED_TOPICS)
+                for node in self.nodes:
+                    self.recorder.tap(node)
         except Exception:
             self.close()
             raise
 
-    def _add(self, node):
+    def add(self, node):
+        """Put ``node`` on the executor; it is destroyed with the others at :meth:`close`."""
         self.nodes.append(node)
         self.executor.add_node(node)
         return node

@@ -1,10 +1,12 @@
 """
 The nodes' hot path: one message at a time, in the fixed CDR layouts of :mod:`..codec`.
 
-The nodes publish and take serialized bytes: building and reading rclpy message objects costs
-15.2 / 13.2 us per JointState against 1.5 / 1.6 us here (benchmarks/bench_recording.py), about
-85 us of a lockstep step of about 206 us. A message of another layout (another joint order, more
-joints, a frame id) goes through rclpy's deserializer: this module belongs to the node layer.
+The nodes publish and take serialized bytes: in the full lockstep loop, rclpy message objects
+instead cost 101-111 us of a 226-244 us step, 41-49 % of the loop (the typed nodes of
+``benchmarks/typed_nodes.patch`` against these, ``benchmarks/bench_typed_messages.py``), above
+the quarter that would make them worth it. A message of another layout (another joint order,
+more joints, a frame id) goes through rclpy's deserializer: this module belongs to the node
+layer. ``test_codec.py`` checks every encoder and decoder against rclpy's serialization.
 """
 
 import struct

@@ -116,6 +116,7 @@ class PlantNode(Node):
         self.awaiting_command = False
         self._published_at = 0.0
         self.steps_published = 0
+        self.stamp = 0  # ns: under use_sim_time, the stamp of the last step published
         self.commands_received = 0
         self.commands_ignored = 0
         self.in_dropout = False
@@ -260,11 +261,11 @@ class PlantNode(Node):
                                    f'{simulator.time - simulator.period:.3f} s')
             return
         if self.sim_time:
-            stamp = int(round(simulator.time * NANOSECONDS))
+            self.stamp = stamp = int(round(simulator.time * NANOSECONDS))
             sec, nanosec = split_stamp(stamp)
-            self.clock_publisher.publish(self.clock_encoder.encode((sec,), (nanosec,)))
             self.get_clock().set_ros_time_override(
                 Time(nanoseconds=stamp, clock_type=ClockType.ROS_TIME))
+            self.clock_publisher.publish(self.clock_encoder.encode((sec,), (nanosec,)))
         else:
             sec, nanosec = split_stamp(self.get_clock().now().nanoseconds)
         measured = simulator.measurement()

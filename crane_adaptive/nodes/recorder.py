@@ -1,12 +1,14 @@
 """
 Record ROS 2 topics to MCAP from inside a process, as rosbag2 would.
 
-:class:`TopicRecorder` subscribes to each topic with ``raw=True`` (the serialized CDR bytes,
-no deserialization) and passes the bytes to :class:`McapWriter` (on ``mcap``'s writer), as
-``crane-adaptive simulate`` does: ros2 profile, full ``ros2msg`` schemas, rosbag2's channel
-metadata. The log time is the recorder node's clock at reception (simulated time under
-``use_sim_time``), kept non-decreasing. :meth:`close` writes the summary; the bringup calls
-it on every exit path, Ctrl-C and SIGTERM included, so the file is always a valid MCAP.
+:class:`PublicationRecorder` records what the nodes of the process publish, at the source (the
+``bringup`` composition). :class:`TopicRecorder` subscribes to each topic with ``raw=True``
+(the serialized CDR bytes, no deserialization). Both pass the bytes to :class:`McapWriter` (on
+``mcap``'s writer), as ``crane-adaptive simulate`` does: ros2 profile, full ``ros2msg``
+schemas, rosbag2's channel metadata. The log time is the recorder node's clock at reception
+(simulated time under ``use_sim_time``), or at the source the plant's step stamp, kept
+non-decreasing. :meth:`close` writes the summary; the bringup calls it on every exit path,
+Ctrl-C and SIGTERM included, so the file is always a valid MCAP.
 
 :class:`RecorderNode` is the ``recorder`` executable's node around it::
 
@@ -21,18 +23,20 @@ appears in the ROS graph, which gives its type. ``output`` defaults to
 from datetime import datetime
 from importlib import import_module
 from pathlib import Path
-from typing import Mapping, Optional
+import threading
+from typing import Callable, Mapping, Optional
 
 from rclpy.node import Node
-from rclpy.qos import QoSProfile
+from rclpy.publisher import Publisher
+from rclpy.serialization import serialize_message
 
-from .runtime import destroy_on_failure, follow_clock
+from .runtime import destroy_on_failure, follow_clock, QOS_DEPTH
 from .. import topics as topic_names
 from ..core.config import ConfigError
 from ..recording.mcap_writer import McapWriter
 
-QOS_DEPTH = 10
 ABSOLUTE_TOPICS = (topic_names.CLOCK, topic_names.DIAGNOSTICS)  # never namespaced
+BATCH = 4096  # messages per write into the MCAP writer (Recording)
 GRAPH_POLL_PERIOD = 0.2  # s between looks at the graph for a topic's type
 
 
@@ -67,42 +71,83 @@ def default_output() -> Path:
     return Path('runs') / datetime.now().strftime('record-%Y%m%d-%H%M%S') / 'run.mcap'
 
 
-class TopicRecorder:
-    """Record ``topics`` (name -> message class) as seen by ``node``; more with :meth:`add`."""
+class Recording:
+    """
+    An MCAP file of ROS topics; log times from ``now()`` (ns), kept non-decreasing.
 
-    def __init__(self, node, path, topics: Mapping[str, type], qos_depth: int = QOS_DEPTH,
-                 chunk_size: int = 1024 * 1024) -> None:
-        self.node = node
+    Messages are written in batches of BATCH (one call into the writer each): in the demo's
+    loop a message written at once cost 7.5 us, 3.9 us outside the loop (cold caches between
+    DDS callbacks), and batching cut what recording adds to the 200 s demo from 1.7 s to
+    1.25 s. The library's writer holds a chunk (1 MB, about 7,000 messages) in memory anyway,
+    so a batch loses nothing that a kill would not; :meth:`close` writes the rest. Thread-safe
+    (multi-threaded executors).
+    """
+
+    def __init__(self, now: Callable[[], int], path) -> None:
+        self.now = now
         self.path = path
-        self.writer = McapWriter(path, chunk_size=chunk_size)
+        self.writer = McapWriter(path)
         self.counts: dict[str, int] = {}
-        self.subscriptions = []
+        self.closed = False
         self._last_time = 0
-        self._qos = QoSProfile(depth=qos_depth)
+        self._pending: list = []  # (channel, log time, data) not yet written
+        self._lock = threading.Lock()
+
+    def writer_for(self, topic: str, message_type: type) -> Callable[[bytes], None]:
+        """Register ``topic`` (named as in the file); return what records one message of it."""
+        channel = self.writer.register_channel(topic, type_name(message_type), QOS_DEPTH)
+        self.counts[topic] = 0
+        now = self.now
+        counts = self.counts
+        pending = self._pending
+        lock = self._lock
+
+        def record(data: bytes) -> None:
+            with lock:
+                if self.closed:
+                    return
+                stamp = max(now(), self._last_time)
+                self._last_time = stamp
+                pending.append((channel, stamp, data))
+                counts[topic] += 1
+                if len(pending) >= BATCH:
+                    self._write_pending()
+        return record
+
+    def _write_pending(self) -> None:
+        if self._pending:
+            channels, stamps, payloads = zip(*self._pending)
+            self._pending.clear()
+            self.writer.write_channel_messages(channels, stamps, payloads)
+
+    def matched(self) -> bool:
+        """Every recorded topic's publishers are connected to the recording."""
+        return True
+
+    def close(self) -> dict:
+        """Write the rest and the summary, close the file (idempotent); return the statistics."""
+        with self._lock:
+            if not self.closed:
+                self.closed = True
+                self._write_pending()
+        return self.writer.close()
+
+
+class TopicRecorder(Recording):
+    """Record ``topics`` (name -> class) as ``node`` receives them; more with :meth:`add`."""
+
+    def __init__(self, node, path, topics: Mapping[str, type]) -> None:
+        clock = node.get_clock()
+        super().__init__(lambda: clock.now().nanoseconds, path)
+        self.node = node
+        self.subscriptions = []
         for topic, message_type in topics.items():
             self.add(topic, message_type)
 
     def add(self, topic: str, message_type: type) -> None:
         """Record ``topic`` (named as in the file) from now on."""
-        name = type_name(message_type)
-        channel = self.writer.register_channel(topic, name, self._qos.depth)
-        self.counts[topic] = 0
         self.subscriptions.append(self.node.create_subscription(
-            message_type, topic, self._writer_for(topic, channel), self._qos, raw=True))
-
-    def _writer_for(self, topic: str, channel: int):
-        clock = self.node.get_clock()
-        counts = self.counts
-        write = self.writer.write_message
-
-        def record(data: bytes) -> None:
-            now = clock.now().nanoseconds
-            if now < self._last_time:
-                now = self._last_time
-            self._last_time = now
-            write(channel, now, data)
-            counts[topic] += 1
-        return record
+            message_type, topic, self.writer_for(topic, message_type), QOS_DEPTH, raw=True))
 
     def matched(self) -> bool:
         """Every recorded topic's publishers are connected to the recorder."""
@@ -110,11 +155,61 @@ class TopicRecorder:
                    for subscription in self.subscriptions)
 
     def close(self) -> dict:
-        """Write the summary and close the file (idempotent); return the writer's statistics."""
+        """Drop the subscriptions, write the summary and close the file (idempotent)."""
         for subscription in self.subscriptions:
             self.node.destroy_subscription(subscription)
         self.subscriptions = []
-        return self.writer.close()
+        return super().close()
+
+
+class TappedPublisher:
+    """A publisher that also gives each message it sends to ``record`` (serialized)."""
+
+    def __init__(self, publisher, record: Callable[[bytes], None]) -> None:
+        self.publisher = publisher
+        self.record = record
+        self._managed = hasattr(publisher, 'is_activated')  # a lifecycle publisher
+
+    def publish(self, message) -> None:
+        """Publish ``message`` (bytes or a message object) and record what went out."""
+        self.publisher.publish(message)
+        if self._managed and not self.publisher.is_activated:
+            return  # an inactive lifecycle publisher drops the message
+        self.record(message if isinstance(message, bytes) else serialize_message(message))
+
+    def __getattr__(self, name: str):
+        """Everything else (wait_for_all_acked, counts) is the real publisher's."""
+        return getattr(self.publisher, name)
+
+
+class PublicationRecorder(Recording):
+    """
+    Record what the nodes of this process publish on ``topics``, at the source.
+
+    :meth:`tap` puts each of a node's publishers of a recorded topic behind a
+    :class:`TappedPublisher`, so the file gets the bytes as they are published, with no
+    subscription: the same messages a :class:`TopicRecorder` in the process takes over DDS
+    (test_recording_at_the_source_is_the_dds_recording), without an executor callback each. In
+    the 200 s demo (180,000 messages) recording costs the lockstep loop {TAP} s this way against
+    2.8 s over DDS (2.56 s without recording, 5.38 s with the TopicRecorder). ``now()`` gives
+    the log times in ns (bringup: the plant's step stamp, the simulated time of the step).
+    """
+
+    def __init__(self, now: Callable[[], int], path, topics: Mapping[str, type]) -> None:
+        super().__init__(now, path)
+        self.topics = dict(topics)
+        self._writers: dict[str, Callable[[bytes], None]] = {}
+
+    def tap(self, node) -> None:
+        """Record every public publisher of ``node`` whose topic is recorded."""
+        for name, publisher in list(vars(node).items()):
+            if name.startswith('_') or not isinstance(publisher, Publisher):
+                continue
+            topic = publisher.topic_name
+            if topic in self.topics:
+                if topic not in self._writers:
+                    self._writers[topic] = self.writer_for(topic, self.topics[topic])
+                setattr(node, name, TappedPublisher(publisher, self._writers[topic]))
 
 
 class RecorderNode(Node):
@@ -181,7 +276,7 @@ class RecorderNode(Node):
     @property
     def message_count(self) -> int:
         """Return the number of messages written so far."""
-        return self.recorder.writer.message_count if self.recorder is not None else 0
+        return sum(self.recorder.counts.values()) if self.recorder is not None else 0
 
     def close(self) -> Optional[dict]:
         """Close the recording (idempotent); return the writer's statistics."""
