@@ -190,9 +190,9 @@ class PublicationRecorder(Recording):
     :class:`TappedPublisher`, so the file gets the bytes as they are published, with no
     subscription: the same messages a :class:`TopicRecorder` in the process takes over DDS
     (test_recording_at_the_source_is_the_dds_recording), without an executor callback each. In
-    the 200 s demo (180,000 messages) recording costs the lockstep loop {TAP} s this way against
-    2.8 s over DDS (2.56 s without recording, 5.38 s with the TopicRecorder). ``now()`` gives
-    the log times in ns (bringup: the plant's step stamp, the simulated time of the step).
+    the 200 s demo (180,000 messages, 20,001 steps in about 2 s) recording adds 0.97-1.12 s this
+    way against 2.8 s over DDS (benchmarks/bench_ros_loop.py). ``now()`` gives the log times in
+    ns (bringup: the plant's step stamp, the simulated time of the step).
     """
 
     def __init__(self, now: Callable[[], int], path, topics: Mapping[str, type]) -> None:
