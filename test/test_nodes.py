@@ -1,7 +1,10 @@
 """The three nodes in-process: lockstep equals the library run, remapping, parameters."""
 
+import json
 import math
 from pathlib import Path
+import shutil
+import subprocess
 
 from crane_adaptive import topics
 from crane_adaptive.core.config import ConfigError, CraneConfig, load_config, parameter_specs
@@ -279,3 +282,20 @@ def test_on_the_wall_clock_the_plant_runs_at_its_rate_with_the_last_command_held
     assert np.all(np.diff(velocity) > 0)
     slope = np.polyfit(stamps[count:], velocity, 1)[0]
     assert slope == pytest.approx(1.0, rel=0.15)
+
+
+FOXGLOVE_READER = Path(__file__).parent / 'foxglove' / 'read.mjs'
+
+
+@pytest.mark.skipif(shutil.which('node') is None or
+                    not (FOXGLOVE_READER.parent / 'node_modules' / '@mcap').is_dir(),
+                    reason='needs node and `npm install --prefix test/foxglove`')
+def test_the_recording_is_read_by_the_mcap_typescript_reader(lockstep_run):
+    """Foxglove's reader (@mcap/core, rosmsg2-serialization) decodes every recorded message."""
+    done = subprocess.run(['node', str(FOXGLOVE_READER), str(lockstep_run['path'])],
+                          capture_output=True, text=True, timeout=120, check=True)
+    read = json.loads(done.stdout)
+    series = lockstep_run['series']
+    assert read['profile'] == 'ros2'
+    assert read['total'] == read['statistics'] == sum(len(s) for s in series.values())
+    assert read['counts'] == {topic: len(recorded) for topic, recorded in series.items()}
