@@ -47,16 +47,22 @@ robustness: $(STAMP)
 	$(BIN)/python benchmarks/robustness.py --write docs/robustness.md
 
 # docs/identification.md: the paper's settings against the tuned ones (config/tuned.yaml, if
-# present; `crane-adaptive tune` writes it) on a family seed held apart from tuning.
+# present; `crane-adaptive tune` writes it) on a family seed held apart from tuning; then the
+# targets, payload changes and the cost of adaptation (crane_adaptive.payload_report).
 IDENT_SEED ?= 1001
 IDENT_CRANES ?= 40
 IDENT_DURATION ?= 2000
+IDENT_PAYLOAD_CRANES ?= 20
 IDENT_SETTINGS := config/paper.yaml $(wildcard config/tuned.yaml)
 identification: $(STAMP)
 	$(BIN)/crane-adaptive evaluate --seed $(IDENT_SEED) --cranes $(IDENT_CRANES) \
 		--duration $(IDENT_DURATION) $(addprefix --settings ,$(IDENT_SETTINGS)) \
 		--json docs/identification/evaluate.json --plot docs/identification/cdf.png \
 		--markdown docs/identification.md
+	$(BIN)/python -m crane_adaptive.payload_report --seed $(IDENT_SEED) \
+		--cranes $(IDENT_PAYLOAD_CRANES) --family-json docs/identification/evaluate.json \
+		$(if $(wildcard config/tuned.yaml),--tuned config/tuned.yaml,--tuned config/paper.yaml) \
+		--json docs/identification/payload.json --append docs/identification.md
 
 # Regenerates docs/benchmarks.md (and its plots and the README summary) from measured runs.
 RESULTS := docs/benchmarks

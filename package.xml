@@ -18,6 +18,7 @@
   <exec_depend>builtin_interfaces</exec_depend>
   <exec_depend>rcl_interfaces</exec_depend>
   <exec_depend>lifecycle_msgs</exec_depend>
+  <depend>std_srvs</depend>
   <exec_depend>rmw_implementation</exec_depend>
   <!-- launch/crane_sim.launch.py only -->
   <exec_depend>launch</exec_depend>

@@ -34,11 +34,18 @@
       initial_time: 0.0
       adaptation_gain: 10000.0
       initial_estimate: [2330.0, 80.0]
+      # Not in the paper (docs/derivation.md, D14, D15): forgetting 0 is (3.26) as printed;
+      # ~/reset_estimate restarts the filters from the current theta_hat or initial_estimate.
+      forgetting: 0.0
+      reset_from: theta_hat
     simulation:
       rate: 100.0
       duration: 200.0
       plant_max_step: 0.002
       initial_state: [0.0, 0.0, 0.0, 0.0]
+      # payload_steps: reset the estimate at every payload change (an operator calling
+      # ~/reset_estimate); none: never
+      estimate_reset: none
     safety:
       # Not in the paper: what the controller refuses, limits, and does when it cannot
       # control (docs/robustness.md). None of it is active on the paper's run.
@@ -64,3 +71,6 @@
       actuator_limit: 0.0
       payload_step_time: 0.0
       payload_step_factor: 1.0
+      # more payload changes (lift, set down): parallel lists, factor 1 = none
+      payload_step_times: [0.0]
+      payload_step_factors: [1.0]

@@ -30,14 +30,17 @@ import numpy as np
 
 from .core.config import CraneConfig, parse_params_document
 from .core.family import CraneFamily, generate_family
-from .core.identification import IDENTIFICATION_TOLERANCE, result_identification_time
-from .core.metrics import settled_hold_error
+from .core.identification import (
+    IDENTIFICATION_TOLERANCE, payload_change_times, result_identification_time,
+    result_reidentification_times)
+from .core.metrics import final_true_theta, settled_hold_error
 from .core.plant import SimulationDiverged
 
 # Estimator-only parameters: they change nothing in the oracle's run (cached across them).
 ESTIMATOR_ONLY = ('controller.window', 'controller.adaptation_gain', 'controller.averaging_power',
                   'controller.averaging_offset', 'controller.initial_estimate',
-                  'controller.forgetting')
+                  'controller.forgetting', 'controller.reset_from',
+                  'simulation.estimate_reset')
 SETTLED_FRACTION = 0.8  # the settled hold error is taken over t >= 80 % of the run
 HOLD_SETTLE = 5.0  # s into each hold phase
 QUANTILE_METHOD = 'inverted_cdf'
@@ -112,18 +115,28 @@ def run_task(task: RunTask) -> dict:
     except SimulationDiverged as error:
         return {'failed': True, 'failure': str(error), 'identification_time': math.inf,
                 'settled_hold_error': math.nan, 'max_swing_deg': math.nan,
-                'max_force': math.nan, 'wall_time': time.perf_counter() - started}
+                'max_force': math.nan, 'rms_force': math.nan, 'reidentification_times': [],
+                'payload_change_times': [], 'wall_time': time.perf_counter() - started}
     t = result['t']
     after = t[0] + SETTLED_FRACTION * (t[-1] - t[0])
-    theta = np.array(config.crane.theta)
+    theta = final_true_theta(result)  # after the payload changes, if any
     final = result.theta_hat[-1]
+    force = result['force']
+    settled = t >= after
     return {
         'failed': False, 'failure': None,
         'identification_time': result_identification_time(result, task.tolerance),
         'settled_hold_error': settled_hold_error(result, HOLD_SETTLE, after),
         'max_swing_deg': float(np.degrees(np.abs(result['q2']).max())),
-        'max_force': float(np.abs(result['force']).max()),
+        'max_force': float(np.abs(force).max()),
+        'rms_force': float(np.sqrt(np.mean(force * force))),
+        # the force's sample-to-sample change over the settled part: how much of the sensor
+        # noise (the noise fault) reaches the drive
+        'settled_force_variation': float(np.sqrt(np.mean(np.diff(force[settled]) ** 2)))
+        if np.count_nonzero(settled) > 1 else math.nan,
         'theta_final_relative_error': [float(value) for value in (final - theta) / theta],
+        'payload_change_times': payload_change_times(result),
+        'reidentification_times': result_reidentification_times(result, task.tolerance),
         'wall_time': time.perf_counter() - started,
     }
 

@@ -109,6 +109,11 @@ def add_commands(commands) -> None:
     tune.add_argument('--hold-ratio', type=positive_float, default=1.1,
                       help="constraint: settled hold error <= this x the oracle's on every "
                            'crane (default 1.1)')
+    tune.add_argument('--max-swing', type=positive_float, default=15.0,
+                      help='constraint: max swing in deg on every crane (default 15)')
+    tune.add_argument('--no-payload-check', action='store_true',
+                      help='leave out the payload-step constraint (re-identification of a '
+                           '+50 %% step on the base crane within 600 s, without a reset)')
 
 
 def _runner(arguments) -> Runner:
@@ -238,7 +243,9 @@ def run_tune(arguments, stream=None, out=None):
                      f'{runner.describe()}\n')
         result = tune(family, config, arguments.seed, arguments.cranes, arguments.duration,
                       rate, arguments.trials, arguments.storage, arguments.study, runner,
-                      arguments.sampler_seed, arguments.hold_ratio, stream=stream)
+                      arguments.sampler_seed, arguments.hold_ratio, stream=stream,
+                      max_swing=arguments.max_swing,
+                      payload_check=not arguments.no_payload_check)
         out.write(f'study {result.study_name!r}: {result.trials} trials in total\n')
         if result.best_values is None:
             out.write('no completed trial: nothing written\n')

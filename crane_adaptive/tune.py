@@ -9,9 +9,13 @@ Objective (minimised): the 90th percentile (inverted CDF) of the identification 
 family's cranes. A crane not identified by the end of the run counts as T (1 + ln r), T the
 run's duration and r >= 1 its final error in tolerances, max(|e_M| / 2 %, |e_m| / 5 %), so that
 trials where few cranes identify still differ (:func:`crane_score`).
-Constraint: on every crane the settled hold error stays within ``hold_ratio`` (1.1) x the
-oracle's on the same crane, and no run diverges; a trial that breaks it is *infeasible*
-(``Trial.set_constraint``, which the TPE sampler takes into account). The result is the best
+Constraints (``Trial.set_constraint``, which the TPE sampler takes into account; a trial that
+breaks one is *infeasible*): on every crane the settled hold error stays within ``hold_ratio``
+(1.1) x the oracle's and within ``hold_ratio`` x the base settings' (the paper's, run once per
+crane before the trials) on the same crane; the swing stays below ``max_swing`` (15 deg); no
+run diverges; and on the base crane (the paper's) with a +50 % payload step after convergence
+(:data:`PAYLOAD_CHECK`) theta_hat settles on the new payload within ``PAYLOAD_CHECK_LIMIT``
+without a reset (forgetting alone). The result is the best
 feasible trial; when no trial is feasible, the least infeasible one, said so. A new study's
 first trial is the base configuration's values (the paper's), so the result is never worse
 than those on the tuning seed.
@@ -29,7 +33,7 @@ from .core.config import CraneConfig, load_config, parameter_names
 from .core.family import CraneFamily
 from .core.identification import IDENTIFICATION_TOLERANCE
 from .evaluate import (
-    apply_overrides, evaluate, Evaluation, quantile, Runner, Setting)
+    apply_overrides, evaluate, Evaluation, quantile, Runner, RunTask, Setting)
 
 
 @dataclass(frozen=True)
@@ -52,7 +56,12 @@ SEARCH_SPACE = (
 )
 NEVER_FACTOR = 5.0  # cap of a crane's score, and a diverged run's, in run durations
 HOLD_RATIO = 1.1
+MAX_SWING_DEG = 15.0
 INFEASIBLE = 1.0e3  # constraint value of a diverged run
+# The payload-step check of each trial: the base crane, m x 1.5 at 600 s, run to 1500 s.
+PAYLOAD_CHECK = {'faults.payload_step_time': 600.0, 'faults.payload_step_factor': 1.5}
+PAYLOAD_CHECK_DURATION = 1500.0
+PAYLOAD_CHECK_LIMIT = 600.0  # s to re-identify after the step
 
 
 def active_search_space(space: Sequence[SearchParameter] = SEARCH_SPACE) -> list:
@@ -88,6 +97,52 @@ def constraint_value(evaluation: Evaluation, hold_ratio: float = HOLD_RATIO) -> 
             return INFEASIBLE
         worst = max(worst, ratio - hold_ratio)
     return worst
+
+
+def base_hold_constraint(evaluation: Evaluation, base_hold: Mapping[int, float],
+                         hold_ratio: float = HOLD_RATIO) -> float:
+    """
+    Return max over cranes of hold error / the base settings' - hold_ratio (<= 0: feasible).
+
+    ``base_hold``: crane index to the base settings' settled hold error (a crane the base
+    settings failed on, or NaN, is not constrained).
+    """
+    worst = -math.inf
+    for row in evaluation.settings[0]['cranes']:
+        reference = base_hold.get(row['index'], math.nan)
+        if not (math.isfinite(reference) and reference > 0.0):
+            continue
+        if row['failed'] or not math.isfinite(row['settled_hold_error']):
+            return INFEASIBLE
+        worst = max(worst, row['settled_hold_error'] / reference - hold_ratio)
+    return worst
+
+
+def swing_constraint(evaluation: Evaluation, max_swing: float = MAX_SWING_DEG) -> float:
+    """Return (max over cranes of the max swing - max_swing) / max_swing (<= 0: feasible)."""
+    worst = -math.inf
+    for row in evaluation.settings[0]['cranes']:
+        if row['failed'] or not math.isfinite(row['max_swing_deg']):
+            return INFEASIBLE
+        worst = max(worst, (row['max_swing_deg'] - max_swing) / max_swing)
+    return worst
+
+
+def payload_constraint(row: Mapping[str, Any], limit: float = PAYLOAD_CHECK_LIMIT) -> float:
+    """Return (re-identification time - limit) / limit of a payload-step run (<= 0: feasible)."""
+    times = row.get('reidentification_times') or []
+    if row['failed'] or not times:
+        return INFEASIBLE
+    if math.isfinite(max(times)):
+        return (max(times) - limit) / limit
+    # Not settled by the end: graded by the final error in tolerances r, 1 + ln r (as
+    # crane_score), so that trials that do not meet it still differ.
+    errors = row.get('theta_final_relative_error') or []
+    if not errors or not all(math.isfinite(value) for value in errors):
+        return INFEASIBLE
+    tolerance = IDENTIFICATION_TOLERANCE
+    ratio = max(abs(errors[0]) / tolerance[0], abs(errors[1]) / tolerance[1], 1.0)
+    return min(1.0 + math.log(ratio), INFEASIBLE)
 
 
 def write_params_file(path, values: Mapping[str, Any], header: str = '') -> Path:
@@ -151,7 +206,8 @@ def best_trial(study):
 
 def tune(family: CraneFamily, base: CraneConfig, seed: int, count: int, duration: float,
          rate: float, trials: int, storage: str, study_name: str, runner: Runner,
-         sampler_seed: int = 0, hold_ratio: float = HOLD_RATIO, stream=None) -> TuneResult:
+         sampler_seed: int = 0, hold_ratio: float = HOLD_RATIO, stream=None,
+         max_swing: float = MAX_SWING_DEG, payload_check: bool = True) -> TuneResult:
     """Run ``trials`` more trials of the study ``study_name`` in ``storage``."""
     import optuna
 
@@ -168,14 +224,20 @@ def tune(family: CraneFamily, base: CraneConfig, seed: int, count: int, duration
                                 sampler=sampler, load_if_exists=True)
     if existing == 0:  # the base settings first: the result is never worse than they are
         parameters = base.to_parameters()
-        study.enqueue_trial({parameter.name: float(parameters[parameter.name])
-                             for parameter in space
-                             if parameter.low <= parameters[parameter.name] <= parameter.high})
+        # A base value outside a searched range (forgetting 0, off) is its nearest end.
+        study.enqueue_trial({parameter.name: min(max(float(parameters[parameter.name]),
+                                                     parameter.low), parameter.high)
+                             for parameter in space})
     study.set_user_attr('family_seed', seed)
     study.set_user_attr('cranes', count)
     study.set_user_attr('duration', duration)
     study.set_user_attr('rate', rate)
     oracle_cache: dict = {}
+    # The base settings once per crane, for the constraint against their hold error.
+    reference = evaluate(family, base, [Setting('base', {})], seed, count, duration, rate,
+                         runner, oracle_cache=oracle_cache)
+    base_hold = {row['index']: (math.nan if row['failed'] else row['settled_hold_error'])
+                 for row in reference.settings[0]['cranes']}
 
     def objective(trial):
         values = {parameter.name: trial.suggest_float(parameter.name, parameter.low,
@@ -187,6 +249,20 @@ def tune(family: CraneFamily, base: CraneConfig, seed: int, count: int, duration
         value = objective_value(evaluation)
         constraint = constraint_value(evaluation, hold_ratio)
         trial.set_constraint('hold_error_ratio', constraint)  # <= 0: feasible
+        against_base = base_hold_constraint(evaluation, base_hold, hold_ratio)
+        trial.set_constraint('hold_error_vs_base', against_base)
+        swing = swing_constraint(evaluation, max_swing)
+        trial.set_constraint('max_swing', swing)
+        stepped = math.nan
+        if payload_check:
+            parameters = apply_overrides(apply_overrides(base, values),
+                                         PAYLOAD_CHECK).to_parameters()
+            row = runner.run([RunTask(('payload',), parameters, 'adaptive',
+                                      PAYLOAD_CHECK_DURATION, rate)])[0]
+            stepped = payload_constraint(row)
+            trial.set_constraint('payload_step', stepped)
+            constraint = max(constraint, stepped)
+        constraint = max(constraint, against_base, swing)
         summary = evaluation.settings[0]['summary']
         trial.set_user_attr('identification_median',
                             _finite_or_none(summary['identification_time']['median']))
@@ -194,9 +270,11 @@ def tune(family: CraneFamily, base: CraneConfig, seed: int, count: int, duration
         trial.set_user_attr('failures', summary['failures'])
         if stream is not None:
             stream.write(f'  trial {trial.number}: p90 score {value:.0f} s, '
-                         f'hold ratio - {hold_ratio:g} = {constraint:+.3f} '
-                         f'({"feasible" if constraint <= 0.0 else "infeasible"}), '
-                         f'{evaluation.wall_time:.1f} s\n')
+                         f'worst constraint {constraint:+.3f} '
+                         f'({"feasible" if constraint <= 0.0 else "infeasible"}: vs oracle '
+                         f'{constraint_value(evaluation, hold_ratio):+.3f}, vs base '
+                         f'{against_base:+.3f}, swing {swing:+.3f}, payload step '
+                         f'{stepped:+.3f}), {evaluation.wall_time:.1f} s\n')
             stream.flush()
         return value
 

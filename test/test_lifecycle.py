@@ -125,3 +125,69 @@ def test_autostart_commands_at_once_and_an_invalid_kind_is_refused_at_start(ros_
     with pytest.raises(ConfigError, match='controller_kind'):
         ControllerNode(context=ros_context, parameter_overrides=overrides(
             {'controller_kind': 'pid'}))
+
+
+def test_reset_estimate_is_refused_unless_active_and_restarts_the_filters_when_active(crane):
+    """
+    Call ~/reset_estimate (std_srvs/Trigger) over DDS.
+
+    Refused unconfigured and inactive; when active, the next command comes from fresh filters
+    started at the theta_hat last sent (or at theta_hat(t0), by controller.reset_from).
+    """
+    from std_srvs.srv import Trigger
+
+    rig, plant, controller, operator = crane
+    client = operator.node.create_client(Trigger, '/controller/reset_estimate')
+    rig.spin_until(client.service_is_ready, what='the reset_estimate service')
+
+    def reset():
+        return operator._call(client, Trigger.Request())
+
+    answer = reset()
+    assert not answer.success and 'not configured' in answer.message
+    assert operator.transition(Transition.TRANSITION_CONFIGURE)
+    answer = reset()
+    assert not answer.success and 'inactive' in answer.message
+    assert controller.loop.resets == 0
+
+    sent = []  # (resets so far, the controller that computed it, theta_hat), as published
+    controller.output_hook = lambda output: sent.append(
+        (controller.loop.resets, controller.loop.controller, output.theta_hat))
+    assert operator.transition(Transition.TRANSITION_ACTIVATE)
+    initial = tuple(controller.parameters.config.controller.initial_estimate)
+    rig.spin_until(lambda: len(sent) > 200 and
+                   sent[-1][2] != pytest.approx(initial, rel=1e-3),
+                   what='theta_hat to move away from theta_hat(t0)')
+    old = controller.loop.controller
+    elapsed = old.time
+    answer = reset()
+    assert answer.success, answer.message
+    assert 'estimator restarted' in answer.message and controller.loop.resets == 1
+    rig.spin_until(lambda: sum(1 for entry in sent if entry[0] == 1) > 20,
+                   what='commands after the reset')
+    before = [entry for entry in sent if entry[0] == 0]
+    after = [entry for entry in sent if entry[0] == 1]
+    assert before[-1][1] is old and all(entry[1] is not old for entry in after)
+    assert after[0][2] == pytest.approx(before[-1][2], rel=1e-12)  # from the theta_hat sent
+    assert f'{before[-1][2][0]:.6g}' in answer.message
+    fresh = controller.loop.controller
+    assert fresh.time < elapsed  # its clock restarted at t0 with the filters
+    assert controller.loop.restarts == 0 and controller.loop.mode == 'running'
+
+    # controller.reset_from: initial_estimate restarts from theta_hat(t0) instead.
+    from rclpy.parameter import Parameter
+    supervisor = controller.supervisor
+    assert controller.set_parameters(
+        [Parameter('controller.reset_from', value='initial_estimate')])[0].successful
+    assert controller.supervisor is supervisor  # read at the call: no restart for it
+    rig.spin_until(lambda: controller.loop.controller.time > 1.0, what='more commands')
+    sent.clear()
+    answer = reset()
+    assert answer.success and 'initial_estimate' in answer.message
+    rig.spin_until(lambda: sum(1 for entry in sent if entry[0] == 2) > 5,
+                   what='commands after the second reset')
+    assert [entry for entry in sent if entry[0] == 2][0][2] == pytest.approx(initial, rel=1e-12)
+
+    assert operator.transition(Transition.TRANSITION_DEACTIVATE)
+    answer = reset()
+    assert not answer.success and 'inactive' in answer.message

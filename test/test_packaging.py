@@ -22,6 +22,7 @@ def test_package_xml_is_format_3_ament_python_with_the_runtime_dependencies():
     depends = {element.text for element in package.findall('exec_depend')}
     assert {'rclpy', 'std_msgs', 'sensor_msgs', 'rosgraph_msgs', 'diagnostic_msgs',
             'rcl_interfaces', 'launch_ros', 'python3-numpy', 'python3-scipy'} <= depends
+    assert 'std_srvs' in {element.text for element in package.findall('depend')}
     tests = {element.text for element in package.findall('test_depend')}
     assert {'ament_flake8', 'ament_pep257', 'python3-pytest'} <= tests
     assert (ROOT / 'resource' / 'crane_adaptive').is_file()

@@ -7,8 +7,9 @@ from crane_adaptive.core.config import (
     ConfigError, CraneConfig, default_config_path, load_config)
 from crane_adaptive.evaluate import Evaluation
 from crane_adaptive.tune import (
-    active_search_space, constraint_value, crane_score, NEVER_FACTOR, objective_value,
-    SEARCH_SPACE, SearchParameter, write_params_file)
+    active_search_space, base_hold_constraint, constraint_value, crane_score, INFEASIBLE,
+    NEVER_FACTOR, objective_value, payload_constraint, SEARCH_SPACE, SearchParameter,
+    swing_constraint, write_params_file)
 import pytest
 
 ESTIMATOR = ['controller.window', 'controller.adaptation_gain', 'controller.averaging_power',
@@ -52,6 +53,24 @@ def test_the_constraint_is_the_worst_hold_error_ratio():
     assert constraint_value(_evaluation([_row(1.0, 1.3)])) == pytest.approx(0.2)
     assert constraint_value(_evaluation([_row(1.0, math.nan)])) > 100.0
     assert constraint_value(_evaluation([_row(1.0, failed=True)])) > 100.0
+
+
+def test_the_constraints_against_the_base_settings_the_swing_and_the_payload_step():
+    rows = [{**_row(1.0), 'index': 3, 'settled_hold_error': 0.12, 'max_swing_deg': 9.0},
+            {**_row(1.0), 'index': 5, 'settled_hold_error': 0.30, 'max_swing_deg': 18.0}]
+    evaluation = _evaluation(rows)
+    # crane 3: 0.12 / 0.1 = 1.2 x the base's; crane 5's base run failed (not constrained)
+    assert base_hold_constraint(evaluation, {3: 0.1, 5: math.nan}) == pytest.approx(0.1)
+    assert base_hold_constraint(evaluation, {3: 0.2, 5: 0.3}) == pytest.approx(-0.1)
+    assert swing_constraint(evaluation, 15.0) == pytest.approx(0.2)  # 18 deg: 20 % over
+    assert swing_constraint(_evaluation(rows[:1]), 15.0) == pytest.approx(-0.4)
+    step = {'failed': False, 'reidentification_times': [450.0],
+            'theta_final_relative_error': [0.0, 0.0]}
+    assert payload_constraint(step, 600.0) == pytest.approx(-0.25)
+    never = {**step, 'reidentification_times': [math.inf],
+             'theta_final_relative_error': [0.0, 0.05 * math.e]}
+    assert payload_constraint(never, 600.0) == pytest.approx(2.0)  # 1 + ln e
+    assert payload_constraint({**step, 'failed': True}) == INFEASIBLE
 
 
 def test_a_params_file_with_an_unknown_parameter_is_not_written_silently(tmp_path):

@@ -50,8 +50,15 @@ NON_NEGATIVE = Bound(low=0.0)
 FINITE = Bound()
 
 
+ANY_LENGTH = -1  # a list of one number or more (ROS 2 params files cannot type an empty one)
+
+
 def _param(default, bound: Bound = FINITE, length: int = 0, doc: str = ''):
-    """Declare a dataclass field with its allowed range (and vector length, 0 for a scalar)."""
+    """
+    Declare a dataclass field with its allowed range.
+
+    ``length``: 0 for a scalar, n for a list of n numbers, ANY_LENGTH for a list of one or more.
+    """
     if length:
         return field(default=tuple(default),
                      metadata={'bound': bound, 'length': length, 'doc': doc})
@@ -83,7 +90,11 @@ def _coerce(name: str, value: Any, bound: Bound, length: int):
 
     if not length:
         return scalar(value, name)
-    if isinstance(value, (str, bytes)) or not hasattr(value, '__len__') \
+    if length == ANY_LENGTH:
+        if isinstance(value, (str, bytes)) or not hasattr(value, '__len__') or not len(value):
+            raise ConfigError(f'{name} must be a list of one or more numbers in '
+                              f'{bound.describe()}, got {value!r}')
+    elif isinstance(value, (str, bytes)) or not hasattr(value, '__len__') \
             or len(value) != length:
         raise ConfigError(f'{name} must be a list of {length} numbers in {bound.describe()}, '
                           f'got {value!r}')
@@ -154,6 +165,9 @@ class ReferenceParameters(_Section):
     rate_limit: float = _param(2.0, POSITIVE, doc='max |dx1d/dt| [m/s]')
 
 
+RESET_SOURCES = ('theta_hat', 'initial_estimate')
+
+
 @dataclass(frozen=True)
 class ControllerParameters(_Section):
     """Controller (3.18), (3.22), (3.25)-(3.26), (3.32) with the values of (4.36)."""
@@ -169,6 +183,13 @@ class ControllerParameters(_Section):
     adaptation_gain: float = _param(1.0e4, POSITIVE, doc='gamma (3.32)')
     initial_estimate: tuple = _param((2330.0, 80.0), POSITIVE, length=2,
                                      doc='theta_hat(t0) = [M_hat, m_hat] [kg]')
+    forgetting: float = _param(0.0, NON_NEGATIVE,
+                               doc='lambda [1/s] of F = (F0 + t^p - t0^p) e^{lambda (t - t0)}: '
+                                   'bounded-memory averaging (docs/derivation.md, D14); '
+                                   "0: the paper's (3.26)")
+    reset_from: str = _choice('theta_hat', RESET_SOURCES,
+                              doc='~/reset_estimate restarts the filters from theta_hat: the '
+                                  'current estimate, or initial_estimate (D15)')
 
     def _check_relations(self):
         minimum = self.initial_time ** self.averaging_power
@@ -186,6 +207,9 @@ class ControllerParameters(_Section):
                 f'part); the eigenvalues are {np.round(eigenvalues, 4).tolist()}')
 
 
+ESTIMATE_RESETS = ('none', 'payload_steps')
+
+
 @dataclass(frozen=True)
 class SimulationParameters(_Section):
     """Closed-loop simulation: control rate, length, plant integrator step, x(t0)."""
@@ -197,6 +221,10 @@ class SimulationParameters(_Section):
                                    doc='largest RK4 substep of the plant [s]')
     initial_state: tuple = _param((0.0, 0.0, 0.0, 0.0), length=4,
                                   doc='x(t0) = [q1, dq1, q2, dq2]')
+    estimate_reset: str = _choice(
+        'none', ESTIMATE_RESETS,
+        doc='payload_steps: the estimator is reset (as by ~/reset_estimate) at every payload '
+            'step of faults.*, an operator who knows when the payload changes; none: never')
 
     def _check_relations(self):
         if not satisfies_assumption_1(self.initial_state[2]):
@@ -277,10 +305,34 @@ class FaultParameters(_Section):
                                       doc='time [s] of a payload mass step')
     payload_step_factor: float = _param(1.0, POSITIVE,
                                         doc='m after the step / m before; 1: no step')
+    payload_step_times: tuple = _param((0.0,), NON_NEGATIVE, length=ANY_LENGTH,
+                                       doc='times [s] of more payload changes (lift, set down), '
+                                           'beside payload_step_time')
+    payload_step_factors: tuple = _param((1.0,), POSITIVE, length=ANY_LENGTH,
+                                         doc='m after / m before each change of '
+                                             'payload_step_times (parallel); 1: none')
 
     def _check_relations(self):
         if self.noise_seed != int(self.noise_seed):
             raise ConfigError(f'faults.noise_seed = {self.noise_seed!r} must be an integer')
+        if len(self.payload_step_times) != len(self.payload_step_factors):
+            raise ConfigError(
+                f'faults.payload_step_times ({len(self.payload_step_times)} entries) and '
+                f'faults.payload_step_factors ({len(self.payload_step_factors)}) must be '
+                f'parallel lists of the same length')
+
+    @property
+    def payload_steps(self) -> tuple:
+        """
+        Every payload change as (time, factor), in time order; factors of 1 are left out.
+
+        payload_step_time / payload_step_factor first, then the schedule; changes at the same
+        time are applied in that order (the factors multiply).
+        """
+        steps = [(self.payload_step_time, self.payload_step_factor)]
+        steps += list(zip(self.payload_step_times, self.payload_step_factors))
+        return tuple(sorted(((time, factor) for time, factor in steps if factor != 1.0),
+                            key=lambda step: step[0]))
 
 
 SECTIONS = {

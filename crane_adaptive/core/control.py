@@ -222,7 +222,7 @@ class AdaptiveController(CraneController):
         self.estimator = IvDremEstimator(
             controller.window, controller.averaging_offset, controller.averaging_power,
             controller.initial_time, controller.adaptation_gain, controller.initial_estimate,
-            limits.theta_min, limits.theta_max)
+            limits.theta_min, limits.theta_max, controller.forgetting)
 
     @property
     def theta_hat(self) -> tuple[float, float]:

@@ -5,6 +5,7 @@ Per sample, from the instrument zeta (3.24), z = k/(s+k)[tau] and varphi (3.22):
 
     vartheta(t) = int_{t-T}^t zeta z ds,   psi(t) = int_{t-T}^t zeta varphi^T ds       (3.25)
     (F Y)' = F' vartheta,  (F Phi)' = F' psi,  F(t) = F0 + t^p - t0^p                    (3.26)
+    with forgetting lambda > 0: F(t) = (F0 + t^p - t0^p) e^{lambda (t - t0)}     (D14)
     c = 1 + ||Phi||_F,  Delta = det(Phi) / c^2,  Ycal = adj(Phi) Y / c^2               (3.29)
     theta_hat' = -gamma Delta (Delta theta_hat - Ycal)                                   (3.32)
     theta_hat <- clip(theta_hat, theta_min, theta_max)                  (projection, D10)
@@ -91,19 +92,30 @@ class AveragingFilter:
     The filter with averaging (3.26): (F X)' = F' v with F(t) = F0 + t^p - t0^p.
 
     With p = 1 and t0 = 0, X(t) = (F0 X(t0) + int_0^t v) / (F0 + t): the running mean of v.
+
+    ``forgetting`` lambda > 0 multiplies F by e^{lambda (t - t0)} (docs/derivation.md, D14):
+    X' = (F'/F)(v - X) with F'/F = p t^(p-1) / (F0 + t^p - t0^p) + lambda >= lambda, so old
+    samples fade at least as e^{-lambda (t - s)} (bounded memory). It is computed in the
+    normalised form, from ratios F(t_{k-1}) / F(t_k) only, so F itself never overflows:
+    X_k = r X_{k-1} + (1 - r) (v_k + v_{k-1}) / 2, r = F(t_{k-1}) / F(t_k). lambda = 0 is the
+    paper's filter, computed exactly as before.
     """
 
     def __init__(self, offset: float, power: float, initial_time: float,
-                 size: int = WINDOW_ENTRIES) -> None:
+                 size: int = WINDOW_ENTRIES, forgetting: float = 0.0) -> None:
+        if not forgetting >= 0.0:
+            raise ValueError(f'forgetting {forgetting!r} must be non-negative')
         self.offset: float = offset
         self.power: float = power
         self.initial_time: float = initial_time
+        self.forgetting: float = forgetting
         self.value: list[float] = [0.0] * size
         self._weight: float = offset
+        self._time: float = initial_time
         self._last_input: list[float] | None = None
 
     def weight(self, t: float) -> float:
-        """F(t) = F0 + t^p - t0^p, so that F(t0) = F0 and F' = p t^(p-1)."""
+        """F(t) = F0 + t^p - t0^p, so that F(t0) = F0 and F' = p t^(p-1) (without forgetting)."""
         return self.offset + math.pow(t, self.power) - math.pow(self.initial_time, self.power)
 
     def update(self, t: float, sample: Sequence[float]) -> list[float]:
@@ -114,15 +126,25 @@ class AveragingFilter:
         self._last_input = current
         if last is None:
             self._weight = self.weight(t)
+            self._time = t
             return self.value
         weight = self.weight(t)
-        half_increase = 0.5 * (weight - self._weight)
-        previous = self._weight / weight
-        half_increase /= weight
         values = self.value
-        self.value = [previous * values[index] + half_increase * (current[index] + last[index])
-                      for index in range(len(values))]
+        if self.forgetting > 0.0:
+            # r = F(t_{k-1}) / F(t_k) of F = P e^{lambda (t - t0)}: (P_{k-1} / P_k) e^{-lambda h}
+            ratio = self._weight / weight * math.exp(-self.forgetting * (t - self._time))
+            half_increase = 0.5 * (1.0 - ratio)
+            self.value = [ratio * values[index] + half_increase * (current[index] + last[index])
+                          for index in range(len(values))]
+        else:
+            half_increase = 0.5 * (weight - self._weight)
+            previous = self._weight / weight
+            half_increase /= weight
+            self.value = [previous * values[index]
+                          + half_increase * (current[index] + last[index])
+                          for index in range(len(values))]
         self._weight = weight
+        self._time = t
         return self.value
 
 
@@ -177,9 +199,11 @@ class IvDremEstimator:
                  initial_time: float, adaptation_gain: float,
                  initial_estimate: Sequence[float],
                  lower_bound: Sequence[float] = (-math.inf, -math.inf),
-                 upper_bound: Sequence[float] = (math.inf, math.inf)) -> None:
+                 upper_bound: Sequence[float] = (math.inf, math.inf),
+                 forgetting: float = 0.0) -> None:
         self.window = SlidingWindowIntegral(window)
-        self.averaging = AveragingFilter(averaging_offset, averaging_power, initial_time)
+        self.averaging = AveragingFilter(averaging_offset, averaging_power, initial_time,
+                                         forgetting=forgetting)
         self.adaptation_gain: float = adaptation_gain
         low_mass, low_payload = lower_bound
         high_mass, high_payload = upper_bound

@@ -4,9 +4,11 @@ Identification time: when theta_hat has come to stay near the true [M, m].
 The *identification time* of a run is the first time after which theta_hat stays within
 ``tolerance`` (relative: 2 % for M, 5 % for m by default) of the true theta to the end of the
 run; ``inf`` if theta_hat is outside at the end (it never settled). A sample whose theta_hat
-is NaN (nothing sent yet) counts as outside. With a payload step the true m changes at
-``faults.payload_step_time`` (:func:`true_theta_series`), so an estimate that has not followed
-the step is outside from then on.
+is NaN (nothing sent yet) counts as outside. With payload changes the true m changes at
+``faults.payload_steps`` (:func:`true_theta_series`), so an estimate that has not followed
+a change is outside from then on. The *re-identification time* of a change at t_c is the first
+time after t_c after which theta_hat stays within the tolerance of the new truth until the next
+change or the end, minus t_c (:func:`reidentification_times`).
 """
 
 import math
@@ -43,17 +45,65 @@ def identification_time(t: np.ndarray, theta_hat: np.ndarray, theta_true,
 
 
 def true_theta_series(result) -> np.ndarray:
-    """Return the plant's [M, m] at every sample of ``result`` (after a payload step, new m)."""
-    t = result['t']
-    config = result.config
-    theta = np.tile(np.array(config.crane.theta, dtype=float), (t.size, 1))
-    faults = config.faults
-    if faults.payload_step_factor != 1.0:
-        period = float(t[1] - t[0]) if t.size > 1 else 0.0
-        # The plant steps at the first sample at or after the step time (PlantSimulator).
-        stepped = t >= faults.payload_step_time - 1e-9 * period
-        theta[stepped, 1] *= faults.payload_step_factor
+    """Return the plant's [M, m] at every sample of ``result`` (after a payload change, new m)."""
+    return true_theta_at(result['t'], result.config)
+
+
+def true_theta_at(t: np.ndarray, config) -> np.ndarray:
+    """
+    Return the plant's [M, m] at the sample times ``t`` (``faults.payload_steps`` applied).
+
+    m at a sample is the one the plant integrates over the period that follows it: a change
+    at time s is in from the first sample at or after s (PlantSimulator), the factors
+    multiplying in turn, exactly as the plant does.
+    """
+    times = np.asarray(t, dtype=float)
+    theta = np.tile(np.array(config.crane.theta, dtype=float), (times.size, 1))
+    period = float(times[1] - times[0]) if times.size > 1 else 0.0
+    payload = np.full(times.size, float(config.crane.payload_mass))
+    for time, factor in config.faults.payload_steps:
+        stepped = times >= time - 1e-9 * period
+        payload[stepped] = payload[stepped] * factor
+    theta[:, 1] = payload
     return theta
+
+
+def payload_change_times(result) -> list:
+    """Return the sample times at which the plant's m changes (first sample of each)."""
+    theta = true_theta_series(result)
+    t = result['t']
+    changed = np.flatnonzero(theta[1:, 1] != theta[:-1, 1]) + 1
+    return [float(t[index]) for index in changed]
+
+
+def reidentification_times(t: np.ndarray, theta_hat: np.ndarray, theta_true: np.ndarray,
+                           tolerance: Sequence[float] = IDENTIFICATION_TOLERANCE) -> list:
+    """
+    Return, per change of the true theta, the time theta_hat took to settle on the new one.
+
+    For each change at t_c (a sample where ``theta_true`` differs from the sample before),
+    the first time after which theta_hat stays within ``tolerance`` of the new truth until
+    the next change (or the end), minus t_c; ``inf`` if it is outside at the last sample
+    before the next change. 0 if it is inside throughout (the truth barely changed).
+    """
+    times = np.asarray(t, dtype=float)
+    truth = np.asarray(theta_true, dtype=float)
+    estimate = np.asarray(theta_hat, dtype=float)
+    changes = list(np.flatnonzero(np.any(truth[1:] != truth[:-1], axis=1)) + 1)
+    ends = changes[1:] + [times.size]
+    result = []
+    for start, end in zip(changes, ends):
+        settled = identification_time(times[start:end], estimate[start:end],
+                                      truth[start:end], tolerance)
+        result.append(settled - float(times[start]))
+    return result
+
+
+def result_reidentification_times(
+        result, tolerance: Sequence[float] = IDENTIFICATION_TOLERANCE) -> list:
+    """Re-identification times of a :class:`SimulationResult`, one per payload change."""
+    return reidentification_times(result['t'], result.theta_hat, true_theta_series(result),
+                                  tolerance)
 
 
 def result_identification_time(result,

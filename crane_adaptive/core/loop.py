@@ -44,7 +44,7 @@ from collections import deque
 import math
 from typing import Callable, Sequence
 
-from .config import SafetyParameters
+from .config import RESET_SOURCES, SafetyParameters
 from .control import ControllerOutput, CraneController
 from .filters import HighPassFilter
 from .units import NANOSECONDS, satisfies_assumption_1
@@ -117,6 +117,7 @@ class ControlLoop:
         self.mode: str = IDLE
         self.reason: str = ''
         self.restarts: int = 0
+        self.resets: int = 0  # reset_estimate calls
         self._stop_samples: int = 0
         self._stop_done: bool = False
         self._clear()
@@ -191,14 +192,38 @@ class ControlLoop:
         The time of the stop is not integrated over (the filters restart from the next
         sample), and the estimate is neither lost nor reset to theta_hat(t0).
         """
-        theta = self.last_output.theta_hat if self.last_output is not None \
-            else self.controller.theta_hat
-        self.controller = self.factory(theta)
+        self.controller = self.factory(self.current_theta_hat())
         self.mode = IDLE
         self.reason = ''
         self._stop_samples = 0
         self._stop_done = False
         self._clear()
+
+    def current_theta_hat(self) -> tuple[float, float]:
+        """Return the theta_hat last sent (the controller's own before anything was sent)."""
+        return self.last_output.theta_hat if self.last_output is not None \
+            else self.controller.theta_hat
+
+    def reset_estimate(self, source: str = 'theta_hat') -> tuple[float, float]:
+        """
+        Restart the estimator for a new payload: fresh filters; return the theta_hat it starts at.
+
+        ``source`` 'theta_hat': from the theta_hat last sent; 'initial_estimate': from
+        ``controller.initial_estimate`` (``controller.reset_from``). The controller is rebuilt
+        as by :meth:`resume` (the filters of (3.22) and (3.24), the window (3.25), the
+        averaging (3.26) from F0 at t0, the reference model from the next measured xi:
+        docs/derivation.md, D15), while the loop's own state (set-point, stamps, mode, a stop
+        under way) is kept, so the next sample is computed with the current set-point.
+        """
+        if source not in RESET_SOURCES:
+            raise ValueError(f'reset source {source!r} is not one of {list(RESET_SOURCES)}')
+        if source == 'initial_estimate':
+            self.controller = self.factory(None)
+        else:
+            self.controller = self.factory(self.current_theta_hat())
+        self.last_update_stamp = None
+        self.resets += 1
+        return self.controller.theta_hat
 
     def _send_stop(self, velocity: float) -> ControllerOutput:
         if not self._stop_done:

@@ -29,11 +29,9 @@ def _on_level(result) -> np.ndarray:
 
 def final_true_theta(result) -> np.ndarray:
     """Return the plant's [M, m] at the end of the run (after a payload step, if one came)."""
-    theta = np.array(result.config.crane.theta)
-    faults = result.config.faults
-    if faults.payload_step_factor != 1.0 and result['t'][-1] >= faults.payload_step_time:
-        theta[1] *= faults.payload_step_factor
-    return theta
+    from .identification import true_theta_at
+
+    return true_theta_at(result['t'][-1:], result.config)[0]
 
 
 def hold_phase_cycles(result) -> list:

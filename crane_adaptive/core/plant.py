@@ -33,7 +33,9 @@ class PlantSimulator:
     payload swings past +-90 deg (Assumption 1). ``measurement()`` is what the sensors report
     at t_k: the state with ``faults.noise_std`` white noise on q1 and q2, or None during a
     dropout. At ``faults.payload_step_time`` the payload mass is multiplied by
-    ``faults.payload_step_factor``.
+    ``faults.payload_step_factor``, and at each of ``faults.payload_step_times`` by the
+    factor of the same index of ``faults.payload_step_factors`` (``FaultParameters.payload_steps``;
+    a change takes effect from the first sample at or after its time).
     """
 
     def __init__(self, config: CraneConfig, rate: float) -> None:
@@ -62,9 +64,16 @@ class PlantSimulator:
             commands.appendleft(commands[0] if commands else 0.0)
         self.actuator_limit: float = faults.actuator_limit if faults.actuator_limit > 0.0 \
             else math.inf
-        # The crane is (re)set from the configuration first, so a step already passed is
+        # The crane is (re)set from the configuration first, so the steps already passed are
         # applied again at the next advance.
-        self.mass_stepped: bool = faults.payload_step_factor == 1.0
+        self.payload_steps: tuple = faults.payload_steps
+        self.steps_applied: int = 0
+
+    def payload_step_due(self) -> bool:
+        """Tell whether the next :meth:`advance` changes the payload mass."""
+        steps = self.payload_steps
+        return self.steps_applied < len(steps) and \
+            self.time >= steps[self.steps_applied][0] - 1e-9 * self.period
 
     @property
     def time(self) -> float:
@@ -99,11 +108,13 @@ class PlantSimulator:
         """Send ``force`` to the drive, apply what the drive does over [t_k, t_k + h)."""
         t = self.time
         period = self.period
-        if not self.mass_stepped and t >= self.faults.payload_step_time - 1e-9 * period:
-            self.mass_stepped = True
+        steps = self.payload_steps
+        while self.steps_applied < len(steps) and \
+                t >= steps[self.steps_applied][0] - 1e-9 * period:
             crane = self.plant.crane
             self.plant.crane = replace(
-                crane, payload_mass=crane.payload_mass * self.faults.payload_step_factor)
+                crane, payload_mass=crane.payload_mass * steps[self.steps_applied][1])
+            self.steps_applied += 1
         applied = force
         if self.delay_steps:
             self._commands.append(force)

@@ -39,6 +39,9 @@ class Scenario:
 
 NOISE = {'noise_std': (TROLLEY_NOISE, SWING_NOISE), 'noise_seed': 1.0}
 POSITIONS_ONLY = {'velocity_source': 'filtered_derivative'}
+# Several payload changes after the first identification: lift, move, set down, lift.
+PAYLOAD_CHANGE_TIMES = (800.0, 1600.0, 2400.0)
+PAYLOAD_CHANGE_FACTORS = (1.5, 1.0 / 1.5, 1.5)
 
 SCENARIOS = {scenario.name: scenario for scenario in (
     Scenario('paper', "the paper's Section 4: (4.33)-(4.36)"),
@@ -63,6 +66,11 @@ SCENARIOS = {scenario.name: scenario for scenario in (
              {'faults': {'actuator_limit': 3000.0}, 'safety': {'max_effort': 3000.0}}),
     Scenario('payload_step', 'payload mass +50 % at t = 100 s',
              {'faults': {'payload_step_time': 100.0, 'payload_step_factor': 1.5}}),
+    Scenario('payload_changes', 'lift (m +50 %) at 800 s, move, set down (back to m) at '
+             '1600 s, lift again at 2400 s; 3200 s',
+             {'faults': {'payload_step_times': PAYLOAD_CHANGE_TIMES,
+                         'payload_step_factors': PAYLOAD_CHANGE_FACTORS},
+              'simulation': {'duration': 3200.0}}),
 )}
 
 # The realism set of the safety issue, in the order of docs/robustness.md.

@@ -77,11 +77,16 @@ def simulate(config: CraneConfig, duration: float | None = None, rate: float | N
     started = wallclock.perf_counter()
     x1d = setpoint.value
     force = 0.0
+    # An operator who knows when the payload changes resets the estimate then (D15).
+    reset_at_steps = config.simulation.estimate_reset == 'payload_steps'
+    reset_source = config.controller.reset_from
     output: ControllerOutput | None = None
     for step in range(steps):
         t = simulator.time
         stamp = int(round(t * NANOSECONDS))
         loop.on_reference(x1d)
+        if reset_at_steps and simulator.payload_step_due():
+            loop.reset_estimate(reset_source)
         measured = simulator.measurement()
         sent = loop.on_silence(stamp) if measured is None else \
             loop.on_measurement(stamp, measured)

@@ -192,6 +192,24 @@ class Supervisor:
         self.sending_safe = False
         self.last_valid_time = None
 
+    # -- a new payload -----------------------------------------------------------------
+    def reset_estimate(self, source: str) -> tuple[bool, str]:
+        """
+        Restart the estimator for a known new payload (``~/reset_estimate``); (success, text).
+
+        Refused while stopping or stopped (nothing is being estimated); otherwise the
+        filters restart at the next joint state from ``source``'s theta_hat
+        (:meth:`ControlLoop.reset_estimate`).
+        """
+        loop = self.loop
+        if loop.mode == STOPPING:
+            return False, f'not commanding ({loop.reason}): activate the controller first'
+        before = loop.current_theta_hat()
+        theta = loop.reset_estimate(source)
+        return True, (f'estimator restarted from theta_hat = [{theta[0]:.6g}, {theta[1]:.6g}] '
+                      f'kg ({source}; it was [{before[0]:.6g}, {before[1]:.6g}] kg); fresh '
+                      f'filters from the next joint state')
+
     # -- status ------------------------------------------------------------------------
     def status(self, now: int) -> tuple[int, str]:
         """(level, message): ERROR on a fault or stale input, WARN on dropped samples, else OK."""
@@ -219,5 +237,6 @@ class Supervisor:
         theta = output.theta_hat if output is not None else loop.controller.theta_hat
         return [('samples', str(self.samples)), ('samples_dropped', str(self.refused)),
                 ('mode', loop.mode), ('restarts', str(loop.restarts)),
+                ('estimate_resets', str(loop.resets)),
                 ('last_drop_reason', self.last_reason), ('M_hat', repr(theta[0])),
                 ('m_hat', repr(theta[1]))]

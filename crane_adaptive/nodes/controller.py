@@ -26,6 +26,11 @@ implausible, out of order) is dropped with a throttled warning and changes nothi
 jumping back by ``safety.restart_jump`` or more restart the controller from theta_hat(t0).
 Without velocities in joint_states, set ``safety.velocity_source:=filtered_derivative``.
 
+The service ``~/reset_estimate`` (std_srvs/Trigger) restarts the estimator for a known new
+payload: fresh filters from the current theta_hat (or ``controller.initial_estimate``, by
+``controller.reset_from``), answered with success and the theta_hat it starts from; refused
+(success false, the reason) unless the node is active (docs/derivation.md, D15).
+
 It is a managed node (REP-2002, ``rclpy.lifecycle``): *configure* validates the parameters,
 builds the loop and the subscriptions; *activate* starts commanding; *deactivate* sends the
 safe command (with the brake: brakes the trolley to rest on the measured velocity, then zero),
@@ -47,6 +52,7 @@ from rclpy.lifecycle import LifecycleNode, LifecycleState, TransitionCallbackRet
 from rclpy.task import Future
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64, Float64MultiArray
+from std_srvs.srv import Trigger
 
 from .messages import decode_float64, float64_encoder, JointStateDecoder, labelled_array_encoder
 from .parameters import joint_names_check, NodeParameter, NodeParameters, positive_check
@@ -125,6 +131,8 @@ class ControllerNode(LifecycleNode):
             DiagnosticArray, topics.DIAGNOSTICS, QOS_DEPTH)
         self.diagnostics_timer = self.create_timer(
             self.parameters.values['diagnostics_period'], self._publish_diagnostics)
+        self.reset_service = self.create_service(Trigger, '~/reset_estimate',
+                                                 self._on_reset_estimate)
         if self.parameters.values['autostart']:
             self._autostart()
 
@@ -333,6 +341,24 @@ class ControllerNode(LifecycleNode):
         if decoded is not None:
             self._publish(self.supervisor.on_stamped_reference(decoded[0], decoded[2]))
 
+    def _on_reset_estimate(self, request, response):
+        """~/reset_estimate: the supervisor restarts the estimator, if the node is active."""
+        supervisor = self.supervisor
+        if supervisor is None:
+            response.success, response.message = False, 'not configured: configure and ' \
+                'activate the controller first'
+        elif not self.commanding:
+            response.success, response.message = False, 'inactive: activate the controller ' \
+                'first'
+        else:
+            response.success, response.message = supervisor.reset_estimate(
+                self.parameters.config.controller.reset_from)
+        if response.success:  # (rclpy: one severity per call site)
+            self.get_logger().info(f'reset_estimate: {response.message}')
+        else:
+            self.get_logger().warning(f'reset_estimate refused: {response.message}')
+        return response
+
     # -- outputs -----------------------------------------------------------------------
     def _publish(self, output) -> None:
         """Publish a command the supervisor gave (None: nothing is due)."""
@@ -408,10 +434,11 @@ class ControllerNode(LifecycleNode):
         """Restart the controller from theta_0 on a change of the law, model or gains."""
         if 'joints' in names:
             self._make_codecs()
+        # controller.reset_from is read by ~/reset_estimate when called: no restart for it.
         if self.supervisor is not None and (
                 names & {'controller_kind', 'reference_sync', 'joints'} or
                 any(name.startswith(('crane.', 'controller.', 'safety.', 'simulation.rate'))
-                    for name in names)):
+                    and name != 'controller.reset_from' for name in names)):
             stopping = self.supervisor.stopping
             self.supervisor = self._new_supervisor(config)
             if stopping:

@@ -1,0 +1,301 @@
+"""
+The second half of docs/identification.md: targets, payload changes, the cost of adaptation.
+
+    python -m crane_adaptive.payload_report --family-json docs/identification/evaluate.json
+        [--paper config/paper.yaml] [--tuned config/tuned.yaml] [--seed 1001] [--cranes 20]
+        [--workers N] [--json PATH] [--append docs/identification.md]
+
+Run by ``make identification`` after ``crane-adaptive evaluate`` has written the family part.
+Every figure is measured here, with the runs of :func:`crane_adaptive.evaluate.run_task`:
+
+- the issue's targets: the paper's scenario with the tuned settings (identification time,
+  settled hold error against the oracle), the held-apart family of the evaluate step (median
+  identification time against the paper's settings, cranes diverging or more than 10 % worse
+  in settled hold error than with the paper's settings), and a +50 % payload step after
+  convergence (re-identification with a reset, D15, and with forgetting alone, D14);
+- re-identification after several payload changes (the ``payload_changes`` scenario: lift,
+  move, set down, lift) on the paper's crane and, through :func:`evaluate`, on the family;
+- the control cost of faster adaptation: hold error, swing, force and, with the ``noise``
+  fault, how much of the sensor noise reaches the drive.
+"""
+
+import argparse
+import json
+import math
+from pathlib import Path
+import sys
+from typing import Any, Mapping, Sequence
+
+import numpy as np
+
+from .core.config import CraneConfig, load_config
+from .core.family import load_family
+from .core.scenarios import PAYLOAD_CHANGE_FACTORS, PAYLOAD_CHANGE_TIMES, scenario
+from .evaluate import (
+    _json_safe, apply_overrides, CountProgress, evaluate, load_setting, Runner, RunTask,
+    Setting)
+
+TARGET_IDENTIFICATION = 300.0  # s, the paper's scenario with the tuned settings
+TARGET_HOLD_VS_ORACLE = 1.1
+TARGET_MEDIAN_FACTOR = 0.5  # tuned median identification time <= 0.5 x the paper's
+TARGET_HOLD_VS_PAPER = 1.1  # no crane more than 10 % worse than with the paper's settings
+TARGET_REIDENTIFY_RESET = 300.0  # s after the step, with a reset
+TARGET_REIDENTIFY_FORGETTING = 600.0  # s after the step, forgetting alone
+CLEAN_DURATION = 2000.0
+STEP_TIME = 800.0  # the single +50 % step, after the tuned settings' first identification
+STEP_DURATION = 1600.0
+CHANGES_DURATION = scenario('payload_changes').changes['simulation']['duration']
+RESET = {'simulation.estimate_reset': 'payload_steps'}
+STEP = {'faults.payload_step_time': STEP_TIME, 'faults.payload_step_factor': 1.5}
+CHANGES = {'faults.payload_step_times': list(PAYLOAD_CHANGE_TIMES),
+           'faults.payload_step_factors': list(PAYLOAD_CHANGE_FACTORS)}
+NOISE = {f'faults.{key}': (list(value) if isinstance(value, tuple) else value)
+         for key, value in scenario('noise').changes['faults'].items()}
+
+
+def _seconds(value) -> str:
+    if value is None or (isinstance(value, float) and math.isnan(value)):
+        return '-'
+    return 'never' if math.isinf(value) else f'{value:.0f}'
+
+
+def _number(value, digits: int = 3) -> str:
+    if value is None or not math.isfinite(value):
+        return '-'
+    return f'{value:.{digits}g}'
+
+
+def _mark(ok: bool) -> str:
+    return 'met' if ok else '**not met**'
+
+
+def single_crane_plan(base: CraneConfig, settings: Mapping[str, Mapping[str, Any]],
+                      rate: float) -> list:
+    """
+    Return the runs on the paper's crane: (case, setting name, RunTask).
+
+    Cases: clean (2000 s), noise (2000 s), step (+50 % at 800 s, 1600 s), changes (the
+    payload_changes scenario); each with the oracle beside it.
+    """
+    cases = {'clean': ({}, CLEAN_DURATION), 'noise': (NOISE, CLEAN_DURATION),
+             'step': (STEP, STEP_DURATION), 'changes': (CHANGES, CHANGES_DURATION)}
+    plan = []
+    for case, (changes, duration) in cases.items():
+        for name, overrides in settings.items():
+            if case in ('clean', 'noise') and RESET.items() <= overrides.items():
+                continue  # a reset needs a payload change
+            parameters = apply_overrides(base, {**overrides, **changes}).to_parameters()
+            plan.append((case, name, RunTask((case, name), parameters, 'adaptive', duration,
+                                             rate)))
+        parameters = apply_overrides(base, changes).to_parameters()
+        plan.append((case, 'oracle', RunTask((case, 'oracle'), parameters, 'oracle', duration,
+                                             rate)))
+    return plan
+
+
+def family_targets(family_json: Mapping[str, Any], paper: str, tuned: str) -> dict:
+    """From the evaluate step's JSON: tuned against paper settings, crane by crane."""
+    settings = {setting['name']: setting for setting in family_json['settings']}
+    paper_rows = {row['index']: row for row in settings[paper]['cranes']}
+    worse, diverged, ratios = [], [], []
+    for row in settings[tuned]['cranes']:
+        reference = paper_rows[row['index']]
+        if row['failed']:
+            diverged.append(row['index'])
+            continue
+        if reference['failed'] or not reference['settled_hold_error']:
+            continue
+        ratio = row['settled_hold_error'] / reference['settled_hold_error']
+        ratios.append(ratio)
+        if ratio > TARGET_HOLD_VS_PAPER:
+            worse.append((row['index'], ratio))
+
+    def median(name):
+        value = settings[name]['summary']['identification_time']['median']
+        return math.inf if value is None else value
+    return {'paper_median': median(paper), 'tuned_median': median(tuned),
+            'diverged': diverged, 'worse': worse,
+            'worst_ratio': max(ratios) if ratios else math.nan,
+            'median_ratio': float(np.median(ratios)) if ratios else math.nan,
+            'cranes': len(settings[tuned]['cranes']), 'seed': family_json['seed'],
+            'duration': family_json['duration'],
+            'paper_max_swing': settings[paper]['summary']['max_swing_deg']['max'],
+            'tuned_max_swing': settings[tuned]['summary']['max_swing_deg']['max']}
+
+
+def report(runs: Mapping[tuple, dict], family: dict | None, changes_family, tuned_values,
+           names: Sequence[str]) -> list:
+    """Return the Markdown lines of the report."""
+    tuned = names[1]
+    lines = ['## Targets (issue 11)', '',
+             f'Tuned settings: `config/tuned.yaml` '
+             f'({", ".join(f"`{key} = {value:.4g}`" for key, value in tuned_values.items())}). '
+             f'The paper’s crane is the (4.33)-(4.36) scenario; "within" is 2 % (M) / 5 % (m).',
+             '', '| target | measured | |', '|---|---|---|']
+    clean, oracle = runs[('clean', tuned)], runs[('clean', 'oracle')]
+    ratio = clean['settled_hold_error'] / oracle['settled_hold_error']
+    lines.append(f'| paper’s scenario, tuned: identified in <= {TARGET_IDENTIFICATION:g} s | '
+                 f'{_seconds(clean["identification_time"])} s | '
+                 f'{_mark(clean["identification_time"] <= TARGET_IDENTIFICATION)} |')
+    lines.append(f'| paper’s scenario, tuned: settled hold error <= '
+                 f'{TARGET_HOLD_VS_ORACLE:g} x the oracle’s | {ratio:.3f} x | '
+                 f'{_mark(ratio <= TARGET_HOLD_VS_ORACLE)} |')
+    if family is not None:
+        factor = family['tuned_median'] / family['paper_median'] \
+            if math.isfinite(family['paper_median']) else 0.0
+        lines.append(
+            f'| held-apart family (seed {family["seed"]}, {family["cranes"]} cranes, '
+            f'{family["duration"]:g} s): median identification time <= '
+            f'{TARGET_MEDIAN_FACTOR:g} x the paper settings’ | tuned '
+            f'{_seconds(family["tuned_median"])} s, paper {_seconds(family["paper_median"])} s'
+            f' | {_mark(factor <= TARGET_MEDIAN_FACTOR)} |')
+        worse = ', '.join(f'{index} ({value:.2f} x)' for index, value in family['worse'])
+        lines.append(
+            f'| held-apart family: no crane diverging or > 10 % worse in settled hold error '
+            f'than with the paper’s settings | {len(family["diverged"])} diverged, '
+            f'{len(family["worse"])} worse{": " + worse if worse else ""} (worst '
+            f'{family["worst_ratio"]:.3f} x, median {family["median_ratio"]:.3f} x) | '
+            f'{_mark(not family["diverged"] and not family["worse"])} |')
+    reset = runs[('step', f'{tuned} + reset')]['reidentification_times']
+    plain = runs[('step', tuned)]['reidentification_times']
+    lines.append(f'| +50 % payload step at {STEP_TIME:g} s, tuned, with a reset: back within '
+                 f'in <= {TARGET_REIDENTIFY_RESET:g} s | {_seconds(reset[0])} s | '
+                 f'{_mark(reset[0] <= TARGET_REIDENTIFY_RESET)} |')
+    lines.append(f'| the same step, forgetting alone (no reset): <= '
+                 f'{TARGET_REIDENTIFY_FORGETTING:g} s | {_seconds(plain[0])} s | '
+                 f'{_mark(plain[0] <= TARGET_REIDENTIFY_FORGETTING)} |')
+    lines += ['']
+
+    lines += ['## Re-identification after payload changes', '',
+              f'The paper’s crane. *step*: m x 1.5 at {STEP_TIME:g} s, {STEP_DURATION:g} s. '
+              f'*changes* (the `payload_changes` scenario): lift (m x 1.5) at 800 s, move, set '
+              f'down (back to m) at 1600 s, lift again at 2400 s, {CHANGES_DURATION:g} s. '
+              'Re-identification time: from the change, the first time after which theta_hat '
+              'stays within 2 % / 5 % of the new truth until the next change or the end '
+              '("never": outside then). "+ reset": `simulation.estimate_reset: payload_steps`, '
+              'the estimator reset at each change as an operator calling `~/reset_estimate` '
+              'would (D15); otherwise only the averaging (forgetting, D14) follows the change.',
+              '', '| setting | step: re-identified after [s] | changes: after each [s] | '
+              'changes: hold err / oracle | changes: max swing [deg] |', '|---|---|---|---|---|']
+    changes_oracle = runs[('changes', 'oracle')]
+    for name in names:
+        step, changes = runs[('step', name)], runs[('changes', name)]
+        lines.append(
+            f'| {name} | {", ".join(_seconds(value) for value in step["reidentification_times"])}'
+            f' | {", ".join(_seconds(value) for value in changes["reidentification_times"])} | '
+            f'{_number(changes["settled_hold_error"] / changes_oracle["settled_hold_error"])} | '
+            f'{_number(changes["max_swing_deg"])} |')
+    lines += ['']
+    if changes_family is not None:
+        lines += [f'The same changes on {len(changes_family.accepted)} cranes of the held-apart '
+                  f'family seed {changes_family.seed} (`crane-adaptive evaluate`, '
+                  f'{changes_family.duration:g} s; the changes multiply each crane’s drawn m). '
+                  'Per crane the slowest of its three re-identifications:', '',
+                  '| setting | median [s] | p90 [s] | max [s] | never | hold err / oracle '
+                  'median | max | max swing [deg] | failures |', '|---|---|---|---|---|---|---|'
+                  '---|---|']
+        from .evaluate import distribution
+        for setting in changes_family.settings:
+            slowest = [max(row['reidentification_times']) if row['reidentification_times']
+                       else math.inf for row in setting['cranes']]
+            spread = distribution(slowest)
+            summary = setting['summary']
+            lines.append(
+                f'| {setting["name"]} | {_seconds(spread["median"])} | '
+                f'{_seconds(spread["p90"])} | {_seconds(spread["max"])} | {spread["inf"]} | '
+                f'{_number(summary["hold_error_ratio"]["median"])} | '
+                f'{_number(summary["hold_error_ratio"]["max"])} | '
+                f'{_number(summary["max_swing_deg"]["max"])} | {summary["failures"]} |')
+        lines += ['']
+
+    lines += ['## The control cost of faster adaptation', '',
+              f'The paper’s crane, {CLEAN_DURATION:g} s, without and with the `noise` fault '
+              '(5 mm on q1, 0.5 deg on q2, white). Hold error: settled, over the last 20 % of '
+              'the run. Force variation: the rms of the command’s change from one sample to '
+              'the next over the same stretch, how much of the sensor noise reaches the drive.',
+              '', '| case | setting | identified [s] | hold err [m] | / oracle | max swing '
+              '[deg] | max abs tau [N] | rms tau [N] | force variation [N] |',
+              '|---|---|---|---|---|---|---|---|---|']
+    for case in ('clean', 'noise'):
+        reference = runs[(case, 'oracle')]
+        for name in [*names, 'oracle']:
+            if (case, name) not in runs:
+                continue
+            row = runs[(case, name)]
+            lines.append(
+                f'| {case} | {name} | '
+                f'{_seconds(row["identification_time"]) if name != "oracle" else "-"} | '
+                f'{_number(row["settled_hold_error"])} | '
+                f'{_number(row["settled_hold_error"] / reference["settled_hold_error"])} | '
+                f'{_number(row["max_swing_deg"])} | {_number(row["max_force"], 4)} | '
+                f'{_number(row["rms_force"], 4)} | {_number(row["settled_force_variation"])} |')
+    if family is not None:
+        lines += ['', f'On the held-apart family the largest swing is '
+                      f'{family["tuned_max_swing"]:.1f} deg with the tuned settings and '
+                      f'{family["paper_max_swing"]:.1f} deg with the paper’s.']
+    lines += ['']
+    return lines
+
+
+def main(argv=None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[1])
+    parser.add_argument('--family-json', type=Path, default=None,
+                        help="crane-adaptive evaluate's JSON of the paper and tuned settings")
+    parser.add_argument('--paper', type=Path, default=Path('config/paper.yaml'))
+    parser.add_argument('--tuned', type=Path, default=Path('config/tuned.yaml'))
+    parser.add_argument('--family', type=Path, default=None, help='family ranges file')
+    parser.add_argument('--seed', type=int, default=1001)
+    parser.add_argument('--cranes', type=int, default=20,
+                        help='cranes of the family run with the payload changes (0: none)')
+    parser.add_argument('--workers', type=int, default=None)
+    parser.add_argument('--json', type=Path, default=None)
+    parser.add_argument('--append', type=Path, default=None,
+                        help='Markdown file to append the report to (else stdout)')
+    arguments = parser.parse_args(argv)
+    base = load_config(arguments.paper)
+    paper, tuned = arguments.paper.stem, arguments.tuned.stem
+    tuned_values = dict(load_setting(arguments.tuned).overrides)
+    settings = {paper: {}, f'{paper} + reset': dict(RESET), tuned: tuned_values,
+                f'{tuned} + reset': {**tuned_values, **RESET}}
+    names = [paper, tuned, f'{paper} + reset', f'{tuned} + reset']
+    rate = base.simulation.rate
+    plan = single_crane_plan(base, settings, rate)
+    with Runner('pool', arguments.workers) as runner:
+        sys.stderr.write(f'payload report: {len(plan)} runs on the paper’s crane, '
+                         f'{runner.describe()}\n')
+        results = runner.run([task for _, _, task in plan], CountProgress(sys.stderr))
+        runs = {(case, name): result for (case, name, _), result in zip(plan, results)}
+        changes_family = None
+        if arguments.cranes > 0:
+            family_settings = [Setting(name, {**overrides, **CHANGES})
+                               for name, overrides in settings.items()
+                               if name in (paper, tuned, f'{tuned} + reset')]
+            sys.stderr.write(f'payload report: {arguments.cranes} cranes of family seed '
+                             f'{arguments.seed} with the payload changes\n')
+            changes_family = evaluate(load_family(arguments.family), base, family_settings,
+                                      arguments.seed, arguments.cranes, CHANGES_DURATION, rate,
+                                      runner, CountProgress(sys.stderr))
+    family = None
+    if arguments.family_json is not None:
+        family = family_targets(json.loads(arguments.family_json.read_text()), paper, tuned)
+    lines = report(runs, family, changes_family, tuned_values, names)
+    text = '\n'.join(lines)
+    if arguments.append is not None:
+        with open(arguments.append, 'a', encoding='utf-8') as stream:
+            stream.write('\n' + text + '\n')
+    else:
+        sys.stdout.write(text + '\n')
+    if arguments.json is not None:
+        arguments.json.parent.mkdir(parents=True, exist_ok=True)
+        document = {'runs': [{'case': case, 'setting': name, **result}
+                             for (case, name), result in runs.items()],
+                    'family_targets': family,
+                    'payload_changes_family': changes_family.to_json()
+                    if changes_family is not None else None}
+        arguments.json.write_text(json.dumps(_json_safe(document), indent=2) + '\n',
+                                  encoding='utf-8')
+    return 0
+
+
+if __name__ == '__main__':
+    sys.exit(main())
