@@ -59,6 +59,11 @@ def _seconds(value) -> str:
     return 'never' if math.isinf(value) else f'{value:.0f}'
 
 
+def _with_unit(value) -> str:
+    text = _seconds(value)
+    return text if text in ('never', '-') else f'{text} s'
+
+
 def _number(value, digits: int = 3) -> str:
     if value is None or not math.isfinite(value):
         return '-'
@@ -108,7 +113,8 @@ def family_targets(family_json: Mapping[str, Any], paper: str, tuned: str) -> di
         ratio = row['settled_hold_error'] / reference['settled_hold_error']
         ratios.append(ratio)
         if ratio > TARGET_HOLD_VS_PAPER:
-            worse.append((row['index'], ratio))
+            worse.append((row['index'], ratio, row.get('hold_error_ratio', math.nan),
+                          reference.get('hold_error_ratio', math.nan)))
 
     def median(name):
         value = settings[name]['summary']['identification_time']['median']
@@ -135,7 +141,7 @@ def report(runs: Mapping[tuple, dict], family: dict | None, changes_family, tune
     clean, oracle = runs[('clean', tuned)], runs[('clean', 'oracle')]
     ratio = clean['settled_hold_error'] / oracle['settled_hold_error']
     lines.append(f'| paper’s scenario, tuned: identified in <= {TARGET_IDENTIFICATION:g} s | '
-                 f'{_seconds(clean["identification_time"])} s | '
+                 f'{_with_unit(clean["identification_time"])} | '
                  f'{_mark(clean["identification_time"] <= TARGET_IDENTIFICATION)} |')
     lines.append(f'| paper’s scenario, tuned: settled hold error <= '
                  f'{TARGET_HOLD_VS_ORACLE:g} x the oracle’s | {ratio:.3f} x | '
@@ -147,24 +153,40 @@ def report(runs: Mapping[tuple, dict], family: dict | None, changes_family, tune
             f'| held-apart family (seed {family["seed"]}, {family["cranes"]} cranes, '
             f'{family["duration"]:g} s): median identification time <= '
             f'{TARGET_MEDIAN_FACTOR:g} x the paper settings’ | tuned '
-            f'{_seconds(family["tuned_median"])} s, paper {_seconds(family["paper_median"])} s'
+            f'{_with_unit(family["tuned_median"])}, paper {_with_unit(family["paper_median"])}'
             f' | {_mark(factor <= TARGET_MEDIAN_FACTOR)} |')
-        worse = ', '.join(f'{index} ({value:.2f} x)' for index, value in family['worse'])
+        worse = ', '.join(f'{index} ({value:.2f} x; tuned / its oracle {_number(versus)} x, '
+                          f'paper / its oracle {_number(paper_versus)} x)'
+                          for index, value, versus, paper_versus in family['worse'])
         lines.append(
             f'| held-apart family: no crane diverging or > 10 % worse in settled hold error '
             f'than with the paper’s settings | {len(family["diverged"])} diverged, '
             f'{len(family["worse"])} worse{": " + worse if worse else ""} (worst '
             f'{family["worst_ratio"]:.3f} x, median {family["median_ratio"]:.3f} x) | '
             f'{_mark(not family["diverged"] and not family["worse"])} |')
+        lucky = [entry for entry in family['worse']
+                 if entry[3] < 1.0 and entry[2] <= TARGET_HOLD_VS_PAPER]
+        if lucky:
+            note = (f'On {len(lucky)} of the {len(family["worse"])} cranes worse than with the '
+                    f'paper’s settings ({", ".join(str(entry[0]) for entry in lucky)}), the '
+                    f'paper’s settings, which have not identified theta there, hold *better* '
+                    f'than the oracle of the same settings (the true theta), and the tuned '
+                    f'settings hold within {TARGET_HOLD_VS_PAPER:g} x their oracle: an '
+                    f'estimator that identifies theta holds like the oracle and cannot meet '
+                    f'this target on them.')
+        else:
+            note = ''
+    else:
+        note = ''
     reset = runs[('step', f'{tuned} + reset')]['reidentification_times']
     plain = runs[('step', tuned)]['reidentification_times']
     lines.append(f'| +50 % payload step at {STEP_TIME:g} s, tuned, with a reset: back within '
-                 f'in <= {TARGET_REIDENTIFY_RESET:g} s | {_seconds(reset[0])} s | '
+                 f'2 % / 5 % in <= {TARGET_REIDENTIFY_RESET:g} s | {_with_unit(reset[0])} | '
                  f'{_mark(reset[0] <= TARGET_REIDENTIFY_RESET)} |')
     lines.append(f'| the same step, forgetting alone (no reset): <= '
-                 f'{TARGET_REIDENTIFY_FORGETTING:g} s | {_seconds(plain[0])} s | '
+                 f'{TARGET_REIDENTIFY_FORGETTING:g} s | {_with_unit(plain[0])} | '
                  f'{_mark(plain[0] <= TARGET_REIDENTIFY_FORGETTING)} |')
-    lines += ['']
+    lines += ['', note, ''] if note else ['']
 
     lines += ['## Re-identification after payload changes', '',
               f'The paper’s crane. *step*: m x 1.5 at {STEP_TIME:g} s, {STEP_DURATION:g} s. '

@@ -232,6 +232,9 @@ def test_a_reset_restarts_the_filters_from_the_chosen_theta_hat_and_keeps_the_lo
     assert started == pytest.approx(tuple(expected), rel=1e-12) and loop.resets == 1
     fresh = loop.controller
     assert fresh is not old and fresh.time is None and fresh.estimator.averaging.value == [0.0] * 6
+    assert fresh.estimator is not old.estimator and fresh.instrument is not old.instrument
+    # The (3.22) filters of the measured state and the applied force go on (D15).
+    assert fresh.regressor is old.regressor and fresh.command_filter is old.command_filter
     assert loop.setpoint == 10.0 and loop.mode == 'running' and loop.restarts == 0
     stamp = int(round(simulator.time * NANOSECONDS))
     loop.on_reference(10.0)
@@ -254,6 +257,14 @@ def test_the_reset_schedule_resets_at_the_payload_changes_only(paper_config):
     step = int(round(400.0 * 100))
     assert np.array_equal(without.log[:step], with_reset.log[:step])  # the same until then
     assert with_reset.theta_hat[step] == pytest.approx(with_reset.theta_hat[step - 1])
+    # The command does not jump at the reset: the same force at the reset sample (the same
+    # varphi and z; theta_hat short of one gradient step), and little difference in the
+    # second after it, while the held force is about 500 N (a restart of the (3.22) filters
+    # too would drop z to 0 there).
+    assert with_reset['force'][step] == pytest.approx(without['force'][step], rel=1e-6)
+    assert abs(without['force'][step]) > 300.0
+    assert np.abs(with_reset['force'][step:step + 100] - without['force'][step:step + 100]).max() \
+        < 0.1 * abs(without['force'][step])
     assert not np.array_equal(without.log[step + 1:], with_reset.log[step + 1:])
     # The paper's averaging has all but stopped by 400 s (F'/F = 2/t): without a reset m_hat
     # follows slowly; with fresh filters it settles on the new payload within 300 s.
@@ -266,3 +277,28 @@ def test_the_payload_changes_scenario_lifts_sets_down_and_lifts_again():
     config = scenario('payload_changes').config()
     assert config.faults.payload_steps == ((800.0, 1.5), (1600.0, 1.0 / 1.5), (2400.0, 1.5))
     assert config.simulation.duration == 3200.0
+
+
+def test_the_report_compares_the_tuned_settings_with_the_papers_crane_by_crane():
+    from crane_adaptive.payload_report import family_targets
+
+    def crane(index, hold, failed=False, versus_oracle=1.0):
+        return {'index': index, 'settled_hold_error': hold, 'failed': failed,
+                'hold_error_ratio': versus_oracle}
+
+    def setting(name, cranes, median, swing):
+        return {'name': name, 'cranes': cranes,
+                'summary': {'identification_time': {'median': median},
+                            'max_swing_deg': {'max': swing}}}
+    document = {'seed': 1001, 'duration': 2000.0, 'settings': [
+        setting('paper', [crane(0, 0.10), crane(1, 0.20, versus_oracle=0.8), crane(2, 0.30),
+                          crane(3, 0.1, True)],
+                None, 9.0),  # None: JSON for never (inf)
+        setting('tuned', [crane(0, 0.105), crane(1, 0.25), crane(2, 0.1, True),
+                          crane(3, 0.5)], 400.0, 20.0)]}
+    targets = family_targets(document, 'paper', 'tuned')
+    assert targets['paper_median'] == math.inf and targets['tuned_median'] == 400.0
+    assert targets['diverged'] == [2]  # crane 3: the paper's run failed, not compared
+    # crane 1: 1.25 x the paper's, 1.0 x its own oracle, where the paper's is 0.8 x its oracle
+    assert targets['worse'] == [(1, pytest.approx(1.25), 1.0, 0.8)]
+    assert targets['worst_ratio'] == pytest.approx(1.25)

@@ -112,6 +112,8 @@ class CraneController:
         self.time: float | None = None
         self.last_force: float = 0.0
         self.last_output: ControllerOutput | None = None
+        # The (3.22) filters were taken over from a running controller (continue_regression).
+        self.continuing: bool = False
         mass, payload = controller.initial_estimate
         # The theta of a law without adaptation (theta_hat(t0) unless a subclass sets another).
         self.theta: tuple[float, float] = (float(mass), float(payload))
@@ -129,7 +131,8 @@ class CraneController:
         if time is None:
             self.time = self.initial_time
             self.reference_model.reset(xi)
-            z = self.command_filter.output
+            z = self.command_filter.update(self.last_force, dt) if self.continuing \
+                else self.command_filter.output
         else:
             self.time = time + dt
             z = self.command_filter.update(self.last_force, dt)
@@ -139,6 +142,19 @@ class CraneController:
     def update(self, x: State, setpoint: float, dt: float) -> ControllerOutput:
         """Take one (valid) sample: measured x, set-point x_1d, sample period; return tau."""
         raise NotImplementedError
+
+    def continue_regression(self, other: 'CraneController') -> None:
+        """
+        Take over the filters of (3.22) (varphi, z) and the force held from ``other``.
+
+        They filter the measured state and the applied force and do not depend on theta, so
+        an estimator reset (docs/derivation.md, D15) keeps them: the law's disturbance
+        estimate phi^T theta_hat - z, and so the command, does not jump at the reset.
+        """
+        self.regressor = other.regressor
+        self.command_filter = other.command_filter
+        self.last_force = other.last_force
+        self.continuing = True
 
     def saturate(self, force: float) -> float:
         """Clip ``force`` to [-max_effort, max_effort]."""

@@ -210,20 +210,22 @@ class ControlLoop:
 
         ``source`` 'theta_hat': from the theta_hat last sent; 'initial_estimate': from
         ``controller.initial_estimate`` (``controller.reset_from``). The controller is rebuilt
-        as by :meth:`resume` (the filters of (3.22) and (3.24), the window (3.25), the
-        averaging (3.26) from F0 at t0, the reference model from the next measured xi:
-        docs/derivation.md, D15), while the loop's own state (set-point, stamps, mode, a stop
-        under way) is kept, so the next sample is computed with the current set-point.
+        as by :meth:`resume` (the instrument filter (3.24), the window (3.25), the averaging
+        (3.26) from F0 on a clock restarted at t0, the reference model from the next measured
+        xi: docs/derivation.md, D15), except for the filters of (3.22) of the measured state
+        and the applied force, which do not depend on theta and are kept
+        (:meth:`CraneController.continue_regression`), so the command does not jump. The
+        loop's own state (set-point, stamps, mode, a stop under way) is kept too.
         """
         if source not in RESET_SOURCES:
             raise ValueError(f'reset source {source!r} is not one of {list(RESET_SOURCES)}')
-        if source == 'initial_estimate':
-            self.controller = self.factory(None)
-        else:
-            self.controller = self.factory(self.current_theta_hat())
-        self.last_update_stamp = None
+        old = self.controller
+        fresh = self.factory(None if source == 'initial_estimate' else self.current_theta_hat())
+        if old.time is not None:  # it ran: its (3.22) filters are those of the applied force
+            fresh.continue_regression(old)
+        self.controller = fresh
         self.resets += 1
-        return self.controller.theta_hat
+        return fresh.theta_hat
 
     def _send_stop(self, velocity: float) -> ControllerOutput:
         if not self._stop_done:
