@@ -95,7 +95,18 @@ def single_crane_plan(base: CraneConfig, settings: Mapping[str, Mapping[str, Any
         parameters = apply_overrides(base, changes).to_parameters()
         plan.append((case, 'oracle', RunTask((case, 'oracle'), parameters, 'oracle', duration,
                                              rate)))
+        if case in ('clean', 'noise'):  # the oracle with each setting's own filter gain too
+            for name, overrides in settings.items():
+                if overrides and not RESET.items() <= overrides.items():
+                    parameters = apply_overrides(base, {**overrides, **changes}).to_parameters()
+                    plan.append((case, f'oracle ({name})', RunTask(
+                        (case, f'oracle ({name})'), parameters, 'oracle', duration, rate)))
     return plan
+
+
+def own_oracle(runs: Mapping[tuple, dict], case: str, name: str) -> dict:
+    """Return the oracle run with the settings of ``name`` (the base's for the base)."""
+    return runs.get((case, f'oracle ({name})'), runs[(case, 'oracle')])
 
 
 def family_targets(family_json: Mapping[str, Any], paper: str, tuned: str) -> dict:
@@ -138,13 +149,15 @@ def report(runs: Mapping[tuple, dict], family: dict | None, changes_family, tune
              f'({", ".join(f"`{key} = {value:.4g}`" for key, value in tuned_values.items())}). '
              f'The paper’s crane is the (4.33)-(4.36) scenario; "within" is 2 % (M) / 5 % (m).',
              '', '| target | measured | |', '|---|---|---|']
-    clean, oracle = runs[('clean', tuned)], runs[('clean', 'oracle')]
+    clean, oracle = runs[('clean', tuned)], own_oracle(runs, 'clean', tuned)
     ratio = clean['settled_hold_error'] / oracle['settled_hold_error']
+    versus_paper = clean['settled_hold_error'] / runs[('clean', 'oracle')]['settled_hold_error']
     lines.append(f'| paper’s scenario, tuned: identified in <= {TARGET_IDENTIFICATION:g} s | '
                  f'{_with_unit(clean["identification_time"])} | '
                  f'{_mark(clean["identification_time"] <= TARGET_IDENTIFICATION)} |')
     lines.append(f'| paper’s scenario, tuned: settled hold error <= '
-                 f'{TARGET_HOLD_VS_ORACLE:g} x the oracle’s | {ratio:.3f} x | '
+                 f'{TARGET_HOLD_VS_ORACLE:g} x the oracle’s (with the tuned filter gain; '
+                 f'{_number(versus_paper)} x the paper settings’ oracle) | {ratio:.4f} x | '
                  f'{_mark(ratio <= TARGET_HOLD_VS_ORACLE)} |')
     if family is not None:
         factor = family['tuned_median'] / family['paper_median'] \
@@ -198,7 +211,8 @@ def report(runs: Mapping[tuple, dict], family: dict | None, changes_family, tune
               'the estimator reset at each change as an operator calling `~/reset_estimate` '
               'would (D15); otherwise only the averaging (forgetting, D14) follows the change.',
               '', '| setting | step: re-identified after [s] | changes: after each [s] | '
-              'changes: hold err / oracle | changes: max swing [deg] |', '|---|---|---|---|---|']
+              'changes: hold err / oracle (paper’s k) | changes: max swing [deg] |',
+              '|---|---|---|---|---|']
     changes_oracle = runs[('changes', 'oracle')]
     for name in names:
         step, changes = runs[('step', name)], runs[('changes', name)]
@@ -234,19 +248,23 @@ def report(runs: Mapping[tuple, dict], family: dict | None, changes_family, tune
               f'The paper’s crane, {CLEAN_DURATION:g} s, without and with the `noise` fault '
               '(5 mm on q1, 0.5 deg on q2, white). Hold error: settled, over the last 20 % of '
               'the run. Force variation: the rms of the command’s change from one sample to '
-              'the next over the same stretch, how much of the sensor noise reaches the drive.',
+              'the next over the same stretch, how much of the sensor noise reaches the drive. '
+              '"/ oracle": against the oracle with the same settings (the filter gain k of '
+              '(3.22) differs); "oracle": with the paper’s.',
               '', '| case | setting | identified [s] | hold err [m] | / oracle | max swing '
               '[deg] | max abs tau [N] | rms tau [N] | force variation [N] |',
               '|---|---|---|---|---|---|---|---|---|']
     for case in ('clean', 'noise'):
-        reference = runs[(case, 'oracle')]
-        for name in [*names, 'oracle']:
+        oracles = [name for (kind, name) in runs if kind == case and name.startswith('oracle')]
+        for name in [*names, *oracles]:
             if (case, name) not in runs:
                 continue
             row = runs[(case, name)]
+            reference = runs[(case, name)] if name.startswith('oracle') \
+                else own_oracle(runs, case, name)
             lines.append(
                 f'| {case} | {name} | '
-                f'{_seconds(row["identification_time"]) if name != "oracle" else "-"} | '
+                f'{"-" if name.startswith("oracle") else _seconds(row["identification_time"])} | '
                 f'{_number(row["settled_hold_error"])} | '
                 f'{_number(row["settled_hold_error"] / reference["settled_hold_error"])} | '
                 f'{_number(row["max_swing_deg"])} | {_number(row["max_force"], 4)} | '
