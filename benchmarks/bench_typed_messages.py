@@ -29,7 +29,7 @@ import tempfile
 
 ROOT = Path(__file__).resolve().parents[1]
 PATCH = Path(__file__).with_name('typed_nodes.patch')
-RUN_ONE = '''
+RUN_ONE = """
 import json, sys
 from pathlib import Path
 from crane_adaptive.nodes.bringup import Bringup
@@ -49,7 +49,7 @@ finally:
     bringup.close()
     rclpy.try_shutdown(context=context)
 print(json.dumps(result))
-'''
+"""
 
 
 def typed_copy(folder: Path) -> Path:

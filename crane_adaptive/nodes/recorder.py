@@ -78,9 +78,9 @@ class Recording:
     Messages are written in batches of BATCH (one call into the writer each): in the demo's
     loop a message written at once cost 7.5 us, 3.9 us outside the loop (cold caches between
     DDS callbacks), and batching cut what recording adds to the 200 s demo from 1.5-1.8 s to
-    1.0-1.4 s (three runs each). The library's writer holds a chunk (1 MB, about 7,000 messages) in memory anyway,
-    so a batch loses nothing that a kill would not; :meth:`close` writes the rest. Thread-safe
-    (multi-threaded executors).
+    1.0-1.4 s (three runs each). The library's writer holds a chunk (1 MB, about 7,000
+    messages) in memory anyway, so a batch loses nothing that a kill would not; :meth:`close`
+    writes the rest. Thread-safe (multi-threaded executors).
     """
 
     def __init__(self, now: Callable[[], int], path) -> None:
