@@ -267,3 +267,68 @@ def test_every_process_exits_cleanly_whatever_the_signal(ros_context, tmp_path,
             failures.append(f'trial {trial}: no recording at {record}')
     record_property('trials', (f'clean exit, {pattern}', TRIALS, len(failures)))
     assert not failures, '\n'.join(failures)
+
+
+# -- a teardown that hangs ------------------------------------------------------------------
+
+class _Node:
+    def __init__(self, name: str, log: list, release=None, failure=None) -> None:
+        self.name, self.log, self.release, self.failure = name, log, release, failure
+
+    def destroy_node(self) -> None:
+        if self.release is not None:
+            self.release.wait()
+        if self.failure is not None:
+            raise self.failure
+        self.log.append(self.name)
+
+
+def test_destroy_within_destroys_in_order_raises_here_and_gives_up_on_a_hang():
+    import threading
+
+    from crane_adaptive.nodes.runtime import destroy_within
+
+    log: list = []
+    assert destroy_within([_Node('a', log), _Node('b', log)], 5.0) and log == ['a', 'b']
+    with pytest.raises(RuntimeError, match='rcl'):
+        destroy_within([_Node('c', log, failure=RuntimeError('rcl said no'))], 5.0)
+    release = threading.Event()
+    started = time.monotonic()
+    assert not destroy_within([_Node('stuck', log, release=release), _Node('d', log)], 0.3)
+    assert 0.3 <= time.monotonic() - started < 2.0 and 'd' not in log
+    release.set()
+
+
+HANGING_NODE = """
+import sys, threading
+from crane_adaptive.nodes.signals import install_stop_signals
+signals = install_stop_signals()
+from rclpy.node import Node
+from crane_adaptive.nodes.runtime import run_nodes
+
+class HangingNode(Node):
+    def __init__(self):
+        super().__init__('hanging_teardown')
+        print('ready', flush=True)
+
+    def destroy_node(self):
+        threading.Event().wait()  # as rclpy waiting for ever on an entity in use
+
+sys.exit(run_nodes([HangingNode], signals=signals))
+"""
+
+
+def test_a_process_whose_teardown_hangs_still_ends_cleanly_on_sigint():
+    """run_nodes gives up on a node destruction that hangs: exit status 0 within the limit."""
+    import sys
+
+    from crane_adaptive.nodes.runtime import DESTROY_LIMIT
+
+    process = start([sys.executable, '-c', HANGING_NODE])
+    assert process.stdout.readline().strip() == 'ready'
+    started = time.monotonic()
+    process.send_signal(signal.SIGINT)
+    status, output = finish(process, timeout=DESTROY_LIMIT + 10.0)
+    assert time.monotonic() - started < DESTROY_LIMIT + 3.0
+    assert not problems('hanging', status, output)
+    assert f'within {DESTROY_LIMIT:g} s; ending the process without waiting' in output

@@ -22,6 +22,7 @@ DEFAULT_EXECUTOR = 'events'
 SPIN_SLICE = 0.1  # s: the longest a stop signal waits to be seen by an idle spin
 STOP_CHECK_PERIOD = 0.05  # s: the same for a spin that is never idle
 QOS_DEPTH = 10  # the history depth of the nodes' publishers and subscriptions
+DESTROY_LIMIT = 2.0  # s: the longest run_nodes waits for rclpy to destroy the nodes
 
 
 def apply_network_defaults() -> None:
@@ -278,10 +279,44 @@ def run_nodes(factories: Sequence[Callable], args: Optional[list] = None,
             for node in nodes:
                 executor.remove_node(node)
             executor.shutdown(timeout_sec=1.0)
-        for node in nodes:
-            node.destroy_node()
+        if not destroy_within(nodes, DESTROY_LIMIT):
+            # rclpy's teardown can wait for ever on an entity still marked in use (1 trial in
+            # about 200 of test_stop_processes, in Node.destroy_node of the reference node). The
+            # safe command is out and acknowledged, a recording is closed: end the process.
+            print(f'crane_adaptive: the nodes did not finish destroying their DDS entities '
+                  f'within {DESTROY_LIMIT:g} s; ending the process without waiting',
+                  file=sys.stderr, flush=True)
+            sys.stdout.flush()
+            os._exit(status)
         rclpy.try_shutdown()
     return status
+
+
+def destroy_within(nodes: Sequence, seconds: float) -> bool:
+    """
+    Destroy ``nodes`` in order on a thread of its own; return False if not done in ``seconds``.
+
+    An exception from ``destroy_node`` is raised here, in the caller's thread.
+    """
+    import threading
+
+    failure: list = []
+
+    def destroy() -> None:
+        try:
+            for node in nodes:
+                node.destroy_node()
+        except BaseException as error:  # re-raised in the caller's thread
+            failure.append(error)
+
+    worker = threading.Thread(target=destroy, name='destroy_nodes', daemon=True)
+    worker.start()
+    worker.join(seconds)
+    if worker.is_alive():
+        return False
+    if failure:
+        raise failure[0]
+    return True
 
 
 def _spin_for(executor, context, seconds: float) -> None:
