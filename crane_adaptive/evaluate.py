@@ -276,7 +276,7 @@ class Evaluation:
 
     def to_json(self) -> dict:
         """Return a JSON-safe dict (inf and NaN become null)."""
-        return _json_safe({
+        return json_safe({
             'seed': self.seed, 'duration': self.duration, 'rate': self.rate,
             'family': self.family.to_mapping(), 'backend': self.backend,
             'wall_time_s': self.wall_time, 'cranes': len(self.accepted),
@@ -286,13 +286,14 @@ class Evaluation:
         })
 
 
-def _json_safe(value):
+def json_safe(value):
+    """Return ``value`` with non-finite floats as None, recursively (JSON has no inf)."""
     if isinstance(value, float):
         return value if math.isfinite(value) else None
     if isinstance(value, Mapping):
-        return {key: _json_safe(item) for key, item in value.items()}
+        return {key: json_safe(item) for key, item in value.items()}
     if isinstance(value, (list, tuple)):
-        return [_json_safe(item) for item in value]
+        return [json_safe(item) for item in value]
     return value
 
 
@@ -399,13 +400,15 @@ class CountProgress:
         self.stream.flush()
 
 
-def _seconds(value: float) -> str:
+def format_seconds(value: float) -> str:
+    """Format a time in s for the tables: '-' if missing, 'never' if infinite."""
     if value is None or (isinstance(value, float) and math.isnan(value)):
         return '-'
     return 'never' if math.isinf(value) else f'{value:.0f}'
 
 
-def _number(value: float, digits: int = 3) -> str:
+def format_number(value: float, digits: int = 3) -> str:
+    """Format a number with ``digits`` significant digits, '-' if missing or not finite."""
     if value is None or not math.isfinite(value):
         return '-'
     return f'{value:.{digits}g}'
@@ -422,10 +425,11 @@ def crane_table(setting: Mapping[str, Any]) -> str:
         rows.append(
             f'| {row["index"]} | {drawn["crane.trolley_mass"]:.0f} | '
             f'{drawn["crane.payload_mass"]:.0f} | {drawn["crane.cable_length"]:.2f} | '
-            f'{_seconds(row["identification_time"])} | {_number(row["settled_hold_error"])} | '
-            f'{_number(row["oracle_settled_hold_error"])} | '
-            f'{_number(row["hold_error_ratio"])} | {_number(row["max_swing_deg"])} | '
-            f'{_number(row["max_force"], 4)} | {row["failure"] or ""} |')
+            f'{format_seconds(row["identification_time"])} | '
+            f'{format_number(row["settled_hold_error"])} | '
+            f'{format_number(row["oracle_settled_hold_error"])} | '
+            f'{format_number(row["hold_error_ratio"])} | {format_number(row["max_swing_deg"])} | '
+            f'{format_number(row["max_force"], 4)} | {row["failure"] or ""} |')
     return '\n'.join(rows)
 
 
@@ -439,10 +443,11 @@ def summary_table(settings: Sequence[Mapping[str, Any]]) -> str:
         ident = summary['identification_time']
         ratio = summary['hold_error_ratio']
         rows.append(
-            f'| {setting["name"]} | {ident["count"]} | {_seconds(ident["median"])} | '
-            f'{_seconds(ident["p90"])} | {ident["inf"]} | {_number(ratio["median"])} | '
-            f'{_number(ratio["max"])} | {_number(summary["max_swing_deg"]["max"])} | '
-            f'{_number(summary["max_force"]["max"], 4)} | {summary["failures"]} |')
+            f'| {setting["name"]} | {ident["count"]} | {format_seconds(ident["median"])} | '
+            f'{format_seconds(ident["p90"])} | {ident["inf"]} | '
+            f'{format_number(ratio["median"])} | '
+            f'{format_number(ratio["max"])} | {format_number(summary["max_swing_deg"]["max"])} | '
+            f'{format_number(summary["max_force"]["max"], 4)} | {summary["failures"]} |')
     return '\n'.join(rows)
 
 

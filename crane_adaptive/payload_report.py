@@ -32,8 +32,8 @@ from .core.config import CraneConfig, load_config
 from .core.family import load_family
 from .core.scenarios import PAYLOAD_CHANGE_FACTORS, PAYLOAD_CHANGE_TIMES, scenario
 from .evaluate import (
-    _json_safe, apply_overrides, CountProgress, evaluate, load_setting, Runner, RunTask,
-    Setting)
+    apply_overrides, CountProgress, evaluate, format_number, format_seconds, json_safe,
+    load_setting, Runner, RunTask, Setting)
 
 TARGET_IDENTIFICATION = 300.0  # s, the paper's scenario with the tuned settings
 TARGET_HOLD_VS_ORACLE = 1.1
@@ -53,21 +53,9 @@ NOISE = {f'faults.{key}': (list(value) if isinstance(value, tuple) else value)
          for key, value in scenario('noise').changes['faults'].items()}
 
 
-def _seconds(value) -> str:
-    if value is None or (isinstance(value, float) and math.isnan(value)):
-        return '-'
-    return 'never' if math.isinf(value) else f'{value:.0f}'
-
-
 def _with_unit(value) -> str:
-    text = _seconds(value)
+    text = format_seconds(value)
     return text if text in ('never', '-') else f'{text} s'
-
-
-def _number(value, digits: int = 3) -> str:
-    if value is None or not math.isfinite(value):
-        return '-'
-    return f'{value:.{digits}g}'
 
 
 def _mark(ok: bool) -> str:
@@ -157,7 +145,7 @@ def report(runs: Mapping[tuple, dict], family: dict | None, changes_family, tune
                  f'{_mark(clean["identification_time"] <= TARGET_IDENTIFICATION)} |')
     lines.append(f'| paper’s scenario, tuned: settled hold error <= '
                  f'{TARGET_HOLD_VS_ORACLE:g} x the oracle’s (with the tuned filter gain; '
-                 f'{_number(versus_paper)} x the paper settings’ oracle) | {ratio:.4f} x | '
+                 f'{format_number(versus_paper)} x the paper settings’ oracle) | {ratio:.4f} x | '
                  f'{_mark(ratio <= TARGET_HOLD_VS_ORACLE)} |')
     if family is not None:
         factor = family['tuned_median'] / family['paper_median'] \
@@ -168,8 +156,8 @@ def report(runs: Mapping[tuple, dict], family: dict | None, changes_family, tune
             f'{TARGET_MEDIAN_FACTOR:g} x the paper settings’ | tuned '
             f'{_with_unit(family["tuned_median"])}, paper {_with_unit(family["paper_median"])}'
             f' | {_mark(factor <= TARGET_MEDIAN_FACTOR)} |')
-        worse = ', '.join(f'{index} ({value:.2f} x; tuned / its oracle {_number(versus)} x, '
-                          f'paper / its oracle {_number(paper_versus)} x)'
+        worse = ', '.join(f'{index} ({value:.2f} x; tuned / its oracle {format_number(versus)} x, '
+                          f'paper / its oracle {format_number(paper_versus)} x)'
                           for index, value, versus, paper_versus in family['worse'])
         lines.append(
             f'| held-apart family: no crane diverging or > 10 % worse in settled hold error '
@@ -216,11 +204,12 @@ def report(runs: Mapping[tuple, dict], family: dict | None, changes_family, tune
     changes_oracle = runs[('changes', 'oracle')]
     for name in names:
         step, changes = runs[('step', name)], runs[('changes', name)]
-        lines.append(
-            f'| {name} | {", ".join(_seconds(value) for value in step["reidentification_times"])}'
-            f' | {", ".join(_seconds(value) for value in changes["reidentification_times"])} | '
-            f'{_number(changes["settled_hold_error"] / changes_oracle["settled_hold_error"])} | '
-            f'{_number(changes["max_swing_deg"])} |')
+        step_times = ', '.join(format_seconds(value) for value in step['reidentification_times'])
+        change_times = ', '.join(format_seconds(value)
+                                 for value in changes['reidentification_times'])
+        ratio = changes['settled_hold_error'] / changes_oracle['settled_hold_error']
+        lines.append(f'| {name} | {step_times} | {change_times} | {format_number(ratio)} | '
+                     f'{format_number(changes["max_swing_deg"])} |')
     lines += ['']
     if changes_family is not None:
         lines += [f'The same changes on {len(changes_family.accepted)} cranes of the held-apart '
@@ -237,11 +226,12 @@ def report(runs: Mapping[tuple, dict], family: dict | None, changes_family, tune
             spread = distribution(slowest)
             summary = setting['summary']
             lines.append(
-                f'| {setting["name"]} | {_seconds(spread["median"])} | '
-                f'{_seconds(spread["p90"])} | {_seconds(spread["max"])} | {spread["inf"]} | '
-                f'{_number(summary["hold_error_ratio"]["median"])} | '
-                f'{_number(summary["hold_error_ratio"]["max"])} | '
-                f'{_number(summary["max_swing_deg"]["max"])} | {summary["failures"]} |')
+                f'| {setting["name"]} | {format_seconds(spread["median"])} | '
+                f'{format_seconds(spread["p90"])} | {format_seconds(spread["max"])} | '
+                f'{spread["inf"]} | '
+                f'{format_number(summary["hold_error_ratio"]["median"])} | '
+                f'{format_number(summary["hold_error_ratio"]["max"])} | '
+                f'{format_number(summary["max_swing_deg"]["max"])} | {summary["failures"]} |')
         lines += ['']
 
     lines += ['## The control cost of faster adaptation', '',
@@ -262,13 +252,15 @@ def report(runs: Mapping[tuple, dict], family: dict | None, changes_family, tune
             row = runs[(case, name)]
             reference = runs[(case, name)] if name.startswith('oracle') \
                 else own_oracle(runs, case, name)
+            identified = format_seconds(row['identification_time'])
             lines.append(
                 f'| {case} | {name} | '
-                f'{"-" if name.startswith("oracle") else _seconds(row["identification_time"])} | '
-                f'{_number(row["settled_hold_error"])} | '
-                f'{_number(row["settled_hold_error"] / reference["settled_hold_error"])} | '
-                f'{_number(row["max_swing_deg"])} | {_number(row["max_force"], 4)} | '
-                f'{_number(row["rms_force"], 4)} | {_number(row["settled_force_variation"])} |')
+                f'{"-" if name.startswith("oracle") else identified} | '
+                f'{format_number(row["settled_hold_error"])} | '
+                f'{format_number(row["settled_hold_error"] / reference["settled_hold_error"])} | '
+                f'{format_number(row["max_swing_deg"])} | {format_number(row["max_force"], 4)} | '
+                f'{format_number(row["rms_force"], 4)} | '
+                f'{format_number(row["settled_force_variation"])} |')
     if family is not None:
         lines += ['', f'On the held-apart family the largest swing is '
                       f'{family["tuned_max_swing"]:.1f} deg with the tuned settings and '
@@ -332,7 +324,7 @@ def main(argv=None) -> int:
                     'family_targets': family,
                     'payload_changes_family': changes_family.to_json()
                     if changes_family is not None else None}
-        arguments.json.write_text(json.dumps(_json_safe(document), indent=2) + '\n',
+        arguments.json.write_text(json.dumps(json_safe(document), indent=2) + '\n',
                                   encoding='utf-8')
     return 0
 
