@@ -13,6 +13,7 @@ from typing import Callable, Optional, Sequence
 
 from crane_adaptive import topics
 from crane_adaptive.nodes.messages import decode_float64_array, split_stamp
+from crane_adaptive.nodes.recorder import TappedPublisher
 from crane_adaptive.nodes.runtime import make_executor
 from diagnostic_msgs.msg import DiagnosticArray
 from rcl_interfaces.msg import Log
@@ -176,22 +177,12 @@ class Listener(Node):
                    for subscription in self.subscriptions)
 
 
-class RecordingPublisher:
-    """Stand in for a node's publisher: keep what is published, decoded, and pass it on."""
+class RecordingPublisher(TappedPublisher):
+    """The node's publisher behind a tap that keeps, decoded, each message that goes out."""
 
     def __init__(self, publisher, decode: Callable = decode_float64_array) -> None:
-        self.publisher = publisher
-        self.decode = decode
         self.messages: list = []
-
-    def publish(self, data: bytes) -> None:
-        """Decode and keep ``data``, then publish it with the real publisher."""
-        self.messages.append(self.decode(data))
-        self.publisher.publish(data)
-
-    def __getattr__(self, name: str):
-        """Everything else (wait_for_all_acked, counts) is the real publisher's."""
-        return getattr(self.publisher, name)
+        super().__init__(publisher, lambda data: self.messages.append(decode(data)))
 
 
 def count_callbacks(node) -> dict:
