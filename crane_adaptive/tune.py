@@ -2,8 +2,8 @@
 Optuna search of the estimator settings on a crane family (``crane-adaptive tune``).
 
 The search space is the table :data:`SEARCH_SPACE`, one line per parameter; a line whose
-parameter the configuration does not know (``controller.forgetting`` until it lands) is
-skipped, so a new estimator parameter is searched by adding one line.
+parameter the configuration does not know is skipped, so a new estimator parameter is
+searched by adding one line.
 
 Objective (minimised): the 90th percentile (inverted CDF) of the identification time over the
 family's cranes. A crane not identified by the end of the run counts as T (1 + ln r), T the
@@ -52,7 +52,7 @@ SEARCH_SPACE = (
     SearchParameter('controller.averaging_power', 1.0, 30.0),
     SearchParameter('controller.averaging_offset', 1.0e-2, 1.0e4),
     SearchParameter('controller.filter_gain', 0.2, 10.0),
-    SearchParameter('controller.forgetting', 1.0e-4, 1.0e-1),  # once the parameter exists
+    SearchParameter('controller.forgetting', 1.0e-4, 1.0e-1),
 )
 NEVER_FACTOR = 5.0  # cap of a crane's score, and a diverged run's, in run durations
 HOLD_RATIO = 1.1
@@ -75,11 +75,19 @@ def crane_score(row: Mapping[str, Any], duration: float,
     """Return the identification time of a crane, or T (1 + ln r) if not identified."""
     if math.isfinite(row['identification_time']):
         return row['identification_time']
-    errors = row.get('theta_final_relative_error')
-    if row['failed'] or not errors or not all(math.isfinite(value) for value in errors):
+    ratio = None if row['failed'] else errors_in_tolerances(row, tolerance)
+    if ratio is None:
         return NEVER_FACTOR * duration
-    ratio = max(abs(errors[0]) / tolerance[0], abs(errors[1]) / tolerance[1], 1.0)
     return min(duration * (1.0 + math.log(ratio)), NEVER_FACTOR * duration)
+
+
+def errors_in_tolerances(row: Mapping[str, Any],
+                         tolerance: Sequence[float] = IDENTIFICATION_TOLERANCE) -> float | None:
+    """Return r = max(|e_M| / tol_M, |e_m| / tol_m, 1) of the final errors (None: none)."""
+    errors = row.get('theta_final_relative_error')
+    if not errors or not all(math.isfinite(value) for value in errors):
+        return None
+    return max(abs(errors[0]) / tolerance[0], abs(errors[1]) / tolerance[1], 1.0)
 
 
 def objective_value(evaluation: Evaluation, quantile_level: float = 0.9) -> float:
@@ -137,11 +145,9 @@ def payload_constraint(row: Mapping[str, Any], limit: float = PAYLOAD_CHECK_LIMI
         return (max(times) - limit) / limit
     # Not settled by the end: graded by the final error in tolerances r, 1 + ln r (as
     # crane_score), so that trials that do not meet it still differ.
-    errors = row.get('theta_final_relative_error') or []
-    if not errors or not all(math.isfinite(value) for value in errors):
+    ratio = errors_in_tolerances(row)
+    if ratio is None:
         return INFEASIBLE
-    tolerance = IDENTIFICATION_TOLERANCE
-    ratio = max(abs(errors[0]) / tolerance[0], abs(errors[1]) / tolerance[1], 1.0)
     return min(1.0 + math.log(ratio), INFEASIBLE)
 
 
