@@ -212,7 +212,6 @@ class IvDremEstimator:
         mass, payload = initial_estimate
         self.theta_hat: tuple[float, float] = project((float(mass), float(payload)),
                                                       self.lower_bound, self.upper_bound)
-        self.projections: int = 0  # updates the projection changed
         self.delta: float = 0.0
         self.mixed: tuple[float, float] = (0.0, 0.0)
 
@@ -229,8 +228,5 @@ class IvDremEstimator:
         if dt > 0.0:
             stepped = gradient_step(self.theta_hat, self.delta, self.mixed,
                                     self.adaptation_gain, dt)
-            projected = project(stepped, self.lower_bound, self.upper_bound)
-            if projected != stepped:
-                self.projections += 1
-            self.theta_hat = projected
+            self.theta_hat = project(stepped, self.lower_bound, self.upper_bound)
         return self.theta_hat

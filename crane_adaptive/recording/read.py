@@ -80,10 +80,6 @@ class TopicSeries:
         return array[:, self.names.index(name)]
 
 
-class _FastPathUnavailable(Exception):
-    """The file cannot be read with the index-based numpy fast path."""
-
-
 def read_topics(path):
     """
     Read a ROS 2 MCAP file and return ``{topic: TopicSeries}``, each in log-time order.
