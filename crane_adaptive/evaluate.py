@@ -28,7 +28,8 @@ from typing import Any, Callable, Mapping, Sequence
 
 import numpy as np
 
-from .core.config import CraneConfig, parse_params_document
+from .core.config import (
+    ConfigError, CraneConfig, params_loader, parse_params_document, read_yaml)
 from .core.family import CraneFamily, generate_family
 from .core.identification import (
     IDENTIFICATION_TOLERANCE, payload_change_times, result_identification_time,
@@ -57,17 +58,8 @@ class Setting:
 
 def load_setting(path, controller_kind: str = 'adaptive') -> Setting:
     """Load a :class:`Setting` from a ROS 2 params file (only the parameters it gives)."""
-    import yaml
-
-    from .core.config import _params_loader, ConfigError
-
     path = Path(path)
-    try:
-        with open(path, encoding='utf-8') as stream:
-            document = yaml.load(stream, Loader=_params_loader())  # a SafeLoader subclass
-    except OSError as error:
-        raise ConfigError(f'cannot read settings {path}: {error.strerror}') from error
-    overrides = parse_params_document(document, str(path))
+    overrides = parse_params_document(read_yaml(path, 'settings'), str(path))
     CraneConfig.from_parameters(overrides)  # refuse an unknown or invalid value now
     return Setting(path.stem, overrides, controller_kind)
 
@@ -83,12 +75,10 @@ def parse_assignment(text: str) -> tuple:
     """Parse ``controller.window=40`` (a YAML value: number, list, string)."""
     import yaml
 
-    from .core.config import _params_loader, ConfigError
-
     name, separator, value = text.partition('=')
     if not separator or not name.strip():
         raise ConfigError(f'--set expects NAME=VALUE, got {text!r}')
-    return name.strip(), yaml.load(value, Loader=_params_loader())
+    return name.strip(), yaml.load(value, Loader=params_loader())
 
 
 @dataclass(frozen=True)

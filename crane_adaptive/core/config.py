@@ -477,7 +477,8 @@ _FLOAT_PATTERN = r"""^(?:[-+]?(?:[0-9][0-9_]*)\.[0-9_]*(?:[eE][-+]?[0-9]+)?
 
 
 @functools.lru_cache(maxsize=1)
-def _params_loader():
+def params_loader():
+    """Return the YAML loader of params files: a SafeLoader that reads 1e4 as a number."""
     import re
 
     import yaml
@@ -497,7 +498,7 @@ def read_yaml(path, what: str = 'configuration'):
 
     try:
         with open(path, encoding='utf-8') as stream:
-            return yaml.load(stream, Loader=_params_loader())  # a SafeLoader subclass
+            return yaml.load(stream, Loader=params_loader())  # a SafeLoader subclass
     except OSError as error:
         raise ConfigError(f'cannot read {what} {path}: {error.strerror}') from error
     except yaml.YAMLError as error:
