@@ -45,6 +45,8 @@ ESTIMATOR_ONLY = ('controller.window', 'controller.adaptation_gain', 'controller
 SETTLED_FRACTION = 0.8  # the settled hold error is taken over t >= 80 % of the run
 HOLD_SETTLE = 5.0  # s into each hold phase
 QUANTILE_METHOD = 'inverted_cdf'
+SUMMARIZED = ('identification_time', 'settled_hold_error', 'oracle_settled_hold_error',
+              'hold_error_ratio', 'max_swing_deg', 'max_force')  # distributions per setting
 
 
 @dataclass(frozen=True)
@@ -66,9 +68,7 @@ def load_setting(path, controller_kind: str = 'adaptive') -> Setting:
 
 def apply_overrides(config: CraneConfig, overrides: Mapping[str, Any]) -> CraneConfig:
     """Return ``config`` with the dotted ``overrides`` (validated)."""
-    parameters = config.to_parameters()
-    parameters.update(overrides)
-    return CraneConfig.from_parameters(parameters)
+    return CraneConfig.from_parameters({**config.to_parameters(), **overrides})
 
 
 def parse_assignment(text: str) -> tuple:
@@ -145,9 +145,7 @@ class Runner:
             raise ValueError(f'backend {backend!r} is not serial, pool or dask')
         self.workers = max(1, workers or os.cpu_count() or 1)
         self.backend = 'serial' if backend == 'pool' and self.workers == 1 else backend
-        self._pool = None
-        self._client = None
-        self._cluster = None
+        self._pool = self._client = self._cluster = None
         if self.backend == 'pool':
             context = multiprocessing.get_context('forkserver')
             context.set_forkserver_preload(['crane_adaptive.evaluate',
@@ -174,29 +172,23 @@ class Runner:
             progress: Callable[[int, int], object] | None = None) -> list:
         """Run ``tasks``; return their results in the same order."""
         results: list = [None] * len(tasks)
-        done = 0
         if progress is not None:
             progress(0, len(tasks))
-        if self.backend == 'serial':
-            for index, task in enumerate(tasks):
-                results[index] = run_task(task)
-                done += 1
-                if progress is not None:
-                    progress(done, len(tasks))
-            return results
-        if self.backend == 'pool':
-            futures = {self._pool.submit(run_task, task): index
-                       for index, task in enumerate(tasks)}
-            completed = as_completed(futures)
+        if self.backend == 'serial':  # (index, result) pairs, each run as it is asked for
+            completed = ((index, run_task(task)) for index, task in enumerate(tasks))
         else:
-            from distributed import as_completed as dask_as_completed
+            if self.backend == 'pool':
+                submitted = [self._pool.submit(run_task, task) for task in tasks]
+                finished = as_completed(submitted)
+            else:
+                from distributed import as_completed as dask_as_completed
 
-            submitted = self._client.map(run_task, list(tasks), pure=False)
+                submitted = self._client.map(run_task, list(tasks), pure=False)
+                finished = dask_as_completed(submitted)
             futures = {future: index for index, future in enumerate(submitted)}
-            completed = dask_as_completed(submitted)
-        for future in completed:
-            results[futures[future]] = future.result()
-            done += 1
+            completed = ((futures[future], future.result()) for future in finished)
+        for done, (index, result) in enumerate(completed, 1):
+            results[index] = result
             if progress is not None:
                 progress(done, len(tasks))
         return results
@@ -204,13 +196,10 @@ class Runner:
     def close(self) -> None:
         if self._pool is not None:
             self._pool.shutdown(cancel_futures=True)
-            self._pool = None
-        if self._client is not None:
-            self._client.close()
-            self._client = None
-        if self._cluster is not None:
-            self._cluster.close()
-            self._cluster = None
+        for dask in (self._client, self._cluster):
+            if dask is not None:
+                dask.close()
+        self._pool = self._client = self._cluster = None
 
     def __enter__(self):
         return self
@@ -220,13 +209,8 @@ class Runner:
 
 
 def _oracle_key(parameters: Mapping[str, Any]) -> tuple:
-    items = []
-    for name in sorted(parameters):
-        if name in ESTIMATOR_ONLY:
-            continue
-        value = parameters[name]
-        items.append((name, tuple(value) if isinstance(value, list) else value))
-    return tuple(items)
+    return tuple((name, tuple(value) if isinstance(value, list) else value)
+                 for name, value in sorted(parameters.items()) if name not in ESTIMATOR_ONLY)
 
 
 def quantile(values: Sequence[float], q: float) -> float:
@@ -320,13 +304,8 @@ def evaluate(family: CraneFamily, base: CraneConfig, settings: Sequence[Setting]
                                      rate, tuple(tolerance)))
             rows.append((index, oracle_key))
         plan.append(rows)
-    own = runner is None
-    runner = runner or Runner('serial')
-    try:
-        results = runner.run(tasks, progress)
-    finally:
-        if own:
-            runner.close()
+    runner = runner or Runner('serial')  # a serial runner holds nothing to close
+    results = runner.run(tasks, progress)
     for oracle_key, index in oracle_tasks.items():
         cache[oracle_key] = results[index]
     outcome = []
@@ -350,19 +329,10 @@ def evaluate(family: CraneFamily, base: CraneConfig, settings: Sequence[Setting]
 
 def summarize_cranes(cranes: Sequence[Mapping[str, Any]]) -> dict:
     """Return the distributions over the cranes of one setting."""
-    def column(name):
-        return [row[name] for row in cranes]
-    return {
-        'identification_time': distribution(column('identification_time')),
-        'settled_hold_error': distribution(column('settled_hold_error')),
-        'oracle_settled_hold_error': distribution(column('oracle_settled_hold_error')),
-        'hold_error_ratio': distribution(column('hold_error_ratio')),
-        'max_swing_deg': distribution(column('max_swing_deg')),
-        'max_force': distribution(column('max_force')),
-        'failures': sum(1 for row in cranes if row['failed']),
-        'failure_reasons': [f'crane {row["index"]}: {row["failure"]}'
-                            for row in cranes if row['failed']],
-    }
+    failed = [row for row in cranes if row['failed']]
+    return {**{name: distribution([row[name] for row in cranes]) for name in SUMMARIZED},
+            'failures': len(failed),
+            'failure_reasons': [f'crane {row["index"]}: {row["failure"]}' for row in failed]}
 
 
 class CountProgress:
