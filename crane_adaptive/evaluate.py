@@ -18,6 +18,7 @@ Results are put back in crane order.
 
 from concurrent.futures import as_completed, ProcessPoolExecutor
 from dataclasses import dataclass, field
+import json
 import math
 import multiprocessing
 import os
@@ -269,6 +270,14 @@ def json_safe(value):
     if isinstance(value, (list, tuple)):
         return [json_safe(item) for item in value]
     return value
+
+
+def write_json(path: Path, document) -> None:
+    """Write ``document`` as indented JSON (no inf or NaN: :func:`json_safe` it first)."""
+    path.parent.mkdir(parents=True, exist_ok=True)
+    with open(path, 'w', encoding='utf-8') as stream:
+        json.dump(document, stream, indent=2, allow_nan=False)
+        stream.write('\n')
 
 
 def evaluate(family: CraneFamily, base: CraneConfig, settings: Sequence[Setting], seed: int,

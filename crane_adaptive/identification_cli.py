@@ -14,7 +14,6 @@ See README.md (Identification on a crane family) and docs/identification.md.
 """
 
 import argparse
-import json
 from pathlib import Path
 import sys
 import time
@@ -25,7 +24,7 @@ from .core.controllers import CONTROLLER_KINDS
 from .core.family import load_family
 from .evaluate import (
     apply_overrides, CountProgress, crane_table, evaluate, load_setting, parse_assignment,
-    plot_cdf, Runner, Setting, summary_table)
+    plot_cdf, Runner, Setting, summary_table, write_json)
 
 DEFAULT_CRANES = 20
 DEFAULT_DURATION = 600.0
@@ -162,20 +161,13 @@ def run_evaluate(arguments, stream=None, out=None):
     out.write(f'{len(evaluation.accepted)} cranes ({len(evaluation.rejected)} rejected) in '
               f'{evaluation.wall_time:.1f} s ({evaluation.backend})\n')
     if arguments.json is not None:
-        _write_json(arguments.json, evaluation.to_json())
+        write_json(arguments.json, evaluation.to_json())
     if arguments.plot is not None:
         arguments.plot.parent.mkdir(parents=True, exist_ok=True)
         plot_cdf(evaluation, arguments.plot)
     if arguments.markdown is not None:
         write_markdown(arguments.markdown, evaluation, arguments)
     return evaluation
-
-
-def _write_json(path: Path, document) -> None:
-    path.parent.mkdir(parents=True, exist_ok=True)
-    with open(path, 'w', encoding='utf-8') as stream:
-        json.dump(document, stream, indent=2, allow_nan=False)
-        stream.write('\n')
 
 
 def write_markdown(path: Path, evaluation, arguments) -> None:
@@ -277,7 +269,7 @@ def run_tune(arguments, stream=None, out=None):
                       + summary_table(evaluation.settings) + '\n')
     out.write(f'tune finished in {time.perf_counter() - started:.0f} s\n')
     if arguments.json is not None:
-        _write_json(arguments.json, {
+        write_json(arguments.json, {
             'study': result.study_name, 'storage': result.storage, 'trials': result.trials,
             'best_trial': result.best_trial, 'best_objective': result.best_objective,
             'feasible': result.feasible, 'violation': result.violation,

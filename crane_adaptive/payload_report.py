@@ -33,7 +33,7 @@ from .core.family import load_family
 from .core.scenarios import PAYLOAD_CHANGE_FACTORS, PAYLOAD_CHANGE_TIMES, scenario
 from .evaluate import (
     apply_overrides, CountProgress, evaluate, format_number, format_seconds, json_safe,
-    load_setting, Runner, RunTask, Setting)
+    load_setting, Runner, RunTask, Setting, write_json)
 
 TARGET_IDENTIFICATION = 300.0  # s, the paper's scenario with the tuned settings
 TARGET_HOLD_VS_ORACLE = 1.1
@@ -318,14 +318,12 @@ def main(argv=None) -> int:
     else:
         sys.stdout.write(text + '\n')
     if arguments.json is not None:
-        arguments.json.parent.mkdir(parents=True, exist_ok=True)
-        document = {'runs': [{'case': case, 'setting': name, **result}
-                             for (case, name), result in runs.items()],
-                    'family_targets': family,
-                    'payload_changes_family': changes_family.to_json()
-                    if changes_family is not None else None}
-        arguments.json.write_text(json.dumps(json_safe(document), indent=2) + '\n',
-                                  encoding='utf-8')
+        write_json(arguments.json, json_safe({
+            'runs': [{'case': case, 'setting': name, **result}
+                     for (case, name), result in runs.items()],
+            'family_targets': family,
+            'payload_changes_family': changes_family.to_json()
+            if changes_family is not None else None}))
     return 0
 
 
