@@ -1,16 +1,8 @@
 """
 ``crane-adaptive evaluate`` and ``crane-adaptive tune``: the family-wide commands.
 
-    crane-adaptive evaluate [--family FILE] [--config FILE] [--settings FILE ...]
-                            [--set NAME=VALUE ...] [--controller KIND] [--cranes N] [--seed S]
-                            [--duration S] [--rate HZ] [--workers N] [--dask |
-                            --scheduler ADDRESS] [--json PATH] [--plot PATH] [--markdown PATH]
-    crane-adaptive tune [--family FILE] [--config FILE] [--set NAME=VALUE ...] [--cranes N]
-                        [--seed S] [--holdout-seed S] [--trials N] [--storage URL]
-                        [--study NAME] [--out FILE] [--duration S] [--rate HZ] [--workers N]
-                        [--dask | --scheduler ADDRESS] [--json PATH]
-
-See README.md (Identification on a crane family) and docs/identification.md.
+Their options: ``--help``; see README.md (Identification on a crane family) and
+docs/identification.md.
 """
 
 import argparse
@@ -42,32 +34,29 @@ def _positive_int(text: str) -> int:
 
 
 def _common(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument('--family', type=Path, default=None,
-                        help='YAML file with a "family" block of ranges (default: the '
-                             'built-in ranges, the same as config/family.yaml)')
-    parser.add_argument('--config', type=Path, default=None,
+    parser.add_argument('--family', type=Path, help='YAML file with a "family" block of '
+                        'ranges (default: the built-in ranges, the same as config/family.yaml)')
+    parser.add_argument('--config', type=Path,
                         help='base ROS 2 params file (default: config/paper.yaml)')
     parser.add_argument('--set', action='append', default=[], metavar='NAME=VALUE',
-                        dest='assignments',
-                        help='override a parameter for every setting, e.g. '
-                             'controller.window=40 (repeatable)')
+                        dest='assignments', help='override a parameter for every setting, '
+                        'e.g. controller.window=40 (repeatable)')
     parser.add_argument('--cranes', type=_positive_int, default=DEFAULT_CRANES,
                         help=f'number of accepted cranes (default {DEFAULT_CRANES})')
     parser.add_argument('--seed', type=int, default=1, help='family seed (default 1)')
     parser.add_argument('--duration', type=positive_float, default=DEFAULT_DURATION,
                         help=f'simulated time per run in s (default {DEFAULT_DURATION:g})')
-    parser.add_argument('--rate', type=positive_float, default=None,
+    parser.add_argument('--rate', type=positive_float,
                         help='control rate in Hz (default: simulation.rate)')
-    parser.add_argument('--workers', type=_positive_int, default=None,
-                        help='local process pool size, or LocalCluster workers with --dask '
-                             '(default: the CPU count; 1 without --dask: serial)')
+    parser.add_argument('--workers', type=_positive_int, help='local process pool size, or '
+                        'LocalCluster workers with --dask (default: the CPU count; 1 without '
+                        '--dask: serial)')
     engine = parser.add_mutually_exclusive_group()
     engine.add_argument('--dask', action='store_true',
                         help='run on a Dask LocalCluster (of --workers processes)')
-    engine.add_argument('--scheduler', default=None, metavar='ADDRESS',
-                        help='run on the Dask cluster of this scheduler, e.g. '
-                             'tcp://10.0.0.5:8786')
-    parser.add_argument('--json', type=Path, default=None, help='write the results as JSON')
+    engine.add_argument('--scheduler', metavar='ADDRESS', help='run on the Dask cluster of '
+                        'this scheduler, e.g. tcp://10.0.0.5:8786')
+    parser.add_argument('--json', type=Path, help='write the results as JSON')
 
 
 def add_commands(commands) -> None:
@@ -83,10 +72,8 @@ def add_commands(commands) -> None:
                           'base configuration)')
     run.add_argument('--controller', choices=CONTROLLER_KINDS, default='adaptive',
                      help='control law of the evaluated runs (the oracle runs beside it)')
-    run.add_argument('--plot', type=Path, default=None,
-                     help='write the CDF of identification time (PNG)')
-    run.add_argument('--markdown', type=Path, default=None,
-                     help='write the tables as a Markdown report')
+    run.add_argument('--plot', type=Path, help='write the CDF of identification time (PNG)')
+    run.add_argument('--markdown', type=Path, help='write the tables as a Markdown report')
     tune = commands.add_parser(
         'tune', help='Optuna search of the estimator settings on a crane family',
         description='Search the estimator settings (crane_adaptive.tune.SEARCH_SPACE) for the '
@@ -100,7 +87,7 @@ def add_commands(commands) -> None:
                       help=f'Optuna storage URL (default {DEFAULT_STORAGE}); an existing '
                            f'study resumes')
     tune.add_argument('--study', default='crane-tune', help='study name (default crane-tune)')
-    tune.add_argument('--holdout-seed', type=int, default=None,
+    tune.add_argument('--holdout-seed', type=int,
                       help='family seed of the held-apart evaluation (default: --seed + 1000)')
     tune.add_argument('--out', type=Path, default=Path('runs/tuned.yaml'),
                       help='params file of the tuned values (default runs/tuned.yaml)')
@@ -116,35 +103,26 @@ def add_commands(commands) -> None:
 
 
 def _runner(arguments) -> Runner:
-    if arguments.scheduler is not None:
-        return Runner('dask', arguments.workers, arguments.scheduler)
-    if arguments.dask:
-        return Runner('dask', arguments.workers)
-    return Runner('pool', arguments.workers)
+    dask = arguments.dask or arguments.scheduler is not None
+    return Runner('dask' if dask else 'pool', arguments.workers, arguments.scheduler)
 
 
-def _base(arguments):
-    config = load_config(arguments.config)
-    overrides = dict(parse_assignment(text) for text in arguments.assignments)
-    return config, overrides
+def _base(arguments) -> tuple:
+    """Return the family, the base configuration and the --set overrides of a command."""
+    family, config = load_family(arguments.family), load_config(arguments.config)
+    return family, config, dict(parse_assignment(text) for text in arguments.assignments)
 
 
 def run_evaluate(arguments, stream=None, out=None):
     """Run ``crane-adaptive evaluate``; return the :class:`Evaluation`."""
     stream = sys.stderr if stream is None else stream
     out = sys.stdout if out is None else out
-    family = load_family(arguments.family)
-    config, overrides = _base(arguments)
+    family, config, overrides = _base(arguments)
     rate = arguments.rate or config.simulation.rate
-    if arguments.settings:
-        settings = []
-        for path in arguments.settings:
-            setting = load_setting(path, arguments.controller)
-            settings.append(Setting(setting.name, {**setting.overrides, **overrides},
-                                    arguments.controller))
-    else:
-        name = arguments.config.stem if arguments.config else 'paper'
-        settings = [Setting(name, overrides, arguments.controller)]
+    loaded = [load_setting(path) for path in arguments.settings] \
+        or [Setting(arguments.config.stem if arguments.config else 'paper')]
+    settings = [Setting(setting.name, {**setting.overrides, **overrides}, arguments.controller)
+                for setting in loaded]
     for setting in settings:
         apply_overrides(config, setting.overrides)  # refuse a bad value before running
     with _runner(arguments) as runner:
@@ -218,22 +196,20 @@ def run_tune(arguments, stream=None, out=None):
     out = sys.stdout if out is None else out
     from .tune import tune, write_params_file
 
-    family = load_family(arguments.family)
-    config, overrides = _base(arguments)
+    family, config, overrides = _base(arguments)
     config = apply_overrides(config, overrides)
     rate = arguments.rate or config.simulation.rate
-    holdout = arguments.holdout_seed if arguments.holdout_seed is not None \
-        else arguments.seed + 1000
+    holdout = arguments.seed + 1000 if arguments.holdout_seed is None else arguments.holdout_seed
     if holdout == arguments.seed:
         raise SystemExit('crane-adaptive tune: --holdout-seed must differ from --seed')
     if arguments.storage.startswith('sqlite:///'):
         Path(arguments.storage[len('sqlite:///'):]).parent.mkdir(parents=True, exist_ok=True)
+    scope = (f'{arguments.cranes} cranes of family seed {arguments.seed}, '
+             f'{arguments.duration:g} s at {rate:g} Hz')
     started = time.perf_counter()
     with _runner(arguments) as runner:
         stream.write(f'crane-adaptive tune: study {arguments.study!r} in {arguments.storage}, '
-                     f'{arguments.trials} trial(s) of {arguments.cranes} cranes of family '
-                     f'seed {arguments.seed}, {arguments.duration:g} s at {rate:g} Hz, '
-                     f'{runner.describe()}\n')
+                     f'{arguments.trials} trial(s) of {scope}, {runner.describe()}\n')
         result = tune(family, config, arguments.seed, arguments.cranes, arguments.duration,
                       rate, arguments.trials, arguments.storage, arguments.study, runner,
                       arguments.sampler_seed, arguments.hold_ratio, stream=stream,
@@ -248,8 +224,7 @@ def run_tune(arguments, stream=None, out=None):
                       f'NO FEASIBLE TRIAL: the least infeasible, settled hold error up to '
                       f"{arguments.hold_ratio + result.violation:.3g}x the oracle's")
         header = (f'Tuned by crane-adaptive tune (study {result.study_name}, trial '
-                  f'{result.best_trial} of {result.trials}) on {arguments.cranes} cranes of '
-                  f'family seed {arguments.seed}, {arguments.duration:g} s at {rate:g} Hz:\n'
+                  f'{result.best_trial} of {result.trials}) on {scope}:\n'
                   f'p90 identification score {result.best_objective:.0f} s, {constraint}.\n'
                   f'Load on top of config/paper.yaml: --params-file config/paper.yaml '
                   f'--params-file <this file>, or crane-adaptive simulate --config <this file>.')
