@@ -1,10 +1,6 @@
 """
 The second half of docs/identification.md: targets, payload changes, the cost of adaptation.
 
-    python -m crane_adaptive.payload_report --family-json docs/identification/evaluate.json
-        [--paper config/paper.yaml] [--tuned config/tuned.yaml] [--seed 1001] [--cranes 20]
-        [--workers N] [--json PATH] [--append docs/identification.md]
-
 Run by ``make identification`` after ``crane-adaptive evaluate`` has written the family part.
 Every figure is measured here, with the runs of :func:`crane_adaptive.evaluate.run_task`:
 
@@ -32,8 +28,8 @@ from .core.config import CraneConfig, load_config
 from .core.family import load_family
 from .core.scenarios import PAYLOAD_CHANGE_FACTORS, PAYLOAD_CHANGE_TIMES, scenario
 from .evaluate import (
-    apply_overrides, CountProgress, evaluate, format_number, format_seconds, json_safe,
-    load_setting, Runner, RunTask, Setting, write_json)
+    apply_overrides, CountProgress, distribution, evaluate, format_number, format_seconds,
+    json_safe, load_setting, Runner, RunTask, Setting, write_json)
 
 TARGET_IDENTIFICATION = 300.0  # s, the paper's scenario with the tuned settings
 TARGET_HOLD_VS_ORACLE = 1.1
@@ -64,31 +60,19 @@ def _mark(ok: bool) -> str:
 
 def single_crane_plan(base: CraneConfig, settings: Mapping[str, Mapping[str, Any]],
                       rate: float) -> list:
-    """
-    Return the runs on the paper's crane: (case, setting name, RunTask).
-
-    Cases: clean (2000 s), noise (2000 s), step (+50 % at 800 s, 1600 s), changes (the
-    payload_changes scenario); each with the oracle beside it.
-    """
+    """Return the runs on the paper's crane, each case with the oracle: (case, name, RunTask)."""
     cases = {'clean': ({}, CLEAN_DURATION), 'noise': (NOISE, CLEAN_DURATION),
              'step': (STEP, STEP_DURATION), 'changes': (CHANGES, CHANGES_DURATION)}
     plan = []
     for case, (changes, duration) in cases.items():
-        for name, overrides in settings.items():
-            if case in ('clean', 'noise') and RESET.items() <= overrides.items():
-                continue  # a reset needs a payload change
+        steady = case in ('clean', 'noise')  # no payload change: a reset has nothing to do
+        runs = [(name, 'adaptive', overrides) for name, overrides in settings.items()
+                if not (steady and RESET.items() <= overrides.items())]
+        oracles = [(f'oracle ({name})', 'oracle', overrides)  # each setting's own filter gain
+                   for name, _, overrides in runs if steady and overrides]
+        for name, kind, overrides in [*runs, ('oracle', 'oracle', {}), *oracles]:
             parameters = apply_overrides(base, {**overrides, **changes}).to_parameters()
-            plan.append((case, name, RunTask((case, name), parameters, 'adaptive', duration,
-                                             rate)))
-        parameters = apply_overrides(base, changes).to_parameters()
-        plan.append((case, 'oracle', RunTask((case, 'oracle'), parameters, 'oracle', duration,
-                                             rate)))
-        if case in ('clean', 'noise'):  # the oracle with each setting's own filter gain too
-            for name, overrides in settings.items():
-                if overrides and not RESET.items() <= overrides.items():
-                    parameters = apply_overrides(base, {**overrides, **changes}).to_parameters()
-                    plan.append((case, f'oracle ({name})', RunTask(
-                        (case, f'oracle ({name})'), parameters, 'oracle', duration, rate)))
+            plan.append((case, name, RunTask((case, name), parameters, kind, duration, rate)))
     return plan
 
 
@@ -137,6 +121,7 @@ def report(runs: Mapping[tuple, dict], family: dict | None, changes_family, tune
              f'({", ".join(f"`{key} = {value:.4g}`" for key, value in tuned_values.items())}). '
              f'The paper’s crane is the (4.33)-(4.36) scenario; "within" is 2 % (M) / 5 % (m).',
              '', '| target | measured | |', '|---|---|---|']
+    note = ''
     clean, oracle = runs[('clean', tuned)], own_oracle(runs, 'clean', tuned)
     ratio = clean['settled_hold_error'] / oracle['settled_hold_error']
     versus_paper = clean['settled_hold_error'] / runs[('clean', 'oracle')]['settled_hold_error']
@@ -175,10 +160,6 @@ def report(runs: Mapping[tuple, dict], family: dict | None, changes_family, tune
                     f'settings hold within {TARGET_HOLD_VS_PAPER:g} x their oracle: an '
                     f'estimator that identifies theta holds like the oracle and cannot meet '
                     f'this target on them.')
-        else:
-            note = ''
-    else:
-        note = ''
     reset = runs[('step', f'{tuned} + reset')]['reidentification_times']
     plain = runs[('step', tuned)]['reidentification_times']
     lines.append(f'| +50 % payload step at {STEP_TIME:g} s, tuned, with a reset: back within '
@@ -219,7 +200,6 @@ def report(runs: Mapping[tuple, dict], family: dict | None, changes_family, tune
                   '| setting | median [s] | p90 [s] | max [s] | never | hold err / oracle '
                   'median | max | max swing [deg] | failures |', '|---|---|---|---|---|---|---|'
                   '---|---|']
-        from .evaluate import distribution
         for setting in changes_family.settings:
             slowest = [max(row['reidentification_times']) if row['reidentification_times']
                        else math.inf for row in setting['cranes']]
@@ -271,17 +251,17 @@ def report(runs: Mapping[tuple, dict], family: dict | None, changes_family, tune
 
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[1])
-    parser.add_argument('--family-json', type=Path, default=None,
+    parser.add_argument('--family-json', type=Path,
                         help="crane-adaptive evaluate's JSON of the paper and tuned settings")
     parser.add_argument('--paper', type=Path, default=Path('config/paper.yaml'))
     parser.add_argument('--tuned', type=Path, default=Path('config/tuned.yaml'))
-    parser.add_argument('--family', type=Path, default=None, help='family ranges file')
+    parser.add_argument('--family', type=Path, help='family ranges file')
     parser.add_argument('--seed', type=int, default=1001)
     parser.add_argument('--cranes', type=int, default=20,
                         help='cranes of the family run with the payload changes (0: none)')
-    parser.add_argument('--workers', type=int, default=None)
-    parser.add_argument('--json', type=Path, default=None)
-    parser.add_argument('--append', type=Path, default=None,
+    parser.add_argument('--workers', type=int)
+    parser.add_argument('--json', type=Path)
+    parser.add_argument('--append', type=Path,
                         help='Markdown file to append the report to (else stdout)')
     arguments = parser.parse_args(argv)
     base = load_config(arguments.paper)
@@ -307,11 +287,9 @@ def main(argv=None) -> int:
             changes_family = evaluate(load_family(arguments.family), base, family_settings,
                                       arguments.seed, arguments.cranes, CHANGES_DURATION, rate,
                                       runner, CountProgress(sys.stderr))
-    family = None
-    if arguments.family_json is not None:
-        family = family_targets(json.loads(arguments.family_json.read_text()), paper, tuned)
-    lines = report(runs, family, changes_family, tuned_values, names)
-    text = '\n'.join(lines)
+    family = None if arguments.family_json is None \
+        else family_targets(json.loads(arguments.family_json.read_text()), paper, tuned)
+    text = '\n'.join(report(runs, family, changes_family, tuned_values, names))
     if arguments.append is not None:
         with open(arguments.append, 'a', encoding='utf-8') as stream:
             stream.write('\n' + text + '\n')
