@@ -33,7 +33,7 @@ from .core.config import CraneConfig, load_config, parameter_names
 from .core.family import CraneFamily
 from .core.identification import IDENTIFICATION_TOLERANCE
 from .evaluate import (
-    apply_overrides, evaluate, Evaluation, quantile, Runner, RunTask, Setting)
+    apply_overrides, evaluate, Evaluation, json_safe, quantile, Runner, RunTask, Setting)
 
 
 @dataclass(frozen=True)
@@ -62,6 +62,8 @@ INFEASIBLE = 1.0e3  # constraint value of a diverged run
 PAYLOAD_CHECK = {'faults.payload_step_time': 600.0, 'faults.payload_step_factor': 1.5}
 PAYLOAD_CHECK_DURATION = 1500.0
 PAYLOAD_CHECK_LIMIT = 600.0  # s to re-identify after the step
+CONSTRAINT_LABELS = {'hold_error_ratio': 'vs oracle', 'hold_error_vs_base': 'vs base',
+                     'max_swing': 'swing', 'payload_step': 'payload step'}  # a trial's line
 
 
 def active_search_space(space: Sequence[SearchParameter] = SEARCH_SPACE) -> list:
@@ -185,11 +187,6 @@ class TuneResult:
     violation: float | None = None  # the largest constraint value (<= 0: feasible)
 
 
-def _feasible(trial) -> bool:
-    constraints = trial.constraints
-    return bool(constraints) and all(value <= 0.0 for value in constraints.values())
-
-
 def best_trial(study):
     """
     Return the best completed trial and whether it is feasible (None, False if none).
@@ -200,7 +197,8 @@ def best_trial(study):
     import optuna
 
     trials = study.get_trials(states=(optuna.trial.TrialState.COMPLETE,))
-    feasible = [trial for trial in trials if _feasible(trial)]
+    feasible = [trial for trial in trials if trial.constraints
+                and all(value <= 0.0 for value in trial.constraints.values())]
     if feasible:
         return min(feasible, key=lambda trial: (trial.value, trial.number)), True
     constrained = [trial for trial in trials if trial.constraints]
@@ -249,49 +247,38 @@ def tune(family: CraneFamily, base: CraneConfig, seed: int, count: int, duration
         values = {parameter.name: trial.suggest_float(parameter.name, parameter.low,
                                                       parameter.high, log=parameter.log)
                   for parameter in space}
-        apply_overrides(base, values)  # every suggestion lies in the allowed ranges
+        configured = apply_overrides(base, values)  # every suggestion lies in the ranges
         evaluation = evaluate(family, base, [Setting(f'trial {trial.number}', values)], seed,
                               count, duration, rate, runner, oracle_cache=oracle_cache)
         value = objective_value(evaluation)
-        constraint = constraint_value(evaluation, hold_ratio)
-        trial.set_constraint('hold_error_ratio', constraint)  # <= 0: feasible
-        against_base = base_hold_constraint(evaluation, base_hold, hold_ratio)
-        trial.set_constraint('hold_error_vs_base', against_base)
-        swing = swing_constraint(evaluation, max_swing)
-        trial.set_constraint('max_swing', swing)
-        stepped = math.nan
+        constraints = {  # <= 0: feasible
+            'hold_error_ratio': constraint_value(evaluation, hold_ratio),
+            'hold_error_vs_base': base_hold_constraint(evaluation, base_hold, hold_ratio),
+            'max_swing': swing_constraint(evaluation, max_swing)}
         if payload_check:
-            parameters = apply_overrides(apply_overrides(base, values),
-                                         PAYLOAD_CHECK).to_parameters()
-            row = runner.run([RunTask(('payload',), parameters, 'adaptive',
-                                      PAYLOAD_CHECK_DURATION, rate)])[0]
-            stepped = payload_constraint(row)
-            trial.set_constraint('payload_step', stepped)
-            constraint = max(constraint, stepped)
-        constraint = max(constraint, against_base, swing)
+            parameters = apply_overrides(configured, PAYLOAD_CHECK).to_parameters()
+            constraints['payload_step'] = payload_constraint(runner.run([RunTask(
+                ('payload',), parameters, 'adaptive', PAYLOAD_CHECK_DURATION, rate)])[0])
+        for name, bound in constraints.items():
+            trial.set_constraint(name, bound)
+        constraint = max(constraints.values())
         summary = evaluation.settings[0]['summary']
         trial.set_user_attr('identification_median',
-                            _finite_or_none(summary['identification_time']['median']))
+                            json_safe(summary['identification_time']['median']))
         trial.set_user_attr('never_identified', summary['identification_time']['inf'])
         trial.set_user_attr('failures', summary['failures'])
         if stream is not None:
-            stream.write(f'  trial {trial.number}: p90 score {value:.0f} s, '
-                         f'worst constraint {constraint:+.3f} '
-                         f'({"feasible" if constraint <= 0.0 else "infeasible"}: vs oracle '
-                         f'{constraint_value(evaluation, hold_ratio):+.3f}, vs base '
-                         f'{against_base:+.3f}, swing {swing:+.3f}, payload step '
-                         f'{stepped:+.3f}), {evaluation.wall_time:.1f} s\n')
+            each = ', '.join(f'{label} {constraints.get(name, math.nan):+.3f}'
+                             for name, label in CONSTRAINT_LABELS.items())
+            stream.write(f'  trial {trial.number}: p90 score {value:.0f} s, worst constraint '
+                         f'{constraint:+.3f} ({"feasible" if constraint <= 0.0 else "infeasible"}'
+                         f': {each}), {evaluation.wall_time:.1f} s\n')
             stream.flush()
         return value
 
     study.optimize(objective, n_trials=trials)
     best, feasible = best_trial(study)
-    return TuneResult(study_name, storage, len(study.trials),
-                      dict(best.params) if best is not None else None,
-                      best.value if best is not None else None,
-                      best.number if best is not None else None, feasible,
-                      max(best.constraints.values()) if best is not None else None)
-
-
-def _finite_or_none(value: float):
-    return value if isinstance(value, float) and math.isfinite(value) else None
+    if best is None:
+        return TuneResult(study_name, storage, len(study.trials), None, None, None, feasible)
+    return TuneResult(study_name, storage, len(study.trials), dict(best.params), best.value,
+                      best.number, feasible, max(best.constraints.values()))
