@@ -117,17 +117,23 @@ class CraneFamily:
 
     def to_mapping(self) -> dict:
         """Return the family block: every range as [low, high] and the limits."""
-        block: dict[str, Any] = {name: list(self.ranges[name]) for name in FAMILY_NAMES}
-        block['assumption2_limit'] = self.assumption2_limit
-        block['min_hold'] = self.min_hold
-        return block
+        return {**{name: list(self.ranges[name]) for name in FAMILY_NAMES},
+                'assumption2_limit': self.assumption2_limit, 'min_hold': self.min_hold}
 
 
 DEFAULT_FAMILY = CraneFamily()
 
 
-def family_from_mapping(block: Mapping[str, Any]) -> CraneFamily:
-    """Build a family from a ``family`` block (missing ranges keep their defaults)."""
+def load_family(path=None) -> CraneFamily:
+    """Load a YAML file's ``family`` block (missing ranges: defaults); None: DEFAULT_FAMILY."""
+    if path is None:
+        return DEFAULT_FAMILY
+    from .config import read_yaml
+
+    document = read_yaml(path, 'family')
+    if not isinstance(document, Mapping) or set(document) != {'family'}:
+        raise ConfigError(f'{path}: expected a file with one top-level key, "family"')
+    block = document['family']
     if not isinstance(block, Mapping):
         raise ConfigError(f'the family block must be a mapping, got {type(block).__name__}')
     values = dict(block)
@@ -138,18 +144,6 @@ def family_from_mapping(block: Mapping[str, Any]) -> CraneFamily:
             raise ConfigError(f'family.{name} must be a number, got {limit!r}')
         limits[name] = float(limit)
     return CraneFamily(ranges=values, **limits)
-
-
-def load_family(path=None) -> CraneFamily:
-    """Load the ``family`` block of a YAML file; ``None`` gives :data:`DEFAULT_FAMILY`."""
-    if path is None:
-        return DEFAULT_FAMILY
-    from .config import read_yaml
-
-    document = read_yaml(path, 'family')
-    if not isinstance(document, Mapping) or set(document) != {'family'}:
-        raise ConfigError(f'{path}: expected a file with one top-level key, "family"')
-    return family_from_mapping(document['family'])
 
 
 @dataclass(frozen=True)
@@ -168,9 +162,7 @@ class FamilyMember:
 
     def config_for(self, base: CraneConfig) -> CraneConfig:
         """Return this crane on top of ``base`` (other settings, e.g. tuned estimator values)."""
-        parameters = base.to_parameters()
-        parameters.update(self.changes)
-        return CraneConfig.from_parameters(parameters)
+        return CraneConfig.from_parameters({**base.to_parameters(), **self.changes})
 
 
 def draw_changes(family: CraneFamily, seed: int, index: int) -> dict:
@@ -267,10 +259,8 @@ def family_member(family: CraneFamily, base: CraneConfig, seed: int,
                   index: int) -> FamilyMember:
     """Draw crane ``index`` of seed ``seed`` on top of ``base``; check it (rejected or not)."""
     changes = draw_changes(family, seed, index)
-    parameters = base.to_parameters()
-    parameters.update(changes)
     try:
-        config = CraneConfig.from_parameters(parameters)
+        config = CraneConfig.from_parameters({**base.to_parameters(), **changes})
     except ConfigError as error:
         return FamilyMember(index, seed, changes, None, f'invalid configuration: {error}')
     reasons = assumption_violations(config, family.assumption2_limit, family.min_hold)

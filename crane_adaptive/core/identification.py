@@ -79,12 +79,10 @@ def payload_change_times(result) -> list:
 def reidentification_times(t: np.ndarray, theta_hat: np.ndarray, theta_true: np.ndarray,
                            tolerance: Sequence[float] = IDENTIFICATION_TOLERANCE) -> list:
     """
-    Return, per change of the true theta, the time theta_hat took to settle on the new one.
+    Return the re-identification time (see the module) of each change of ``theta_true``.
 
-    For each change at t_c (a sample where ``theta_true`` differs from the sample before),
-    the first time after which theta_hat stays within ``tolerance`` of the new truth until
-    the next change (or the end), minus t_c; ``inf`` if it is outside at the last sample
-    before the next change. 0 if it is inside throughout (the truth barely changed).
+    A change is a sample where ``theta_true`` differs from the one before; ``inf``: outside at
+    the last sample before the next change; 0: inside throughout (the truth barely changed).
     """
     times = np.asarray(t, dtype=float)
     truth = np.asarray(theta_true, dtype=float)
