@@ -59,12 +59,12 @@ class Setting:
     controller_kind: str = 'adaptive'
 
 
-def load_setting(path, controller_kind: str = 'adaptive') -> Setting:
+def load_setting(path) -> Setting:
     """Load a :class:`Setting` from a ROS 2 params file (only the parameters it gives)."""
     path = Path(path)
     overrides = parse_params_document(read_yaml(path, 'settings'), str(path))
     CraneConfig.from_parameters(overrides)  # refuse an unknown or invalid value now
-    return Setting(path.stem, overrides, controller_kind)
+    return Setting(path.stem, overrides)
 
 
 def apply_overrides(config: CraneConfig, overrides: Mapping[str, Any]) -> CraneConfig:
@@ -301,8 +301,7 @@ def evaluate(family: CraneFamily, base: CraneConfig, settings: Sequence[Setting]
         configured = apply_overrides(base, setting.overrides)
         rows = []
         for member in accepted:
-            config = member.config_for(configured)
-            parameters = config.to_parameters()
+            parameters = member.config_for(configured).to_parameters()
             index = len(tasks)
             tasks.append(RunTask(('run', setting.name, member.index), parameters,
                                  setting.controller_kind, duration, rate, tuple(tolerance)))
