@@ -208,8 +208,7 @@ def report(runs: Mapping[tuple, dict], family: dict | None, changes_family, tune
             lines.append(
                 f'| {setting["name"]} | {format_seconds(spread["median"])} | '
                 f'{format_seconds(spread["p90"])} | {format_seconds(spread["max"])} | '
-                f'{spread["inf"]} | '
-                f'{format_number(summary["hold_error_ratio"]["median"])} | '
+                f'{spread["inf"]} | {format_number(summary["hold_error_ratio"]["median"])} | '
                 f'{format_number(summary["hold_error_ratio"]["max"])} | '
                 f'{format_number(summary["max_swing_deg"]["max"])} | {summary["failures"]} |')
         lines += ['']
@@ -229,13 +228,11 @@ def report(runs: Mapping[tuple, dict], family: dict | None, changes_family, tune
         for name in [*names, *oracles]:
             if (case, name) not in runs:
                 continue
-            row = runs[(case, name)]
-            reference = runs[(case, name)] if name.startswith('oracle') \
-                else own_oracle(runs, case, name)
-            identified = format_seconds(row['identification_time'])
+            row, oracle = runs[(case, name)], name.startswith('oracle')
+            reference = row if oracle else own_oracle(runs, case, name)
             lines.append(
                 f'| {case} | {name} | '
-                f'{"-" if name.startswith("oracle") else identified} | '
+                f'{"-" if oracle else format_seconds(row["identification_time"])} | '
                 f'{format_number(row["settled_hold_error"])} | '
                 f'{format_number(row["settled_hold_error"] / reference["settled_hold_error"])} | '
                 f'{format_number(row["max_swing_deg"])} | {format_number(row["max_force"], 4)} | '

@@ -232,10 +232,9 @@ def tune(family: CraneFamily, base: CraneConfig, seed: int, count: int, duration
         study.enqueue_trial({parameter.name: min(max(float(parameters[parameter.name]),
                                                      parameter.low), parameter.high)
                              for parameter in space})
-    study.set_user_attr('family_seed', seed)
-    study.set_user_attr('cranes', count)
-    study.set_user_attr('duration', duration)
-    study.set_user_attr('rate', rate)
+    for key, value in (('family_seed', seed), ('cranes', count), ('duration', duration),
+                       ('rate', rate)):
+        study.set_user_attr(key, value)
     oracle_cache: dict = {}
     # The base settings once per crane, for the constraint against their hold error.
     reference = evaluate(family, base, [Setting('base', {})], seed, count, duration, rate,
