@@ -49,24 +49,21 @@ class FamilyParameter:
     default: tuple  # (low, high)
     log: bool  # log-uniform (True) or uniform
     positive: bool  # the range must be > 0
-    doc: str
+    doc: str  # meaning [unit]; family_documentation adds ', log-uniform' where it is
 
 
 FAMILY_PARAMETERS = (
-    FamilyParameter('trolley_mass', 'crane.trolley_mass', (2000.0, 10000.0), True, True,
-                    'M [kg], log-uniform'),
-    FamilyParameter('payload_mass', 'crane.payload_mass', (200.0, 3000.0), True, True,
-                    'm [kg], log-uniform'),
-    FamilyParameter('cable_length', 'crane.cable_length', (0.5, 5.0), True, True,
-                    'l [m], log-uniform'),
+    FamilyParameter('trolley_mass', 'crane.trolley_mass', (2000.0, 10000.0), True, True, 'M [kg]'),
+    FamilyParameter('payload_mass', 'crane.payload_mass', (200.0, 3000.0), True, True, 'm [kg]'),
+    FamilyParameter('cable_length', 'crane.cable_length', (0.5, 5.0), True, True, 'l [m]'),
     FamilyParameter('disturbance_offset', 'disturbance.offset', (-1000.0, 1000.0), False,
                     False, 'constant part of tau_d [N]'),
     FamilyParameter('disturbance_amplitude', 'disturbance.amplitude', (0.0, 2000.0), False,
                     False, 'A of the decaying sinusoid of tau_d [N]'),
     FamilyParameter('disturbance_frequency', 'disturbance.frequency', (0.02, 0.5), True, True,
-                    'f [Hz], log-uniform'),
+                    'f [Hz]'),
     FamilyParameter('disturbance_decay_rate', 'disturbance.decay_rate', (0.0005, 0.005), True,
-                    True, 'a [1/s], log-uniform'),
+                    True, 'a [1/s]'),
     FamilyParameter('reference_amplitude', 'reference.amplitude', (2.0, 12.0), False, True,
                     'square-wave amplitude [m]'),
     FamilyParameter('reference_period', 'reference.period', (30.0, 120.0), False, True,
@@ -301,5 +298,5 @@ def family_documentation() -> str:
         target = f'`{parameter.target}`' if parameter.target else \
             '`controller.initial_estimate`'
         rows.append(f'| `{parameter.name}` | {target} | [{low:g}, {high:g}] | '
-                    f'{parameter.doc} |')
+                    f'{parameter.doc}{", log-uniform" if parameter.log else ""} |')
     return '\n'.join(rows)
