@@ -346,9 +346,8 @@ def summarize_cranes(cranes: Sequence[Mapping[str, Any]]) -> dict:
 class CountProgress:
     """A one-line progress bar of runs done on a terminal; a line per 10 % otherwise."""
 
-    def __init__(self, stream=None, label: str = 'runs'):
+    def __init__(self, stream=None):
         self.stream = sys.stderr if stream is None else stream
-        self.label = label
         self.interactive = hasattr(stream, 'isatty') and stream.isatty()
         self.started = time.perf_counter()
         self.last_decile = -1
@@ -358,13 +357,12 @@ class CountProgress:
         elapsed = time.perf_counter() - self.started
         if self.interactive:
             bar = '#' * int(30 * fraction)
-            self.stream.write(f'\r  [{bar:<30}] {done}/{total} {self.label}, '
-                              f'{elapsed:6.1f} s')
+            self.stream.write(f'\r  [{bar:<30}] {done}/{total} runs, {elapsed:6.1f} s')
             if done >= total:
                 self.stream.write('\n')
         elif int(10 * fraction) > self.last_decile:
             self.last_decile = int(10 * fraction)
-            self.stream.write(f'  {done}/{total} {self.label} in {elapsed:.1f} s\n')
+            self.stream.write(f'  {done}/{total} runs in {elapsed:.1f} s\n')
         self.stream.flush()
 
 
