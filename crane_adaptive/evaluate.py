@@ -18,6 +18,7 @@ Results are put back in crane order.
 
 from concurrent.futures import as_completed, ProcessPoolExecutor
 from dataclasses import dataclass, field
+import json
 import math
 import multiprocessing
 import os
@@ -28,7 +29,8 @@ from typing import Any, Callable, Mapping, Sequence
 
 import numpy as np
 
-from .core.config import CraneConfig, parse_params_document
+from .core.config import (
+    ConfigError, CraneConfig, params_loader, parse_params_document, read_yaml)
 from .core.family import CraneFamily, generate_family
 from .core.identification import (
     IDENTIFICATION_TOLERANCE, payload_change_times, result_identification_time,
@@ -44,6 +46,8 @@ ESTIMATOR_ONLY = ('controller.window', 'controller.adaptation_gain', 'controller
 SETTLED_FRACTION = 0.8  # the settled hold error is taken over t >= 80 % of the run
 HOLD_SETTLE = 5.0  # s into each hold phase
 QUANTILE_METHOD = 'inverted_cdf'
+SUMMARIZED = ('identification_time', 'settled_hold_error', 'oracle_settled_hold_error',
+              'hold_error_ratio', 'max_swing_deg', 'max_force')  # distributions per setting
 
 
 @dataclass(frozen=True)
@@ -55,40 +59,27 @@ class Setting:
     controller_kind: str = 'adaptive'
 
 
-def load_setting(path, controller_kind: str = 'adaptive') -> Setting:
+def load_setting(path) -> Setting:
     """Load a :class:`Setting` from a ROS 2 params file (only the parameters it gives)."""
-    import yaml
-
-    from .core.config import _params_loader, ConfigError
-
     path = Path(path)
-    try:
-        with open(path, encoding='utf-8') as stream:
-            document = yaml.load(stream, Loader=_params_loader())  # a SafeLoader subclass
-    except OSError as error:
-        raise ConfigError(f'cannot read settings {path}: {error.strerror}') from error
-    overrides = parse_params_document(document, str(path))
+    overrides = parse_params_document(read_yaml(path, 'settings'), str(path))
     CraneConfig.from_parameters(overrides)  # refuse an unknown or invalid value now
-    return Setting(path.stem, overrides, controller_kind)
+    return Setting(path.stem, overrides)
 
 
 def apply_overrides(config: CraneConfig, overrides: Mapping[str, Any]) -> CraneConfig:
     """Return ``config`` with the dotted ``overrides`` (validated)."""
-    parameters = config.to_parameters()
-    parameters.update(overrides)
-    return CraneConfig.from_parameters(parameters)
+    return CraneConfig.from_parameters({**config.to_parameters(), **overrides})
 
 
 def parse_assignment(text: str) -> tuple:
     """Parse ``controller.window=40`` (a YAML value: number, list, string)."""
     import yaml
 
-    from .core.config import _params_loader, ConfigError
-
     name, separator, value = text.partition('=')
     if not separator or not name.strip():
         raise ConfigError(f'--set expects NAME=VALUE, got {text!r}')
-    return name.strip(), yaml.load(value, Loader=_params_loader())
+    return name.strip(), yaml.load(value, Loader=params_loader())
 
 
 @dataclass(frozen=True)
@@ -155,9 +146,7 @@ class Runner:
             raise ValueError(f'backend {backend!r} is not serial, pool or dask')
         self.workers = max(1, workers or os.cpu_count() or 1)
         self.backend = 'serial' if backend == 'pool' and self.workers == 1 else backend
-        self._pool = None
-        self._client = None
-        self._cluster = None
+        self._pool = self._client = self._cluster = None
         if self.backend == 'pool':
             context = multiprocessing.get_context('forkserver')
             context.set_forkserver_preload(['crane_adaptive.evaluate',
@@ -184,29 +173,23 @@ class Runner:
             progress: Callable[[int, int], object] | None = None) -> list:
         """Run ``tasks``; return their results in the same order."""
         results: list = [None] * len(tasks)
-        done = 0
         if progress is not None:
             progress(0, len(tasks))
-        if self.backend == 'serial':
-            for index, task in enumerate(tasks):
-                results[index] = run_task(task)
-                done += 1
-                if progress is not None:
-                    progress(done, len(tasks))
-            return results
-        if self.backend == 'pool':
-            futures = {self._pool.submit(run_task, task): index
-                       for index, task in enumerate(tasks)}
-            completed = as_completed(futures)
+        if self.backend == 'serial':  # (index, result) pairs, each run as it is asked for
+            completed = ((index, run_task(task)) for index, task in enumerate(tasks))
         else:
-            from distributed import as_completed as dask_as_completed
+            if self.backend == 'pool':
+                submitted = [self._pool.submit(run_task, task) for task in tasks]
+                finished = as_completed(submitted)
+            else:
+                from distributed import as_completed as dask_as_completed
 
-            submitted = self._client.map(run_task, list(tasks), pure=False)
+                submitted = self._client.map(run_task, list(tasks), pure=False)
+                finished = dask_as_completed(submitted)
             futures = {future: index for index, future in enumerate(submitted)}
-            completed = dask_as_completed(submitted)
-        for future in completed:
-            results[futures[future]] = future.result()
-            done += 1
+            completed = ((futures[future], future.result()) for future in finished)
+        for done, (index, result) in enumerate(completed, 1):
+            results[index] = result
             if progress is not None:
                 progress(done, len(tasks))
         return results
@@ -214,13 +197,10 @@ class Runner:
     def close(self) -> None:
         if self._pool is not None:
             self._pool.shutdown(cancel_futures=True)
-            self._pool = None
-        if self._client is not None:
-            self._client.close()
-            self._client = None
-        if self._cluster is not None:
-            self._cluster.close()
-            self._cluster = None
+        for dask in (self._client, self._cluster):
+            if dask is not None:
+                dask.close()
+        self._pool = self._client = self._cluster = None
 
     def __enter__(self):
         return self
@@ -230,13 +210,8 @@ class Runner:
 
 
 def _oracle_key(parameters: Mapping[str, Any]) -> tuple:
-    items = []
-    for name in sorted(parameters):
-        if name in ESTIMATOR_ONLY:
-            continue
-        value = parameters[name]
-        items.append((name, tuple(value) if isinstance(value, list) else value))
-    return tuple(items)
+    return tuple((name, tuple(value) if isinstance(value, list) else value)
+                 for name, value in sorted(parameters.items()) if name not in ESTIMATOR_ONLY)
 
 
 def quantile(values: Sequence[float], q: float) -> float:
@@ -297,6 +272,14 @@ def json_safe(value):
     return value
 
 
+def write_json(path: Path, document) -> None:
+    """Write ``document`` as indented JSON (no inf or NaN: :func:`json_safe` it first)."""
+    path.parent.mkdir(parents=True, exist_ok=True)
+    with open(path, 'w', encoding='utf-8') as stream:
+        json.dump(document, stream, indent=2, allow_nan=False)
+        stream.write('\n')
+
+
 def evaluate(family: CraneFamily, base: CraneConfig, settings: Sequence[Setting], seed: int,
              count: int, duration: float, rate: float, runner: Runner | None = None,
              progress: Callable[[int, int], object] | None = None,
@@ -318,8 +301,7 @@ def evaluate(family: CraneFamily, base: CraneConfig, settings: Sequence[Setting]
         configured = apply_overrides(base, setting.overrides)
         rows = []
         for member in accepted:
-            config = member.config_for(configured)
-            parameters = config.to_parameters()
+            parameters = member.config_for(configured).to_parameters()
             index = len(tasks)
             tasks.append(RunTask(('run', setting.name, member.index), parameters,
                                  setting.controller_kind, duration, rate, tuple(tolerance)))
@@ -330,13 +312,8 @@ def evaluate(family: CraneFamily, base: CraneConfig, settings: Sequence[Setting]
                                      rate, tuple(tolerance)))
             rows.append((index, oracle_key))
         plan.append(rows)
-    own = runner is None
-    runner = runner or Runner('serial')
-    try:
-        results = runner.run(tasks, progress)
-    finally:
-        if own:
-            runner.close()
+    runner = runner or Runner('serial')  # a serial runner holds nothing to close
+    results = runner.run(tasks, progress)
     for oracle_key, index in oracle_tasks.items():
         cache[oracle_key] = results[index]
     outcome = []
@@ -360,27 +337,17 @@ def evaluate(family: CraneFamily, base: CraneConfig, settings: Sequence[Setting]
 
 def summarize_cranes(cranes: Sequence[Mapping[str, Any]]) -> dict:
     """Return the distributions over the cranes of one setting."""
-    def column(name):
-        return [row[name] for row in cranes]
-    return {
-        'identification_time': distribution(column('identification_time')),
-        'settled_hold_error': distribution(column('settled_hold_error')),
-        'oracle_settled_hold_error': distribution(column('oracle_settled_hold_error')),
-        'hold_error_ratio': distribution(column('hold_error_ratio')),
-        'max_swing_deg': distribution(column('max_swing_deg')),
-        'max_force': distribution(column('max_force')),
-        'failures': sum(1 for row in cranes if row['failed']),
-        'failure_reasons': [f'crane {row["index"]}: {row["failure"]}'
-                            for row in cranes if row['failed']],
-    }
+    failed = [row for row in cranes if row['failed']]
+    return {**{name: distribution([row[name] for row in cranes]) for name in SUMMARIZED},
+            'failures': len(failed),
+            'failure_reasons': [f'crane {row["index"]}: {row["failure"]}' for row in failed]}
 
 
 class CountProgress:
     """A one-line progress bar of runs done on a terminal; a line per 10 % otherwise."""
 
-    def __init__(self, stream=None, label: str = 'runs'):
+    def __init__(self, stream=None):
         self.stream = sys.stderr if stream is None else stream
-        self.label = label
         self.interactive = hasattr(stream, 'isatty') and stream.isatty()
         self.started = time.perf_counter()
         self.last_decile = -1
@@ -390,13 +357,12 @@ class CountProgress:
         elapsed = time.perf_counter() - self.started
         if self.interactive:
             bar = '#' * int(30 * fraction)
-            self.stream.write(f'\r  [{bar:<30}] {done}/{total} {self.label}, '
-                              f'{elapsed:6.1f} s')
+            self.stream.write(f'\r  [{bar:<30}] {done}/{total} runs, {elapsed:6.1f} s')
             if done >= total:
                 self.stream.write('\n')
         elif int(10 * fraction) > self.last_decile:
             self.last_decile = int(10 * fraction)
-            self.stream.write(f'  {done}/{total} {self.label} in {elapsed:.1f} s\n')
+            self.stream.write(f'  {done}/{total} runs in {elapsed:.1f} s\n')
         self.stream.flush()
 
 

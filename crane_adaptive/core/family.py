@@ -49,24 +49,21 @@ class FamilyParameter:
     default: tuple  # (low, high)
     log: bool  # log-uniform (True) or uniform
     positive: bool  # the range must be > 0
-    doc: str
+    doc: str  # meaning [unit]; family_documentation adds ', log-uniform' where it is
 
 
 FAMILY_PARAMETERS = (
-    FamilyParameter('trolley_mass', 'crane.trolley_mass', (2000.0, 10000.0), True, True,
-                    'M [kg], log-uniform'),
-    FamilyParameter('payload_mass', 'crane.payload_mass', (200.0, 3000.0), True, True,
-                    'm [kg], log-uniform'),
-    FamilyParameter('cable_length', 'crane.cable_length', (0.5, 5.0), True, True,
-                    'l [m], log-uniform'),
+    FamilyParameter('trolley_mass', 'crane.trolley_mass', (2000.0, 10000.0), True, True, 'M [kg]'),
+    FamilyParameter('payload_mass', 'crane.payload_mass', (200.0, 3000.0), True, True, 'm [kg]'),
+    FamilyParameter('cable_length', 'crane.cable_length', (0.5, 5.0), True, True, 'l [m]'),
     FamilyParameter('disturbance_offset', 'disturbance.offset', (-1000.0, 1000.0), False,
                     False, 'constant part of tau_d [N]'),
     FamilyParameter('disturbance_amplitude', 'disturbance.amplitude', (0.0, 2000.0), False,
                     False, 'A of the decaying sinusoid of tau_d [N]'),
     FamilyParameter('disturbance_frequency', 'disturbance.frequency', (0.02, 0.5), True, True,
-                    'f [Hz], log-uniform'),
+                    'f [Hz]'),
     FamilyParameter('disturbance_decay_rate', 'disturbance.decay_rate', (0.0005, 0.005), True,
-                    True, 'a [1/s], log-uniform'),
+                    True, 'a [1/s]'),
     FamilyParameter('reference_amplitude', 'reference.amplitude', (2.0, 12.0), False, True,
                     'square-wave amplitude [m]'),
     FamilyParameter('reference_period', 'reference.period', (30.0, 120.0), False, True,
@@ -117,17 +114,23 @@ class CraneFamily:
 
     def to_mapping(self) -> dict:
         """Return the family block: every range as [low, high] and the limits."""
-        block: dict[str, Any] = {name: list(self.ranges[name]) for name in FAMILY_NAMES}
-        block['assumption2_limit'] = self.assumption2_limit
-        block['min_hold'] = self.min_hold
-        return block
+        return {**{name: list(self.ranges[name]) for name in FAMILY_NAMES},
+                'assumption2_limit': self.assumption2_limit, 'min_hold': self.min_hold}
 
 
 DEFAULT_FAMILY = CraneFamily()
 
 
-def family_from_mapping(block: Mapping[str, Any]) -> CraneFamily:
-    """Build a family from a ``family`` block (missing ranges keep their defaults)."""
+def load_family(path=None) -> CraneFamily:
+    """Load a YAML file's ``family`` block (missing ranges: defaults); None: DEFAULT_FAMILY."""
+    if path is None:
+        return DEFAULT_FAMILY
+    from .config import read_yaml
+
+    document = read_yaml(path, 'family')
+    if not isinstance(document, Mapping) or set(document) != {'family'}:
+        raise ConfigError(f'{path}: expected a file with one top-level key, "family"')
+    block = document['family']
     if not isinstance(block, Mapping):
         raise ConfigError(f'the family block must be a mapping, got {type(block).__name__}')
     values = dict(block)
@@ -138,18 +141,6 @@ def family_from_mapping(block: Mapping[str, Any]) -> CraneFamily:
             raise ConfigError(f'family.{name} must be a number, got {limit!r}')
         limits[name] = float(limit)
     return CraneFamily(ranges=values, **limits)
-
-
-def load_family(path=None) -> CraneFamily:
-    """Load the ``family`` block of a YAML file; ``None`` gives :data:`DEFAULT_FAMILY`."""
-    if path is None:
-        return DEFAULT_FAMILY
-    from .config import read_yaml
-
-    document = read_yaml(path, 'family')
-    if not isinstance(document, Mapping) or set(document) != {'family'}:
-        raise ConfigError(f'{path}: expected a file with one top-level key, "family"')
-    return family_from_mapping(document['family'])
 
 
 @dataclass(frozen=True)
@@ -168,9 +159,7 @@ class FamilyMember:
 
     def config_for(self, base: CraneConfig) -> CraneConfig:
         """Return this crane on top of ``base`` (other settings, e.g. tuned estimator values)."""
-        parameters = base.to_parameters()
-        parameters.update(self.changes)
-        return CraneConfig.from_parameters(parameters)
+        return CraneConfig.from_parameters({**base.to_parameters(), **self.changes})
 
 
 def draw_changes(family: CraneFamily, seed: int, index: int) -> dict:
@@ -267,10 +256,8 @@ def family_member(family: CraneFamily, base: CraneConfig, seed: int,
                   index: int) -> FamilyMember:
     """Draw crane ``index`` of seed ``seed`` on top of ``base``; check it (rejected or not)."""
     changes = draw_changes(family, seed, index)
-    parameters = base.to_parameters()
-    parameters.update(changes)
     try:
-        config = CraneConfig.from_parameters(parameters)
+        config = CraneConfig.from_parameters({**base.to_parameters(), **changes})
     except ConfigError as error:
         return FamilyMember(index, seed, changes, None, f'invalid configuration: {error}')
     reasons = assumption_violations(config, family.assumption2_limit, family.min_hold)
@@ -311,5 +298,5 @@ def family_documentation() -> str:
         target = f'`{parameter.target}`' if parameter.target else \
             '`controller.initial_estimate`'
         rows.append(f'| `{parameter.name}` | {target} | [{low:g}, {high:g}] | '
-                    f'{parameter.doc} |')
+                    f'{parameter.doc}{", log-uniform" if parameter.log else ""} |')
     return '\n'.join(rows)
