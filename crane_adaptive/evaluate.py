@@ -348,7 +348,7 @@ class CountProgress:
 
     def __init__(self, stream=None):
         self.stream = sys.stderr if stream is None else stream
-        self.interactive = hasattr(stream, 'isatty') and stream.isatty()
+        self.interactive = hasattr(self.stream, 'isatty') and self.stream.isatty()
         self.started = time.perf_counter()
         self.last_decile = -1
 

@@ -1,14 +1,16 @@
 """crane-adaptive evaluate: the same numbers serially, in a process pool and on Dask."""
 
+import io
 import json
 import math
 from pathlib import Path
+import sys
 
 from crane_adaptive.cli import main
 from crane_adaptive.core.config import CraneConfig
 from crane_adaptive.core.family import DEFAULT_FAMILY
 from crane_adaptive.evaluate import (
-    distribution, evaluate, parse_assignment, quantile, Runner, Setting)
+    CountProgress, distribution, evaluate, parse_assignment, quantile, Runner, Setting)
 import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -134,3 +136,20 @@ def test_the_command_on_dask_prints_and_writes_the_serial_numbers(tmp_path):
     on_dask = json.loads((tmp_path / 'dask.json').read_text())
     assert serial['backend'] == 'serial' and on_dask['backend'].startswith('dask')
     assert _without_wall_times(on_dask) == _without_wall_times(serial)
+
+
+class _Terminal(io.StringIO):
+    def isatty(self):
+        return True
+
+
+def test_the_progress_bar_draws_on_a_terminal_also_when_it_defaults_to_stderr(monkeypatch):
+    terminal = _Terminal()
+    monkeypatch.setattr(sys, 'stderr', terminal)
+    progress = CountProgress()
+    progress(1, 4)
+    progress(4, 4)
+    assert '\r  [#######' in terminal.getvalue() and terminal.getvalue().endswith('\n')
+    piped = io.StringIO()
+    CountProgress(piped)(1, 4)
+    assert '[' not in piped.getvalue() and '1/4 runs' in piped.getvalue()
