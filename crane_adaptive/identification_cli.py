@@ -17,6 +17,7 @@ from .core.family import load_family
 from .evaluate import (
     apply_overrides, CountProgress, crane_table, evaluate, load_setting, parse_assignment,
     plot_cdf, Runner, Setting, summary_table, write_json)
+from .tune import HOLD_RATIO, MAX_SWING_DEG, PAYLOAD_CHECK_LIMIT, tune, write_params_file
 
 DEFAULT_CRANES = 20
 DEFAULT_DURATION = 600.0
@@ -92,14 +93,16 @@ def add_commands(commands) -> None:
     tune.add_argument('--out', type=Path, default=Path('runs/tuned.yaml'),
                       help='params file of the tuned values (default runs/tuned.yaml)')
     tune.add_argument('--sampler-seed', type=int, default=0, help='TPE sampler seed')
-    tune.add_argument('--hold-ratio', type=positive_float, default=1.1,
+    tune.add_argument('--hold-ratio', type=positive_float, default=HOLD_RATIO,
                       help="constraint: settled hold error <= this x the oracle's on every "
-                           'crane (default 1.1)')
-    tune.add_argument('--max-swing', type=positive_float, default=15.0,
-                      help='constraint: max swing in deg on every crane (default 15)')
+                           f'crane (default {HOLD_RATIO:g})')
+    tune.add_argument('--max-swing', type=positive_float, default=MAX_SWING_DEG,
+                      help=f'constraint: max swing in deg on every crane (default '
+                           f'{MAX_SWING_DEG:g})')
     tune.add_argument('--no-payload-check', action='store_true',
                       help='leave out the payload-step constraint (re-identification of a '
-                           '+50 %% step on the base crane within 600 s, without a reset)')
+                           f'+50 %% step on the base crane within {PAYLOAD_CHECK_LIMIT:g} s, '
+                           'without a reset)')
 
 
 def _runner(arguments) -> Runner:
@@ -189,8 +192,6 @@ def run_tune(arguments, stream=None, out=None):
     """Run ``crane-adaptive tune``; return (TuneResult, evaluations by seed)."""
     stream = sys.stderr if stream is None else stream
     out = sys.stdout if out is None else out
-    from .tune import tune, write_params_file
-
     family, config, overrides = _base(arguments)
     config = apply_overrides(config, overrides)
     rate = arguments.rate or config.simulation.rate
