@@ -53,52 +53,58 @@ FINITE = Bound()
 ANY_LENGTH = -1  # a list of one number or more (ROS 2 params files cannot type an empty one)
 
 
-def _param(default, bound: Bound = FINITE, length: int = 0, doc: str = ''):
-    """
-    Declare a dataclass field with its allowed range.
+@dataclass(frozen=True)
+class ParameterSpec:
+    """One configuration field as a ROS parameter: name, default and what it may take."""
 
-    ``length``: 0 for a scalar, n for a list of n numbers, ANY_LENGTH for a list of one or more.
-    """
-    if length:
-        return field(default=tuple(default),
-                     metadata={'bound': bound, 'length': length, 'doc': doc})
-    return field(default=default, metadata={'bound': bound, 'length': 0, 'doc': doc})
+    name: str
+    default: Any
+    doc: str
+    bound: Bound | None = None  # numbers; None for a choice
+    length: int = 0  # 0: a scalar; n: a list of n numbers; ANY_LENGTH: one or more
+    choices: tuple = ()  # strings: the allowed values
+
+    def coerce(self, name: str, value: Any):
+        """Check ``value`` against the choices, or convert it to float(s) within the bound."""
+        if self.choices:
+            if not isinstance(value, str) or value not in self.choices:
+                raise ConfigError(f'{name} = {value!r} is not allowed: use one of '
+                                  f'{list(self.choices)}')
+            return value
+        bound, length = self.bound or FINITE, self.length
+
+        def scalar(item, label):
+            numeric = (int, float, np.floating, np.integer)
+            if isinstance(item, bool) or not isinstance(item, numeric):
+                raise ConfigError(f'{label} must be a number in {bound.describe()}, '
+                                  f'got {item!r}')
+            item = float(item)
+            if not bound.contains(item):
+                raise ConfigError(f'{label} = {item!r} is out of range: allowed '
+                                  f'{bound.describe()}')
+            return item
+
+        if not length:
+            return scalar(value, name)
+        count = 'one or more' if length == ANY_LENGTH else length
+        if isinstance(value, (str, bytes)) or not hasattr(value, '__len__') \
+                or (len(value) == 0 if length == ANY_LENGTH else len(value) != length):
+            raise ConfigError(f'{name} must be a list of {count} numbers in '
+                              f'{bound.describe()}, got {value!r}')
+        return tuple(scalar(item, f'{name}[{index}]') for index, item in enumerate(value))
+
+
+def _param(default, bound: Bound = FINITE, length: int = 0, doc: str = ''):
+    """Declare a number field (``length`` > 0 or ANY_LENGTH: a list) with its allowed range."""
+    # parameter_specs() gives the spec its dotted name and default
+    return field(default=tuple(default) if length else default,
+                 metadata={'spec': ParameterSpec('', None, doc, bound, length)})
 
 
 def _choice(default: str, choices: tuple, doc: str = ''):
     """Declare a string field that takes one of ``choices``."""
-    return field(default=default, metadata={'choices': choices, 'doc': doc})
-
-
-def _coerce_choice(name: str, value: Any, choices: tuple) -> str:
-    if not isinstance(value, str) or value not in choices:
-        raise ConfigError(f'{name} = {value!r} is not allowed: use one of {list(choices)}')
-    return value
-
-
-def _coerce(name: str, value: Any, bound: Bound, length: int):
-    """Convert ``value`` to float (or a tuple of floats) and check it against ``bound``."""
-    def scalar(item, label):
-        numeric = (int, float, np.floating, np.integer)
-        if isinstance(item, bool) or not isinstance(item, numeric):
-            raise ConfigError(f'{label} must be a number in {bound.describe()}, '
-                              f'got {item!r}')
-        item = float(item)
-        if not bound.contains(item):
-            raise ConfigError(f'{label} = {item!r} is out of range: allowed {bound.describe()}')
-        return item
-
-    if not length:
-        return scalar(value, name)
-    if length == ANY_LENGTH:
-        if isinstance(value, (str, bytes)) or not hasattr(value, '__len__') or not len(value):
-            raise ConfigError(f'{name} must be a list of one or more numbers in '
-                              f'{bound.describe()}, got {value!r}')
-    elif isinstance(value, (str, bytes)) or not hasattr(value, '__len__') \
-            or len(value) != length:
-        raise ConfigError(f'{name} must be a list of {length} numbers in {bound.describe()}, '
-                          f'got {value!r}')
-    return tuple(scalar(item, f'{name}[{index}]') for index, item in enumerate(value))
+    return field(default=default,
+                 metadata={'spec': ParameterSpec('', None, doc, None, choices=choices)})
 
 
 class _Section:
@@ -108,12 +114,8 @@ class _Section:
 
     def __post_init__(self):
         for spec in fields(self):
-            name = f'{self.SECTION}.{spec.name}'
-            if 'choices' in spec.metadata:
-                value = _coerce_choice(name, getattr(self, spec.name), spec.metadata['choices'])
-            else:
-                value = _coerce(name, getattr(self, spec.name), spec.metadata['bound'],
-                                spec.metadata['length'])
+            value = spec.metadata['spec'].coerce(f'{self.SECTION}.{spec.name}',
+                                                 getattr(self, spec.name))
             object.__setattr__(self, spec.name, value)
         self._check_relations()
 
@@ -148,15 +150,12 @@ class DisturbanceParameters(_Section):
     offset: float = _param(500.0, doc='[N]')
 
 
-REFERENCE_PROFILES = ('square_wave', 'constant')
-
-
 @dataclass(frozen=True)
 class ReferenceParameters(_Section):
     """Reference generator (4.35): rate-limited tracking of a square wave, or of a constant."""
 
     SECTION = 'reference'
-    profile: str = _choice('square_wave', REFERENCE_PROFILES,
+    profile: str = _choice('square_wave', ('square_wave', 'constant'),
                            doc='square_wave: r of (4.35); constant: r = reference.setpoint')
     setpoint: float = _param(0.0, doc='r of the constant profile [m]')
     amplitude: float = _param(10.0, doc='square-wave amplitude [m]')
@@ -207,9 +206,6 @@ class ControllerParameters(_Section):
                 f'part); the eigenvalues are {np.round(eigenvalues, 4).tolist()}')
 
 
-ESTIMATE_RESETS = ('none', 'payload_steps')
-
-
 @dataclass(frozen=True)
 class SimulationParameters(_Section):
     """Closed-loop simulation: control rate, length, plant integrator step, x(t0)."""
@@ -222,7 +218,7 @@ class SimulationParameters(_Section):
     initial_state: tuple = _param((0.0, 0.0, 0.0, 0.0), length=4,
                                   doc='x(t0) = [q1, dq1, q2, dq2]')
     estimate_reset: str = _choice(
-        'none', ESTIMATE_RESETS,
+        'none', ('none', 'payload_steps'),
         doc='payload_steps: the estimator is reset (as by ~/reset_estimate) at every payload '
             'step of faults.*, an operator who knows when the payload changes; none: never')
 
@@ -231,10 +227,6 @@ class SimulationParameters(_Section):
             raise ConfigError(
                 f'simulation.initial_state[2] = {self.initial_state[2]!r} is out of range: '
                 f'allowed (-pi/2, pi/2) (Assumption 1)')
-
-
-VELOCITY_SOURCES = ('measured', 'filtered_derivative')
-SAFE_COMMANDS = ('zero', 'brake')
 
 
 @dataclass(frozen=True)
@@ -249,13 +241,13 @@ class SafetyParameters(_Section):
                                 doc='fault threshold: |q2| [rad] beyond which the controller '
                                     'faults (safe command); below the pi/2 of Assumption 1')
     velocity_source: str = _choice(
-        'measured', VELOCITY_SOURCES,
+        'measured', ('measured', 'filtered_derivative'),
         doc='measured: joint_states velocities; filtered_derivative: estimated from positions')
     velocity_cutoff: float = _param(20.0, POSITIVE,
                                     doc='bandwidth of the filtered derivative [rad/s]')
     input_timeout: float = _param(0.5, POSITIVE,
                                   doc='seconds without a valid sample before the safe command')
-    safe_command: str = _choice('zero', SAFE_COMMANDS,
+    safe_command: str = _choice('zero', ('zero', 'brake'),
                                 doc='zero: tau = 0; brake: decelerate the trolley to rest')
     brake_deceleration: float = _param(0.5, POSITIVE, doc='brake deceleration [m/s^2]')
     theta_min: tuple = _param((100.0, 0.0), NON_NEGATIVE, length=2,
@@ -335,15 +327,9 @@ class FaultParameters(_Section):
                             key=lambda step: step[0]))
 
 
-SECTIONS = {
-    'crane': CraneParameters,
-    'disturbance': DisturbanceParameters,
-    'reference': ReferenceParameters,
-    'controller': ControllerParameters,
-    'simulation': SimulationParameters,
-    'safety': SafetyParameters,
-    'faults': FaultParameters,
-}
+SECTIONS = {kind.SECTION: kind for kind in (
+    CraneParameters, DisturbanceParameters, ReferenceParameters, ControllerParameters,
+    SimulationParameters, SafetyParameters, FaultParameters)}
 
 
 @dataclass(frozen=True)
@@ -378,14 +364,8 @@ class CraneConfig:
 
     def to_parameters(self) -> dict:
         """Dotted ROS parameter names to values (tuples become lists)."""
-        result = {}
-        for section in SECTIONS:
-            values = getattr(self, section)
-            for spec in fields(values):
-                value = getattr(values, spec.name)
-                result[f'{section}.{spec.name}'] = list(value) if isinstance(value, tuple) \
-                    else value
-        return result
+        return {f'{section}.{spec.name}': _ros_value(getattr(getattr(self, section), spec.name))
+                for section, kind in SECTIONS.items() for spec in fields(kind)}
 
     def with_parameters(self, **sections: Mapping[str, Any]) -> 'CraneConfig':
         """Copy with some fields replaced, e.g. simulation={'rate': 1e3}."""
@@ -399,36 +379,19 @@ class CraneConfig:
 
 def parameter_names() -> list:
     """Every dotted parameter name, in declaration order."""
-    return [f'{section}.{spec.name}'
-            for section, kind in SECTIONS.items() for spec in fields(kind)]
-
-
-@dataclass(frozen=True)
-class ParameterSpec:
-    """One configuration field as a ROS parameter: name, default and what it may take."""
-
-    name: str
-    default: Any
-    doc: str
-    bound: Bound | None = None  # numbers; None for a choice
-    length: int = 0  # 0: a scalar; n: a list of n numbers
-    choices: tuple = ()  # strings: the allowed values
+    return [spec.name for spec in parameter_specs()]
 
 
 def parameter_specs() -> list:
     """Every configuration field as a :class:`ParameterSpec`, in declaration order."""
-    specs = []
-    for section, kind in SECTIONS.items():
-        for spec in fields(kind):
-            name = f'{section}.{spec.name}'
-            default = list(spec.default) if isinstance(spec.default, tuple) else spec.default
-            if 'choices' in spec.metadata:
-                specs.append(ParameterSpec(name, default, spec.metadata['doc'],
-                                           choices=spec.metadata['choices']))
-            else:
-                specs.append(ParameterSpec(name, default, spec.metadata['doc'],
-                                           spec.metadata['bound'], spec.metadata['length']))
-    return specs
+    return [replace(spec.metadata['spec'], name=f'{section}.{spec.name}',
+                    default=_ros_value(spec.default))
+            for section, kind in SECTIONS.items() for spec in fields(kind)]
+
+
+def _ros_value(value):
+    """Return ``value`` as a ROS parameter value: a tuple becomes a list."""
+    return list(value) if isinstance(value, tuple) else value
 
 
 def closed_loop_matrix(gains) -> np.ndarray:
