@@ -27,6 +27,13 @@ def _on_level(result) -> np.ndarray:
     return np.abs(result['x1d'] - result['square_wave']) <= tolerance
 
 
+def _last_residual_swing(cycles: list):
+    """Return the larger residual swing of the last cycle with both hold phases, else None."""
+    residual = [max(row['positive']['residual_swing_deg'], row['negative']['residual_swing_deg'])
+                for row in cycles if row['positive'] and row['negative']]
+    return residual[-1] if residual else None
+
+
 def final_true_theta(result) -> np.ndarray:
     """Return the plant's [M, m] at the end of the run (after a payload step, if one came)."""
     from .identification import true_theta_at
@@ -38,13 +45,11 @@ def hold_phase_cycles(result) -> list:
     """Per square-wave cycle and polarity: the hold-phase errors (see the module docstring)."""
     t = result['t']
     level = result['square_wave']
-    setpoint = result['x1d']
-    reference = result.config.reference
-    period = reference.period
+    period = result.config.reference.period
     holding = _on_level(result) & (level != 0.0)
     cycle = np.floor((t - t[0]) / period + 1e-9).astype(int)
     tracking_error = np.abs(result['q1'] - result['x1_ref'])
-    setpoint_error = np.abs(result['q1'] - setpoint)
+    setpoint_error = np.abs(result['q1'] - result['x1d'])
     swing = np.abs(result['q2'])
     cycles = []
     for index in range(int(cycle[-1]) + 1):
@@ -79,8 +84,6 @@ def summarize(result) -> dict:
     force = result['force']
     swing = result['q2']
     cycles = hold_phase_cycles(result)
-    complete = [row for row in cycles if row['positive'] and row['negative']]
-    last = complete[-1] if complete else None
     return {
         'duration': float(t[-1] - t[0]),
         'rate': 1.0 / dt if dt else None,
@@ -89,8 +92,7 @@ def summarize(result) -> dict:
         'theta_hat_relative_error': {'M': float(relative[0]), 'm': float(relative[1])},
         'max_abs_swing_rad': float(np.abs(swing).max()),
         'max_abs_swing_deg': float(np.degrees(np.abs(swing).max())),
-        'residual_swing_deg': (max(last['positive']['residual_swing_deg'],
-                                   last['negative']['residual_swing_deg']) if last else None),
+        'residual_swing_deg': _last_residual_swing(cycles),
         'max_abs_force': float(np.abs(force).max()),
         'force_l2_norm': float(math.sqrt(np.sum(force * force) * dt)),
         'trolley_error_l2_norm': float(math.sqrt(np.sum((result['q1'] - result['x1_ref']) ** 2)
@@ -107,8 +109,7 @@ def hold_mask(result, settle: float = 0.0, after: float = -math.inf) -> np.ndarr
     """
     Select the hold-phase samples at least ``settle`` s after their hold began, at t >= after.
 
-    A hold phase is a stretch where x_1d sits on the square-wave level (see the module
-    docstring); ``settle`` skips the reference model's approach to the new level.
+    ``settle`` skips the reference model's approach to the new level.
     """
     t = result['t']
     holding = _on_level(result)
@@ -178,11 +179,7 @@ def benchmark_metrics(result, converged_after: float | None = None, settle: floa
     after = t[0] + 0.8 * (t[-1] - t[0]) if converged_after is None else converged_after
     error = result['q1'] - result['x1d']
     force = result['force']
-    swing = np.abs(result['q2'])
     holds = hold_mask(result, 0.0, after)
-    cycles = hold_phase_cycles(result)
-    complete = [row for row in cycles if row['positive'] and row['negative']]
-    last = complete[-1] if complete else None
     settling = settling_times(result)
     settled = [value for value in settling if value is not None]
     theta = final_true_theta(result)
@@ -191,9 +188,8 @@ def benchmark_metrics(result, converged_after: float | None = None, settle: floa
         'trolley_error_l2': float(math.sqrt(np.sum(error * error) * dt)),
         'hold_error_max': float(np.abs(error[holds]).max()) if holds.any() else math.nan,
         'settled_hold_error_max': settled_hold_error(result, settle, after),
-        'max_swing_deg': float(np.degrees(swing.max())),
-        'residual_swing_deg': (max(last['positive']['residual_swing_deg'],
-                                   last['negative']['residual_swing_deg']) if last else None),
+        'max_swing_deg': float(np.degrees(np.abs(result['q2']).max())),
+        'residual_swing_deg': _last_residual_swing(hold_phase_cycles(result)),
         'settling_time_median': float(np.median(settled)) if settled else None,
         'settling_time_max': max(settled) if settled else None,
         'steps_settled': len(settled),
