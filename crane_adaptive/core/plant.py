@@ -32,10 +32,8 @@ class PlantSimulator:
     held over [t_k, t_k + h). It raises :class:`SimulationDiverged` if the plant blows up or the
     payload swings past +-90 deg (Assumption 1). ``measurement()`` is what the sensors report
     at t_k: the state with ``faults.noise_std`` white noise on q1 and q2, or None during a
-    dropout. At ``faults.payload_step_time`` the payload mass is multiplied by
-    ``faults.payload_step_factor``, and at each of ``faults.payload_step_times`` by the
-    factor of the same index of ``faults.payload_step_factors`` (``FaultParameters.payload_steps``;
-    a change takes effect from the first sample at or after its time).
+    dropout. The payload mass changes of ``FaultParameters.payload_steps`` take effect from the
+    first sample at or after their time.
     """
 
     def __init__(self, config: CraneConfig, rate: float) -> None:
@@ -108,12 +106,10 @@ class PlantSimulator:
         """Send ``force`` to the drive, apply what the drive does over [t_k, t_k + h)."""
         t = self.time
         period = self.period
-        steps = self.payload_steps
-        while self.steps_applied < len(steps) and \
-                t >= steps[self.steps_applied][0] - 1e-9 * period:
+        while self.payload_step_due():
             crane = self.plant.crane
             self.plant.crane = replace(
-                crane, payload_mass=crane.payload_mass * steps[self.steps_applied][1])
+                crane, payload_mass=crane.payload_mass * self.payload_steps[self.steps_applied][1])
             self.steps_applied += 1
         applied = force
         if self.delay_steps:
