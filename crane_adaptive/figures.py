@@ -12,13 +12,11 @@ import matplotlib
 from matplotlib.figure import Figure
 import numpy as np
 
+from . import topics as names
 from .recording.read import read_topics
-from .topics import (
-    CONTROLLER_STATE as STATE_TOPIC, DISTURBANCE_ESTIMATE as DISTURBANCE_ESTIMATE_TOPIC,
-    JOINT_NAMES, JOINT_STATES as JOINT_STATES_TOPIC, PLANT_DISTURBANCE as DISTURBANCE_TOPIC,
-    REFERENCE as REFERENCE_TOPIC, THETA_HAT as THETA_HAT_TOPIC)
-REQUIRED_TOPICS = (THETA_HAT_TOPIC, STATE_TOPIC, JOINT_STATES_TOPIC, REFERENCE_TOPIC,
-                   DISTURBANCE_TOPIC, DISTURBANCE_ESTIMATE_TOPIC)
+
+REQUIRED_TOPICS = (names.THETA_HAT, names.CONTROLLER_STATE, names.JOINT_STATES, names.REFERENCE,
+                   names.PLANT_DISTURBANCE, names.DISTURBANCE_ESTIMATE)
 
 THETA_HAT_FIGURE = 'fig_4_1_theta_hat.png'
 TRACKING_FIGURE = 'fig_4_2_tracking.png'
@@ -54,82 +52,74 @@ def _require_topics(topics, mcap_path):
             raise ValueError(f'required topic {topic!r} has no messages in {mcap_path}')
 
 
-def _plot_theta_hat(topics, true_theta, out_path):
-    """Write Fig. 4.1: M_hat and m_hat against time with their true values dashed."""
-    theta_hat = topics[THETA_HAT_TOPIC]
-    figure = Figure(figsize=(8, 6))
-    axes = figure.subplots(2, 1, sharex=True)
-    entries = (('M_hat', r'$\hat{M}$', r'$M$', true_theta[0]),
-               ('m_hat', r'$\hat{m}$', r'$m$', true_theta[1]))
-    for axis, (label, estimate_name, true_name, true_value) in zip(axes, entries):
-        times, values = decimate(theta_hat.log_times_s, theta_hat.column(label))
-        axis.plot(times, values, label=f'{estimate_name} (estimate)')
-        axis.axhline(true_value, linestyle='--', color='k', label=f'{true_name} = {true_value:g}')
-        axis.set_ylabel(f'{estimate_name} [kg]')
+def _plot(out_path, title, height, panels):
+    """
+    Write a figure of one panel per entry of ``panels``, sharing the time axis.
+
+    A panel is (title or None, y label, curves); a curve is (times, values, plot keywords),
+    or (None, y, keywords) for a horizontal line at y.
+    """
+    figure = Figure(figsize=(8, height))
+    axes = figure.subplots(len(panels), 1, sharex=True)
+    for axis, (panel_title, ylabel, curves) in zip(axes, panels):
+        for times, values, style in curves:
+            if times is None:
+                axis.axhline(values, **style)
+            else:
+                axis.plot(*decimate(times, values), **style)
+        axis.set_ylabel(ylabel)
+        if panel_title:
+            axis.set_title(panel_title)
         axis.grid(True)
         axis.legend(loc='best')
     axes[-1].set_xlabel('time [s]')
-    figure.suptitle(r'Fig. 4.1 (reproduction): parameter estimates $\hat{\theta}$')
+    figure.suptitle(title)
     figure.tight_layout()
     figure.savefig(out_path, dpi=120)
+
+
+def _plot_theta_hat(topics, true_theta, out_path):
+    """Write Fig. 4.1: M_hat and m_hat against time with their true values dashed."""
+    theta_hat = topics[names.THETA_HAT]
+    entries = (('M_hat', r'$\hat{M}$', r'$M$', true_theta[0]),
+               ('m_hat', r'$\hat{m}$', r'$m$', true_theta[1]))
+    _plot(out_path, r'Fig. 4.1 (reproduction): parameter estimates $\hat{\theta}$', 6, [
+        (None, f'{estimate} [kg]', [
+            (theta_hat.log_times_s, theta_hat.column(label), {'label': f'{estimate} (estimate)'}),
+            (None, true_value, {'linestyle': '--', 'color': 'k',
+                                'label': f'{true_name} = {true_value:g}'})])
+        for label, estimate, true_name, true_value in entries])
 
 
 def _plot_tracking(topics, out_path, joints):
-    trolley_joint, swing_joint = joints
     """Write Fig. 4.2: tracking, error, swing angle, Assumption 2 term, disturbance."""
-    joint_states = topics[JOINT_STATES_TOPIC]
-    reference = topics[REFERENCE_TOPIC]
-    state = topics[STATE_TOPIC]
-    disturbance = topics[DISTURBANCE_TOPIC]
-    disturbance_estimate = topics[DISTURBANCE_ESTIMATE_TOPIC]
-
-    figure = Figure(figsize=(8, 12))
-    axes = figure.subplots(5, 1, sharex=True)
-
-    axis = axes[0]
-    axis.plot(*decimate(joint_states.log_times_s, joint_states.joint(trolley_joint)),
-              label=r'$x_1$')
-    axis.plot(*decimate(reference.log_times_s, reference.values), linestyle='--',
-              label=r'$x_{1d}$')
-    axis.set_ylabel('trolley position [m]')
-    axis.set_title('(a) trolley position and reference')
-
-    axis = axes[1]
-    tracking_error = state.column('xi1') - state.column('xi_ref1')
-    axis.plot(*decimate(state.log_times_s, tracking_error),
-              label=r'$\tilde{\xi}_1 = \xi_1 - \xi_{ref,1}$')
-    axis.set_ylabel(r'$\tilde{\xi}_1$ [m]')
-    axis.set_title('(b) tracking error')
-
-    axis = axes[2]
-    swing_degrees = np.degrees(joint_states.joint(swing_joint))
-    axis.plot(*decimate(joint_states.log_times_s, swing_degrees), label=r'$x_3$')
-    axis.set_ylabel(r'$x_3$ [deg]')
-    axis.set_title('(c) swing angle')
-
-    axis = axes[3]
-    axis.plot(*decimate(state.log_times_s, state.column('assumption2_term')),
-              label=r'$l\,\xi_3\,\xi_4^2/(g^2+\xi_3^2)^{3/2}$')
-    axis.set_ylabel(r'term [m/s$^2$]')
-    axis.set_title('(d) Assumption 2 term')
-
-    axis = axes[4]
-    axis.plot(*decimate(disturbance.log_times_s, disturbance.values), label=r'$\tau_d$')
-    axis.plot(*decimate(disturbance_estimate.log_times_s, disturbance_estimate.values),
-              linestyle='--', label=r'$\tau_{df}$')
-    axis.set_ylabel('force [N]')
-    axis.set_title('(e) disturbance and its estimate')
-    axis.set_xlabel('time [s]')
-
-    for axis in axes:
-        axis.grid(True)
-        axis.legend(loc='best')
-    figure.suptitle('Fig. 4.2 (reproduction)')
-    figure.tight_layout()
-    figure.savefig(out_path, dpi=120)
+    trolley_joint, swing_joint = joints
+    joint_states = topics[names.JOINT_STATES]
+    reference = topics[names.REFERENCE]
+    state = topics[names.CONTROLLER_STATE]
+    disturbance = topics[names.PLANT_DISTURBANCE]
+    estimate = topics[names.DISTURBANCE_ESTIMATE]
+    dashed = {'linestyle': '--'}
+    _plot(out_path, 'Fig. 4.2 (reproduction)', 12, [
+        ('(a) trolley position and reference', 'trolley position [m]', [
+            (joint_states.log_times_s, joint_states.joint(trolley_joint), {'label': r'$x_1$'}),
+            (reference.log_times_s, reference.values, {**dashed, 'label': r'$x_{1d}$'})]),
+        ('(b) tracking error', r'$\tilde{\xi}_1$ [m]', [
+            (state.log_times_s, state.column('xi1') - state.column('xi_ref1'),
+             {'label': r'$\tilde{\xi}_1 = \xi_1 - \xi_{ref,1}$'})]),
+        ('(c) swing angle', r'$x_3$ [deg]', [
+            (joint_states.log_times_s, np.degrees(joint_states.joint(swing_joint)),
+             {'label': r'$x_3$'})]),
+        ('(d) Assumption 2 term', r'term [m/s$^2$]', [
+            (state.log_times_s, state.column('assumption2_term'),
+             {'label': r'$l\,\xi_3\,\xi_4^2/(g^2+\xi_3^2)^{3/2}$'})]),
+        ('(e) disturbance and its estimate', 'force [N]', [
+            (disturbance.log_times_s, disturbance.values, {'label': r'$\tau_d$'}),
+            (estimate.log_times_s, estimate.values, {**dashed, 'label': r'$\tau_{df}$'})]),
+    ])
 
 
-def make_figures(mcap_path, out_dir, true_theta, joints=JOINT_NAMES, topics=None):
+def make_figures(mcap_path, out_dir, true_theta, joints=names.JOINT_NAMES, topics=None):
     """
     Read a closed-loop recording and write the Fig. 4.1 and Fig. 4.2 PNGs.
 
