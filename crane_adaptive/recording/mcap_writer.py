@@ -12,7 +12,7 @@ simulate`` 5.8-6.7 s of its 8.8-10.1 s (budget 10 s; 3.8-4.1 s with the former h
 writer).
 """
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 import os
 import threading
 
@@ -133,18 +133,13 @@ class McapWriter:
 
 @dataclass
 class FixedSizeChannel:
-    """
-    One topic of fixed-size CDR messages to record in bulk.
-
-    :ivar log_times_ns: int64 array ``(N,)``; used as both log and publish times.
-    :ivar payloads: uint8 array ``(N, S)``, one CDR payload per row (see ``codec``).
-    """
+    """One topic of fixed-size CDR messages to record in bulk."""
 
     topic: str
     type_name: str
-    log_times_ns: np.ndarray
-    payloads: np.ndarray
-    depth: int = field(default=10)
+    log_times_ns: np.ndarray  # int64 (N,), both the log and the publish times
+    payloads: np.ndarray  # uint8 (N, S), one CDR payload per row (see codec)
+    depth: int = 10
 
 
 def write_ros2_mcap(path, channels, chunk_size=4 * 1024 * 1024, compression='lz4'):

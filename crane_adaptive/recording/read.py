@@ -26,35 +26,20 @@ _ROS2MSG = 'ros2msg'
 
 @dataclass
 class TopicSeries:
-    """
-    All messages of one topic as numpy arrays.
-
-    :ivar topic: topic name.
-    :ivar schema_name: ROS type name, e.g. ``'std_msgs/msg/Float64'``.
-    :ivar log_times_ns: int64 log times ``(N,)`` in nanoseconds, non-decreasing.
-    :ivar log_times_s: the same in seconds (float64).
-    :ivar values: Float64 -> ``(N,)``; Float64MultiArray -> ``(N, K)``; else None.
-    :ivar labels: Float64MultiArray column labels (``dim[0].label`` split on commas).
-    :ivar names: JointState joint names.
-    :ivar stamps_ns: JointState header stamps in nanoseconds ``(N,)``.
-    :ivar position: JointState positions ``(N, J)``.
-    :ivar velocity: JointState velocities ``(N, J)``.
-    :ivar effort: JointState efforts ``(N, J)``.
-    :ivar messages: only for other message types: the mcap_ros2-decoded messages (ros2msg
-        schemas) or the raw payload bytes (other encodings).
-    """
+    """All messages of one topic as numpy arrays; N messages in log-time order, J joints."""
 
     topic: str
-    schema_name: str
-    log_times_ns: np.ndarray
-    log_times_s: np.ndarray
-    values: Optional[np.ndarray] = None
-    labels: list = field(default_factory=list)
-    names: list = field(default_factory=list)
-    stamps_ns: Optional[np.ndarray] = None
-    position: Optional[np.ndarray] = None
-    velocity: Optional[np.ndarray] = None
-    effort: Optional[np.ndarray] = None
+    schema_name: str  # the ROS type name, e.g. 'std_msgs/msg/Float64'
+    log_times_ns: np.ndarray  # int64 (N,), non-decreasing
+    log_times_s: np.ndarray  # the same in seconds (float64)
+    values: Optional[np.ndarray] = None  # Float64: (N,); Float64MultiArray: (N, K)
+    labels: list = field(default_factory=list)  # Float64MultiArray: dim[0].label split on ','
+    names: list = field(default_factory=list)  # JointState: the joint names
+    stamps_ns: Optional[np.ndarray] = None  # JointState: header stamps (N,) in ns
+    position: Optional[np.ndarray] = None  # JointState: (N, J)
+    velocity: Optional[np.ndarray] = None  # JointState: (N, J)
+    effort: Optional[np.ndarray] = None  # JointState: (N, J)
+    # Other types only: the mcap_ros2-decoded messages (ros2msg schemas), else the raw payloads
     messages: Optional[list] = None
 
     def __len__(self):
@@ -171,9 +156,7 @@ def _fill_empty(series):
         series.values = np.empty((0, 0))
     elif series.schema_name == JOINT_STATE:
         series.stamps_ns = np.empty(0, dtype=np.int64)
-        series.position = np.empty((0, 0))
-        series.velocity = np.empty((0, 0))
-        series.effort = np.empty((0, 0))
+        series.position = series.velocity = series.effort = np.empty((0, 0))
     else:
         series.messages = []
 
