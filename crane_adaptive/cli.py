@@ -1,12 +1,10 @@
 """
 ``crane-adaptive``: command-line entry point.
 
-    crane-adaptive simulate [--duration S] [--rate HZ] [--config FILE] [--out DIR] [--no-record]
-                            [--controller KIND] [--scenario NAME]
-
-runs the closed loop of the paper's Section 4 and writes ``run.mcap``, ``summary.json`` and the
-figures into a new folder under ``runs/`` (or ``--out``). ``crane-adaptive evaluate`` and
-``crane-adaptive tune`` work on a family of cranes (:mod:`.identification_cli`).
+``crane-adaptive simulate`` runs the closed loop of the paper's Section 4 and writes
+``run.mcap``, ``summary.json`` and the figures into a new folder under ``runs/`` (or ``--out``).
+``crane-adaptive evaluate`` and ``crane-adaptive tune`` work on a family of cranes
+(:mod:`.identification_cli`).
 """
 
 import argparse
@@ -129,9 +127,7 @@ def run_simulate(arguments, stream=sys.stderr) -> Path:
         written.append(mcap_path)
         written.extend(make_figures(mcap_path, out, true_theta=config.crane.theta,
                                     topics=series_of_channels(channels)))
-    with open(out / 'summary.json', 'w', encoding='utf-8') as stream_out:
-        json.dump(summary, stream_out, indent=2)
-        stream_out.write('\n')
+    (out / 'summary.json').write_text(json.dumps(summary, indent=2) + '\n', encoding='utf-8')
     final = summary['theta_hat_final']
     error = summary['theta_hat_relative_error']
     stream.write(
@@ -149,12 +145,9 @@ def main(argv=None) -> int:
     try:
         if arguments.command == 'simulate':
             run_simulate(arguments)
-        elif arguments.command == 'evaluate':
-            from .identification_cli import run_evaluate
-            run_evaluate(arguments)
-        elif arguments.command == 'tune':
-            from .identification_cli import run_tune
-            run_tune(arguments)
+        else:
+            from .identification_cli import run_evaluate, run_tune
+            (run_evaluate if arguments.command == 'evaluate' else run_tune)(arguments)
     except ConfigError as error:
         print(f'crane-adaptive: configuration error: {error}', file=sys.stderr)
         return 2
