@@ -13,11 +13,7 @@ from dataclasses import dataclass, field
 import math
 from typing import Any, Mapping
 
-from .config import CraneConfig
-
-# Noise levels: a 5 mm trolley encoder and a 0.5 deg swing sensor (one standard deviation).
-TROLLEY_NOISE = 0.005
-SWING_NOISE = math.radians(0.5)
+from .config import CraneConfig, load_config
 
 
 @dataclass(frozen=True)
@@ -30,14 +26,13 @@ class Scenario:
 
     def config(self, base: CraneConfig | None = None) -> CraneConfig:
         """Return ``base`` (default: the paper's) with this scenario's changes."""
-        if base is None:
-            from .config import load_config
-            base = load_config()
+        base = load_config() if base is None else base
         return base.with_parameters(**{section: dict(values)
                                        for section, values in self.changes.items()})
 
 
-NOISE = {'noise_std': (TROLLEY_NOISE, SWING_NOISE), 'noise_seed': 1.0}
+# A 5 mm trolley encoder and a 0.5 deg swing sensor (one standard deviation).
+NOISE = {'noise_std': (0.005, math.radians(0.5)), 'noise_seed': 1.0}
 POSITIONS_ONLY = {'velocity_source': 'filtered_derivative'}
 # Several payload changes after the first identification: lift, move, set down, lift.
 PAYLOAD_CHANGE_TIMES = (800.0, 1600.0, 2400.0)
@@ -81,7 +76,6 @@ ROBUSTNESS_SCENARIOS = ('paper', 'noise', 'positions_only', 'positions_only_nois
 
 def scenario(name: str) -> Scenario:
     """Look a scenario up by name (a clear error for an unknown one)."""
-    try:
-        return SCENARIOS[name]
-    except KeyError:
-        raise ValueError(f'unknown scenario {name!r}; known: {", ".join(SCENARIOS)}') from None
+    if name not in SCENARIOS:
+        raise ValueError(f'unknown scenario {name!r}; known: {", ".join(SCENARIOS)}')
+    return SCENARIOS[name]
