@@ -34,15 +34,11 @@ EVENTS = ('refused', 'restarted', 'safe_command', 'failed')
 WATCHES_PER_TIMEOUT = 4  # the watchdog looks every input_timeout / 4
 
 
-def _ignore(event: str, text: str) -> None:
-    pass
-
-
 class Supervisor:
     """The supervision of one :class:`ControlLoop` (see the module docstring)."""
 
     def __init__(self, loop: ControlLoop, joints: Sequence[str], control_period: float,
-                 log: Callable[[str, str], None] = _ignore) -> None:
+                 log: Callable[[str, str], None] = lambda event, text: None) -> None:
         self.loop = loop
         self.joints = tuple(joints)
         self.control_period = control_period
@@ -97,7 +93,6 @@ class Supervisor:
         self.refused += 1
         self.last_reason = reason
         self.log('refused', reason)
-        return None
 
     def handle(self, handler: Callable, *arguments) -> Optional[ControllerOutput]:
         """Run a loop handler: refusals counted, failures turned into the safe command."""
