@@ -110,11 +110,10 @@ def _choice(default: str, choices: tuple, doc: str = ''):
 class _Section:
     """Mixin: validate and coerce every field on construction."""
 
-    SECTION = ''
-
     def __post_init__(self):
+        section = _SECTION_NAMES[type(self)]
         for spec in fields(self):
-            value = spec.metadata['spec'].coerce(f'{self.SECTION}.{spec.name}',
+            value = spec.metadata['spec'].coerce(f'{section}.{spec.name}',
                                                  getattr(self, spec.name))
             object.__setattr__(self, spec.name, value)
         self._check_relations()
@@ -127,7 +126,6 @@ class _Section:
 class CraneParameters(_Section):
     """Crane model (2.1) and (4.33): cable length and gravity are known, masses are not."""
 
-    SECTION = 'crane'
     cable_length: float = _param(1.0, POSITIVE, doc='l [m]')
     gravity: float = _param(9.81, POSITIVE, doc='g [m/s^2]')
     trolley_mass: float = _param(4660.0, POSITIVE, doc='M [kg], the plant only')
@@ -143,7 +141,6 @@ class CraneParameters(_Section):
 class DisturbanceParameters(_Section):
     """Disturbance (4.34): A exp(-a (t - t0)) sin(2 pi f t) + offset."""
 
-    SECTION = 'disturbance'
     amplitude: float = _param(1000.0, doc='[N]')
     decay_rate: float = _param(0.001, NON_NEGATIVE, doc='[1/s]')
     frequency: float = _param(0.1, NON_NEGATIVE, doc='[Hz]')
@@ -154,7 +151,6 @@ class DisturbanceParameters(_Section):
 class ReferenceParameters(_Section):
     """Reference generator (4.35): rate-limited tracking of a square wave, or of a constant."""
 
-    SECTION = 'reference'
     profile: str = _choice('square_wave', ('square_wave', 'constant'),
                            doc='square_wave: r of (4.35); constant: r = reference.setpoint')
     setpoint: float = _param(0.0, doc='r of the constant profile [m]')
@@ -171,7 +167,6 @@ RESET_SOURCES = ('theta_hat', 'initial_estimate')
 class ControllerParameters(_Section):
     """Controller (3.18), (3.22), (3.25)-(3.26), (3.32) with the values of (4.36)."""
 
-    SECTION = 'controller'
     gains: tuple = _param((-16.0, -32.0, -24.0, -8.0), length=4,
                           doc='K of A_K = A0 + b0 K^T (3.18)')
     filter_gain: float = _param(1.0, POSITIVE, doc='k of k/(s+k) (3.21)')
@@ -210,7 +205,6 @@ class ControllerParameters(_Section):
 class SimulationParameters(_Section):
     """Closed-loop simulation: control rate, length, plant integrator step, x(t0)."""
 
-    SECTION = 'simulation'
     rate: float = _param(100.0, POSITIVE, doc='control rate [Hz]')
     duration: float = _param(200.0, POSITIVE, doc='[s]')
     plant_max_step: float = _param(0.002, Bound(low=0.0, high=0.1, low_inclusive=False),
@@ -233,7 +227,6 @@ class SimulationParameters(_Section):
 class SafetyParameters(_Section):
     """What the controller refuses, limits and does when it cannot control (docs/robustness.md)."""
 
-    SECTION = 'safety'
     max_effort: float = _param(2.0e4, POSITIVE,
                                doc='|tau| limit [N]; the filters (3.22) take the saturated tau')
     swing_limit: float = _param(1.0, Bound(low=0.0, high=ASSUMPTION_1_SWING_BOUND,
@@ -282,7 +275,6 @@ class FaultParameters(_Section):
     The library simulator and the plant node apply them the same way; all are off by default.
     """
 
-    SECTION = 'faults'
     noise_std: tuple = _param((0.0, 0.0), NON_NEGATIVE, length=2,
                               doc='white measurement noise on [q1 [m], q2 [rad]] (std)')
     noise_seed: float = _param(0.0, NON_NEGATIVE, doc='noise generator seed (an integer)')
@@ -325,11 +317,6 @@ class FaultParameters(_Section):
         steps += list(zip(self.payload_step_times, self.payload_step_factors))
         return tuple(sorted(((time, factor) for time, factor in steps if factor != 1.0),
                             key=lambda step: step[0]))
-
-
-SECTIONS = {kind.SECTION: kind for kind in (
-    CraneParameters, DisturbanceParameters, ReferenceParameters, ControllerParameters,
-    SimulationParameters, SafetyParameters, FaultParameters)}
 
 
 @dataclass(frozen=True)
@@ -375,6 +362,10 @@ class CraneConfig:
                 raise ConfigError(f'unknown configuration section {section!r}')
             changes[section] = replace(getattr(self, section), **values)
         return replace(self, **changes)
+
+
+SECTIONS: dict[str, Any] = {spec.name: spec.type for spec in fields(CraneConfig)}
+_SECTION_NAMES = {kind: name for name, kind in SECTIONS.items()}
 
 
 def parameter_names() -> list:
