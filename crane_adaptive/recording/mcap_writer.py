@@ -6,10 +6,8 @@ the statistics and the CRCs.  This module adds what makes the file a rosbag2 rec
 ``ros2`` profile, ``cdr`` messages, ``ros2msg`` schemas with the full definitions and the
 channel metadata (see ``ros2_schemas``), and per-channel sequence numbers 0, 1, 2...
 
-The library costs about 4 us per message (``benchmarks/bench_recording.py``: 3.5-4.5 us), so
-the 180,000 messages of ``make demo`` take 0.6-0.8 s and the 1.4 M of ``crane-adaptive
-simulate`` 5.8-6.7 s of its 8.8-10.1 s (budget 10 s; 3.8-4.1 s with the former hand-written
-writer).
+The library costs about 4 us per message (``benchmarks/bench_recording.py``): 0.6-0.8 s for
+the 180,000 messages of ``make demo``, 5.8-6.7 s of the 10 s budget of ``crane-adaptive simulate``.
 """
 
 from dataclasses import dataclass
@@ -21,9 +19,7 @@ import numpy as np
 
 from .ros2_schemas import message_definition, rosbag2_metadata
 
-PROFILE = 'ros2'
-COMPRESSIONS = {'lz4': CompressionType.LZ4, 'zstd': CompressionType.ZSTD,
-                '': CompressionType.NONE}
+COMPRESSIONS = {'lz4': CompressionType.LZ4, 'zstd': CompressionType.ZSTD, '': CompressionType.NONE}
 
 
 class McapWriter:
@@ -47,17 +43,15 @@ class McapWriter:
         self._stream = open(os.fspath(path), 'wb')
         self._writer = Writer(self._stream, chunk_size=chunk_size,
                               compression=COMPRESSIONS[compression])
-        self._writer.start(profile=PROFILE, library='crane_adaptive')
+        self._writer.start(profile='ros2', library='crane_adaptive')
         self._schema_ids = {}
         self._counts = {}  # channel id -> messages written, the next sequence number
         self._result = None
 
     def __enter__(self):
-        """Return the writer itself."""
         return self
 
     def __exit__(self, *exc_info):
-        """Close the file, also when the block raised."""
         self.close()
 
     @property

@@ -12,7 +12,7 @@ import os
 from typing import Optional
 
 from mcap.reader import make_reader
-from mcap.records import Channel, Schema
+from mcap.records import Schema
 from mcap_ros2.decoder import DecoderFactory
 import numpy as np
 
@@ -43,7 +43,6 @@ class TopicSeries:
     messages: Optional[list] = None
 
     def __len__(self):
-        """Return the number of messages."""
         return int(self.log_times_ns.size)
 
     def column(self, label):
@@ -94,8 +93,8 @@ def read_topics(path):
         order = np.argsort(log_times, kind='stable')
         payloads = [payloads[index] for index in order.tolist()]
         result[topic] = _decode_topic(topic, summary.schemas.get(schema_ids.pop()),
-                                      summary.channels[channel_ids[0]], log_times[order],
-                                      _as_rows(payloads))
+                                      summary.channels[channel_ids[0]].message_encoding,
+                                      log_times[order], _as_rows(payloads))
     return result
 
 
@@ -112,11 +111,9 @@ def series_of_channels(channels):
         schema = Schema(id=1, name=channel.type_name, encoding=_ROS2MSG,
                         data=message_definition(channel.type_name).encode())
         order = np.argsort(channel.log_times_ns, kind='stable')
-        recorded = Channel(id=1, topic=channel.topic, message_encoding=_CDR, metadata={},
-                           schema_id=1)
         result[channel.topic] = _decode_topic(
-            channel.topic, schema, recorded,
-            np.asarray(channel.log_times_ns, dtype=np.int64)[order], channel.payloads[order])
+            channel.topic, schema, _CDR, np.asarray(channel.log_times_ns, dtype=np.int64)[order],
+            channel.payloads[order])
     return result
 
 
@@ -127,20 +124,19 @@ def _as_rows(payloads):
     return payloads
 
 
-def _decode_topic(topic, schema, channel, log_times, payloads):
+def _decode_topic(topic, schema, message_encoding, log_times, payloads):
     """Decode one topic's payloads into a :class:`TopicSeries`."""
     schema_name = schema.name if schema is not None else ''
     series = TopicSeries(topic=topic, schema_name=schema_name, log_times_ns=log_times,
                          log_times_s=log_times / 1e9)
-    known = (schema is not None and schema.encoding == _ROS2MSG
-             and channel.message_encoding == _CDR)
+    known = schema is not None and schema.encoding == _ROS2MSG and message_encoding == _CDR
     if not known:
         series.messages = [bytes(payload) for payload in payloads]
         return series
     if len(payloads) == 0:
         _fill_empty(series)
         return series
-    decode = DecoderFactory().decoder_for(channel.message_encoding, schema)
+    decode = DecoderFactory().decoder_for(message_encoding, schema)
     first = decode(bytes(payloads[0]))
     if isinstance(payloads, np.ndarray) and _decode_fixed_layout(series, first, payloads):
         return series
@@ -173,14 +169,11 @@ def _decode_fixed_layout(series, first, payloads):
             series.values = codec.decode_float64_multiarray_messages(payloads, labels)
             series.labels = labels
         elif series.schema_name == JOINT_STATE:
-            arrays = codec.decode_joint_state_messages(
-                payloads, list(first.name), first.header.frame_id, len(first.position),
-                len(first.velocity), len(first.effort))
+            series.stamps_ns, series.position, series.velocity, series.effort = \
+                codec.decode_joint_state_messages(
+                    payloads, list(first.name), first.header.frame_id, len(first.position),
+                    len(first.velocity), len(first.effort))  # a JointStateArrays
             series.names = list(first.name)
-            series.stamps_ns = arrays.stamps_ns
-            series.position = arrays.position
-            series.velocity = arrays.velocity
-            series.effort = arrays.effort
         else:
             return False
     except ValueError:
