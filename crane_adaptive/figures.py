@@ -26,13 +26,7 @@ MAX_PLOT_POINTS = 5000
 
 
 def decimate(times, *series, max_points=MAX_PLOT_POINTS):
-    """
-    Keep every k-th sample (and the last one) so that at most about ``max_points`` remain.
-
-    :param times: ``(N,)`` array.
-    :param series: arrays with first dimension N.
-    :return: the decimated ``times`` followed by the decimated ``series``.
-    """
+    """Keep every k-th sample of ``times`` and ``series`` (and the last): ~max_points remain."""
     count = len(times)
     if count <= max_points:
         return (times, *series)

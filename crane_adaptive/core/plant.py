@@ -25,8 +25,6 @@ class PlantSimulator:
     """
     The simulated crane on the sample grid t_k = t0 + k h, with the faults of ``config.faults``.
 
-    Shared by :func:`simulate` and the plant node, so both integrate exactly the same way.
-
     ``advance(force)`` sends ``force`` to the drive and moves to sample k + 1: the drive applies
     the command of ``faults.input_delay`` ago (zero before), clipped to ``faults.actuator_limit``,
     held over [t_k, t_k + h). It raises :class:`SimulationDiverged` if the plant blows up or the

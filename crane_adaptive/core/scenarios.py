@@ -4,9 +4,7 @@ Named closed-loop scenarios: the paper's (4.33)-(4.36) and variations of it.
 Each is a set of configuration changes on top of a base configuration (``config/paper.yaml``
 by default), so the library simulator, the plant node and the benchmarks run exactly the same
 case. The fault scenarios follow the HoistingToolbox crane benchmark (Mojallizadeh et al.
-2023): measurement noise, a sensor dropout, 50 ms sampling, a 100 ms input delay, actuator
-saturation at 3 kN, and a payload mass step. docs/robustness.md and docs/benchmarks.md hold
-their measured results.
+2023); docs/robustness.md and docs/benchmarks.md hold their measured results.
 """
 
 from dataclasses import dataclass, field

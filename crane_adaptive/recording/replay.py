@@ -24,11 +24,7 @@ PER_STEP_TOPICS = (topics.JOINT_STATES, topics.REFERENCE, topics.EFFORT_COMMANDS
 
 def result_from_recording(path, config: CraneConfig, joints=topics.JOINT_NAMES,
                           series=None) -> SimulationResult:
-    """
-    Rebuild the :class:`SimulationResult` of a recorded run (samples on every topic).
-
-    ``series`` may pass the already-read topics (``read_topics(path)``).
-    """
+    """Rebuild the :class:`SimulationResult` of a recorded run; ``series``: its topics if read."""
     series = read_topics(path) if series is None else series
     missing = [topic for topic in PER_STEP_TOPICS if topic not in series]
     if missing:

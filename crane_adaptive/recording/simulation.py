@@ -12,12 +12,7 @@ from ..core.control import DIAGNOSTIC_LABELS
 
 
 def simulation_channels(result) -> list:
-    """
-    Build the seven topics of a run, one message per sample each.
-
-    Every channel carries the metadata rosbag2 writes for the nodes' publishers (reliable,
-    volatile, keep_last 10) and the type hash.
-    """
+    """Build the seven topics of a run, one message per sample each."""
     stamps = np.rint(result['t'] * 1e9).astype(np.int64)
 
     def scalar(topic, values):
