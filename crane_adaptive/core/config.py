@@ -12,6 +12,7 @@ from dataclasses import dataclass, field, fields, replace
 import functools
 import math
 from pathlib import Path
+import sys
 from typing import Any, Mapping
 
 import numpy as np
@@ -474,9 +475,13 @@ def default_config_path() -> Path:
     candidate = PACKAGE_CONFIG_DIR / 'paper.yaml'
     if candidate.exists():
         return candidate
+    return share_directory('crane_adaptive') / 'config' / 'paper.yaml'
+
+
+def share_directory(package: str) -> Path:
+    """Return a package's share folder: the ament index's, else ``sys.prefix/share``'s."""
     try:
         from ament_index_python.packages import get_package_share_directory
-        return Path(get_package_share_directory('crane_adaptive')) / 'config' / 'paper.yaml'
-    except (ImportError, LookupError, OSError, ValueError):
-        import sys
-        return Path(sys.prefix) / 'share' / 'crane_adaptive' / 'config' / 'paper.yaml'
+        return Path(get_package_share_directory(package))
+    except (ImportError, LookupError, OSError, ValueError):  # no index, or not in it
+        return Path(sys.prefix) / 'share' / package

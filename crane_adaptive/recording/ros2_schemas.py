@@ -13,7 +13,8 @@ import functools
 import json
 import os
 import re
-import sys
+
+from ..core.config import share_directory
 
 SEPARATOR_LINE = '=' * 80
 BUILTIN_TYPES = frozenset({
@@ -34,17 +35,6 @@ def _split_type_name(type_name):
         raise ValueError(f'not a ROS message type name: {type_name!r} '
                          "(expected 'pkg/msg/Name' or 'pkg/Name')")
     return tuple(parts)
-
-
-def share_directory(package):
-    """Return the package's share directory: the ament index's, else ``sys.prefix/share``."""
-    if os.environ.get('AMENT_PREFIX_PATH'):
-        from ament_index_python.packages import get_package_share_directory
-        try:
-            return get_package_share_directory(package)
-        except LookupError:
-            pass  # not in the index: try the environment's own share directory
-    return os.path.join(sys.prefix, 'share', package)
 
 
 def _interface_file(type_name, extension):
