@@ -250,7 +250,6 @@ def test_streamed_rclpy_messages_read_back_by_both_readers_and_read_topics(tmp_p
             channel = writer.register_channel(topic, type_name)
             for time in range(3):
                 writer.write_message(channel, 10 * time, serialize_message(message))
-        assert writer.message_count == 9
     assert writer.close() == {'message_count': 9,
                               'channel_message_counts': {1: 3, 2: 3, 3: 3}}
     assert read_with_mcap_ros2(path) == read_with_rosbags(path) == {

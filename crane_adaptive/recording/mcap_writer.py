@@ -37,7 +37,6 @@ class McapWriter:
         :param fsync: whether :meth:`close` also ``os.fsync`` the file, so that a finished
             recording survives a power loss, not only a crash of this process.
         """
-        self.path = path
         self._fsync = fsync
         self._lock = threading.Lock()
         self._stream = open(os.fspath(path), 'wb')
@@ -54,11 +53,6 @@ class McapWriter:
     def __exit__(self, *exc_info):
         self.close()
 
-    @property
-    def message_count(self):
-        """Return the number of messages written so far (all channels)."""
-        return sum(self._counts.values())
-
     def register_channel(self, topic, type_name, depth=10):
         """Declare a topic of ROS type ``type_name`` (QoS depth ``depth``); return its id."""
         with self._lock:
@@ -72,15 +66,13 @@ class McapWriter:
             self._counts[channel_id] = 0
             return channel_id
 
-    def write_message(self, channel_id, log_time_ns, data, publish_time_ns=None):
-        """Append one message (CDR bytes, encapsulation header included)."""
+    def write_message(self, channel_id, log_time_ns, data):
+        """Append one message (CDR bytes, encapsulation header included), published at log time."""
         with self._lock:
             if self._result is not None:
                 raise ValueError('closed')
             sequence = self._counts[channel_id]
-            self._writer.add_message(channel_id, log_time_ns, data,
-                                     log_time_ns if publish_time_ns is None else publish_time_ns,
-                                     sequence)
+            self._writer.add_message(channel_id, log_time_ns, data, log_time_ns, sequence)
             self._counts[channel_id] = sequence + 1
 
     def write_channel_messages(self, channel_ids, log_times, payloads):
