@@ -18,9 +18,6 @@ from .recording.read import read_topics
 REQUIRED_TOPICS = (names.THETA_HAT, names.CONTROLLER_STATE, names.JOINT_STATES, names.REFERENCE,
                    names.PLANT_DISTURBANCE, names.DISTURBANCE_ESTIMATE)
 
-THETA_HAT_FIGURE = 'fig_4_1_theta_hat.png'
-TRACKING_FIGURE = 'fig_4_2_tracking.png'
-
 # More points than a figure has pixels gains nothing; series are decimated to about this.
 MAX_PLOT_POINTS = 5000
 
@@ -130,8 +127,8 @@ def make_figures(mcap_path, out_dir, true_theta, joints=names.JOINT_NAMES, topic
     _require_topics(topics, mcap_path)
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
-    theta_path = out_dir / THETA_HAT_FIGURE
-    tracking_path = out_dir / TRACKING_FIGURE
+    theta_path = out_dir / 'fig_4_1_theta_hat.png'
+    tracking_path = out_dir / 'fig_4_2_tracking.png'
     _plot_theta_hat(topics, tuple(float(value) for value in true_theta), theta_path)
     _plot_tracking(topics, tracking_path, joints)
     return [theta_path, tracking_path]
