@@ -6,13 +6,11 @@ the statistics and the CRCs.  This module adds what makes the file a rosbag2 rec
 ``ros2`` profile, ``cdr`` messages, ``ros2msg`` schemas with the full definitions and the
 channel metadata (see ``ros2_schemas``), and per-channel sequence numbers 0, 1, 2...
 
-The library costs about 4 us per message (``benchmarks/bench_recording.py``: 3.5-4.5 us), so
-the 180,000 messages of ``make demo`` take 0.6-0.8 s and the 1.4 M of ``crane-adaptive
-simulate`` 5.8-6.7 s of its 8.8-10.1 s (budget 10 s; 3.8-4.1 s with the former hand-written
-writer).
+The library costs about 4 us per message (``benchmarks/bench_recording.py``): 0.6-0.8 s for
+the 180,000 messages of ``make demo``, 5.8-6.7 s of the 10 s budget of ``crane-adaptive simulate``.
 """
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 import os
 import threading
 
@@ -21,9 +19,7 @@ import numpy as np
 
 from .ros2_schemas import message_definition, rosbag2_metadata
 
-PROFILE = 'ros2'
-COMPRESSIONS = {'lz4': CompressionType.LZ4, 'zstd': CompressionType.ZSTD,
-                '': CompressionType.NONE}
+COMPRESSIONS = {'lz4': CompressionType.LZ4, 'zstd': CompressionType.ZSTD, '': CompressionType.NONE}
 
 
 class McapWriter:
@@ -41,29 +37,21 @@ class McapWriter:
         :param fsync: whether :meth:`close` also ``os.fsync`` the file, so that a finished
             recording survives a power loss, not only a crash of this process.
         """
-        self.path = path
         self._fsync = fsync
         self._lock = threading.Lock()
         self._stream = open(os.fspath(path), 'wb')
         self._writer = Writer(self._stream, chunk_size=chunk_size,
                               compression=COMPRESSIONS[compression])
-        self._writer.start(profile=PROFILE, library='crane_adaptive')
+        self._writer.start(profile='ros2', library='crane_adaptive')
         self._schema_ids = {}
         self._counts = {}  # channel id -> messages written, the next sequence number
         self._result = None
 
     def __enter__(self):
-        """Return the writer itself."""
         return self
 
     def __exit__(self, *exc_info):
-        """Close the file, also when the block raised."""
         self.close()
-
-    @property
-    def message_count(self):
-        """Return the number of messages written so far (all channels)."""
-        return sum(self._counts.values())
 
     def register_channel(self, topic, type_name, depth=10):
         """Declare a topic of ROS type ``type_name`` (QoS depth ``depth``); return its id."""
@@ -78,15 +66,13 @@ class McapWriter:
             self._counts[channel_id] = 0
             return channel_id
 
-    def write_message(self, channel_id, log_time_ns, data, publish_time_ns=None):
-        """Append one message (CDR bytes, encapsulation header included)."""
+    def write_message(self, channel_id, log_time_ns, data):
+        """Append one message (CDR bytes, encapsulation header included), published at log time."""
         with self._lock:
             if self._result is not None:
                 raise ValueError('closed')
             sequence = self._counts[channel_id]
-            self._writer.add_message(channel_id, log_time_ns, data,
-                                     log_time_ns if publish_time_ns is None else publish_time_ns,
-                                     sequence)
+            self._writer.add_message(channel_id, log_time_ns, data, log_time_ns, sequence)
             self._counts[channel_id] = sequence + 1
 
     def write_channel_messages(self, channel_ids, log_times, payloads):
@@ -133,18 +119,13 @@ class McapWriter:
 
 @dataclass
 class FixedSizeChannel:
-    """
-    One topic of fixed-size CDR messages to record in bulk.
-
-    :ivar log_times_ns: int64 array ``(N,)``; used as both log and publish times.
-    :ivar payloads: uint8 array ``(N, S)``, one CDR payload per row (see ``codec``).
-    """
+    """One topic of fixed-size CDR messages to record in bulk."""
 
     topic: str
     type_name: str
-    log_times_ns: np.ndarray
-    payloads: np.ndarray
-    depth: int = field(default=10)
+    log_times_ns: np.ndarray  # int64 (N,), both the log and the publish times
+    payloads: np.ndarray  # uint8 (N, S), one CDR payload per row (see codec)
+    depth: int = 10
 
 
 def write_ros2_mcap(path, channels, chunk_size=4 * 1024 * 1024, compression='lz4'):
