@@ -9,8 +9,9 @@ Measures, on the machine at hand:
   stays;
 * writing them with ``mcap``'s Writer (``write_ros2_mcap``), and reading them back
   (``read_topics``, mcap's reader);
-* the per-message cost of ``McapWriter.write_message`` as the live recorder uses it, and what
-  it adds to the 180,000 messages of ``make demo`` (budget: 1.5 s).
+* the per-message cost of ``McapWriter.write_message`` (the live recorder makes the same
+  ``add_message`` calls, batched in ``write_channel_messages``), and what it adds to the
+  180,000 messages of ``make demo`` (budget: 1.5 s).
 
 Measured on the 2-core development machine (shared with other jobs, so the figures vary by
 about 1.5x): serialisation 0.5 s with numpy (rclpy ~20 s), mcap's Writer 5.8 s (4.1

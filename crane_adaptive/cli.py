@@ -58,6 +58,17 @@ class Progress:
         self.stream.flush()
 
 
+def positive_int(text: str) -> int:
+    """Parse an integer of at least 1 (an argparse type)."""
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f'{text!r} is not an integer')
+    if value < 1:
+        raise argparse.ArgumentTypeError(f'{text!r} must be at least 1')
+    return value
+
+
 def positive_float(text: str) -> float:
     """Parse a positive, finite number (an argparse type)."""
     try:

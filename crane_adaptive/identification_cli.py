@@ -10,7 +10,7 @@ from pathlib import Path
 import sys
 import time
 
-from .cli import positive_float
+from .cli import positive_float, positive_int
 from .core.config import load_config
 from .core.controllers import CONTROLLER_KINDS
 from .core.family import load_family
@@ -24,16 +24,6 @@ DEFAULT_DURATION = 600.0
 DEFAULT_STORAGE = 'sqlite:///runs/tune.db'
 
 
-def _positive_int(text: str) -> int:
-    try:
-        value = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f'{text!r} is not an integer')
-    if value < 1:
-        raise argparse.ArgumentTypeError(f'{text!r} must be at least 1')
-    return value
-
-
 def _common(parser: argparse.ArgumentParser) -> None:
     parser.add_argument('--family', type=Path, help='YAML file with a "family" block of '
                         'ranges (default: the built-in ranges, the same as config/family.yaml)')
@@ -42,14 +32,14 @@ def _common(parser: argparse.ArgumentParser) -> None:
     parser.add_argument('--set', action='append', default=[], metavar='NAME=VALUE',
                         dest='assignments', help='override a parameter for every setting, '
                         'e.g. controller.window=40 (repeatable)')
-    parser.add_argument('--cranes', type=_positive_int, default=DEFAULT_CRANES,
+    parser.add_argument('--cranes', type=positive_int, default=DEFAULT_CRANES,
                         help=f'number of accepted cranes (default {DEFAULT_CRANES})')
     parser.add_argument('--seed', type=int, default=1, help='family seed (default 1)')
     parser.add_argument('--duration', type=positive_float, default=DEFAULT_DURATION,
                         help=f'simulated time per run in s (default {DEFAULT_DURATION:g})')
     parser.add_argument('--rate', type=positive_float,
                         help='control rate in Hz (default: simulation.rate)')
-    parser.add_argument('--workers', type=_positive_int, help='local process pool size, or '
+    parser.add_argument('--workers', type=positive_int, help='local process pool size, or '
                         'LocalCluster workers with --dask (default: the CPU count; 1 without '
                         '--dask: serial)')
     engine = parser.add_mutually_exclusive_group()
@@ -82,7 +72,7 @@ def add_commands(commands) -> None:
                     "subject to a settled hold error within 1.1x the oracle's on every "
                     'crane; write the best as a params file and evaluate it on another seed.')
     _common(tune)
-    tune.add_argument('--trials', type=_positive_int, default=20,
+    tune.add_argument('--trials', type=positive_int, default=20,
                       help='trials to add to the study (default 20)')
     tune.add_argument('--storage', default=DEFAULT_STORAGE,
                       help=f'Optuna storage URL (default {DEFAULT_STORAGE}); an existing '

@@ -6,7 +6,7 @@ controller, whose force is held on the plant over [t_k, t_k + h). The log holds 
 sample (:data:`LOG_COLUMNS`) in a float64 array, from which the summary, the recording and the
 figures are made. q1..dq2 are the true state; 'force' is the command sent, 'applied_force' what
 the drive applied over the step that follows (delay, saturation), 'mode' the loop's mode
-(:data:`MODE_CODES`: 0 running, 1 swing fault, 2 stale input, 3 idle).
+(:data:`MODE_CODES`: 0 running, 1 swing fault, 2 stale input, 3 idle, 4 stopping).
 """
 
 from array import array

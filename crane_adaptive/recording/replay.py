@@ -17,19 +17,20 @@ from ..core.control import DIAGNOSTIC_LABELS
 from ..core.reference import SetpointGenerator
 from ..core.simulator import LOG_COLUMNS, SimulationResult
 
-PER_STEP_TOPICS = (topics.JOINT_STATES, topics.REFERENCE, topics.EFFORT_COMMANDS,
-                   topics.THETA_HAT, topics.DISTURBANCE_ESTIMATE, topics.CONTROLLER_STATE,
-                   topics.PLANT_DISTURBANCE)
+# The topics the log is rebuilt from (bringup's PER_STEP_TOPICS adds /clock and
+# /reference_stamped, which it waits for but the log does not need).
+LOG_TOPICS = (topics.JOINT_STATES, topics.REFERENCE, topics.EFFORT_COMMANDS, topics.THETA_HAT,
+              topics.DISTURBANCE_ESTIMATE, topics.CONTROLLER_STATE, topics.PLANT_DISTURBANCE)
 
 
 def result_from_recording(path, config: CraneConfig, joints=topics.JOINT_NAMES,
                           series=None) -> SimulationResult:
     """Rebuild the :class:`SimulationResult` of a recorded run; ``series``: its topics if read."""
     series = read_topics(path) if series is None else series
-    missing = [topic for topic in PER_STEP_TOPICS if topic not in series]
+    missing = [topic for topic in LOG_TOPICS if topic not in series]
     if missing:
         raise ValueError(f'{path}: the recording lacks the topics {missing}')
-    steps = min(len(series[topic]) for topic in PER_STEP_TOPICS)
+    steps = min(len(series[topic]) for topic in LOG_TOPICS)
     joint_states = series[topics.JOINT_STATES]
     trolley, swing = joints
     t = joint_states.stamps_ns[:steps] / 1e9
