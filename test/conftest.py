@@ -13,6 +13,7 @@ from contextlib import ExitStack
 import os
 import random
 
+from crane_adaptive.nodes.runtime import FASTDDS_PROFILES, FASTDDS_PROFILES_VARIABLE
 from domain_coordinator import domain_id
 
 
@@ -31,6 +32,9 @@ _RESERVATION = ExitStack()  # held until the interpreter exits
 os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
 os.environ['ROS_DOMAIN_ID'] = str(_RESERVATION.enter_context(domain_id(_RandomStart())))
 os.environ.setdefault('MPLBACKEND', 'Agg')
+# The Fast DDS profile of the package's executables (a 50 ms heartbeat, so that a reliable
+# sample is acknowledged in ms, not in up to 3 s), for the nodes run in-process here too.
+os.environ.setdefault(FASTDDS_PROFILES_VARIABLE, str(FASTDDS_PROFILES))
 
 from crane_adaptive.core.config import CraneConfig  # noqa: E402, I100 (after the domain)
 from crane_adaptive.core.simulator import simulate  # noqa: E402

@@ -12,6 +12,7 @@ from mcap.reader import make_reader
 from mcap_ros2.reader import read_ros2_messages
 from process_helpers import executable, finish, problems, start
 import pytest
+from rclpy.duration import Duration
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
@@ -37,12 +38,15 @@ def _publish_both(executor, publisher_node, count: int = MESSAGES) -> None:
     points = publisher_node.create_publisher(Point, CUSTOM_TOPIC, 10)
     _spin_until(executor, lambda: joint_states.get_subscription_count() > 0
                 and points.get_subscription_count() > 0, 30.0, 'the recorder to subscribe')
-    # The writer sees the reader first; a sample sent before the reader has matched the writer
-    # in turn is lost to a volatile subscription. Discovery on localhost completes in ms.
-    executor.spin_until_future_complete(Future(), 0.5)
+    # The writer can see the reader before the reader has matched the writer, which drops what
+    # comes before. Each sample is acknowledged (reliable QoS: resent until the reader has it)
+    # before the next, so that the recorder gets every one however slow discovery is.
     for index in range(count):
         joint_states.publish(JointState(name=['trolley_joint'], position=[float(index)]))
         points.publish(Point(x=float(index), y=-1.0, z=2.0))
+        for publisher in (joint_states, points):
+            assert publisher.wait_for_all_acked(Duration(seconds=10.0)), \
+                f'sample {index} on {publisher.topic_name} was not acknowledged'
         executor.spin_until_future_complete(Future(), 0.01)
 
 

@@ -300,7 +300,7 @@ def test_destroy_within_destroys_in_order_raises_here_and_gives_up_on_a_hang():
 
 
 HANGING_NODE = """
-import sys, threading
+import ctypes, sys, threading
 from crane_adaptive.nodes.signals import install_stop_signals
 signals = install_stop_signals()
 from rclpy.node import Node
@@ -312,23 +312,53 @@ class HangingNode(Node):
         print('ready', flush=True)
 
     def destroy_node(self):
-        threading.Event().wait()  # as rclpy waiting for ever on an entity in use
+        HANG
 
 sys.exit(run_nodes([HangingNode], signals=signals))
 """
+HANGS = {
+    # as rclpy waiting for ever on an entity in use, the GIL released
+    'waiting': 'threading.Event().wait()',
+    # as rclpy blocked for ever in C++ holding the GIL: no Python thread runs again
+    'holding the GIL': 'ctypes.PyDLL(None).pause()',
+}
 
 
-def test_a_process_whose_teardown_hangs_still_ends_cleanly_on_sigint():
+@pytest.mark.parametrize('hang', HANGS)
+def test_a_process_whose_teardown_hangs_still_ends_cleanly_on_sigint(hang):
     """run_nodes gives up on a node destruction that hangs: exit status 0 within the limit."""
     import sys
 
-    from crane_adaptive.nodes.runtime import DESTROY_LIMIT
+    from crane_adaptive.nodes.runtime import DESTROY_LIMIT, TEARDOWN_LIMIT
 
-    process = start([sys.executable, '-c', HANGING_NODE])
+    process = start([sys.executable, '-c', HANGING_NODE.replace('HANG', HANGS[hang])])
     assert process.stdout.readline().strip() == 'ready'
     started = time.monotonic()
     process.send_signal(signal.SIGINT)
-    status, output = finish(process, timeout=DESTROY_LIMIT + 10.0)
-    assert time.monotonic() - started < DESTROY_LIMIT + 3.0
+    status, output = finish(process, timeout=TEARDOWN_LIMIT + 10.0)
+    elapsed = time.monotonic() - started
     assert not problems('hanging', status, output)
-    assert f'within {DESTROY_LIMIT:g} s; ending the process without waiting' in output
+    if hang == 'waiting':  # destroy_within gives up, says so and ends the process
+        assert elapsed < DESTROY_LIMIT + 3.0
+        assert f'within {DESTROY_LIMIT:g} s; ending the process without waiting' in output
+    else:  # only the timer of end_process_after can end it
+        assert DESTROY_LIMIT < elapsed < TEARDOWN_LIMIT + 3.0
+
+
+def test_end_process_after_ends_a_process_stuck_holding_the_gil_with_its_status():
+    import sys
+
+    script = (
+        'import ctypes, sys, time\n'
+        'from crane_adaptive.nodes.runtime import end_process_after\n'
+        'disarm = end_process_after(0.3, 7)\n'
+        'if sys.argv[1] == "disarm":\n'
+        '    disarm()\n'
+        '    time.sleep(0.6)\n'
+        '    sys.exit(0)\n'
+        'ctypes.PyDLL(None).pause()\n')
+    for mode, expected in (('hang', 7), ('disarm', 0)):
+        started = time.monotonic()
+        completed = subprocess.run([sys.executable, '-c', script, mode], timeout=10.0)
+        assert completed.returncode == expected, mode
+        assert time.monotonic() - started >= (0.3 if mode == 'hang' else 0.6)

@@ -288,6 +288,10 @@ class RecorderNode(Node):
                                    f'({counts}) to {self.path}')
         return self.statistics
 
+    def stop_safely(self, spin) -> None:
+        """Before the process exits: close the recording, before the bounded teardown."""
+        self.close()
+
     def destroy_node(self) -> None:
         """Close the recording, then the node."""
         self.close()

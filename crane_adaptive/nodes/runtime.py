@@ -6,6 +6,7 @@ LOCALHOST``) in domain 42 unless the environment says otherwise. Set both explic
 to a crane on another host, e.g. ``ROS_AUTOMATIC_DISCOVERY_RANGE=SUBNET ROS_DOMAIN_ID=0``.
 """
 
+import ctypes
 import gc
 import os
 from pathlib import Path
@@ -23,6 +24,9 @@ SPIN_SLICE = 0.1  # s: the longest a stop signal waits to be seen by an idle spi
 STOP_CHECK_PERIOD = 0.05  # s: the same for a spin that is never idle
 QOS_DEPTH = 10  # the history depth of the nodes' publishers and subscriptions
 DESTROY_LIMIT = 2.0  # s: the longest run_nodes waits for rclpy to destroy the nodes
+# s from the start of the teardown (executor shutdown, node destruction, rclpy shutdown) to the
+# end of the process at the latest, with its own status, even if Python itself is stuck
+TEARDOWN_LIMIT = 4.0
 
 
 def apply_network_defaults() -> None:
@@ -234,8 +238,10 @@ def run_nodes(factories: Sequence[Callable], args: Optional[list] = None,
     (status 0 if its result is true, else 1: the plant at the end of its simulation). Before the
     nodes are destroyed, each node's ``stop_safely(spin)`` (if it has one) runs with the
     executor still spinning: the controller sends its safe command there and waits for it to be
-    delivered. A configuration error while building a node is reported on stderr with exit
-    status 2. Neither a signal nor a second one during the stop raises anywhere.
+    delivered, and the recorder closes its file. The teardown after it (DDS entities only)
+    ends the process with its status within TEARDOWN_LIMIT s, whatever rclpy does meanwhile.
+    A configuration error while building a node is reported on stderr with exit status 2.
+    Neither a signal nor a second one during the stop raises anywhere.
     """
     stop = init_rclpy(args, signals)
     import rclpy
@@ -272,24 +278,78 @@ def run_nodes(factories: Sequence[Callable], args: Optional[list] = None,
         for node in nodes:
             if hasattr(node, 'stop_safely') and context.ok():
                 node.stop_safely(lambda seconds: _spin_for(executor, context, seconds))
-        # The executor lets go of the nodes before they are destroyed: destroying a node that
-        # the EventsExecutor still holds could wait for ever on an entity's handle (seen once
-        # in 100 trials, in rclpy's event_handler.__exit__).
-        if executor is not None:
-            for node in nodes:
-                executor.remove_node(node)
-            executor.shutdown(timeout_sec=1.0)
-        if not destroy_within(nodes, DESTROY_LIMIT):
-            # rclpy's teardown can wait for ever on an entity still marked in use (1 trial in
-            # about 200 of test_stop_processes, in Node.destroy_node of the reference node). The
-            # safe command is out and acknowledged, a recording is closed: end the process.
-            print(f'crane_adaptive: the nodes did not finish destroying their DDS entities '
-                  f'within {DESTROY_LIMIT:g} s; ending the process without waiting',
-                  file=sys.stderr, flush=True)
-            sys.stdout.flush()
-            os._exit(status)
-        rclpy.try_shutdown()
+        # The safe command is out and acknowledged, a recording is closed: from here on only
+        # DDS entities are released, and a hang there must not keep the process (see below).
+        sys.stdout.flush()
+        sys.stderr.flush()
+        disarm = end_process_after(TEARDOWN_LIMIT, status)
+        try:
+            # The executor lets go of the nodes before they are destroyed: destroying a node
+            # that the EventsExecutor still holds could wait for ever on an entity's handle
+            # (seen once in 100 trials, in rclpy's event_handler.__exit__).
+            if executor is not None:
+                for node in nodes:
+                    executor.remove_node(node)
+                executor.shutdown(timeout_sec=1.0)
+            if not destroy_within(nodes, DESTROY_LIMIT):
+                # rclpy's teardown can wait for ever on an entity still marked in use (1 trial
+                # in about 200 of test_stop_processes, in Node.destroy_node).
+                print(f'crane_adaptive: the nodes did not finish destroying their DDS entities '
+                      f'within {DESTROY_LIMIT:g} s; ending the process without waiting',
+                      file=sys.stderr, flush=True)
+                sys.stdout.flush()
+                os._exit(status)
+            rclpy.try_shutdown()
+        finally:
+            disarm()
     return status
+
+
+class _TimeSpec(ctypes.Structure):
+    _fields_ = [('tv_sec', ctypes.c_long), ('tv_nsec', ctypes.c_long)]
+
+
+class _TimerSpec(ctypes.Structure):  # struct itimerspec
+    _fields_ = [('it_interval', _TimeSpec), ('it_value', _TimeSpec)]
+
+
+class _SignalEvent(ctypes.Structure):  # struct sigevent (Linux, 64 bytes), SIGEV_THREAD members
+    _fields_ = [('sigev_value', ctypes.c_void_p), ('sigev_signo', ctypes.c_int),
+                ('sigev_notify', ctypes.c_int), ('sigev_notify_function', ctypes.c_void_p),
+                ('sigev_notify_attributes', ctypes.c_void_p), ('padding', ctypes.c_byte * 32)]
+
+
+_SIGEV_THREAD = 2
+_CLOCK_MONOTONIC = 1
+
+
+def end_process_after(seconds: float, status: int) -> Callable[[], None]:
+    """
+    End the process with ``status`` in ``seconds`` unless the returned function is called first.
+
+    rclpy's ``Node.destroy_node`` can also block for ever in C++ *holding the GIL* (1 of about
+    300 stop trials in test_stop_processes: the plant in ``destroy_when_not_in_use``, the main
+    thread unable to return from destroy_within's join). Then no Python runs again, neither
+    destroy_within's limit nor a ``threading.Timer``, and only faulthandler's last resort (exit
+    status 1, after 15 s) ended the process. This timer needs no Python: a POSIX timer whose
+    notification (SIGEV_THREAD) is libc's ``_exit`` itself, called by glibc on a thread of its
+    own with ``status`` as argument. Where it cannot be armed (not glibc), nothing is armed.
+    """
+    try:
+        libc = ctypes.CDLL(None)
+        event = _SignalEvent(sigev_value=status, sigev_notify=_SIGEV_THREAD,
+                             sigev_notify_function=ctypes.cast(libc._exit, ctypes.c_void_p))
+        timer = ctypes.c_void_p()
+        if libc.timer_create(_CLOCK_MONOTONIC, ctypes.byref(event), ctypes.byref(timer)):
+            return lambda: None
+        whole = int(seconds)
+        expiry = _TimerSpec(it_value=_TimeSpec(whole, int((seconds - whole) * 1e9)))
+        if libc.timer_settime(timer, 0, ctypes.byref(expiry), None):
+            libc.timer_delete(timer)
+            return lambda: None
+    except (AttributeError, OSError):
+        return lambda: None
+    return lambda: libc.timer_delete(timer)
 
 
 def destroy_within(nodes: Sequence, seconds: float) -> bool:
