@@ -228,8 +228,7 @@ class Supervisor:
     def report(self) -> list[tuple[str, str]]:
         """Return the key-value pairs of the diagnostics report."""
         loop = self.loop
-        output = loop.last_output
-        theta = output.theta_hat if output is not None else loop.controller.theta_hat
+        theta = loop.current_theta_hat()
         return [('samples', str(self.samples)), ('samples_dropped', str(self.refused)),
                 ('mode', loop.mode), ('restarts', str(loop.restarts)),
                 ('estimate_resets', str(loop.resets)),
