@@ -1,5 +1,6 @@
-# crane_adaptive: `make demo` runs the main job, `make test` the whole test suite.
-# Both create .venv (Python 3.11) and install the pinned requirements on first use.
+# crane_adaptive: `make demo` runs the main job, `make test` the whole test suite (the statistical
+# trials sampled), `make stress` the statistical trials in full. They create .venv (Python 3.11)
+# and install the pinned requirements on first use.
 
 PYTHON ?= $(shell command -v python3.11 || command -v python3)
 VENV := .venv
@@ -11,7 +12,7 @@ export ROS_AUTOMATIC_DISCOVERY_RANGE ?= LOCALHOST
 export ROS_DOMAIN_ID ?= 42
 export MPLBACKEND ?= Agg
 
-.PHONY: demo test lint bench robustness identification install clean
+.PHONY: demo test stress lint bench robustness identification install clean
 
 install: $(STAMP)
 	$(BIN)/python -m crane_adaptive.ament_layout --prefix $(VENV)
@@ -37,18 +38,24 @@ $(STAMP): requirements.txt setup.py setup.cfg pyproject.toml package.xml $(CORE_
 demo: $(STAMP)
 	$(BIN)/bringup --ros-args --params-file config/paper.yaml
 
+# Every behaviour, with 3 signal trials per stop pattern and the fuzzers' base case counts.
 test: $(STAMP)
 	$(BIN)/python -m pytest -q
 
+# The statistical trials in full: 20 signal trials per stop pattern, 5x the fuzzing cases.
+stress: $(STAMP)
+	CRANE_TRIALS=20 CRANE_FUZZ_SCALE=5 $(BIN)/python -m pytest -q -m trials
+
+# flake8 and pep257 with ament's settings, and the import-linter layering contracts.
 lint: $(STAMP)
-	$(BIN)/python -m pytest -q test/test_lint.py
+	$(BIN)/python -m pytest -q test/test_lint.py test/test_architecture.py
 
 robustness: $(STAMP)
 	$(BIN)/python benchmarks/robustness.py --write docs/robustness.md
 
 # docs/identification.md: the paper's settings against the tuned ones (config/tuned.yaml, if
 # present; `crane-adaptive tune` writes it) on a family seed held apart from tuning; then the
-# targets, payload changes and the cost of adaptation (crane_adaptive.payload_report).
+# targets, payload changes and the cost of adaptation (crane-adaptive payload-report).
 IDENT_SEED ?= 1001
 IDENT_CRANES ?= 40
 IDENT_DURATION ?= 2000
@@ -59,7 +66,7 @@ identification: $(STAMP)
 		--duration $(IDENT_DURATION) $(addprefix --settings ,$(IDENT_SETTINGS)) \
 		--json docs/identification/evaluate.json --plot docs/identification/cdf.png \
 		--markdown docs/identification.md
-	$(BIN)/python -m crane_adaptive.payload_report --seed $(IDENT_SEED) \
+	$(BIN)/crane-adaptive payload-report --seed $(IDENT_SEED) \
 		--cranes $(IDENT_PAYLOAD_CRANES) --family-json docs/identification/evaluate.json \
 		$(if $(wildcard config/tuned.yaml),--tuned config/tuned.yaml,--tuned config/paper.yaml) \
 		--json docs/identification/payload.json --append docs/identification.md

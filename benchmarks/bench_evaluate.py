@@ -20,8 +20,8 @@ import sys
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from crane_adaptive.core.config import CraneConfig  # noqa: E402
-from crane_adaptive.core.family import DEFAULT_FAMILY  # noqa: E402
-from crane_adaptive.evaluate import evaluate, Runner, Setting  # noqa: E402
+from crane_adaptive.study.evaluate import evaluate, Runner, Setting  # noqa: E402
+from crane_adaptive.study.family import DEFAULT_FAMILY  # noqa: E402
 
 
 def _numbers(evaluation) -> list:

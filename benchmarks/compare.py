@@ -75,7 +75,7 @@ def plot(records: list, out: Path) -> list:
     figure, axis = plt.subplots(figsize=(11, 4.5))
     width = 0.8 / len(kinds)
     for index, kind in enumerate(kinds):
-        values = [by_key[(name, kind)]['metrics']['settled_hold_error_max']
+        values = [by_key[(name, kind)]['metrics']['settled_hold_error']
                   if by_key.get((name, kind), {}).get('metrics') else np.nan for name in names]
         axis.bar(np.arange(len(names)) + (index - (len(kinds) - 1) / 2) * width, values,
                  width, label=kind)
@@ -161,7 +161,7 @@ def main(argv=None) -> int:
             records.append(record)
             metrics = record['metrics']
             outcome = record.get('diverged') or (
-                f"settled hold error {metrics['settled_hold_error_max']:.4f} m, swing "
+                f"settled hold error {metrics['settled_hold_error']:.4f} m, swing "
                 f"{metrics['max_swing_deg']:.2f} deg")
             print(f"{record['scenario']:22s} {record['controller']:9s} {outcome}, "
                   f"{record['wall_time']:.1f} s", file=sys.stderr)

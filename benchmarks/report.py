@@ -45,7 +45,7 @@ def ordered(compare: dict, field: str) -> list:
 
 
 def settled(run) -> float | None:
-    return run['metrics']['settled_hold_error_max'] if run and run.get('metrics') else None
+    return run['metrics']['settled_hold_error'] if run and run.get('metrics') else None
 
 
 def summary_table(compare: dict) -> str:
@@ -81,14 +81,15 @@ def scenario_tables(compare: dict) -> str:
                 rows.append([kind, f"diverged: {run['diverged']}"] + [''] * (len(header) - 2))
                 continue
             m = run['metrics']
-            theta = m['theta_relative_error'] if kind == 'adaptive' else None
+            theta = [abs(value) for value in m['theta_final_relative_error']] \
+                if kind == 'adaptive' else None
             rows.append([
-                kind, number(m['trolley_error_l2'], 1), number(m['hold_error_max'], 2),
-                number(m['settled_hold_error_max'], 4), number(m['max_swing_deg'], 2),
+                kind, number(m['trolley_error_l2'], 1), number(m['hold_error'], 2),
+                number(m['settled_hold_error'], 4), number(m['max_swing_deg'], 2),
                 number(m['residual_swing_deg'], 3),
                 f"{number(m['settling_time_median'], 1)} / {number(m['settling_time_max'], 1)}"
                 f" ({m['steps_settled']}/{m['steps']})",
-                number(m['force_l2'], 1, 1e-3), number(m['force_max'], 2, 1e-3),
+                number(m['force_l2'], 1, 1e-3), number(m['max_force'], 2, 1e-3),
                 f'{100 * theta[0]:.2f} %, {100 * theta[1]:.2f} %' if theta else ''])
         blocks.append(f'### `{name}`: {scenario(name).title}\n\n{table(header, rows)}')
     return '\n\n'.join(blocks)

@@ -1,4 +1,4 @@
-# The crane family of crane-adaptive evaluate / tune (crane_adaptive/core/family.py): the
+# The crane family of crane-adaptive evaluate / tune (crane_adaptive/study/family.py): the
 # range [low, high] of every drawn quantity around the base configuration (--config, the
 # paper's by default). These are the built-in defaults; `--family FILE` takes another file
 # of this form (a missing entry keeps its default). Crane i of family seed s is drawn from

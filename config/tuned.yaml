@@ -1,7 +1,7 @@
 # Tuned for payload changes (issue 11, part 4). crane-adaptive tune, study payload-seed1-600s,
 # 40 trials on 24 cranes of family seed 1, 600 s at 100 Hz, with the constraints of
-# crane_adaptive/tune.py (hold error within 1.1x the oracle's and the paper settings' on every
-# crane, max swing 15 deg, a +50 % payload step re-identified within 600 s without a reset).
+# crane_adaptive/study/tune.py (hold error within 1.1x the oracle's and the paper settings' on
+# every crane, max swing 15 deg, a +50 % payload step re-identified within 600 s without a reset).
 # No trial met all of them: on one crane of seed 1 every trial's hold error is 1.102-1.104x
 # the paper settings' (the paper's unidentified theta_hat holds better than the oracle there).
 # This is trial 33 (p90 identification score 1065 s; within the oracle, swing and payload

@@ -85,7 +85,7 @@ def test_recording_is_a_ros2_mcap_of_the_node_topics_in_simulation_time(recorded
     command = np.array([ros.data[0] for _, ros in decoded[topics.EFFORT_COMMANDS]])
     effort = np.array([ros.effort[0] for _, ros in joint_states])
     assert np.array_equal(command, effort)
-    assert summary_json['max_abs_force'] == np.abs(command).max()
+    assert summary_json['max_force'] == np.abs(command).max()
 
 
 def test_no_record_writes_only_the_summary(tmp_path):

@@ -54,9 +54,9 @@ def test_hold_phase_error_keeps_shrinking_over_2000_s(paper_run_2000s):
 def test_summary_reports_the_run(paper_run_200s):
     summary = summarize(paper_run_200s)
     assert summary['theta_hat_final']['M_hat'] == paper_run_200s.theta_hat[-1, 0]
-    assert math.isclose(summary['max_abs_swing_deg'],
+    assert math.isclose(summary['max_swing_deg'],
                         np.degrees(np.abs(paper_run_200s['q2']).max()))
-    assert summary['max_abs_force'] == np.abs(paper_run_200s['force']).max()
+    assert summary['max_force'] == np.abs(paper_run_200s['force']).max()
     assert [row['cycle'] for row in summary['hold_phases']] == [1, 2, 3, 4, 5]
 
 
@@ -65,7 +65,7 @@ def test_residual_swing_is_small_once_the_reference_has_settled(paper_run_200s):
     last = summary['hold_phases'][-1]
     assert summary['residual_swing_deg'] == max(last['positive']['residual_swing_deg'],
                                                 last['negative']['residual_swing_deg'])
-    assert summary['residual_swing_deg'] < 0.1 * summary['max_abs_swing_deg']
+    assert summary['residual_swing_deg'] < 0.1 * summary['max_swing_deg']
 
 
 def test_the_command_is_saturated_and_the_filter_takes_the_saturated_value(paper_config):

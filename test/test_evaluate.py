@@ -7,10 +7,11 @@ from pathlib import Path
 import sys
 
 from crane_adaptive.cli import main
+from crane_adaptive.cli.progress import Progress
 from crane_adaptive.core.config import CraneConfig
-from crane_adaptive.core.family import DEFAULT_FAMILY
-from crane_adaptive.evaluate import (
-    CountProgress, distribution, evaluate, parse_assignment, quantile, Runner, Setting)
+from crane_adaptive.study.evaluate import (
+    distribution, evaluate, parse_assignment, quantile, Runner, Setting)
+from crane_adaptive.study.family import DEFAULT_FAMILY
 import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -146,10 +147,20 @@ class _Terminal(io.StringIO):
 def test_the_progress_bar_draws_on_a_terminal_also_when_it_defaults_to_stderr(monkeypatch):
     terminal = _Terminal()
     monkeypatch.setattr(sys, 'stderr', terminal)
-    progress = CountProgress()
+    progress = Progress()
     progress(1, 4)
     progress(4, 4)
-    assert '\r  [#######' in terminal.getvalue() and terminal.getvalue().endswith('\n')
+    assert '\r  ran [#######' in terminal.getvalue() and terminal.getvalue().endswith('\n')
     piped = io.StringIO()
-    CountProgress(piped)(1, 4)
+    Progress(piped)(1, 4)
     assert '[' not in piped.getvalue() and '1/4 runs' in piped.getvalue()
+
+
+def test_the_progress_of_a_simulation_counts_simulated_seconds_once_per_decile():
+    piped = io.StringIO()
+    progress = Progress(piped, 'simulated', 's sim').fraction(200.0)
+    for step in range(101):
+        progress(step / 100)
+    lines = piped.getvalue().splitlines()
+    assert len(lines) == 11
+    assert lines[5].startswith('  simulated  50 % (100/200 s sim) in ')

@@ -4,7 +4,7 @@ import math
 from pathlib import Path
 
 from crane_adaptive.core.config import ConfigError, CraneConfig
-from crane_adaptive.core.family import (
+from crane_adaptive.study.family import (
     assumption_violations, CraneFamily, DEFAULT_FAMILY, draw_changes, family_member,
     FAMILY_PARAMETERS, generate_family, load_family, reference_model_extremes)
 import pytest

@@ -12,10 +12,12 @@ projection bounds); the plant only takes a command of exactly one finite number;
 the random input the controller controls a fresh valid sequence and is not left in ERROR.
 
 Each test records its counts (``record_property('fuzz', ...)``); conftest prints their sum as
-``fuzz: N cases, M messages, K commands published`` at the end of the run.
+``fuzz: N cases, M messages, K commands published`` at the end of the run. ``make stress``
+draws 5 times as many cases (``CRANE_FUZZ_SCALE=5``).
 """
 
 import math
+import os
 import struct
 
 from crane_adaptive import topics
@@ -42,6 +44,7 @@ INT32 = 2 ** 31
 LOWEST_STAMP, HIGHEST_STAMP = -INT32 * NANOSECONDS, (INT32 - 1) * NANOSECONDS + NANOSECONDS - 1
 SAFETY = CraneConfig().safety
 THETA_MIN, THETA_MAX = SAFETY.theta_min, SAFETY.theta_max
+FUZZ_SCALE = int(os.environ.get('CRANE_FUZZ_SCALE', '1'))  # cases x this (make stress: 5)
 FUZZ_SETTINGS = {'deadline': None,
                  'suppress_health_check': [HealthCheck.too_slow, HealthCheck.data_too_large,
                                            HealthCheck.large_base_example]}
@@ -311,6 +314,7 @@ def recover(node: ControllerNode, feed, base: int, steps: int = 3) -> None:
 CONTROLLER_CASES = 1000
 
 
+@pytest.mark.trials
 def test_random_messages_into_the_controller_callbacks(controller, record_property):
     """No exception escapes; commands stay finite and limited; valid input is then obeyed."""
     counts = {'cases': 0, 'messages': 0, 'commands': 0}
@@ -319,7 +323,7 @@ def test_random_messages_into_the_controller_callbacks(controller, record_proper
     def feed(target, data):
         handlers[target](data)  # must not raise
 
-    @settings(max_examples=CONTROLLER_CASES, **FUZZ_SETTINGS)
+    @settings(max_examples=CONTROLLER_CASES * FUZZ_SCALE, **FUZZ_SETTINGS)
     @given(data=GENOMES)
     def run(data):
         genome = Genome(data)
@@ -370,12 +374,13 @@ def command_messages(genome: Genome, encoder) -> list:
     return messages
 
 
+@pytest.mark.trials
 def test_random_commands_into_the_plant(plant, record_property):
     """The held command is finite and changes only on exactly one finite number."""
     counts = {'cases': 0, 'messages': 0, 'commands': 0}
     encoder = labelled_array_encoder(topics.EFFORT_LABELS)
 
-    @settings(max_examples=800, **FUZZ_SETTINGS)
+    @settings(max_examples=800 * FUZZ_SCALE, **FUZZ_SETTINGS)
     @given(data=st.binary(min_size=16, max_size=400))
     def run(data):
         plant.command = expected = 0.0
@@ -398,13 +403,14 @@ def test_random_commands_into_the_plant(plant, record_property):
     print(f'\nfuzz plant: {counts}')
 
 
+@pytest.mark.trials
 def test_the_fast_path_decoders_agree_with_rclpy(record_property):
     """Every message rclpy reads, the wire decoders read the same; none raises otherwise."""
     counts = {'cases': 0, 'messages': 0, 'commands': 0}
     decoder = JointStateDecoder(topics.JOINT_NAMES)
     reference_decoder = JointStateDecoder([topics.TROLLEY_JOINT], position_only=True)
 
-    @settings(max_examples=800, **FUZZ_SETTINGS)
+    @settings(max_examples=800 * FUZZ_SCALE, **FUZZ_SETTINGS)
     @given(data=st.binary(min_size=8, max_size=200))
     def run(data):
         genome = Genome(data)
@@ -458,6 +464,7 @@ def _same(left, right) -> bool:
 
 # -- through DDS ------------------------------------------------------------------------------
 
+@pytest.mark.trials
 def test_random_messages_over_dds_to_a_running_controller(ros_context, record_property):
     """A few hundred random messages over DDS; the commands a subscriber gets stay safe."""
     counts = {'cases': 0, 'messages': 0, 'commands': 0}
@@ -491,7 +498,7 @@ def test_random_messages_over_dds_to_a_running_controller(ros_context, record_pr
             rig.spin_until(lambda: handled[topic] > before, timeout=5.0,
                            what=f'the controller to take a {target} message')
 
-        @settings(max_examples=8, **FUZZ_SETTINGS)
+        @settings(max_examples=8 * FUZZ_SCALE, **FUZZ_SETTINGS)
         @given(data=st.binary(min_size=1500, max_size=2000))
         def run(data):
             events = Genome(data).events(limit=50)

@@ -3,9 +3,10 @@
 import math
 
 from crane_adaptive.core.config import CraneConfig
-from crane_adaptive.core.identification import (
-    identification_time, result_identification_time, true_theta_series)
+from crane_adaptive.core.metrics import true_theta_series
 from crane_adaptive.core.simulator import simulate
+from crane_adaptive.study.identification import (
+    identification_time, result_identification_time)
 import numpy as np
 import pytest
 

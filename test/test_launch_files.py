@@ -1,7 +1,7 @@
 """
 The launch files compile; with ``launch_ros`` installed, they declare the documented arguments.
 
-The tests do not run ``ros2 launch`` (not installed in CI); README.md shows the measured runs.
+The tests do not run ``ros2 launch`` (not installed in CI); docs/ros.md shows the measured runs.
 """
 
 import importlib.util

@@ -76,9 +76,9 @@ def test_the_settled_hold_error_skips_the_approach_and_the_ramp():
     assert settled_hold_error(run, settle=2.0, after=13.0) == pytest.approx(0.05)
     assert settled_hold_error(run, settle=0.0) == pytest.approx(1.0)
     metrics = benchmark_metrics(run, converged_after=0.0, settle=2.0)
-    assert metrics['settled_hold_error_max'] == pytest.approx(0.05)
-    assert metrics['hold_error_max'] == pytest.approx(1.0)
-    assert metrics['theta_relative_error'] == [0.0, 0.0]
+    assert metrics['settled_hold_error'] == pytest.approx(0.05)
+    assert metrics['hold_error'] == pytest.approx(1.0)
+    assert metrics['theta_final_relative_error'] == [0.0, 0.0]
 
 
 def test_the_benchmark_runner_and_report_fill_every_block(tmp_path, monkeypatch):
@@ -103,6 +103,6 @@ def test_the_benchmark_runner_and_report_fill_every_block(tmp_path, monkeypatch)
     text = document.read_text()
     paper = next(run for run in recorded['runs']
                  if run['scenario'] == 'paper' and run['controller'] == 'adaptive')
-    assert f"{paper['metrics']['settled_hold_error_max']:.3f}" in text
+    assert f"{paper['metrics']['settled_hold_error']:.3f}" in text
     assert '| `no_disturbance` |' in readme.read_text()
     assert 'Wall-clock rates: not measured.' in text  # no wall_clock.json in the results

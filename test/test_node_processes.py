@@ -9,7 +9,7 @@ import time
 from crane_adaptive import topics
 from crane_adaptive.core.config import CraneConfig
 from crane_adaptive.core.simulator import simulate
-from crane_adaptive.nodes.bringup import PER_STEP_TOPICS
+from crane_adaptive.nodes.recorder import PER_STEP_TOPICS
 from crane_adaptive.recording.read import read_topics
 import numpy as np
 from process_helpers import executable, problems, start, stop

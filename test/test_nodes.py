@@ -9,10 +9,10 @@ import subprocess
 from crane_adaptive import topics
 from crane_adaptive.core.config import ConfigError, CraneConfig, load_config, parameter_specs
 from crane_adaptive.core.simulator import simulate
-from crane_adaptive.nodes.bringup import Bringup, PER_STEP_TOPICS, RECORDED_TOPICS
+from crane_adaptive.nodes.bringup import Bringup
 from crane_adaptive.nodes.controller import ControllerNode
 from crane_adaptive.nodes.plant import PlantNode
-from crane_adaptive.nodes.recorder import type_name
+from crane_adaptive.nodes.recorder import PER_STEP_TOPICS, RECORDED_TOPICS, type_name
 from crane_adaptive.nodes.reference import ReferenceNode
 from crane_adaptive.recording.read import read_topics
 from crane_adaptive.recording.replay import result_from_recording

@@ -5,13 +5,14 @@ import math
 from crane_adaptive.core.config import ConfigError, CraneConfig
 from crane_adaptive.core.controllers import make_loop
 from crane_adaptive.core.estimator import AveragingFilter, gradient_step, mix
-from crane_adaptive.core.identification import (
-    identification_time, payload_change_times, reidentification_times,
-    result_identification_time, result_reidentification_times, true_theta_series)
+from crane_adaptive.core.metrics import true_theta_series
 from crane_adaptive.core.plant import PlantSimulator
 from crane_adaptive.core.scenarios import scenario
 from crane_adaptive.core.simulator import simulate
 from crane_adaptive.core.units import NANOSECONDS
+from crane_adaptive.study.identification import (
+    identification_time, payload_change_times, reidentification_times,
+    result_identification_time, result_reidentification_times)
 import numpy as np
 import pytest
 from scipy.integrate import quad
@@ -280,7 +281,7 @@ def test_the_payload_changes_scenario_lifts_sets_down_and_lifts_again():
 
 
 def test_the_report_compares_the_tuned_settings_with_the_papers_crane_by_crane():
-    from crane_adaptive.payload_report import family_targets
+    from crane_adaptive.study.payload_report import family_targets
 
     def crane(index, hold, failed=False, versus_oracle=1.0):
         return {'index': index, 'settled_hold_error': hold, 'failed': failed,

@@ -194,7 +194,8 @@ def test_recording_at_the_source_is_the_dds_recording(tmp_path):
     """
     import rclpy
     from rclpy.context import Context
-    from crane_adaptive.nodes.bringup import Bringup, PER_STEP_TOPICS, RECORDED_TOPICS
+    from crane_adaptive.nodes.bringup import Bringup
+    from crane_adaptive.nodes.recorder import PER_STEP_TOPICS, RECORDED_TOPICS
     from crane_adaptive.nodes.recorder import TopicRecorder
     from crane_adaptive.nodes.runtime import follow_clock
 

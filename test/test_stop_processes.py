@@ -15,7 +15,8 @@ Every way the executables stop, with real processes over DDS on localhost, signa
   the last simulation step (on free-running simulated time, where a step lasts 10 ms). 20
   trials each.
 
-The trial counts go to the terminal summary (``signal trials: ...``).
+``make test`` samples 3 trials of each of these patterns; ``make stress`` runs the 20
+(``CRANE_TRIALS``). The trial counts go to the terminal summary (``signal trials: ...``).
 """
 
 import os
@@ -33,7 +34,8 @@ import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
 PAPER_YAML = str(ROOT / 'config' / 'paper.yaml')
-TRIALS = int(os.environ.get('CRANE_TRIALS', '20'))  # 20: the issue's count
+# make test samples 3 trials per pattern; make stress runs the issue's 20 (CRANE_TRIALS=20)
+TRIALS = int(os.environ.get('CRANE_TRIALS', '3'))
 RATE = 100.0
 
 
@@ -62,6 +64,7 @@ def _controller_mid_move(rig, plant, *settings: str) -> subprocess.Popen:
 
 
 @pytest.mark.slow
+@pytest.mark.trials
 @pytest.mark.parametrize('sig', [signal.SIGINT, signal.SIGTERM], ids=['SIGINT', 'SIGTERM'])
 def test_a_signalled_controller_leaves_the_plant_applying_the_safe_command(
         ros_context, record_property, sig):
@@ -226,6 +229,7 @@ PATTERNS = ('SIGINT', 'SIGINT twice', 'SIGTERM', 'during start-up', 'during the 
 
 
 @pytest.mark.slow
+@pytest.mark.trials
 @pytest.mark.parametrize('pattern', PATTERNS)
 def test_every_process_exits_cleanly_whatever_the_signal(ros_context, tmp_path,
                                                          record_property, pattern):

@@ -5,8 +5,8 @@ import math
 from crane_adaptive.cli import main
 from crane_adaptive.core.config import (
     ConfigError, CraneConfig, default_config_path, load_config)
-from crane_adaptive.evaluate import Evaluation
-from crane_adaptive.tune import (
+from crane_adaptive.study.evaluate import Evaluation
+from crane_adaptive.study.tune import (
     active_search_space, base_hold_constraint, constraint_value, crane_score, INFEASIBLE,
     NEVER_FACTOR, objective_value, payload_constraint, SEARCH_SPACE, SearchParameter,
     swing_constraint, write_params_file)

@@ -1,10 +1,15 @@
 """
-The ROS-free core: model, transforms, filters, estimator, control law, reference, simulator.
+The paper and the plant: the model, the laws, the loop, the simulator and the configuration.
 
-Nothing in this package imports rclpy; the ROS nodes wrap it. The hot-path modules may be
-compiled in place with mypyc (``make install`` does it, with ``CRANE_ADAPTIVE_MYPYC=1``). A
-compiled module always shadows its source, so a compiled module older than its source is
-refused here with a clear error instead of silently running old code.
+Model (2.1), transforms, filters, estimator, control law, baselines, loop, supervisor,
+reference, simulator, plant, scenarios, metrics and the typed configuration.
+
+It imports nothing else of the package and no rclpy (import-linter contracts); the ROS nodes,
+the study and the CLI wrap it.
+
+The hot-path modules may be compiled in place with mypyc (``make install`` does it, with
+``CRANE_ADAPTIVE_MYPYC=1``). A compiled module always shadows its source, so a compiled module
+older than its source is refused here with a clear error instead of silently running old code.
 """
 
 from importlib.machinery import EXTENSION_SUFFIXES

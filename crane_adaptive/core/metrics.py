@@ -34,10 +34,32 @@ def _last_residual_swing(cycles: list):
     return residual[-1] if residual else None
 
 
+def true_theta_series(result) -> np.ndarray:
+    """Return the plant's [M, m] at every sample of ``result`` (after a payload change, new m)."""
+    return true_theta_at(result['t'], result.config)
+
+
+def true_theta_at(t: np.ndarray, config) -> np.ndarray:
+    """
+    Return the plant's [M, m] at the sample times ``t`` (``faults.payload_steps`` applied).
+
+    m at a sample is the one the plant integrates over the period that follows it: a change
+    at time s is in from the first sample at or after s (PlantSimulator), the factors
+    multiplying in turn, exactly as the plant does.
+    """
+    times = np.asarray(t, dtype=float)
+    theta = np.tile(np.array(config.crane.theta, dtype=float), (times.size, 1))
+    period = float(times[1] - times[0]) if times.size > 1 else 0.0
+    payload = np.full(times.size, float(config.crane.payload_mass))
+    for time, factor in config.faults.payload_steps:
+        stepped = times >= time - 1e-9 * period
+        payload[stepped] = payload[stepped] * factor
+    theta[:, 1] = payload
+    return theta
+
+
 def final_true_theta(result) -> np.ndarray:
     """Return the plant's [M, m] at the end of the run (after a payload step, if one came)."""
-    from .identification import true_theta_at
-
     return true_theta_at(result['t'][-1:], result.config)[0]
 
 
@@ -73,35 +95,54 @@ def hold_phase_cycles(result) -> list:
     return cycles
 
 
-def summarize(result) -> dict:
-    """summary.json content: final theta_hat and errors, swing, hold-phase errors, force."""
-    config = result.config
-    theta = np.array(config.crane.theta)
-    final = result.theta_hat[-1]
-    relative = (final - theta) / theta
+def run_metrics(result) -> dict:
+    """
+    Compute the crane-benchmark measures every report shares, under the one set of names.
+
+    Max swing |x3| and the residual swing of the last cycle (deg), max |tau| and ||tau||_2, and
+    the trolley error norm ||x1 - x1d||_2. :func:`summarize` (summary.json) and
+    :func:`benchmark_metrics` (docs/benchmarks.md) both start from it; ``crane-adaptive
+    evaluate`` rows use the same names.
+    """
     t = result['t']
     dt = float(t[1] - t[0]) if t.size > 1 else 0.0
     force = result['force']
-    swing = result['q2']
-    cycles = hold_phase_cycles(result)
+    error = result['q1'] - result['x1d']
+    return {
+        'max_swing_deg': float(np.degrees(np.abs(result['q2']).max())),
+        'residual_swing_deg': _last_residual_swing(hold_phase_cycles(result)),
+        'max_force': float(np.abs(force).max()),
+        'force_l2': float(math.sqrt(np.sum(force * force) * dt)),
+        'trolley_error_l2': float(math.sqrt(np.sum(error * error) * dt)),
+    }
+
+
+def theta_final_relative_error(result) -> np.ndarray:
+    """(theta_hat - theta) / theta at the end of the run, against the plant's final [M, m]."""
+    theta = final_true_theta(result)
+    return (result.theta_hat[-1] - theta) / theta
+
+
+def summarize(result) -> dict:
+    """summary.json content: final theta_hat and errors, swing, hold-phase errors, force."""
+    theta = final_true_theta(result)
+    final = result.theta_hat[-1]
+    relative = theta_final_relative_error(result)
+    t = result['t']
+    dt = float(t[1] - t[0]) if t.size > 1 else 0.0
     return {
         'duration': float(t[-1] - t[0]),
         'rate': 1.0 / dt if dt else None,
         'theta_true': {'M': float(theta[0]), 'm': float(theta[1])},
         'theta_hat_final': {'M_hat': float(final[0]), 'm_hat': float(final[1])},
-        'theta_hat_relative_error': {'M': float(relative[0]), 'm': float(relative[1])},
-        'max_abs_swing_rad': float(np.abs(swing).max()),
-        'max_abs_swing_deg': float(np.degrees(np.abs(swing).max())),
-        'residual_swing_deg': _last_residual_swing(cycles),
-        'max_abs_force': float(np.abs(force).max()),
-        'force_l2_norm': float(math.sqrt(np.sum(force * force) * dt)),
-        'trolley_error_l2_norm': float(math.sqrt(np.sum((result['q1'] - result['x1_ref']) ** 2)
-                                                 * dt)),
-        'setpoint_error_l2_norm': float(math.sqrt(np.sum((result['q1'] - result['x1d']) ** 2)
-                                                  * dt)),
+        'theta_final_relative_error': {'M': float(relative[0]), 'm': float(relative[1])},
+        'max_swing_rad': float(np.abs(result['q2']).max()),
+        **run_metrics(result),
+        'reference_error_l2': float(math.sqrt(np.sum((result['q1'] - result['x1_ref']) ** 2)
+                                              * dt)),
         'hold_phase_error_definition': 'max |x1 - x1_ref| while x1d holds the square-wave '
                                        'level; residual = |x1 - x1d| at the end of the hold',
-        'hold_phases': cycles,
+        'hold_phases': hold_phase_cycles(result),
     }
 
 
@@ -170,31 +211,24 @@ def benchmark_metrics(result, converged_after: float | None = None, settle: floa
     """
     Compute the crane-benchmark figures of one run (docs/benchmarks.md).
 
-    ``converged_after`` (default: the last 20 % of the run) bounds the *settled hold error*,
-    max |x1 - x1d| over the hold phases from ``settle`` s into each; *hold error* is the same
-    over whole hold phases, the approach to the new level included.
+    :func:`run_metrics`, and: ``converged_after`` (default: the last 20 % of the run) bounds
+    the *settled hold error*, max |x1 - x1d| over the hold phases from ``settle`` s into each;
+    *hold error* is the same over whole hold phases, the approach to the new level included.
     """
     t = result['t']
-    dt = float(t[1] - t[0])
     after = t[0] + 0.8 * (t[-1] - t[0]) if converged_after is None else converged_after
     error = result['q1'] - result['x1d']
-    force = result['force']
     holds = hold_mask(result, 0.0, after)
     settling = settling_times(result)
     settled = [value for value in settling if value is not None]
-    theta = final_true_theta(result)
-    final = result.theta_hat[-1]
     return {
-        'trolley_error_l2': float(math.sqrt(np.sum(error * error) * dt)),
-        'hold_error_max': float(np.abs(error[holds]).max()) if holds.any() else math.nan,
-        'settled_hold_error_max': settled_hold_error(result, settle, after),
-        'max_swing_deg': float(np.degrees(np.abs(result['q2']).max())),
-        'residual_swing_deg': _last_residual_swing(hold_phase_cycles(result)),
+        **run_metrics(result),
+        'hold_error': float(np.abs(error[holds]).max()) if holds.any() else math.nan,
+        'settled_hold_error': settled_hold_error(result, settle, after),
         'settling_time_median': float(np.median(settled)) if settled else None,
         'settling_time_max': max(settled) if settled else None,
         'steps_settled': len(settled),
         'steps': len(settling),
-        'force_l2': float(math.sqrt(np.sum(force * force) * dt)),
-        'force_max': float(np.abs(force).max()),
-        'theta_relative_error': [float(value) for value in np.abs(final - theta) / theta],
+        'theta_final_relative_error': [float(value)
+                                       for value in theta_final_relative_error(result)],
     }

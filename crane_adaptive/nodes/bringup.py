@@ -21,35 +21,17 @@ import sys
 import time
 from typing import Iterable, Optional
 
-from diagnostic_msgs.msg import DiagnosticArray
 from rclpy.parameter import Parameter
-from rosgraph_msgs.msg import Clock
-from sensor_msgs.msg import JointState
-from std_msgs.msg import Float64, Float64MultiArray
 
 from .controller import ControllerNode
 from .plant import PlantNode
 
+from .recorder import PER_STEP_TOPICS, PublicationRecorder, RECORDED_TOPICS
 from .reference import ReferenceNode
 from .runtime import DEFAULT_EXECUTOR, EXECUTORS, init_rclpy, make_executor
 from .runtime import quiet_garbage_collector, spin_until_shutdown, until_done_or_stopped
 from .signals import StopSignals
 from .. import topics
-
-RECORDED_TOPICS = {
-    topics.CLOCK: Clock,
-    topics.JOINT_STATES: JointState,
-    topics.PLANT_DISTURBANCE: Float64,
-    topics.REFERENCE: Float64,
-    topics.REFERENCE_STAMPED: JointState,
-    topics.EFFORT_COMMANDS: Float64MultiArray,
-    topics.THETA_HAT: Float64MultiArray,
-    topics.DISTURBANCE_ESTIMATE: Float64,
-    topics.CONTROLLER_STATE: Float64MultiArray,
-    topics.DIAGNOSTICS: DiagnosticArray,
-}
-
-PER_STEP_TOPICS = tuple(topic for topic in RECORDED_TOPICS if topic != topics.DIAGNOSTICS)
 
 
 def lockstep_overrides(sim_time: bool = True) -> list:
@@ -88,7 +70,6 @@ class Bringup:
                 context=context,
                 parameter_overrides=overrides + [Parameter('autostart', value=True)]))
             if record_path is not None:
-                from .recorder import PublicationRecorder
                 now = (lambda: self.plant.stamp) if sim_time else time.time_ns
                 self.recorder = PublicationRecorder(now, record_path, RECORDED_TOPICS)
                 for node in self.nodes:

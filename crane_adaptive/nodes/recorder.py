@@ -26,9 +26,13 @@ from pathlib import Path
 import threading
 from typing import Callable, Mapping, Optional
 
+from diagnostic_msgs.msg import DiagnosticArray
 from rclpy.node import Node
 from rclpy.publisher import Publisher
 from rclpy.serialization import serialize_message
+from rosgraph_msgs.msg import Clock
+from sensor_msgs.msg import JointState
+from std_msgs.msg import Float64, Float64MultiArray
 
 from .runtime import destroy_on_failure, follow_clock, QOS_DEPTH
 from .. import topics as topic_names
@@ -38,6 +42,21 @@ from ..recording.mcap_writer import McapWriter
 ABSOLUTE_TOPICS = (topic_names.CLOCK, topic_names.DIAGNOSTICS)  # never namespaced
 BATCH = 4096  # messages per write into the MCAP writer (Recording)
 GRAPH_POLL_PERIOD = 0.2  # s between looks at the graph for a topic's type
+
+RECORDED_TOPICS = {
+    topic_names.CLOCK: Clock,
+    topic_names.JOINT_STATES: JointState,
+    topic_names.PLANT_DISTURBANCE: Float64,
+    topic_names.REFERENCE: Float64,
+    topic_names.REFERENCE_STAMPED: JointState,
+    topic_names.EFFORT_COMMANDS: Float64MultiArray,
+    topic_names.THETA_HAT: Float64MultiArray,
+    topic_names.DISTURBANCE_ESTIMATE: Float64,
+    topic_names.CONTROLLER_STATE: Float64MultiArray,
+    topic_names.DIAGNOSTICS: DiagnosticArray,
+}
+
+PER_STEP_TOPICS = tuple(topic for topic in RECORDED_TOPICS if topic != topic_names.DIAGNOSTICS)
 
 
 def type_name(message_type) -> str:
@@ -56,7 +75,6 @@ def message_class(name: str) -> type:
 
 def known_topic_types() -> dict:
     """Map the nodes' topics, relative ('joint_states'; '/clock' stays absolute), to classes."""
-    from .bringup import RECORDED_TOPICS  # lazily: bringup imports this module
     return {default_topic_name(topic): message_type
             for topic, message_type in RECORDED_TOPICS.items()}
 

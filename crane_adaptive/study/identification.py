@@ -16,6 +16,8 @@ from typing import Sequence
 
 import numpy as np
 
+from ..core.metrics import true_theta_series
+
 IDENTIFICATION_TOLERANCE = (0.02, 0.05)  # relative, for [M, m]
 
 
@@ -42,30 +44,6 @@ def identification_time(t: np.ndarray, theta_hat: np.ndarray, theta_true,
         return math.inf
     outside = np.flatnonzero(~inside)
     return float(times[0] if outside.size == 0 else times[outside[-1] + 1])
-
-
-def true_theta_series(result) -> np.ndarray:
-    """Return the plant's [M, m] at every sample of ``result`` (after a payload change, new m)."""
-    return true_theta_at(result['t'], result.config)
-
-
-def true_theta_at(t: np.ndarray, config) -> np.ndarray:
-    """
-    Return the plant's [M, m] at the sample times ``t`` (``faults.payload_steps`` applied).
-
-    m at a sample is the one the plant integrates over the period that follows it: a change
-    at time s is in from the first sample at or after s (PlantSimulator), the factors
-    multiplying in turn, exactly as the plant does.
-    """
-    times = np.asarray(t, dtype=float)
-    theta = np.tile(np.array(config.crane.theta, dtype=float), (times.size, 1))
-    period = float(times[1] - times[0]) if times.size > 1 else 0.0
-    payload = np.full(times.size, float(config.crane.payload_mass))
-    for time, factor in config.faults.payload_steps:
-        stepped = times >= time - 1e-9 * period
-        payload[stepped] = payload[stepped] * factor
-    theta[:, 1] = payload
-    return theta
 
 
 def payload_change_times(result) -> list:

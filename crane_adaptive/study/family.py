@@ -35,9 +35,9 @@ from typing import Any, Mapping
 
 import numpy as np
 
-from .config import ConfigError, CraneConfig
-from .reference import ReferenceModel, SetpointGenerator
-from .transforms import state_to_xi, xi_to_state
+from ..core.config import ConfigError, CraneConfig
+from ..core.reference import ReferenceModel, SetpointGenerator
+from ..core.transforms import state_to_xi, xi_to_state
 
 
 @dataclass(frozen=True)
@@ -125,7 +125,7 @@ def load_family(path=None) -> CraneFamily:
     """Load a YAML file's ``family`` block (missing ranges: defaults); None: DEFAULT_FAMILY."""
     if path is None:
         return DEFAULT_FAMILY
-    from .config import read_yaml
+    from ..core.config import read_yaml
 
     document = read_yaml(path, 'family')
     if not isinstance(document, Mapping) or set(document) != {'family'}:

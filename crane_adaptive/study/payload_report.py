@@ -2,7 +2,7 @@
 The second half of docs/identification.md: targets, payload changes, the cost of adaptation.
 
 Run by ``make identification`` after ``crane-adaptive evaluate`` has written the family part.
-Every figure is measured here, with the runs of :func:`crane_adaptive.evaluate.run_task`:
+Every figure is measured here, with the runs of :func:`crane_adaptive.study.evaluate.run_task`:
 
 - the issue's targets: the paper's scenario with the tuned settings (identification time,
   settled hold error against the oracle), the held-apart family of the evaluate step (median
@@ -15,21 +15,19 @@ Every figure is measured here, with the runs of :func:`crane_adaptive.evaluate.r
   fault, how much of the sensor noise reaches the drive.
 """
 
-import argparse
 import json
 import math
 from pathlib import Path
-import sys
 from typing import Any, Mapping, Sequence
 
 import numpy as np
 
-from .core.config import CraneConfig, load_config
-from .core.family import load_family
-from .core.scenarios import PAYLOAD_CHANGE_FACTORS, PAYLOAD_CHANGE_TIMES, scenario
 from .evaluate import (
-    apply_overrides, CountProgress, distribution, evaluate, format_number, format_seconds,
-    json_safe, load_setting, Runner, RunTask, Setting, write_json)
+    apply_overrides, distribution, evaluate, format_number, format_seconds, json_safe,
+    load_setting, Runner, RunTask, Setting)
+from .family import load_family
+from ..core.config import CraneConfig, load_config
+from ..core.scenarios import PAYLOAD_CHANGE_FACTORS, PAYLOAD_CHANGE_TIMES, scenario
 
 TARGET_IDENTIFICATION = 300.0  # s, the paper's scenario with the tuned settings
 TARGET_HOLD_VS_ORACLE = 1.1
@@ -246,61 +244,44 @@ def report(runs: Mapping[tuple, dict], family: dict | None, changes_family, tune
     return lines
 
 
-def main(argv=None) -> int:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[1])
-    parser.add_argument('--family-json', type=Path,
-                        help="crane-adaptive evaluate's JSON of the paper and tuned settings")
-    parser.add_argument('--paper', type=Path, default=Path('config/paper.yaml'))
-    parser.add_argument('--tuned', type=Path, default=Path('config/tuned.yaml'))
-    parser.add_argument('--family', type=Path, help='family ranges file')
-    parser.add_argument('--seed', type=int, default=1001)
-    parser.add_argument('--cranes', type=int, default=20,
-                        help='cranes of the family run with the payload changes (0: none)')
-    parser.add_argument('--workers', type=int)
-    parser.add_argument('--json', type=Path)
-    parser.add_argument('--append', type=Path,
-                        help='Markdown file to append the report to (else stdout)')
-    arguments = parser.parse_args(argv)
-    base = load_config(arguments.paper)
-    paper, tuned = arguments.paper.stem, arguments.tuned.stem
-    tuned_values = dict(load_setting(arguments.tuned).overrides)
+def payload_report(paper_path: Path, tuned_path: Path, family_path: Path | None, seed: int,
+                   cranes: int, runner: Runner, family_json: Path | None = None,
+                   progress=None, log=lambda text: None) -> tuple:
+    """
+    Measure the report: the paper's crane with and without resets, then ``cranes`` cranes.
+
+    Return ``(text, document)``: the Markdown report and its figures as a JSON document.
+    ``family_json`` is crane-adaptive evaluate's JSON of the paper and tuned settings on the
+    held-apart family (its targets go in the report); ``cranes`` = 0 leaves out the family
+    with payload changes.
+    """
+    base = load_config(paper_path)
+    paper, tuned = paper_path.stem, tuned_path.stem
+    tuned_values = dict(load_setting(tuned_path).overrides)
     settings = {paper: {}, f'{paper} + reset': dict(RESET), tuned: tuned_values,
                 f'{tuned} + reset': {**tuned_values, **RESET}}
     names = [paper, tuned, f'{paper} + reset', f'{tuned} + reset']
     rate = base.simulation.rate
     plan = single_crane_plan(base, settings, rate)
-    with Runner('pool', arguments.workers) as runner:
-        sys.stderr.write(f'payload report: {len(plan)} runs on the paper’s crane, '
-                         f'{runner.describe()}\n')
-        results = runner.run([task for _, _, task in plan], CountProgress(sys.stderr))
-        runs = {(case, name): result for (case, name, _), result in zip(plan, results)}
-        changes_family = None
-        if arguments.cranes > 0:
-            family_settings = [Setting(name, {**overrides, **CHANGES})
-                               for name, overrides in settings.items()
-                               if name in (paper, tuned, f'{tuned} + reset')]
-            sys.stderr.write(f'payload report: {arguments.cranes} cranes of family seed '
-                             f'{arguments.seed} with the payload changes\n')
-            changes_family = evaluate(load_family(arguments.family), base, family_settings,
-                                      arguments.seed, arguments.cranes, CHANGES_DURATION, rate,
-                                      runner, CountProgress(sys.stderr))
-    family = None if arguments.family_json is None \
-        else family_targets(json.loads(arguments.family_json.read_text()), paper, tuned)
+    log(f'payload report: {len(plan)} runs on the paper’s crane, {runner.describe()}\n')
+    results = runner.run([task for _, _, task in plan], progress)
+    runs = {(case, name): result for (case, name, _), result in zip(plan, results)}
+    changes_family = None
+    if cranes > 0:
+        family_settings = [Setting(name, {**overrides, **CHANGES})
+                           for name, overrides in settings.items()
+                           if name in (paper, tuned, f'{tuned} + reset')]
+        log(f'payload report: {cranes} cranes of family seed {seed} with the payload '
+            f'changes\n')
+        changes_family = evaluate(load_family(family_path), base, family_settings, seed,
+                                  cranes, CHANGES_DURATION, rate, runner, progress)
+    family = None if family_json is None \
+        else family_targets(json.loads(family_json.read_text()), paper, tuned)
     text = '\n'.join(report(runs, family, changes_family, tuned_values, names))
-    if arguments.append is not None:
-        with open(arguments.append, 'a', encoding='utf-8') as stream:
-            stream.write('\n' + text + '\n')
-    else:
-        sys.stdout.write(text + '\n')
-    if arguments.json is not None:
-        write_json(arguments.json, json_safe({
-            'runs': [{'case': case, 'setting': name, **result}
-                     for (case, name), result in runs.items()],
-            'family_targets': family,
-            'payload_changes_family': changes_family.to_json()
-            if changes_family is not None else None}))
-    return 0
-
-
-if __name__ == '__main__':
-    sys.exit(main())
+    document = json_safe({
+        'runs': [{'case': case, 'setting': name, **result}
+                 for (case, name), result in runs.items()],
+        'family_targets': family,
+        'payload_changes_family': changes_family.to_json() if changes_family is not None
+        else None})
+    return text, document

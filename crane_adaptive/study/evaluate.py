@@ -1,12 +1,12 @@
 """
 Monte Carlo evaluation of controller settings on a family of cranes (``crane-adaptive evaluate``).
 
-Each accepted crane of the family (:mod:`.core.family`) runs once per setting with the chosen
+Each accepted crane of the family (:mod:`.family`) runs once per setting with the chosen
 controller kind and once with the oracle (the same law with the true masses, the same
-settings) on the same crane. Per crane: identification time
-(:mod:`.core.identification`), settled hold error (:func:`.core.metrics.settled_hold_error`,
-over the last 20 % of the run) and its ratio to the oracle's, max swing, max |tau|, and a
-failure (:class:`SimulationDiverged`) with its reason. Distributions: median, 90th percentile
+settings) on the same crane. Per crane: identification time (:mod:`.identification`), settled
+hold error (:func:`~crane_adaptive.core.metrics.settled_hold_error`, over the last 20 % of the
+run) and its ratio to the oracle's, max swing, max |tau|, and a failure
+(:class:`SimulationDiverged`) with its reason. Distributions: median, 90th percentile
 and max, with the *inverted-CDF* quantile (an actual sample, so ``inf`` = never identified
 stays ``inf`` instead of turning into NaN).
 
@@ -29,14 +29,14 @@ from typing import Any, Callable, Mapping, Sequence
 
 import numpy as np
 
-from .core.config import (
-    ConfigError, CraneConfig, params_loader, parse_params_document, read_yaml)
-from .core.family import CraneFamily, generate_family
-from .core.identification import (
+from .family import CraneFamily, generate_family
+from .identification import (
     IDENTIFICATION_TOLERANCE, payload_change_times, result_identification_time,
     result_reidentification_times)
-from .core.metrics import final_true_theta, settled_hold_error
-from .core.plant import SimulationDiverged
+from ..core.config import (
+    ConfigError, CraneConfig, params_loader, parse_params_document, read_yaml)
+from ..core.metrics import settled_hold_error, theta_final_relative_error
+from ..core.plant import SimulationDiverged
 
 # Estimator-only parameters: they change nothing in the oracle's run (cached across them).
 ESTIMATOR_ONLY = ('controller.window', 'controller.adaptation_gain', 'controller.averaging_power',
@@ -96,7 +96,7 @@ class RunTask:
 
 def run_task(task: RunTask) -> dict:
     """Run one crane; return its figures (a failure is a result, not an exception)."""
-    from .core.simulator import simulate
+    from ..core.simulator import simulate
 
     config = CraneConfig.from_parameters(task.parameters)
     started = time.perf_counter()
@@ -110,8 +110,6 @@ def run_task(task: RunTask) -> dict:
                 'payload_change_times': [], 'wall_time': time.perf_counter() - started}
     t = result['t']
     after = t[0] + SETTLED_FRACTION * (t[-1] - t[0])
-    theta = final_true_theta(result)  # after the payload changes, if any
-    final = result.theta_hat[-1]
     force = result['force']
     settled = t >= after
     return {
@@ -125,7 +123,8 @@ def run_task(task: RunTask) -> dict:
         # noise (the noise fault) reaches the drive
         'settled_force_variation': float(np.sqrt(np.mean(np.diff(force[settled]) ** 2)))
         if np.count_nonzero(settled) > 1 else math.nan,
-        'theta_final_relative_error': [float(value) for value in (final - theta) / theta],
+        'theta_final_relative_error': [float(value)  # after the payload changes, if any
+                                       for value in theta_final_relative_error(result)],
         'payload_change_times': payload_change_times(result),
         'reidentification_times': result_reidentification_times(result, task.tolerance),
         'wall_time': time.perf_counter() - started,
@@ -149,7 +148,7 @@ class Runner:
         self._pool = self._client = self._cluster = None
         if self.backend == 'pool':
             context = multiprocessing.get_context('forkserver')
-            context.set_forkserver_preload(['crane_adaptive.evaluate',
+            context.set_forkserver_preload(['crane_adaptive.study.evaluate',
                                             'crane_adaptive.core.simulator'])
             self._pool = ProcessPoolExecutor(self.workers, mp_context=context)
         elif self.backend == 'dask':

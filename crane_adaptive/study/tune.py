@@ -29,11 +29,11 @@ import math
 from pathlib import Path
 from typing import Any, Mapping, Sequence
 
-from .core.config import CraneConfig, load_config, parameter_names
-from .core.family import CraneFamily
-from .core.identification import IDENTIFICATION_TOLERANCE
 from .evaluate import (
     apply_overrides, evaluate, Evaluation, json_safe, quantile, Runner, RunTask, Setting)
+from .family import CraneFamily
+from .identification import IDENTIFICATION_TOLERANCE
+from ..core.config import CraneConfig, load_config, parameter_names
 
 
 @dataclass(frozen=True)

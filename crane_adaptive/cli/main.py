@@ -3,8 +3,8 @@
 
 ``crane-adaptive simulate`` runs the closed loop of the paper's Section 4 and writes
 ``run.mcap``, ``summary.json`` and the figures into a new folder under ``runs/`` (or ``--out``).
-``crane-adaptive evaluate`` and ``crane-adaptive tune`` work on a family of cranes
-(:mod:`.identification_cli`).
+``crane-adaptive evaluate``, ``tune`` and ``payload-report`` work on a family of cranes
+(:mod:`.study`).
 """
 
 import argparse
@@ -14,12 +14,15 @@ from pathlib import Path
 import sys
 import time
 
-from .core.config import ConfigError, load_config
-from .core.controllers import CONTROLLER_KINDS
-from .core.metrics import summarize
-from .core.plant import SimulationDiverged
-from .core.scenarios import SCENARIOS
-from .core.simulator import simulate
+from .arguments import positive_float
+from .progress import Progress
+from .study import add_commands, COMMANDS
+from ..core.config import ConfigError, load_config
+from ..core.controllers import CONTROLLER_KINDS
+from ..core.metrics import summarize
+from ..core.plant import SimulationDiverged
+from ..core.scenarios import SCENARIOS
+from ..core.simulator import simulate
 
 
 def _new_run_folder(root: Path) -> Path:
@@ -30,54 +33,6 @@ def _new_run_folder(root: Path) -> Path:
         suffix += 1
         candidate = root / f'simulate-{stamp}-{suffix}'
     return candidate
-
-
-class Progress:
-    """A one-line progress bar on a terminal; a line per 10 % otherwise."""
-
-    def __init__(self, stream, duration: float):
-        self.stream = stream
-        self.duration = duration
-        self.interactive = stream.isatty()
-        self.started = time.perf_counter()
-        self.last_decile = -1
-
-    def __call__(self, fraction: float):
-        elapsed = time.perf_counter() - self.started
-        if self.interactive:
-            bar = '#' * int(30 * fraction)
-            self.stream.write(f'\r  simulating [{bar:<30}] {100 * fraction:5.1f} %  '
-                              f'{fraction * self.duration:7.1f} / {self.duration:g} s sim, '
-                              f'{elapsed:5.1f} s wall')
-            if fraction >= 1.0:
-                self.stream.write('\n')
-        elif int(10 * fraction) > self.last_decile:
-            self.last_decile = int(10 * fraction)
-            self.stream.write(f'  simulated {100 * fraction:3.0f} % '
-                              f'({fraction * self.duration:.0f} s) in {elapsed:.1f} s\n')
-        self.stream.flush()
-
-
-def positive_int(text: str) -> int:
-    """Parse an integer of at least 1 (an argparse type)."""
-    try:
-        value = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f'{text!r} is not an integer')
-    if value < 1:
-        raise argparse.ArgumentTypeError(f'{text!r} must be at least 1')
-    return value
-
-
-def positive_float(text: str) -> float:
-    """Parse a positive, finite number (an argparse type)."""
-    try:
-        value = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f'{text!r} is not a number')
-    if not value > 0.0 or value == float('inf'):
-        raise argparse.ArgumentTypeError(f'{text!r} must be a positive, finite number')
-    return value
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -104,8 +59,7 @@ def build_parser() -> argparse.ArgumentParser:
     run.add_argument('--scenario', choices=sorted(SCENARIOS), default=None,
                      help='apply a named scenario on top of the configuration, e.g. '
                           'delay_100ms (docs/robustness.md)')
-    from .identification_cli import add_commands
-    add_commands(commands)  # evaluate, tune
+    add_commands(commands)  # evaluate, tune, payload-report
     return parser
 
 
@@ -120,15 +74,16 @@ def run_simulate(arguments, stream=sys.stderr) -> Path:
     stream.write(f'crane-adaptive simulate: {arguments.controller}, {duration:g} s at {rate:g} '
                  f'Hz -> {out}\n')
     result = simulate(config, duration=duration, rate=rate,
-                      controller_kind=arguments.controller, progress=Progress(stream, duration))
+                      controller_kind=arguments.controller,
+                      progress=Progress(stream, 'simulated', 's sim').fraction(duration))
     summary = summarize(result)
     summary['wall_time_s'] = result.wall_time
     written = [out / 'summary.json']
     if not arguments.no_record:
-        from .figures import make_figures
-        from .recording.mcap_writer import write_ros2_mcap
-        from .recording.read import series_of_channels
-        from .recording.simulation import simulation_channels
+        from ..figures import make_figures
+        from ..recording.mcap_writer import write_ros2_mcap
+        from ..recording.read import series_of_channels
+        from ..recording.simulation import simulation_channels
 
         started = time.perf_counter()
         mcap_path = out / 'run.mcap'
@@ -140,12 +95,12 @@ def run_simulate(arguments, stream=sys.stderr) -> Path:
                                     topics=series_of_channels(channels)))
     (out / 'summary.json').write_text(json.dumps(summary, indent=2) + '\n', encoding='utf-8')
     final = summary['theta_hat_final']
-    error = summary['theta_hat_relative_error']
+    error = summary['theta_final_relative_error']
     stream.write(
         f'  theta_hat = [{final["M_hat"]:.1f}, {final["m_hat"]:.1f}] kg '
         f'(errors {100 * error["M"]:+.2f} %, {100 * error["m"]:+.2f} %), '
-        f'max |x3| = {summary["max_abs_swing_deg"]:.2f} deg, '
-        f'max |tau| = {summary["max_abs_force"]:.0f} N\n')
+        f'max |x3| = {summary["max_swing_deg"]:.2f} deg, '
+        f'max |tau| = {summary["max_force"]:.0f} N\n')
     stream.write('  outputs:\n' + ''.join(f'    {path}\n' for path in written))
     return out
 
@@ -157,8 +112,7 @@ def main(argv=None) -> int:
         if arguments.command == 'simulate':
             run_simulate(arguments)
         else:
-            from .identification_cli import run_evaluate, run_tune
-            (run_evaluate if arguments.command == 'evaluate' else run_tune)(arguments)
+            COMMANDS[arguments.command](arguments)
     except ConfigError as error:
         print(f'crane-adaptive: configuration error: {error}', file=sys.stderr)
         return 2

@@ -1,8 +1,8 @@
 """
-``crane-adaptive evaluate`` and ``crane-adaptive tune``: the family-wide commands.
+``crane-adaptive evaluate``, ``tune`` and ``payload-report``: the family-wide commands.
 
-Their options: ``--help``; see README.md (Identification on a crane family) and
-docs/identification.md.
+The work is done by :mod:`crane_adaptive.study`; here are their options (``--help``; see
+docs/usage.md and docs/identification.md) and their output.
 """
 
 import argparse
@@ -10,14 +10,16 @@ from pathlib import Path
 import sys
 import time
 
-from .cli import positive_float, positive_int
-from .core.config import load_config
-from .core.controllers import CONTROLLER_KINDS
-from .core.family import load_family
-from .evaluate import (
-    apply_overrides, CountProgress, crane_table, evaluate, load_setting, parse_assignment,
-    plot_cdf, Runner, Setting, summary_table, write_json)
-from .tune import HOLD_RATIO, MAX_SWING_DEG, PAYLOAD_CHECK_LIMIT, tune, write_params_file
+from .arguments import positive_float, positive_int
+from .progress import Progress
+from ..core.config import load_config
+from ..core.controllers import CONTROLLER_KINDS
+from ..study.evaluate import (
+    apply_overrides, crane_table, evaluate, load_setting, parse_assignment, plot_cdf, Runner,
+    Setting, summary_table, write_json)
+from ..study.family import family_documentation, load_family
+from ..study.payload_report import payload_report
+from ..study.tune import HOLD_RATIO, MAX_SWING_DEG, PAYLOAD_CHECK_LIMIT, tune, write_params_file
 
 DEFAULT_CRANES = 20
 DEFAULT_DURATION = 600.0
@@ -51,7 +53,7 @@ def _common(parser: argparse.ArgumentParser) -> None:
 
 
 def add_commands(commands) -> None:
-    """Add the evaluate and tune subcommands to crane-adaptive's subparsers."""
+    """Add the evaluate, tune and payload-report subcommands to crane-adaptive's subparsers."""
     run = commands.add_parser(
         'evaluate', help='run N cranes of a family with given settings; distributions',
         description='Monte Carlo evaluation of controller settings on a crane family: '
@@ -67,8 +69,8 @@ def add_commands(commands) -> None:
     run.add_argument('--markdown', type=Path, help='write the tables as a Markdown report')
     tune = commands.add_parser(
         'tune', help='Optuna search of the estimator settings on a crane family',
-        description='Search the estimator settings (crane_adaptive.tune.SEARCH_SPACE) for the '
-                    'smallest 90th percentile of identification time on one family seed, '
+        description='Search the estimator settings (crane_adaptive.study.tune.SEARCH_SPACE) '
+                    'for the smallest 90th percentile of identification time on one family seed, '
                     "subject to a settled hold error within 1.1x the oracle's on every "
                     'crane; write the best as a params file and evaluate it on another seed.')
     _common(tune)
@@ -93,6 +95,23 @@ def add_commands(commands) -> None:
                       help='leave out the payload-step constraint (re-identification of a '
                            f'+50 %% step on the base crane within {PAYLOAD_CHECK_LIMIT:g} s, '
                            'without a reset)')
+    report = commands.add_parser(
+        'payload-report', help='the targets, payload changes and cost of adaptation '
+                               '(the second half of docs/identification.md)',
+        description='The second half of docs/identification.md: targets, payload changes, '
+                    'the cost of adaptation.')
+    report.add_argument('--family-json', type=Path,
+                        help="crane-adaptive evaluate's JSON of the paper and tuned settings")
+    report.add_argument('--paper', type=Path, default=Path('config/paper.yaml'))
+    report.add_argument('--tuned', type=Path, default=Path('config/tuned.yaml'))
+    report.add_argument('--family', type=Path, help='family ranges file')
+    report.add_argument('--seed', type=int, default=1001)
+    report.add_argument('--cranes', type=int, default=20,
+                        help='cranes of the family run with the payload changes (0: none)')
+    report.add_argument('--workers', type=positive_int)
+    report.add_argument('--json', type=Path)
+    report.add_argument('--append', type=Path,
+                        help='Markdown file to append the report to (else stdout)')
 
 
 def _runner(arguments) -> Runner:
@@ -123,7 +142,7 @@ def run_evaluate(arguments, stream=None, out=None):
                      f'{arguments.seed}, {len(settings)} setting(s), {arguments.duration:g} s '
                      f'at {rate:g} Hz, {runner.describe()}\n')
         evaluation = evaluate(family, config, settings, arguments.seed, arguments.cranes,
-                              arguments.duration, rate, runner, CountProgress(stream))
+                              arguments.duration, rate, runner, Progress(stream))
     for member in evaluation.rejected:
         stream.write(f'  rejected crane {member.index}: {member.rejection}\n')
     for setting in evaluation.settings:
@@ -143,13 +162,11 @@ def run_evaluate(arguments, stream=None, out=None):
 
 def write_markdown(path: Path, evaluation, arguments) -> None:
     """Write the tables of an evaluation as a Markdown report (docs/identification.md)."""
-    from .core.family import family_documentation
-
     settings = ', '.join(f'`{setting["name"]}`' for setting in evaluation.settings)
     lines = [
         '# Identification on a crane family', '',
         'Generated by `make identification` (`crane-adaptive evaluate --markdown`, then '
-        '`python -m crane_adaptive.payload_report --append`); do not edit.', '',
+        '`crane-adaptive payload-report --append`); do not edit.', '',
         f'{len(evaluation.accepted)} cranes of family seed {evaluation.seed} (a seed held '
         f'apart from tuning), {evaluation.duration:g} s at {evaluation.rate:g} Hz, settings '
         f'{settings}; {len(evaluation.rejected)} drawn cranes rejected (assumptions). '
@@ -238,3 +255,23 @@ def run_tune(arguments, stream=None, out=None):
             'evaluations': {str(seed): evaluation.to_json()
                             for seed, evaluation in evaluations.items()}})
     return result, evaluations
+
+
+def run_payload_report(arguments, stream=None, out=None) -> None:
+    """Run ``crane-adaptive payload-report``: append the report to a file, or print it."""
+    stream = sys.stderr if stream is None else stream
+    out = sys.stdout if out is None else out
+    with Runner('pool', arguments.workers) as runner:
+        text, document = payload_report(
+            arguments.paper, arguments.tuned, arguments.family, arguments.seed,
+            arguments.cranes, runner, arguments.family_json, Progress(stream), stream.write)
+    if arguments.append is not None:
+        with open(arguments.append, 'a', encoding='utf-8') as report:
+            report.write('\n' + text + '\n')
+    else:
+        out.write(text + '\n')
+    if arguments.json is not None:
+        write_json(arguments.json, document)
+
+
+COMMANDS = {'evaluate': run_evaluate, 'tune': run_tune, 'payload-report': run_payload_report}
