@@ -23,7 +23,6 @@ import math
 import multiprocessing
 import os
 from pathlib import Path
-import sys
 import time
 from typing import Any, Callable, Mapping, Sequence
 
@@ -340,29 +339,6 @@ def summarize_cranes(cranes: Sequence[Mapping[str, Any]]) -> dict:
     return {**{name: distribution([row[name] for row in cranes]) for name in SUMMARIZED},
             'failures': len(failed),
             'failure_reasons': [f'crane {row["index"]}: {row["failure"]}' for row in failed]}
-
-
-class CountProgress:
-    """A one-line progress bar of runs done on a terminal; a line per 10 % otherwise."""
-
-    def __init__(self, stream=None):
-        self.stream = sys.stderr if stream is None else stream
-        self.interactive = hasattr(self.stream, 'isatty') and self.stream.isatty()
-        self.started = time.perf_counter()
-        self.last_decile = -1
-
-    def __call__(self, done: int, total: int):
-        fraction = done / total if total else 1.0
-        elapsed = time.perf_counter() - self.started
-        if self.interactive:
-            bar = '#' * int(30 * fraction)
-            self.stream.write(f'\r  [{bar:<30}] {done}/{total} runs, {elapsed:6.1f} s')
-            if done >= total:
-                self.stream.write('\n')
-        elif int(10 * fraction) > self.last_decile:
-            self.last_decile = int(10 * fraction)
-            self.stream.write(f'  {done}/{total} runs in {elapsed:.1f} s\n')
-        self.stream.flush()
 
 
 def format_seconds(value: float) -> str:
