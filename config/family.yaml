@@ -25,6 +25,11 @@ family:
   reference_period: [30.0, 120.0]
   # theta_hat(t0) = theta (1 + e), e drawn for M and m independently; sets controller.initial_estimate
   initial_estimate_error: [-0.9, 1.0]
+  # the data sheet (adaptation.projection: datasheet): its trolley mass is M (1 + e); sets
+  # adaptation.datasheet_trolley_mass
+  datasheet_error: [-0.05, 0.05]
+  # the rated load is m times this; sets adaptation.rated_load
+  rated_load_factor: [1.0, 2.0]
   # rejection: max of l x4^2 / (g cos x3) along the reference model (Assumption 2, "<< 1")
   assumption2_limit: 0.05
   # rejection: square-wave hold after the ramp shorter than this [s]

@@ -61,6 +61,19 @@
       position_limit: 1000.0
       velocity_limit: 100.0
       restart_jump: 1.0
+    adaptation:
+      # Not in the paper: the safeguards of adaptation (docs/derivation.md, D16-D19), all off
+      # here, so this is the paper's estimator; config/crane.yaml turns them on for real cranes.
+      projection: box  # box: safety.theta_min/theta_max; datasheet: the data sheet's masses
+      datasheet_trolley_mass: 0.0
+      trolley_mass_tolerance: 0.1
+      rated_load: 0.0
+      gate: 'off'
+      gate_margin: 0.5
+      trust_swing_error: 0.0
+      fallback_swing: 0.0
+      fallback_settle_swing: 0.035
+      fallback_settle_time: 5.0
     faults:
       # Plant-side faults and realism (simulator and plant node only); all off.
       noise_std: [0.0, 0.0]

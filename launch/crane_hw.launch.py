@@ -11,6 +11,10 @@ the trolley joint) publishes the joint states and takes the effort commands; the
 names the trolley and the swing joint, comma-separated or as a YAML list; the reference's
 stamped set-point carries the first. Set DDS to reach the driver's host, e.g.
 ``ROS_AUTOMATIC_DISCOVERY_RANGE=SUBNET ROS_DOMAIN_ID=0``.
+
+The nodes load ``config/paper.yaml`` and then ``params_file``, by default ``config/crane.yaml``:
+the safeguards of adaptation on, with the paper's crane as the data sheet
+(docs/hardware.md says how to fill in your crane's).
 """
 
 from launch import LaunchDescription
@@ -38,15 +42,16 @@ def launch_nodes(context):
 
     joints = joint_names(argument('joints'))
     namespace = argument('namespace')
-    params_file = argument('params_file')
+    paper = PathJoinSubstitution([FindPackageShare('crane_adaptive'), 'config', 'paper.yaml'])
+    params_files = [paper.perform(context), argument('params_file')]
     wall_clock = {'use_sim_time': False}
     return [
         Node(package='crane_adaptive', executable='reference', name='reference',
              namespace=namespace, output='screen',
-             parameters=[params_file, wall_clock, {'trolley_joint': joints[0]}]),
+             parameters=[*params_files, wall_clock, {'trolley_joint': joints[0]}]),
         Node(package='crane_adaptive', executable='controller', name='controller',
              namespace=namespace, output='screen',
-             parameters=[params_file, wall_clock, {'joints': joints}],
+             parameters=[*params_files, wall_clock, {'joints': joints}],
              remappings=[('joint_states', argument('joint_states_topic')),
                          ('effort_controller/commands', argument('command_topic'))]),
     ]
@@ -56,9 +61,10 @@ def generate_launch_description():
     """Declare the arguments; the nodes are built once their values are known."""
     return LaunchDescription([
         DeclareLaunchArgument(
-            'params_file', description='ROS 2 params file (the crane, the gains, the limits)',
+            'params_file', description='ROS 2 params file on top of config/paper.yaml (the '
+                                       'crane, its data sheet, the gains, the limits)',
             default_value=PathJoinSubstitution(
-                [FindPackageShare('crane_adaptive'), 'config', 'paper.yaml'])),
+                [FindPackageShare('crane_adaptive'), 'config', 'crane.yaml'])),
         DeclareLaunchArgument('namespace', default_value='',
                               description='namespace of both nodes'),
         DeclareLaunchArgument(

@@ -10,7 +10,8 @@ from crane_adaptive.cli import main
 from crane_adaptive.cli.progress import Progress
 from crane_adaptive.core.config import CraneConfig
 from crane_adaptive.study.evaluate import (
-    distribution, evaluate, parse_assignment, quantile, Runner, Setting)
+    crane_table, distribution, evaluate, parse_assignment, quantile, Runner, Setting,
+    swing_flag)
 from crane_adaptive.study.family import DEFAULT_FAMILY
 import pytest
 
@@ -60,6 +61,40 @@ def test_an_evaluation_reports_every_crane_of_every_setting(serial):
     assert [row['settled_hold_error'] for row in paper['cranes']] != \
         [row['settled_hold_error'] for row in fast['cranes']]
     assert fast['overrides'] == {'controller.window': 40.0, 'controller.adaptation_gain': 1e5}
+
+
+def test_every_crane_is_compared_with_the_frozen_law_and_flagged_if_it_swings_more(serial):
+    paper, fast = serial['settings']
+    for setting in serial['settings']:
+        for row in setting['cranes']:
+            assert row['frozen_max_swing_deg'] > 0.0 and not row['frozen_failed']
+            assert row['swing_vs_frozen'] == pytest.approx(
+                row['max_swing_deg'] / row['frozen_max_swing_deg'])
+            assert row['swing_flag'] == (
+                row['max_swing_deg'] > max(10.0, 1.5 * row['frozen_max_swing_deg']))
+            assert row['safe_command_seconds'] == row['swing_fault_seconds'] == 0.0
+        assert setting['summary']['swing_flags'] == [row['index'] for row in setting['cranes']
+                                                     if row['swing_flag']]
+    # The frozen law runs on theta_hat(t0), which the estimator settings do not change.
+    assert [row['frozen_max_swing_deg'] for row in paper['cranes']] == \
+        [row['frozen_max_swing_deg'] for row in fast['cranes']]
+
+
+def test_the_swing_flag_is_the_issues_bound():
+    assert not swing_flag(9.9, 1.0) and swing_flag(10.1, 1.0)  # the 10 deg floor
+    assert not swing_flag(14.9, 10.0) and swing_flag(15.1, 10.0)  # 1.5 x the frozen law's
+    assert swing_flag(math.nan, 5.0)  # a failed run is flagged
+
+
+def test_the_tables_show_the_frozen_law_and_the_flag():
+    row = {'index': 3, 'drawn': {'crane.trolley_mass': 3000.0, 'crane.payload_mass': 500.0,
+                                 'crane.cable_length': 2.0},
+           'identification_time': math.inf, 'settled_hold_error': 0.1,
+           'oracle_settled_hold_error': 0.05, 'hold_error_ratio': 2.0, 'max_swing_deg': 64.4,
+           'frozen_max_swing_deg': 5.2, 'max_force': 2e4, 'safe_command_seconds': 2.15,
+           'failure': None, 'swing_flag': True}
+    table = crane_table({'name': 'paper', 'controller_kind': 'adaptive', 'cranes': [row]})
+    assert '| 64.4 | 5.2 | 2e+04 | 2.15 | **SWINGS** |' in table
 
 
 def test_a_process_pool_gives_the_serial_results(serial):

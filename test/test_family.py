@@ -30,8 +30,11 @@ def test_draws_lie_in_their_ranges_and_set_the_configuration():
     for index in range(50):
         changes = draw_changes(family, 3, index)
         for parameter in FAMILY_PARAMETERS:
-            if parameter.target:
-                low, high = family.ranges[parameter.name]
+            low, high = family.ranges[parameter.name]
+            if parameter.relative_to:  # the data sheet: relative to the drawn masses
+                ratio = changes[parameter.target] / changes[parameter.relative_to]
+                assert low - 1e-12 <= ratio - parameter.offset <= high + 1e-12
+            elif parameter.target:
                 assert low <= changes[parameter.target] <= high
         low, high = family.ranges['initial_estimate_error']
         for position, name in enumerate(('crane.trolley_mass', 'crane.payload_mass')):

@@ -16,7 +16,7 @@ from ..core.config import load_config
 from ..core.controllers import CONTROLLER_KINDS
 from ..study.evaluate import (
     apply_overrides, crane_table, evaluate, load_setting, parse_assignment, plot_cdf, Runner,
-    Setting, summary_table, write_json)
+    Setting, summary_table, SWING_FLAG_FACTOR, SWING_FLAG_FLOOR, write_json)
 from ..study.family import family_documentation, load_family
 from ..study.payload_report import payload_report
 from ..study.tune import HOLD_RATIO, MAX_SWING_DEG, PAYLOAD_CHECK_LIMIT, tune, write_params_file
@@ -173,9 +173,12 @@ def write_markdown(path: Path, evaluation, arguments) -> None:
         f'Identification time: the first time after which theta_hat stays within 2 % (M) / '
         f'5 % (m) of the truth to the end of the run ("never": outside at the end). Hold '
         f'error: the settled hold error (max |x1 - x1d| from 5 s into each hold, over the '
-        f"last 20 % of the run) divided by the oracle's on the same crane. Quantiles are "
-        f'samples (inverted CDF). Wall time {evaluation.wall_time:.0f} s '
-        f'({evaluation.backend}).', '',
+        f"last 20 % of the run) divided by the oracle's on the same crane. Frozen: the max "
+        f'swing of the frozen law (theta_hat(t0), no adaptation) on the same crane; a crane '
+        f'whose max swing is above max({SWING_FLAG_FLOOR:g} deg, {SWING_FLAG_FACTOR:g} x the '
+        f"frozen law's) is marked SWINGS. Safe cmd: seconds of the safe command (swing fault, "
+        f'stale input). Quantiles are samples (inverted CDF). Wall time '
+        f'{evaluation.wall_time:.0f} s ({evaluation.backend}).', '',
         summary_table(evaluation.settings), '']
     if arguments.plot is not None:
         try:

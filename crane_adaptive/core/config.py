@@ -268,6 +268,78 @@ class SafetyParameters(_Section):
                                   f'safety.theta_max[{index}] = {high[index]!r}')
 
 
+PROJECTIONS = ('box', 'datasheet')
+GATES = ('off', 'consistency')
+
+
+@dataclass(frozen=True)
+class AdaptationParameters(_Section):
+    """
+    The safeguards of adaptation (docs/derivation.md, D16-D19); all off is the paper's estimator.
+
+    - ``projection`` datasheet (D16): theta_hat is projected onto what the crane's data sheet
+      says, M within ``trolley_mass_tolerance`` of ``datasheet_trolley_mass`` and m in
+      [0, ``rated_load``], instead of safety.theta_min/theta_max;
+    - ``gate`` consistency (D17): theta_hat is updated only while the parameter the sample
+      implies, Ycal / Delta, lies within the projection box widened by ``gate_margin`` of its
+      width on each side (else the disturbance residual dominates the excitation);
+    - ``trust_swing_error`` (D18): the law acts on theta_hat only while |x3 - x3_ref| stays
+      within it, otherwise on the last theta_hat it trusted;
+    - ``fallback_swing`` (D19): beyond this swing the frozen law with the last trusted
+      theta_hat takes over and adaptation pauses, until |x3| has stayed below
+      ``fallback_settle_swing`` for ``fallback_settle_time``; safety.swing_limit stays the
+      hard limit (the safe command).
+    """
+
+    projection: str = _choice('box', PROJECTIONS,
+                              doc='box: safety.theta_min/theta_max (D10); datasheet: the data '
+                                  "sheet's trolley mass and rated load (D16)")
+    datasheet_trolley_mass: float = _param(0.0, NON_NEGATIVE,
+                                           doc="M of the crane's data sheet [kg] (projection "
+                                               'datasheet; 0: not given)')
+    trolley_mass_tolerance: float = _param(
+        0.1, Bound(low=0.0, high=1.0, low_inclusive=False, high_inclusive=False),
+        doc='M lies within datasheet_trolley_mass (1 -/+ this)')
+    rated_load: float = _param(0.0, NON_NEGATIVE,
+                               doc='the largest payload [kg] (projection datasheet: m in '
+                                   '[0, rated_load]; 0: not given)')
+    gate: str = _choice('off', GATES, doc='off: update theta_hat on every sample (3.32); '
+                                          'consistency: only on consistent samples (D17)')
+    gate_margin: float = _param(0.5, NON_NEGATIVE,
+                                doc='how far outside the projection box Ycal / Delta may lie, '
+                                    'in box widths, for the gate to stay open')
+    trust_swing_error: float = _param(0.0, NON_NEGATIVE,
+                                      doc='|x3 - x3_ref| [rad] beyond which the law acts on the '
+                                          'last trusted theta_hat (D18); 0: off')
+    fallback_swing: float = _param(0.0, NON_NEGATIVE,
+                                   doc='|x3| [rad] beyond which the frozen law with the last '
+                                       'trusted theta_hat takes over (D19); 0: off')
+    fallback_settle_swing: float = _param(0.035, POSITIVE,
+                                          doc='|x3| [rad] the swing must stay below to return')
+    fallback_settle_time: float = _param(5.0, NON_NEGATIVE,
+                                         doc='[s] below fallback_settle_swing before adaptation '
+                                             'returns')
+
+    def _check_relations(self):
+        if self.projection == 'datasheet':
+            for name in ('datasheet_trolley_mass', 'rated_load'):
+                if not getattr(self, name) > 0.0:
+                    raise ConfigError(f'adaptation.{name} = {getattr(self, name)!r} is out of '
+                                      f'range: allowed (0, inf) with adaptation.projection = '
+                                      f"datasheet (the crane's data sheet gives it)")
+        if self.fallback_swing > 0.0 and not self.fallback_settle_swing < self.fallback_swing:
+            raise ConfigError(f'adaptation.fallback_settle_swing = '
+                              f'{self.fallback_settle_swing!r} must be below '
+                              f'adaptation.fallback_swing = {self.fallback_swing!r}')
+
+    def bounds(self, safety: 'SafetyParameters') -> tuple:
+        """Return the projection box (theta_min, theta_max) in force: D10's or D16's."""
+        if self.projection == 'box':
+            return safety.theta_min, safety.theta_max
+        mass, tolerance = self.datasheet_trolley_mass, self.trolley_mass_tolerance
+        return (mass * (1.0 - tolerance), 0.0), (mass * (1.0 + tolerance), self.rated_load)
+
+
 @dataclass(frozen=True)
 class FaultParameters(_Section):
     """
@@ -330,7 +402,16 @@ class CraneConfig:
     controller: ControllerParameters = field(default_factory=ControllerParameters)
     simulation: SimulationParameters = field(default_factory=SimulationParameters)
     safety: SafetyParameters = field(default_factory=SafetyParameters)
+    adaptation: AdaptationParameters = field(default_factory=AdaptationParameters)
     faults: FaultParameters = field(default_factory=FaultParameters)
+
+    def __post_init__(self):
+        adaptation, safety = self.adaptation, self.safety
+        if adaptation.fallback_swing > 0.0 and \
+                not adaptation.fallback_swing < safety.swing_limit:
+            raise ConfigError(f'adaptation.fallback_swing = {adaptation.fallback_swing!r} must '
+                              f'be below safety.swing_limit = {safety.swing_limit!r} (the '
+                              f'soft limit comes before the hard one)')
 
     @classmethod
     def from_parameters(cls, parameters: Mapping[str, Any]) -> 'CraneConfig':

@@ -5,10 +5,11 @@ Both controllers take the measured state x = [q1, q1', q2, q2'], the set-point x
 sample period, and return the trolley force tau, which the plant holds until the next sample.
 """
 
+from collections import deque
 from dataclasses import dataclass, replace
 import math
 
-from .config import ControllerParameters, CraneParameters, SafetyParameters
+from .config import AdaptationParameters, ControllerParameters, CraneParameters, SafetyParameters
 from .estimator import IvDremEstimator
 from .filters import FilteredRegressor, HeldInputLowPassFilter
 from .model import force_regressor, inertia_regressor
@@ -17,6 +18,9 @@ from .transforms import as_state, assumption2_term, drift, input_gain, State, st
 
 NO_VECTOR: tuple[float, float] = (0.0, 0.0)
 NO_STATE: State = (0.0, 0.0, 0.0, 0.0)
+# What the adaptive law's safeguards (D17-D19) did at a sample, as logged and reported.
+ADAPTING, GATED, UNTRUSTED, FALLBACK = 'adapting', 'gated', 'untrusted', 'fallback'
+SAFEGUARD_CODES = {ADAPTING: 0.0, GATED: 1.0, UNTRUSTED: 2.0, FALLBACK: 3.0}
 
 
 def baseline_input(xi: State, setpoint: float, gains: State, gravity: float) -> float:
@@ -67,6 +71,7 @@ class ControllerOutput:
     varphi: tuple[float, float] = NO_VECTOR
     z: float = 0.0
     x_ref: State = NO_STATE
+    safeguard: str = ADAPTING
 
     def commanding(self, force: float, theta_hat: tuple[float, float]) -> 'ControllerOutput':
         """Return these diagnostics with another command (a safe one, sent as demanded)."""
@@ -228,17 +233,44 @@ class AdaptiveController(CraneController):
     ``update(x, x1d, dt)`` runs, in order: (3.22) varphi and z; the instrument (3.24) from the
     reference model (3.18); (3.25)-(3.32) theta_hat; (3.31) tau; then advances (3.18).
     The reference model starts at xi(t0), so xi_tilde(t0) = 0.
+
+    The safeguards of ``adaptation`` (all off by default: the paper's law): the projection
+    box (D16) and the consistency gate (D17) act in the estimator; here, the law acts on the
+    last *trusted* theta_hat while |x3 - x3_ref| is beyond ``trust_swing_error`` (D18) and
+    while the fallback holds (D19: |x3| passed ``fallback_swing``; adaptation pauses until
+    |x3| has stayed below ``fallback_settle_swing`` for ``fallback_settle_time``). The trusted
+    theta_hat starts at theta_hat(t0) and becomes the current one once |x3 - x3_ref| has
+    stayed within ``trust_swing_error`` for ``TRUST_TIME`` s while theta_hat moved less than
+    ``TRUST_DRIFT`` (relative) in that time: a drifting estimate is never trusted.
     """
 
+    TRUST_TIME = 10.0  # s of consistent tracking before theta_hat is trusted
+    TRUST_DRIFT = 0.05  # largest relative change of theta_hat over TRUST_TIME to trust it
+
     def __init__(self, crane: CraneParameters, controller: ControllerParameters,
-                 safety: SafetyParameters | None = None) -> None:
+                 safety: SafetyParameters | None = None,
+                 adaptation: AdaptationParameters | None = None) -> None:
         super().__init__(crane, controller, safety)
         limits = safety if safety is not None else SafetyParameters()
+        guards = adaptation if adaptation is not None else AdaptationParameters()
+        lower, upper = guards.bounds(limits)
         self.instrument = FilteredRegressor(controller.filter_gain, 1.0, crane.cable_length)
         self.estimator = IvDremEstimator(
             controller.window, controller.averaging_offset, controller.averaging_power,
             controller.initial_time, controller.adaptation_gain, controller.initial_estimate,
-            limits.theta_min, limits.theta_max, controller.forgetting)
+            lower, upper, controller.forgetting,
+            guards.gate_margin if guards.gate == 'consistency' else -1.0)
+        self.trust_swing_error: float = guards.trust_swing_error
+        self.fallback_swing: float = guards.fallback_swing
+        self.settle_swing: float = guards.fallback_settle_swing
+        self.settle_time: float = guards.fallback_settle_time
+        self.trusted: tuple[float, float] = self.estimator.theta_hat
+        self.consistent_since: float | None = None  # |x3 - x3_ref| within trust since then
+        self._history: deque[tuple[float, float, float]] = deque()  # (t, M_hat, m_hat)
+        self.in_fallback: bool = False
+        self.settled_for: float = 0.0
+        self.handovers: int = 0
+        self.safeguard_reason: str = ''
 
     @property
     def theta_hat(self) -> tuple[float, float]:
@@ -252,6 +284,67 @@ class AdaptiveController(CraneController):
         assert time is not None  # set by _advance_clock
         x_ref = self.reference_model.state_estimate()
         zeta = self.instrument.update(x_ref[1], x_ref[2], x_ref[3], dt)
-        theta_hat = self.estimator.update(time, 0.0 if first else dt, zeta, z, varphi)
-        return self._finish(x, xi, varphi, z, setpoint, dt, theta_hat,
-                            self.estimator.delta, self.estimator.mixed, x_ref)
+        estimator = self.estimator
+        if self.fallback_swing > 0.0:
+            self._follow_fallback(abs(x[2]), dt)
+            estimator.paused = self.in_fallback
+        theta_hat = estimator.update(time, 0.0 if first else dt, zeta, z, varphi)
+        theta = theta_hat
+        safeguard = ADAPTING if estimator.gate_open else GATED
+        if self.in_fallback:
+            theta, safeguard = self.trusted, FALLBACK
+        elif self.trust_swing_error > 0.0 and not self._trust(time, x[2] - x_ref[2], theta_hat):
+            theta, safeguard = self.trusted, UNTRUSTED
+        output = self._finish(x, xi, varphi, z, setpoint, dt, theta, estimator.delta,
+                              estimator.mixed, x_ref)
+        if safeguard != ADAPTING:
+            output.safeguard = safeguard
+        return output
+
+    def _trust(self, time: float, swing_error: float, theta_hat: tuple[float, float]) -> bool:
+        """
+        Tell whether the law may act on ``theta_hat`` (D18); update the trusted theta_hat.
+
+        Inconsistent (|x3 - x3_ref| beyond trust_swing_error): no, and the wait for trust
+        starts again. Consistent: yes; once for TRUST_TIME s, with theta_hat within
+        TRUST_DRIFT of where it was then, theta_hat becomes the trusted one.
+        """
+        history = self._history
+        if abs(swing_error) > self.trust_swing_error:
+            self.consistent_since = None
+            history.clear()
+            self.safeguard_reason = (f'|x3 - x3_ref| = {abs(swing_error):.4f} rad beyond '
+                                     f'adaptation.trust_swing_error: the law acts on the '
+                                     f'trusted theta_hat {list(self.trusted)}')
+            return False
+        if self.consistent_since is None:
+            self.consistent_since = time
+        history.append((time, theta_hat[0], theta_hat[1]))
+        while history[0][0] < time - self.TRUST_TIME:
+            history.popleft()
+        if time - self.consistent_since >= self.TRUST_TIME:
+            _, mass, payload = history[0]
+            scale = abs(mass) + abs(payload)
+            if abs(theta_hat[0] - mass) + abs(theta_hat[1] - payload) \
+                    <= self.TRUST_DRIFT * scale:
+                self.trusted = theta_hat
+        return True
+
+    def _follow_fallback(self, swing: float, dt: float) -> None:
+        """Hand over to the frozen law beyond fallback_swing; return once settled (D19)."""
+        if not self.in_fallback:
+            if swing > self.fallback_swing:
+                self.in_fallback = True
+                self.settled_for = 0.0
+                self.handovers += 1
+                self.safeguard_reason = (
+                    f'|x3| = {swing:.3f} rad beyond adaptation.fallback_swing = '
+                    f'{self.fallback_swing:g} rad: the frozen law with the trusted theta_hat '
+                    f'{list(self.trusted)} damps the swing, adaptation paused')
+            return
+        self.settled_for = self.settled_for + dt if swing < self.settle_swing else 0.0
+        if self.settled_for >= self.settle_time:
+            self.in_fallback = False
+            self.safeguard_reason = (f'the swing settled below '
+                                     f'adaptation.fallback_settle_swing for '
+                                     f'{self.settle_time:g} s: adapting again')

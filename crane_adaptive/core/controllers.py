@@ -25,7 +25,7 @@ def make_controller(kind: str, config: CraneConfig) -> CraneController:
     kind = CONTROLLER_ALIASES.get(kind, kind)
     crane, controller, safety = config.crane, config.controller, config.safety
     if kind == 'adaptive':
-        return AdaptiveController(crane, controller, safety)
+        return AdaptiveController(crane, controller, safety, config.adaptation)
     if kind == 'oracle':
         return IdealController(crane, controller, safety)
     if kind == 'frozen':

@@ -9,6 +9,8 @@ Per sample, from the instrument zeta (3.24), z = k/(s+k)[tau] and varphi (3.22):
     c = 1 + ||Phi||_F,  Delta = det(Phi) / c^2,  Ycal = adj(Phi) Y / c^2               (3.29)
     theta_hat' = -gamma Delta (Delta theta_hat - Ycal)                                   (3.32)
     theta_hat <- clip(theta_hat, theta_min, theta_max)                  (projection, D10)
+    with the consistency gate (D17): (3.32) only while Ycal / Delta lies in the box widened
+    by the gate margin, theta_hat held otherwise
 
 (3.26) is written in its integrated form: F Y changes by F' vartheta, which the code
 integrates with the trapezoidal rule. (3.29) as printed normalises Phi only; Y must be divided
@@ -192,15 +194,41 @@ def project(theta: tuple[float, float], lower: tuple[float, float],
     return (min(max(mass, lower[0]), upper[0]), min(max(payload, lower[1]), upper[1]))
 
 
+def consistent(delta: float, mixed: tuple[float, float], lower: tuple[float, float],
+               upper: tuple[float, float], margin: float) -> bool:
+    """
+    Tell whether the parameter a sample implies, Ycal / Delta, lies in the widened box (D17).
+
+    Ycal = Delta theta + Wcal (3.29), so Ycal / Delta - theta = Wcal / Delta: a theta* outside
+    the box [lower, upper] widened by ``margin`` of its width on each side is at least that
+    far from any theta in the box, a residual that outweighs the excitation. Delta = 0 (no
+    excitation) is not consistent.
+    """
+    if delta == 0.0:
+        return False
+    for index in range(2):
+        width = upper[index] - lower[index]
+        implied = mixed[index] / delta
+        if not lower[index] - margin * width <= implied <= upper[index] + margin * width:
+            return False
+    return True
+
+
 class IvDremEstimator:
-    """theta_hat = [M_hat, m_hat] from zeta, z, varphi: (3.25), (3.26), (3.29), (3.32)."""
+    """
+    theta_hat = [M_hat, m_hat] from zeta, z, varphi: (3.25), (3.26), (3.29), (3.32).
+
+    ``gate_margin`` >= 0 turns the consistency gate on (D17): a sample whose Ycal / Delta lies
+    outside the projection box widened by that many box widths leaves theta_hat as it is
+    (:attr:`gate_open` False, counted in :attr:`gated_updates`); negative: the paper's (3.32).
+    """
 
     def __init__(self, window: float, averaging_offset: float, averaging_power: float,
                  initial_time: float, adaptation_gain: float,
                  initial_estimate: Sequence[float],
                  lower_bound: Sequence[float] = (-math.inf, -math.inf),
                  upper_bound: Sequence[float] = (math.inf, math.inf),
-                 forgetting: float = 0.0) -> None:
+                 forgetting: float = 0.0, gate_margin: float = -1.0) -> None:
         self.window = SlidingWindowIntegral(window)
         self.averaging = AveragingFilter(averaging_offset, averaging_power, initial_time,
                                          forgetting=forgetting)
@@ -214,6 +242,10 @@ class IvDremEstimator:
                                                       self.lower_bound, self.upper_bound)
         self.delta: float = 0.0
         self.mixed: tuple[float, float] = (0.0, 0.0)
+        self.gate_margin: float = gate_margin
+        self.gate_open: bool = True
+        self.gated_updates: int = 0
+        self.paused: bool = False  # the fallback (D19) holds theta_hat
 
     def update(self, t: float, dt: float, zeta: tuple[float, float], z: float,
                varphi: tuple[float, float]) -> tuple[float, float]:
@@ -225,7 +257,12 @@ class IvDremEstimator:
             zeta1 * varphi1, zeta1 * varphi2, zeta2 * varphi1, zeta2 * varphi2))
         averaged = self.averaging.update(t, window)
         self.delta, self.mixed, _ = mix(averaged)
-        if dt > 0.0:
+        if self.gate_margin >= 0.0:
+            self.gate_open = consistent(self.delta, self.mixed, self.lower_bound,
+                                        self.upper_bound, self.gate_margin)
+            if not self.gate_open:
+                self.gated_updates += 1
+        if dt > 0.0 and self.gate_open and not self.paused:
             stepped = gradient_step(self.theta_hat, self.delta, self.mixed,
                                     self.adaptation_gain, dt)
             self.theta_hat = project(stepped, self.lower_bound, self.upper_bound)

@@ -6,7 +6,9 @@ controller, whose force is held on the plant over [t_k, t_k + h). The log holds 
 sample (:data:`LOG_COLUMNS`) in a float64 array, from which the summary, the recording and the
 figures are made. q1..dq2 are the true state; 'force' is the command sent, 'applied_force' what
 the drive applied over the step that follows (delay, saturation), 'mode' the loop's mode
-(:data:`MODE_CODES`: 0 running, 1 swing fault, 2 stale input, 3 idle, 4 stopping).
+(:data:`MODE_CODES`: 0 running, 1 swing fault, 2 stale input, 3 idle, 4 stopping),
+'safeguard' what the adaptive law's safeguards did (:data:`SAFEGUARD_CODES`: 0 adapting,
+1 gated, 2 untrusted, 3 fallback).
 """
 
 from array import array
@@ -18,7 +20,7 @@ from typing import Callable
 import numpy as np
 
 from .config import CraneConfig
-from .control import ControllerOutput, DIAGNOSTIC_LABELS, diagnostic_vector
+from .control import ControllerOutput, DIAGNOSTIC_LABELS, diagnostic_vector, SAFEGUARD_CODES
 from .controllers import make_loop
 from .loop import FAULT, IDLE, RUNNING, STALE, STOPPING
 from .plant import PlantSimulator
@@ -27,7 +29,7 @@ from .units import NANOSECONDS
 
 LOG_COLUMNS = ('t', 'q1', 'dq1', 'q2', 'dq2', 'x1d', 'square_wave', 'force', 'M_hat', 'm_hat',
                'disturbance', 'filtered_disturbance', 'disturbance_estimate',
-               *DIAGNOSTIC_LABELS, 'applied_force', 'mode')
+               *DIAGNOSTIC_LABELS, 'applied_force', 'mode', 'safeguard')
 
 
 @dataclass
@@ -96,9 +98,11 @@ def simulate(config: CraneConfig, duration: float | None = None, rate: float | N
         q1, dq1, q2, dq2 = simulator.state
         if output is None:  # nothing sent yet (a dropout from t0)
             theta_hat, estimate, diagnostics = NO_ESTIMATE, 0.0, NO_DIAGNOSTICS
+            safeguard = 0.0
         else:
             theta_hat, estimate = output.theta_hat, output.disturbance_estimate
             diagnostics = diagnostic_vector(output)
+            safeguard = SAFEGUARD_CODES[output.safeguard]
         mass_estimate, payload_estimate = theta_hat
         log.extend((t, q1, dq1, q2, dq2, x1d, setpoint.target(t), force, mass_estimate,
                     payload_estimate, disturbance(t), simulator.plant.filtered_disturbance,
@@ -106,10 +110,11 @@ def simulate(config: CraneConfig, duration: float | None = None, rate: float | N
         log.extend(diagnostics)
         log.append(0.0)  # applied_force, known once the step is taken
         log.append(MODE_CODES[loop.mode])
+        log.append(safeguard)
         if progress is not None and step % progress_every == 0:
             progress(step / steps)
         simulator.advance(force)
-        log[-2] = simulator.applied_force
+        log[-3] = simulator.applied_force
         x1d = setpoint.advance(dt)
     wall_time = wallclock.perf_counter() - started
     if progress is not None:

@@ -11,7 +11,9 @@ is here, where it is unit-tested without DDS (docs/robustness.md):
   the node's clock, notes when valid samples last came; once none has come for
   ``safety.input_timeout`` it returns the safe command, and :attr:`watch_period` becomes the
   control period so that the node sends it at the control rate until input returns.
-- **the status** shown on /diagnostics (:meth:`status`, :meth:`report`).
+- **the status** shown on /diagnostics (:meth:`status`, :meth:`report`), with what the
+  adaptive law's safeguards are doing (D16-D19) and why: WARN while the law acts on the
+  trusted theta_hat (a hand-over to the frozen law, or an untrusted estimate).
 - **the safe stop** (:meth:`begin_stop`): whatever stops the controller (a signal, a lifecycle
   deactivate or shutdown, a failure) gets the safe command from the loop, and with the brake
   keeps braking on the measured velocity until the trolley is at rest; :attr:`stopped` tells
@@ -25,12 +27,12 @@ Events worth a log line go to ``log(event, text)``, ``event`` one of :data:`EVEN
 import math
 from typing import Callable, Optional, Sequence
 
-from .control import ControllerOutput
+from .control import AdaptiveController, ControllerOutput, FALLBACK, UNTRUSTED
 from .loop import ControlLoop, FAULT, InvalidMeasurement, RUNNING, STALE, STOPPING
 from .units import NANOSECONDS
 
 OK, WARN, ERROR = 0, 1, 2  # the levels of diagnostic_msgs/DiagnosticStatus
-EVENTS = ('refused', 'restarted', 'safe_command', 'failed')
+EVENTS = ('refused', 'restarted', 'safe_command', 'failed', 'safeguard')
 WATCHES_PER_TIMEOUT = 4  # the watchdog looks every input_timeout / 4
 
 
@@ -52,6 +54,7 @@ class Supervisor:
         self._restarts_seen = loop.restarts
         self._names_seen: Optional[tuple] = None
         self._columns: Optional[tuple] = None
+        self._safeguard_seen = ''
 
     # -- inputs ------------------------------------------------------------------------
     def on_joint_state(self, stamp: int, names: Sequence[str], position: Sequence[float],
@@ -115,7 +118,18 @@ class Supervisor:
             self.samples += 1
             if loop.mode != RUNNING and loop.mode != STOPPING:
                 self.log('safe_command', f'safe command {output.force:g} N: {loop.reason}')
+            self._note_safeguard()
         return output
+
+    def _note_safeguard(self) -> None:
+        """Log a hand-over to the trusted theta_hat, and the return to adapting (D18, D19)."""
+        safeguard = self.safeguard()
+        acting = safeguard if safeguard in (FALLBACK, UNTRUSTED) else ''
+        if acting != self._safeguard_seen:
+            self._safeguard_seen = acting
+            controller = self.loop.controller
+            assert isinstance(controller, AdaptiveController)
+            self.log('safeguard', f'{acting or "adapting"}: {controller.safeguard_reason}')
 
     def _joint_columns(self, names: Sequence[str]) -> Optional[tuple]:
         key = tuple(names)
@@ -223,14 +237,35 @@ class Supervisor:
             return WARN, f'{self.refused} samples dropped: {self.last_reason}'
         if self.last_valid_time is None:
             return WARN, 'waiting for the first valid joint state'
+        safeguard = self.safeguard()
+        if safeguard in (FALLBACK, UNTRUSTED):
+            controller = loop.controller
+            assert isinstance(controller, AdaptiveController)
+            return WARN, f'running, {safeguard}: {controller.safeguard_reason}'
         return OK, 'running'
+
+    def safeguard(self) -> str:
+        """Return what the adaptive law's safeguards did at the last command ('' if none)."""
+        output = self.loop.last_output
+        if not isinstance(self.loop.controller, AdaptiveController) or output is None:
+            return ''
+        return output.safeguard
 
     def report(self) -> list[tuple[str, str]]:
         """Return the key-value pairs of the diagnostics report."""
         loop = self.loop
         theta = loop.current_theta_hat()
-        return [('samples', str(self.samples)), ('samples_dropped', str(self.refused)),
-                ('mode', loop.mode), ('restarts', str(loop.restarts)),
-                ('estimate_resets', str(loop.resets)),
-                ('last_drop_reason', self.last_reason), ('M_hat', repr(theta[0])),
-                ('m_hat', repr(theta[1]))]
+        values = [('samples', str(self.samples)), ('samples_dropped', str(self.refused)),
+                  ('mode', loop.mode), ('restarts', str(loop.restarts)),
+                  ('estimate_resets', str(loop.resets)),
+                  ('last_drop_reason', self.last_reason), ('M_hat', repr(theta[0])),
+                  ('m_hat', repr(theta[1]))]
+        controller = loop.controller
+        if isinstance(controller, AdaptiveController):
+            values += [('safeguard', self.safeguard() or 'adapting'),
+                       ('safeguard_reason', controller.safeguard_reason),
+                       ('handovers', str(controller.handovers)),
+                       ('gated_updates', str(controller.estimator.gated_updates)),
+                       ('trusted_M_hat', repr(controller.trusted[0])),
+                       ('trusted_m_hat', repr(controller.trusted[1]))]
+        return values

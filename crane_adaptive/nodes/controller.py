@@ -293,6 +293,9 @@ class ControllerNode(LifecycleNode):
             logger.warning(text)
         elif event == 'safe_command':
             logger.error(text, throttle_duration_sec=1.0)
+        elif event == 'safeguard':
+            logger.warning(text)
+            self._update_status()
         else:
             logger.error(text)
 
@@ -437,7 +440,8 @@ class ControllerNode(LifecycleNode):
         # controller.reset_from is read by ~/reset_estimate when called: no restart for it.
         if self.supervisor is not None and (
                 names & {'controller_kind', 'reference_sync', 'joints'} or
-                any(name.startswith(('crane.', 'controller.', 'safety.', 'simulation.rate'))
+                any(name.startswith(('crane.', 'controller.', 'safety.', 'adaptation.',
+                                     'simulation.rate'))
                     and name != 'controller.reset_from' for name in names)):
             stopping = self.supervisor.stopping
             self.supervisor = self._new_supervisor(config)

@@ -51,6 +51,7 @@ def result_from_recording(path, config: CraneConfig, joints=topics.JOINT_NAMES,
         'applied_force': np.append(joint_states.joint(trolley, 'effort')[1:steps + 1],
                                    np.full(max(0, steps + 1 - len(joint_states)), math.nan)),
         'mode': np.full(steps, math.nan),  # not recorded
+        'safeguard': np.full(steps, math.nan),  # not recorded
     }
     generator = SetpointGenerator(config.reference)
     columns['square_wave'] = np.array([generator.target(float(time)) for time in t])

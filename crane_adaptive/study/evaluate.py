@@ -17,7 +17,7 @@ Results are put back in crane order.
 """
 
 from concurrent.futures import as_completed, ProcessPoolExecutor
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, fields
 import json
 import math
 import multiprocessing
@@ -33,20 +33,33 @@ from .identification import (
     IDENTIFICATION_TOLERANCE, payload_change_times, result_identification_time,
     result_reidentification_times)
 from ..core.config import (
-    ConfigError, CraneConfig, params_loader, parse_params_document, read_yaml)
+    AdaptationParameters, ConfigError, CraneConfig, params_loader, parse_params_document,
+    read_yaml)
+from ..core.loop import FAULT, STALE, STOPPING
 from ..core.metrics import settled_hold_error, theta_final_relative_error
 from ..core.plant import SimulationDiverged
+from ..core.simulator import MODE_CODES
 
-# Estimator-only parameters: they change nothing in the oracle's run (cached across them).
+# Estimator-only parameters: they change nothing in the oracle's run (cached across them),
+# the adaptive law's safeguards among them (the oracle and the frozen law do not adapt).
 ESTIMATOR_ONLY = ('controller.window', 'controller.adaptation_gain', 'controller.averaging_power',
                   'controller.averaging_offset', 'controller.initial_estimate',
                   'controller.forgetting', 'controller.reset_from',
-                  'simulation.estimate_reset')
+                  'simulation.estimate_reset',
+                  *(f'adaptation.{spec.name}' for spec in fields(AdaptationParameters)))
 SETTLED_FRACTION = 0.8  # the settled hold error is taken over t >= 80 % of the run
 HOLD_SETTLE = 5.0  # s into each hold phase
 QUANTILE_METHOD = 'inverted_cdf'
 SUMMARIZED = ('identification_time', 'settled_hold_error', 'oracle_settled_hold_error',
-              'hold_error_ratio', 'max_swing_deg', 'max_force')  # distributions per setting
+              'hold_error_ratio', 'max_swing_deg', 'max_force', 'frozen_max_swing_deg',
+              'swing_vs_frozen', 'hold_error_vs_frozen', 'safe_command_seconds',
+              'swing_fault_seconds')  # distributions per setting
+# A crane is flagged when adaptation swings the load more than the plain law would: a max swing
+# above max(SWING_FLAG_FLOOR, SWING_FLAG_FACTOR x the frozen law's on the same crane).
+SWING_FLAG_FLOOR = 10.0  # deg
+SWING_FLAG_FACTOR = 1.5
+BASELINES = ('oracle', 'frozen')  # run beside every setting on every crane
+SAFE_MODES = (MODE_CODES[FAULT], MODE_CODES[STALE], MODE_CODES[STOPPING])
 
 
 @dataclass(frozen=True)
@@ -106,8 +119,11 @@ def run_task(task: RunTask) -> dict:
         return {'failed': True, 'failure': str(error), 'identification_time': math.inf,
                 'settled_hold_error': math.nan, 'max_swing_deg': math.nan,
                 'max_force': math.nan, 'rms_force': math.nan, 'reidentification_times': [],
-                'payload_change_times': [], 'wall_time': time.perf_counter() - started}
+                'payload_change_times': [], 'safe_command_seconds': math.nan,
+                'swing_fault_seconds': math.nan, 'wall_time': time.perf_counter() - started}
     t = result['t']
+    period = float(t[1] - t[0]) if t.size > 1 else 0.0
+    mode = result['mode']
     after = t[0] + SETTLED_FRACTION * (t[-1] - t[0])
     force = result['force']
     settled = t >= after
@@ -126,6 +142,10 @@ def run_task(task: RunTask) -> dict:
                                        for value in theta_final_relative_error(result)],
         'payload_change_times': payload_change_times(result),
         'reidentification_times': result_reidentification_times(result, task.tolerance),
+        # seconds of samples with the safe command (a swing fault, stale input, a stop), and
+        # of those in a swing fault
+        'safe_command_seconds': float(np.isin(mode, SAFE_MODES).sum() * period),
+        'swing_fault_seconds': float((mode == MODE_CODES[FAULT]).sum() * period),
         'wall_time': time.perf_counter() - started,
     }
 
@@ -207,9 +227,22 @@ class Runner:
         self.close()
 
 
-def _oracle_key(parameters: Mapping[str, Any]) -> tuple:
-    return tuple((name, tuple(value) if isinstance(value, list) else value)
-                 for name, value in sorted(parameters.items()) if name not in ESTIMATOR_ONLY)
+def _baseline_key(parameters: Mapping[str, Any], kind: str) -> tuple:
+    """Return what a baseline's run depends on: the frozen law theta_hat(t0), the oracle not."""
+    kept = ('controller.initial_estimate',) if kind == 'frozen' else ()
+    return (kind,) + tuple((name, tuple(value) if isinstance(value, list) else value)
+                           for name, value in sorted(parameters.items())
+                           if name not in ESTIMATOR_ONLY or name in kept)
+
+
+def _ratio(value: float, reference: float) -> float:
+    return value / reference if reference > 0.0 else math.nan
+
+
+def swing_flag(max_swing: float, frozen_max_swing: float) -> bool:
+    """Tell whether a run swings more than the frozen law's bound allows (or diverged)."""
+    bound = max(SWING_FLAG_FLOOR, SWING_FLAG_FACTOR * frozen_max_swing)
+    return not max_swing <= bound  # NaN (a failed run) is flagged too
 
 
 def quantile(values: Sequence[float], q: float) -> float:
@@ -284,17 +317,20 @@ def evaluate(family: CraneFamily, base: CraneConfig, settings: Sequence[Setting]
              oracle_cache: dict | None = None,
              tolerance: Sequence[float] = IDENTIFICATION_TOLERANCE) -> Evaluation:
     """
-    Run ``count`` accepted cranes of family seed ``seed`` for every setting, and the oracle.
+    Run ``count`` accepted cranes of family seed ``seed`` for every setting, and the baselines.
 
-    ``oracle_cache`` (a dict kept by the caller, e.g. across tuning trials) holds oracle
-    results by configuration, estimator-only parameters aside.
+    Beside every run are the oracle (the true theta) and the frozen law (theta_hat(t0), no
+    adaptation) on the same crane: the hold error is compared with the oracle's, the swing
+    with the frozen law's (:func:`swing_flag`). ``oracle_cache`` (a dict kept by the caller,
+    e.g. across tuning trials) holds the baselines' results by configuration, the
+    estimator-only parameters aside.
     """
     started = time.perf_counter()
     accepted, rejected = generate_family(family, base, seed, count)
     cache = oracle_cache if oracle_cache is not None else {}
     tasks: list[RunTask] = []
-    plan = []  # per setting, per crane: (task index, oracle key)
-    oracle_tasks: dict[tuple, int] = {}
+    plan = []  # per setting, per crane: (task index, baseline keys)
+    baseline_tasks: dict[tuple, int] = {}
     for setting in settings:
         configured = apply_overrides(base, setting.overrides)
         rows = []
@@ -303,28 +339,39 @@ def evaluate(family: CraneFamily, base: CraneConfig, settings: Sequence[Setting]
             index = len(tasks)
             tasks.append(RunTask(('run', setting.name, member.index), parameters,
                                  setting.controller_kind, duration, rate, tuple(tolerance)))
-            oracle_key = (_oracle_key(parameters), duration, rate)
-            if oracle_key not in cache and oracle_key not in oracle_tasks:
-                oracle_tasks[oracle_key] = len(tasks)
-                tasks.append(RunTask(('oracle', member.index), parameters, 'oracle', duration,
-                                     rate, tuple(tolerance)))
-            rows.append((index, oracle_key))
+            keys = []
+            for kind in BASELINES:
+                key = (_baseline_key(parameters, kind), duration, rate)
+                if key not in cache and key not in baseline_tasks:
+                    baseline_tasks[key] = len(tasks)
+                    tasks.append(RunTask((kind, member.index), parameters, kind, duration,
+                                         rate, tuple(tolerance)))
+                keys.append(key)
+            rows.append((index, keys))
         plan.append(rows)
     runner = runner or Runner('serial')  # a serial runner holds nothing to close
     results = runner.run(tasks, progress)
-    for oracle_key, index in oracle_tasks.items():
-        cache[oracle_key] = results[index]
+    for key, index in baseline_tasks.items():
+        cache[key] = results[index]
     outcome = []
     for setting, rows in zip(settings, plan):
         cranes = []
-        for member, (index, oracle_key) in zip(accepted, rows):
-            run, oracle = results[index], cache[oracle_key]
-            ratio = run['settled_hold_error'] / oracle['settled_hold_error'] \
-                if oracle['settled_hold_error'] > 0.0 else math.nan
+        for member, (index, keys) in zip(accepted, rows):
+            run = results[index]
+            oracle, frozen = (cache[key] for key in keys)
             cranes.append({
                 'index': member.index, 'drawn': dict(member.changes), **run,
                 'oracle_settled_hold_error': oracle['settled_hold_error'],
-                'oracle_failed': oracle['failed'], 'hold_error_ratio': ratio,
+                'oracle_failed': oracle['failed'],
+                'hold_error_ratio': _ratio(run['settled_hold_error'],
+                                           oracle['settled_hold_error']),
+                'frozen_max_swing_deg': frozen['max_swing_deg'],
+                'frozen_settled_hold_error': frozen['settled_hold_error'],
+                'frozen_failed': frozen['failed'],
+                'swing_vs_frozen': _ratio(run['max_swing_deg'], frozen['max_swing_deg']),
+                'hold_error_vs_frozen': _ratio(run['settled_hold_error'],
+                                               frozen['settled_hold_error']),
+                'swing_flag': swing_flag(run['max_swing_deg'], frozen['max_swing_deg']),
             })
         outcome.append({'name': setting.name, 'controller_kind': setting.controller_kind,
                         'overrides': dict(setting.overrides), 'cranes': cranes,
@@ -338,7 +385,8 @@ def summarize_cranes(cranes: Sequence[Mapping[str, Any]]) -> dict:
     failed = [row for row in cranes if row['failed']]
     return {**{name: distribution([row[name] for row in cranes]) for name in SUMMARIZED},
             'failures': len(failed),
-            'failure_reasons': [f'crane {row["index"]}: {row["failure"]}' for row in failed]}
+            'failure_reasons': [f'crane {row["index"]}: {row["failure"]}' for row in failed],
+            'swing_flags': [row['index'] for row in cranes if row['swing_flag']]}
 
 
 def format_seconds(value: float) -> str:
@@ -356,11 +404,17 @@ def format_number(value: float, digits: int = 3) -> str:
 
 
 def crane_table(setting: Mapping[str, Any]) -> str:
-    """Return the per-crane table of one setting (Markdown, readable in a terminal)."""
+    """
+    Return the per-crane table of one setting (Markdown, readable in a terminal).
+
+    A crane that swings more than the frozen law's bound (:func:`swing_flag`) is marked
+    **SWINGS** in its last column.
+    """
     rows = [f'setting {setting["name"]} ({setting["controller_kind"]})',
             '| crane | M [kg] | m [kg] | l [m] | ident. time [s] | hold err [m] | oracle [m] '
-            '| ratio | max swing [deg] | max abs tau [N] | failure |',
-            '|---|---|---|---|---|---|---|---|---|---|---|']
+            '| ratio | max swing [deg] | frozen [deg] | max abs tau [N] | safe cmd [s] '
+            '| failure |',
+            '|---|---|---|---|---|---|---|---|---|---|---|---|---|']
     for row in setting['cranes']:
         drawn = row['drawn']
         rows.append(
@@ -370,15 +424,19 @@ def crane_table(setting: Mapping[str, Any]) -> str:
             f'{format_number(row["settled_hold_error"])} | '
             f'{format_number(row["oracle_settled_hold_error"])} | '
             f'{format_number(row["hold_error_ratio"])} | {format_number(row["max_swing_deg"])} | '
-            f'{format_number(row["max_force"], 4)} | {row["failure"] or ""} |')
+            f'{format_number(row["frozen_max_swing_deg"])} | '
+            f'{format_number(row["max_force"], 4)} | '
+            f'{format_number(row["safe_command_seconds"])} | '
+            f'{"; ".join(filter(None, [row["failure"], "**SWINGS**" * row["swing_flag"]]))} |')
     return '\n'.join(rows)
 
 
 def summary_table(settings: Sequence[Mapping[str, Any]]) -> str:
     """Return the distributions of every setting, one row each (Markdown)."""
     rows = ['| setting | cranes | ident. median [s] | ident. p90 [s] | never | '
-            'hold err / oracle median | max | max swing [deg] | max abs tau [N] | failures |',
-            '|---|---|---|---|---|---|---|---|---|---|']
+            'hold err / oracle median | max | max swing [deg] | swing / frozen max | '
+            'swings more (cranes) | max abs tau [N] | safe cmd max [s] | failures |',
+            '|---|---|---|---|---|---|---|---|---|---|---|---|---|']
     for setting in settings:
         summary = setting['summary']
         ident = summary['identification_time']
@@ -388,7 +446,10 @@ def summary_table(settings: Sequence[Mapping[str, Any]]) -> str:
             f'{format_seconds(ident["p90"])} | {ident["inf"]} | '
             f'{format_number(ratio["median"])} | '
             f'{format_number(ratio["max"])} | {format_number(summary["max_swing_deg"]["max"])} | '
-            f'{format_number(summary["max_force"]["max"], 4)} | {summary["failures"]} |')
+            f'{format_number(summary["swing_vs_frozen"]["max"])} | '
+            f'{", ".join(map(str, summary["swing_flags"])) or "none"} | '
+            f'{format_number(summary["max_force"]["max"], 4)} | '
+            f'{format_number(summary["safe_command_seconds"]["max"])} | {summary["failures"]} |')
     return '\n'.join(rows)
 
 

@@ -20,7 +20,10 @@ A drawn crane that violates the paper's assumptions is *rejected* with the reaso
   (the initial step and both polarities of the full swings);
 - Assumption 3 (tau_d' in L_p for p < inf): a disturbance sinusoid that does not decay;
 - the true theta = [M, m] and theta_hat(t0) inside the projection bounds
-  ``safety.theta_min``/``theta_max`` (the estimator clips theta_hat to them);
+  ``safety.theta_min``/``theta_max`` (the estimator clips theta_hat to them); with
+  ``adaptation.projection`` datasheet, the true theta inside the data sheet's box (theta_hat(t0)
+  is projected onto it). The data sheet is drawn too: its trolley mass within a few % of M,
+  its rated load above m;
 - not an assumption, a measurement: a square-wave hold (after the ramp) shorter than
   ``min_hold`` s leaves no settled hold error to compare with the oracle's.
 
@@ -50,6 +53,9 @@ class FamilyParameter:
     log: bool  # log-uniform (True) or uniform
     positive: bool  # the range must be > 0
     doc: str  # meaning [unit]; family_documentation adds ', log-uniform' where it is
+    # relative to another drawn quantity: target = that quantity x (offset + the drawn value)
+    relative_to: str = ''
+    offset: float = 0.0
 
 
 FAMILY_PARAMETERS = (
@@ -70,6 +76,13 @@ FAMILY_PARAMETERS = (
                     'square-wave period [s]'),
     FamilyParameter('initial_estimate_error', '', (-0.9, 1.0), False, False,
                     'theta_hat(t0) = theta (1 + e), e drawn for M and m independently'),
+    # The crane's data sheet, for adaptation.projection = datasheet (D16); drawn last, so the
+    # cranes above are the same as before they were added.
+    FamilyParameter('datasheet_error', 'adaptation.datasheet_trolley_mass', (-0.05, 0.05),
+                    False, False, "the data sheet's trolley mass is M (1 + e)",
+                    'crane.trolley_mass', 1.0),
+    FamilyParameter('rated_load_factor', 'adaptation.rated_load', (1.0, 2.0), False, True,
+                    'the rated load is m times this', 'crane.payload_mass'),
 )
 FAMILY_NAMES = tuple(parameter.name for parameter in FAMILY_PARAMETERS)
 ASSUMPTION2_LIMIT = 0.05  # "<< 1": the paper's own crane stays near 1e-3
@@ -175,7 +188,12 @@ def draw_changes(family: CraneFamily, seed: int, index: int) -> dict:
             values = generator.uniform(low, high, count)
         drawn[parameter.name] = [float(value) for value in values]
     changes: dict[str, Any] = {parameter.target: drawn[parameter.name][0]
-                               for parameter in FAMILY_PARAMETERS if parameter.target}
+                               for parameter in FAMILY_PARAMETERS
+                               if parameter.target and not parameter.relative_to}
+    for parameter in FAMILY_PARAMETERS:
+        if parameter.relative_to:
+            changes[parameter.target] = changes[parameter.relative_to] * (
+                parameter.offset + drawn[parameter.name][0])
     mass_error, payload_error = drawn['initial_estimate_error']
     changes['controller.initial_estimate'] = [
         changes['crane.trolley_mass'] * (1.0 + mass_error),
@@ -234,13 +252,19 @@ def assumption_violations(config: CraneConfig, assumption2_limit: float = ASSUMP
         reasons.append('Assumption 3: the disturbance sinusoid does not decay '
                        '(disturbance.decay_rate = 0), so its derivative is not in L_p')
     safety = config.safety
-    for label, theta in (('true theta', config.crane.theta),
-                         ('theta_hat(t0)', config.controller.initial_estimate)):
+    lower, upper = config.adaptation.bounds(safety)
+    source = 'safety.theta_min/theta_max'
+    checked = [('true theta', config.crane.theta)]
+    if config.adaptation.projection == 'box':
+        checked.append(('theta_hat(t0)', config.controller.initial_estimate))
+    else:  # theta_hat(t0) is projected onto the data sheet's box
+        source = "adaptation: the data sheet's box"
+    for label, theta in checked:
         for index, name in enumerate(('M', 'm')):
-            if not safety.theta_min[index] <= theta[index] <= safety.theta_max[index]:
+            if not lower[index] <= theta[index] <= upper[index]:
                 reasons.append(f'{label}: {name} = {theta[index]:.6g} kg is outside the '
-                               f'projection bounds [{safety.theta_min[index]:g}, '
-                               f'{safety.theta_max[index]:g}] (safety.theta_min/theta_max)')
+                               f'projection bounds [{lower[index]:g}, {upper[index]:g}] '
+                               f'({source})')
     swing, term = reference_model_extremes(config)
     if not swing < safety.swing_limit:
         reasons.append(f'Assumption 1: the reference model swings to |x3| = '
