@@ -1,6 +1,8 @@
 """The controller node's supervision, without DDS: core/supervisor.py and the loop's stop."""
 
-from crane_adaptive.core.config import CraneConfig
+from pathlib import Path
+
+from crane_adaptive.core.config import CraneConfig, load_config
 from crane_adaptive.core.controllers import make_loop
 from crane_adaptive.core.loop import BRAKE_STOP_LIMIT, FAULT, RUNNING, STALE, STOPPING
 from crane_adaptive.core.plant import PlantSimulator
@@ -144,3 +146,34 @@ def test_resume_after_a_stop_keeps_theta_hat_and_starts_fresh_filters():
     output = watch.on_joint_state(3000 * PERIOD, JOINTS, (q1, q2), (dq1, dq2))
     assert output.theta_hat == pytest.approx(kept, rel=1e-6)
     assert watch.loop.mode == RUNNING and watch.loop.restarts == 0
+
+
+def test_the_status_and_the_log_say_when_the_fallback_holds_and_when_adaptation_returns():
+    crane = load_config(Path(__file__).resolve().parents[1] / 'config' / 'crane.yaml')
+    events = []
+    watch = Supervisor(make_loop(crane), JOINTS, 0.01,
+                       lambda event, text: events.append((event, text)))
+    watch.on_reference(0.0)
+    for step in range(3):  # 0.3 rad of swing, beyond adaptation.fallback_swing = 0.1745 rad
+        sample(watch, step, q2=0.3)
+    watch.watch(0)
+    level, message = watch.status(0)
+    assert level == WARN and message.startswith('running, fallback: |x3| = 0.300 rad beyond '
+                                                'adaptation.fallback_swing')
+    report = dict(watch.report())
+    assert report['safeguard'] == 'fallback' and report['handovers'] == '1'
+    assert report['trusted_M_hat'] == repr(4194.0)  # theta_hat(t0), on the data sheet's box
+    assert [event for event, _ in events] == ['safeguard']
+    # Settled below fallback_settle_swing for fallback_settle_time (5 s): adapting again.
+    for step in range(3, 3 + 510):
+        sample(watch, step, q2=0.0)
+    assert dict(watch.report())['safeguard'] in ('adapting', 'gated')
+    assert watch.status(0)[0] == OK
+    assert events[-1][0] == 'safeguard' and events[-1][1].startswith('adapting: the swing settled')
+    # With the paper's settings nothing ever stands in for theta_hat.
+    paper = supervisor()
+    paper.on_reference(0.0)
+    for step in range(3):
+        sample(paper, step, q2=0.3)
+    assert dict(paper.report())['safeguard'] == 'adapting'
+    assert dict(paper.report())['handovers'] == '0'

@@ -64,6 +64,13 @@ def test_the_constraints_against_the_base_settings_the_swing_and_the_payload_ste
     assert base_hold_constraint(evaluation, {3: 0.2, 5: 0.3}) == pytest.approx(-0.1)
     assert swing_constraint(evaluation, 15.0) == pytest.approx(0.2)  # 18 deg: 20 % over
     assert swing_constraint(_evaluation(rows[:1]), 15.0) == pytest.approx(-0.4)
+    # Against the frozen law on the same crane: at most max(10 deg, 1.5 x its swing).
+    frozen = [{**rows[0], 'frozen_max_swing_deg': 5.0}]  # 9 deg against a bound of 10 deg
+    assert swing_constraint(_evaluation(frozen), 15.0) == pytest.approx(-0.1)
+    frozen = [{**rows[0], 'frozen_max_swing_deg': 4.0, 'max_swing_deg': 12.0}]
+    assert swing_constraint(_evaluation(frozen), 15.0) == pytest.approx(0.2)
+    frozen = [{**rows[0], 'frozen_max_swing_deg': 20.0, 'max_swing_deg': 18.0}]  # 15 caps it
+    assert swing_constraint(_evaluation(frozen), 15.0) == pytest.approx(0.2)
     step = {'failed': False, 'reidentification_times': [450.0],
             'theta_final_relative_error': [0.0, 0.0]}
     assert payload_constraint(step, 600.0) == pytest.approx(-0.25)

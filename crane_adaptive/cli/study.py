@@ -90,7 +90,8 @@ def add_commands(commands) -> None:
                            f'crane (default {HOLD_RATIO:g})')
     tune.add_argument('--max-swing', type=positive_float, default=MAX_SWING_DEG,
                       help=f'constraint: max swing in deg on every crane (default '
-                           f'{MAX_SWING_DEG:g})')
+                           f'{MAX_SWING_DEG:g}), and at most max({SWING_FLAG_FLOOR:g} deg, '
+                           f"{SWING_FLAG_FACTOR:g} x the frozen law's on the same crane)")
     tune.add_argument('--no-payload-check', action='store_true',
                       help='leave out the payload-step constraint (re-identification of a '
                            f'+50 %% step on the base crane within {PAYLOAD_CHECK_LIMIT:g} s, '

@@ -30,7 +30,8 @@ from pathlib import Path
 from typing import Any, Mapping, Sequence
 
 from .evaluate import (
-    apply_overrides, evaluate, Evaluation, json_safe, quantile, Runner, RunTask, Setting)
+    apply_overrides, evaluate, Evaluation, json_safe, quantile, Runner, RunTask, Setting,
+    SWING_FLAG_FACTOR, SWING_FLAG_FLOOR)
 from .family import CraneFamily
 from .identification import IDENTIFICATION_TOLERANCE
 from ..core.config import CraneConfig, load_config, parameter_names
@@ -129,12 +130,21 @@ def base_hold_constraint(evaluation: Evaluation, base_hold: Mapping[int, float],
 
 
 def swing_constraint(evaluation: Evaluation, max_swing: float = MAX_SWING_DEG) -> float:
-    """Return (max over cranes of the max swing - max_swing) / max_swing (<= 0: feasible)."""
+    """
+    Return the worst (max swing - bound) / bound over the cranes (<= 0: feasible).
+
+    The bound of a crane is ``max_swing``, or less where the frozen law (no adaptation) swings
+    little: max(SWING_FLAG_FLOOR, SWING_FLAG_FACTOR x its max swing), the bound beyond which
+    evaluate flags a crane (adaptation must not swing the load more than the plain law).
+    """
     worst = -math.inf
     for row in evaluation.settings[0]['cranes']:
         if row['failed'] or not math.isfinite(row['max_swing_deg']):
             return INFEASIBLE
-        worst = max(worst, (row['max_swing_deg'] - max_swing) / max_swing)
+        frozen = row.get('frozen_max_swing_deg', math.nan)
+        bound = max_swing if not math.isfinite(frozen) else \
+            min(max_swing, max(SWING_FLAG_FLOOR, SWING_FLAG_FACTOR * frozen))
+        worst = max(worst, (row['max_swing_deg'] - bound) / bound)
     return worst
 
 
