@@ -16,18 +16,10 @@ import argparse
 import sys
 
 from crane_adaptive.core.config import CraneConfig, load_config
+from crane_adaptive.core.scenarios import scenario
 from crane_adaptive.core.simulator import simulate
 from crane_adaptive.study.family import DEFAULT_FAMILY, family_member
 import numpy as np
-
-# The crane of the safe-adaptation issue, on which the paper's estimator swings the load to 64°.
-ISSUE_CRANE = {
-    'crane': {'trolley_mass': 3088.29, 'payload_mass': 537.63, 'cable_length': 2.4},
-    'disturbance': {'amplitude': 1999.53, 'decay_rate': 0.0016181, 'frequency': 0.0626688,
-                    'offset': 130.073},
-    'reference': {'amplitude': 6.6934, 'period': 51.4875},
-    'controller': {'initial_estimate': (3604.14, 96.012)},
-}
 
 
 def drift_rows(config: CraneConfig, duration: float, window: float) -> list:
@@ -79,7 +71,7 @@ def main(argv=None) -> int:
                         help='crane index in the family seed (repeatable)')
     arguments = parser.parse_args(argv)
     base = load_config(arguments.config)
-    cranes = [("the issue's crane", base.with_parameters(**ISSUE_CRANE))]
+    cranes = [("the issue's crane", scenario('drifting_crane').config(base))]
     for index in arguments.crane:
         member = family_member(DEFAULT_FAMILY, base, arguments.seed, index)
         if member.config is None:

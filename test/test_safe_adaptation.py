@@ -15,6 +15,7 @@ from pathlib import Path
 from crane_adaptive.core.config import AdaptationParameters, ConfigError, CraneConfig, load_config
 from crane_adaptive.core.control import AdaptiveController, SAFEGUARD_CODES
 from crane_adaptive.core.estimator import consistent, IvDremEstimator
+from crane_adaptive.core.scenarios import scenario
 from crane_adaptive.core.simulator import simulate
 from crane_adaptive.nodes.bringup import Bringup
 from node_helpers import Listener
@@ -24,14 +25,6 @@ from rclpy.parameter import Parameter
 
 ROOT = Path(__file__).resolve().parents[1]
 CRANE_YAML = ROOT / 'config' / 'crane.yaml'
-# The crane of the issue: M 3088 kg, m 538 kg, l 2.4 m, a 2 kN disturbance at 0.063 Hz.
-RUNAWAY = {
-    'crane': {'trolley_mass': 3088.29, 'payload_mass': 537.63, 'cable_length': 2.4},
-    'disturbance': {'amplitude': 1999.53, 'decay_rate': 0.0016181, 'frequency': 0.0626688,
-                    'offset': 130.073},
-    'reference': {'amplitude': 6.6934, 'period': 51.4875},
-    'controller': {'initial_estimate': (3604.14, 96.012)},
-}
 # Its data sheet: the trolley mass 3 % off, the rated load twice the payload.
 RUNAWAY_DATASHEET = {'datasheet_trolley_mass': 1.03 * 3088.29, 'rated_load': 2.0 * 537.63}
 THETA = (4660.0, 800.0)
@@ -53,7 +46,8 @@ def _max_swing_deg(result) -> float:
 
 @pytest.fixture(scope='module')
 def runaway():
-    return CraneConfig().with_parameters(**RUNAWAY)
+    """Return the crane the issue measured: the paper's estimator swings it to 64 deg."""
+    return scenario('drifting_crane').config(CraneConfig())
 
 
 def test_the_drift_is_reproduced_and_prevented_on_the_measured_crane(runaway):
@@ -236,7 +230,7 @@ def test_the_node_reports_the_hand_over_and_the_return_on_diagnostics(ros_contex
 def test_the_drift_analysis_shows_the_residual_outweighing_the_excitation(monkeypatch):
     monkeypatch.syspath_prepend(str(ROOT / 'benchmarks'))
     import drift
-    config = CraneConfig().with_parameters(**drift.ISSUE_CRANE)
+    config = scenario('drifting_crane').config(CraneConfig())
     rows = {row['from']: row for row in drift.drift_rows(config, 60.0, 10.0)}
     # While theta_hat identifies (10-30 s) the residual is a fifth of Delta theta, and the
     # implied parameter is near theta (measured M* within 13 %, m* within 25 %); from 30 s on

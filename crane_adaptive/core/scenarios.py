@@ -64,6 +64,16 @@ SCENARIOS = {scenario.name: scenario for scenario in (
              {'faults': {'payload_step_times': PAYLOAD_CHANGE_TIMES,
                          'payload_step_factors': PAYLOAD_CHANGE_FACTORS},
               'simulation': {'duration': 3200.0}}),
+    # The crane of the safe-adaptation issue, on which the paper's estimator drifts and swings
+    # the load to 64 deg where the frozen law stays at 5 deg (docs/derivation.md, the drift).
+    Scenario('drifting_crane', 'M 3088 kg, m 538 kg, l 2.4 m, a 2 kN disturbance at 0.063 Hz: '
+             "the paper's estimator drifts", {
+                 'crane': {'trolley_mass': 3088.29, 'payload_mass': 537.63,
+                           'cable_length': 2.4},
+                 'disturbance': {'amplitude': 1999.53, 'decay_rate': 0.0016181,
+                                 'frequency': 0.0626688, 'offset': 130.073},
+                 'reference': {'amplitude': 6.6934, 'period': 51.4875},
+                 'controller': {'initial_estimate': (3604.14, 96.012)}}),
 )}
 
 # The realism set of the safety issue, in the order of docs/robustness.md.
