@@ -53,14 +53,15 @@ lint: $(STAMP)
 robustness: $(STAMP)
 	$(BIN)/python benchmarks/robustness.py --write docs/robustness.md
 
-# docs/identification.md: the paper's settings against the tuned ones (config/tuned.yaml, if
-# present; `crane-adaptive tune` writes it) on a family seed held apart from tuning; then the
-# targets, payload changes and the cost of adaptation (crane-adaptive payload-report).
+# docs/identification.md: the paper's settings, the crane defaults (config/crane.yaml: the
+# safeguards of adaptation) and the tuned ones (config/tuned.yaml, if present; `crane-adaptive
+# tune` writes it) on a family seed held apart from tuning; then the targets, payload changes
+# and the cost of adaptation (crane-adaptive payload-report).
 IDENT_SEED ?= 1001
 IDENT_CRANES ?= 40
 IDENT_DURATION ?= 2000
 IDENT_PAYLOAD_CRANES ?= 20
-IDENT_SETTINGS := config/paper.yaml $(wildcard config/tuned.yaml)
+IDENT_SETTINGS := config/paper.yaml config/crane.yaml $(wildcard config/tuned.yaml)
 identification: $(STAMP)
 	$(BIN)/crane-adaptive evaluate --seed $(IDENT_SEED) --cranes $(IDENT_CRANES) \
 		--duration $(IDENT_DURATION) $(addprefix --settings ,$(IDENT_SETTINGS)) \
