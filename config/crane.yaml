@@ -3,7 +3,8 @@
 # Load on top of the paper file: --params-file config/paper.yaml --params-file config/crane.yaml
 # (or crane-adaptive simulate --config config/crane.yaml: a parameter it leaves out has the
 # value of paper.yaml).
-# The values below are the paper's crane (M 4660 kg, m 800 kg): replace them with your crane's.
+# The values below are the paper's crane (M 4660 kg, m 800 kg, rated for 1.5 t here): replace
+# them with your crane's.
 /**:
   ros__parameters:
     adaptation:
@@ -13,7 +14,7 @@
       projection: datasheet
       datasheet_trolley_mass: 4660.0
       trolley_mass_tolerance: 0.1
-      rated_load: 1000.0
+      rated_load: 1500.0
       # D17: adapt only on samples whose implied parameter Ycal/Delta is within the box
       # widened by half its width on each side.
       gate: consistency

@@ -1,6 +1,7 @@
 """crane-adaptive tune: the search space table, the objective, a study that resumes."""
 
 import math
+from pathlib import Path
 
 from crane_adaptive.cli import main
 from crane_adaptive.core.config import (
@@ -11,6 +12,8 @@ from crane_adaptive.study.tune import (
     NEVER_FACTOR, objective_value, payload_constraint, SEARCH_SPACE, SearchParameter,
     swing_constraint, write_params_file)
 import pytest
+
+ROOT = Path(__file__).resolve().parents[1]
 
 ESTIMATOR = ['controller.window', 'controller.adaptation_gain', 'controller.averaging_power',
              'controller.averaging_offset', 'controller.filter_gain']
@@ -132,3 +135,16 @@ def test_the_tuned_params_file_loads_in_the_controller_node(tmp_path, ros_contex
         assert node.get_parameter('controller.averaging_power').value == 1.0  # the paper's
     finally:
         node.destroy_node()
+
+
+def test_a_tune_on_the_crane_defaults_writes_their_safeguards_with_the_tuned_values(tmp_path):
+    out = tmp_path / 'tuned.yaml'
+    crane = ROOT / 'config' / 'crane.yaml'
+    assert main(['tune', '--config', str(crane), '--cranes', '1', '--duration', '40', '--rate',
+                 '50', '--workers', '1', '--trials', '1', '--no-payload-check', '--storage',
+                 f'sqlite:///{tmp_path / "study.db"}', '--study', 'safe', '--out', str(out),
+                 '--seed', '3', '--holdout-seed', '4']) == 0
+    loaded, defaults = load_config(out), load_config(crane)
+    assert loaded.adaptation == defaults.adaptation  # the safeguards it was tuned with
+    assert loaded.adaptation.projection == 'datasheet' and loaded.adaptation.gate == 'consistency'
+    assert 'fill in your crane' in out.read_text()

@@ -12,7 +12,7 @@ import time
 
 from .arguments import positive_float, positive_int
 from .progress import Progress
-from ..core.config import load_config
+from ..core.config import AdaptationParameters, load_config
 from ..core.controllers import CONTROLLER_KINDS
 from ..study.evaluate import (
     apply_overrides, crane_table, evaluate, load_setting, parse_assignment, plot_cdf, Runner,
@@ -235,7 +235,14 @@ def run_tune(arguments, stream=None, out=None):
                   f'p90 identification score {result.best_objective:.0f} s, {constraint}.\n'
                   f'Load on top of config/paper.yaml: --params-file config/paper.yaml '
                   f'--params-file <this file>, or crane-adaptive simulate --config <this file>.')
-        write_params_file(arguments.out, result.best_values, header)
+        # The values were tuned with the base's safeguards of adaptation: the file keeps them.
+        safeguards = {} if config.adaptation == AdaptationParameters() else {
+            name: value for name, value in config.to_parameters().items()
+            if name.startswith('adaptation.')}
+        if safeguards:
+            header += ('\nTuned with the safeguards of adaptation of the base configuration '
+                       "(adaptation.*, below): fill in your crane's data sheet there.")
+        write_params_file(arguments.out, {**result.best_values, **safeguards}, header)
         status = 'feasible' if result.feasible else 'none feasible: least infeasible'
         out.write(f'best trial {result.best_trial} ({status}): p90 '
                   f'identification score {result.best_objective:.0f} s, '
