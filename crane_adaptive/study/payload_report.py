@@ -52,6 +52,11 @@ def _with_unit(value) -> str:
     return text if text in ('never', '-') else f'{text} s'
 
 
+def _value(value) -> str:
+    """Format a setting's value: a number to 4 significant digits, a choice as it is."""
+    return value if isinstance(value, str) else f'{value:.4g}'
+
+
 def _mark(ok: bool) -> str:
     return 'met' if ok else '**not met**'
 
@@ -114,9 +119,9 @@ def report(runs: Mapping[tuple, dict], family: dict | None, changes_family, tune
            names: Sequence[str]) -> list:
     """Return the Markdown lines of the report."""
     tuned = names[1]
+    settings = ', '.join(f'`{key} = {_value(value)}`' for key, value in tuned_values.items())
     lines = ['## Targets (issue 11)', '',
-             f'Tuned settings: `config/tuned.yaml` '
-             f'({", ".join(f"`{key} = {value:.4g}`" for key, value in tuned_values.items())}). '
+             f'Tuned settings: `config/tuned.yaml` ({settings}). '
              f'The paper’s crane is the (4.33)-(4.36) scenario; "within" is 2 % (M) / 5 % (m).',
              '', '| target | measured | |', '|---|---|---|']
     note = ''
