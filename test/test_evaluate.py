@@ -199,3 +199,16 @@ def test_the_progress_of_a_simulation_counts_simulated_seconds_once_per_decile()
     lines = piped.getvalue().splitlines()
     assert len(lines) == 11
     assert lines[5].startswith('  simulated  50 % (100/200 s sim) in ')
+
+
+def test_one_progress_bar_shows_every_run_of_a_command_from_its_start():
+    piped = io.StringIO()
+    progress = Progress(piped)
+    for total in (4, 2):  # two runs, one after the other (payload-report does so)
+        for done in range(total + 1):
+            progress(done, total)
+    lines = piped.getvalue().splitlines()
+    assert [line.split(' in ')[0] for line in lines] == [
+        '  ran   0 % (0/4 runs)', '  ran  25 % (1/4 runs)', '  ran  50 % (2/4 runs)',
+        '  ran  75 % (3/4 runs)', '  ran 100 % (4/4 runs)',
+        '  ran   0 % (0/2 runs)', '  ran  50 % (1/2 runs)', '  ran 100 % (2/2 runs)']

@@ -22,6 +22,9 @@ class Progress:
         self.last_decile = -1
 
     def __call__(self, done: float, total: float) -> None:
+        if done <= 0:  # a run starts (a command may run several, one after the other)
+            self.started = time.perf_counter()
+            self.last_decile = -1
         fraction = done / total if total else 1.0
         elapsed = time.perf_counter() - self.started
         count = f'{done:g}/{total:g} {self.unit}'
