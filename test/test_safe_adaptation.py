@@ -66,6 +66,19 @@ def test_the_drift_is_reproduced_and_prevented_on_the_measured_crane(runaway):
     assert not np.any(guarded['mode'] == 1)  # no swing fault
 
 
+def test_the_trust_region_alone_keeps_the_law_off_the_drifted_estimate(runaway):
+    # D18 on the paper's box: the estimator still drifts to the floor, but the law acts on the
+    # trusted theta_hat once the swing departs from the reference model's by more than 1 deg.
+    trust = runaway.with_parameters(adaptation={'trust_swing_error': math.radians(1.0)})
+    result = simulate(trust, duration=150.0)
+    untrusted = result['safeguard'] == SAFEGUARD_CODES['untrusted']
+    assert untrusted.any()
+    assert _max_swing_deg(result) < 10.0  # measured 6.8 deg, against 64.4 without it
+    # While untrusted, the theta_hat sent (the one the law acts on) is a held, trusted one.
+    held = result.theta_hat[untrusted]
+    assert np.all(held[:, 0] > 1000.0)  # not the drifted M_hat near the 100 kg floor
+
+
 # -- D16: the data sheet's box ----------------------------------------------------------------
 
 def test_the_data_sheet_gives_the_projection_box():
