@@ -2,10 +2,12 @@
 Monte Carlo evaluation of controller settings on a family of cranes (``crane-adaptive evaluate``).
 
 Each accepted crane of the family (:mod:`.family`) runs once per setting with the chosen
-controller kind and once with the oracle (the same law with the true masses, the same
-settings) on the same crane. Per crane: identification time (:mod:`.identification`), settled
-hold error (:func:`~crane_adaptive.core.metrics.settled_hold_error`, over the last 20 % of the
-run) and its ratio to the oracle's, max swing, max |tau|, and a failure
+controller kind, once with the oracle (the same law with the true masses, the same settings)
+and once with the frozen law (theta_hat(t0), no adaptation) on the same crane. Per crane:
+identification time (:mod:`.identification`), settled hold error
+(:func:`~crane_adaptive.core.metrics.settled_hold_error`, over the last 20 % of the run) and its
+ratio to the oracle's, max swing and its ratio to the frozen law's (a crane beyond
+:func:`swing_flag`'s bound is flagged), max |tau|, seconds of safe command, and a failure
 (:class:`SimulationDiverged`) with its reason. Distributions: median, 90th percentile
 and max, with the *inverted-CDF* quantile (an actual sample, so ``inf`` = never identified
 stays ``inf`` instead of turning into NaN).
@@ -38,7 +40,7 @@ from ..core.config import (
 from ..core.loop import FAULT, STALE, STOPPING
 from ..core.metrics import settled_hold_error, theta_final_relative_error
 from ..core.plant import SimulationDiverged
-from ..core.simulator import MODE_CODES
+from ..core.simulator import MODE_CODES, simulate
 
 # Estimator-only parameters: they change nothing in the oracle's run (cached across them),
 # the adaptive law's safeguards among them (the oracle and the frozen law do not adapt).
@@ -108,8 +110,6 @@ class RunTask:
 
 def run_task(task: RunTask) -> dict:
     """Run one crane; return its figures (a failure is a result, not an exception)."""
-    from ..core.simulator import simulate
-
     config = CraneConfig.from_parameters(task.parameters)
     started = time.perf_counter()
     try:
