@@ -8,8 +8,10 @@ definition of a clean exit: status 0 and none of :data:`BAD_OUTPUT` in what it p
 
 import os
 from pathlib import Path
+import signal
 import subprocess
 import sys
+import time
 
 import pytest
 
@@ -38,10 +40,28 @@ def finish(process: subprocess.Popen, timeout: float = 20.0) -> tuple:
     try:
         output, _ = process.communicate(timeout=timeout)
     except subprocess.TimeoutExpired:
+        where = threads_of(process.pid)
+        process.send_signal(signal.SIGUSR1)  # the executables dump every thread's stack on it
+        time.sleep(0.5)
         process.kill()
         output, _ = process.communicate()
-        return 'did not exit', output
+        return f'did not exit; its threads then:\n{where}', output
     return process.returncode, output
+
+
+def threads_of(pid: int) -> str:
+    """Describe each thread of ``pid``: name, scheduler state, and where it waits in the kernel."""
+    lines = []
+    for task in sorted(Path(f'/proc/{pid}/task').glob('*'), key=lambda path: int(path.name)):
+        try:
+            name = (task / 'comm').read_text().strip()
+            state = next(line.split(None, 1)[1] for line in
+                         (task / 'status').read_text().splitlines() if line.startswith('State:'))
+            channel = (task / 'wchan').read_text().strip()
+        except (OSError, StopIteration):
+            continue
+        lines.append(f'  {task.name} {name}: {state}, in {channel or "-"}')
+    return '\n'.join(lines) or '  (no threads: the process had ended)'
 
 
 def stop(process: subprocess.Popen, sig, timeout: float = 20.0) -> tuple:

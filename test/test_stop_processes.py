@@ -366,3 +366,34 @@ def test_end_process_after_ends_a_process_stuck_holding_the_gil_with_its_status(
         completed = subprocess.run([sys.executable, '-c', script, mode], timeout=10.0)
         assert completed.returncode == expected, mode
         assert time.monotonic() - started >= (0.3 if mode == 'hang' else 0.6)
+
+
+FINALIZATION_HANGS = """
+import atexit, ctypes, sys, types
+module = types.ModuleType('hangs_at_exit')
+
+def main(signals):
+    # as rclpy's objects destroyed by Python's finalization, blocking in C++ with the GIL
+    atexit.register(ctypes.PyDLL(None).pause)
+    print('returning', flush=True)
+    return 3
+
+module.main = main
+sys.modules['hangs_at_exit'] = module
+from crane_adaptive.nodes.entry import _run
+sys.exit(_run('hangs_at_exit'))
+"""
+
+
+def test_an_executable_whose_finalization_hangs_still_ends_with_its_status():
+    """The entry point's timer ends the process FINALIZATION_LIMIT s after main returned."""
+    import sys
+
+    from crane_adaptive.nodes.entry import FINALIZATION_LIMIT
+
+    process = start([sys.executable, '-c', FINALIZATION_HANGS])
+    assert process.stdout.readline().strip() == 'returning'
+    returned = time.monotonic()
+    status, output = finish(process, timeout=FINALIZATION_LIMIT + 10.0)
+    assert status == 3, output
+    assert FINALIZATION_LIMIT - 0.2 < time.monotonic() - returned < FINALIZATION_LIMIT + 3.0

@@ -9,18 +9,31 @@ that came during start-up makes the executable stop cleanly as soon as it can.
 Once ``main`` has returned, stop signals are ignored: Python's finalization (which takes a
 while after rclpy) resets every handler it knows to the default, so a second Ctrl-C then
 would kill the process with status -2 instead of letting it exit with its own.
+
+And the process ends with that status within FINALIZATION_LIMIT s of ``main``'s return, even if
+Python's finalization hangs: it destroys what is left of rclpy (objects frozen out of the
+garbage collector at start-up, runtime.quiet_garbage_collector) after it has unloaded
+faulthandler, so neither the teardown's timer nor faulthandler's last resort covers it. CI saw
+that twice in 140 signal trials: a controller that had sent its safe command and returned
+from ``main`` did not end in 20 s, with no faulthandler dump.
 """
 
+from .runtime import end_process_after
 from .signals import ignore_stop_signals, install_stop_signals
+
+FINALIZATION_LIMIT = 2.0  # s; Python's own finalization takes about 0.1 s here
 
 
 def _run(module: str) -> int:
     signals = install_stop_signals()
     from importlib import import_module
+    status = 1  # what Python exits with after an exception out of main
     try:
-        return import_module(module, __package__).main(signals=signals)
+        status = import_module(module, __package__).main(signals=signals)
+        return status
     finally:
         ignore_stop_signals()
+        end_process_after(FINALIZATION_LIMIT, status)  # not disarmed: the process is ending
 
 
 def plant() -> int:

@@ -43,6 +43,8 @@ class StopSignals:
         """Install the handlers for SIGINT and SIGTERM (main thread only); return self."""
         for number in STOP_SIGNALS:
             signal.signal(number, self._on_signal)
+        # ``kill -USR1 <pid>`` prints every thread's stack to stderr: where a stuck process is
+        faulthandler.register(signal.SIGUSR1, all_threads=True)
         return self
 
     def _on_signal(self, number: int, frame) -> None:
