@@ -256,8 +256,21 @@ class SafetyParameters(_Section):
     restart_jump: float = _param(1.0, POSITIVE,
                                  doc='a stamp this many s older than the last restarts the '
                                      'controller; a smaller step back is dropped')
+    runaway_periods: float = _param(3.0, NON_NEGATIVE,
+                                    doc='the runaway detector (docs/derivation.md, D22): this '
+                                        'many pendulum periods in a row whose peak |q2| grows '
+                                        'latch the safe command; 0: off (an integer)')
+    runaway_growth: float = _param(1.15, Bound(low=1.0, low_inclusive=False),
+                                   doc='the factor by which each period\'s peak |q2| must '
+                                       'exceed the one before to count as growing')
+    runaway_swing: float = _param(0.14, POSITIVE,
+                                  doc='the peak |q2| [rad] the last growing period must reach '
+                                      'for a runaway (below it a swing is left to the law)')
 
     def _check_relations(self):
+        if self.runaway_periods != int(self.runaway_periods):
+            raise ConfigError(f'safety.runaway_periods = {self.runaway_periods!r} must be an '
+                              f'integer')
         low, high = self.theta_min, self.theta_max
         if not low[0] > 0.0:
             raise ConfigError(f'safety.theta_min[0] = {low[0]!r} is out of range: allowed '

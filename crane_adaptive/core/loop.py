@@ -30,6 +30,10 @@ brake that decelerates the trolley to rest) and reports why in :attr:`mode`:
 - ``stale``: no valid measurement for ``safety.input_timeout`` (see :meth:`on_silence`);
 - ``fault`` too if the law fails numerically (only at settings pushed to their extremes): the
   controller restarts from theta_hat(t0) and the safe command goes out for that sample;
+- ``runaway``: the law is losing the crane: the peak |q2| of ``safety.runaway_periods``
+  pendulum periods in a row grew, each by ``runaway_growth`` or more, to ``runaway_swing`` or
+  more (:class:`RunawayDetector`, docs/derivation.md D22). The safe command is latched: only
+  :meth:`resume` (a lifecycle deactivate and activate: the operator) commands again;
 - ``stopping``: the controller was told to stop (:meth:`begin_stop`: a signal, a lifecycle
   deactivate); every sample gets the safe command until :meth:`stopped`, and :meth:`resume`
   starts commanding again with fresh filters and the theta_hat it had.
@@ -56,6 +60,7 @@ class InvalidMeasurement(ValueError):
 
 FAULT_CLEAR_FRACTION = 0.9  # hysteresis: a swing fault clears below 0.9 swing_limit
 RUNNING, FAULT, STALE, IDLE, STOPPING = 'running', 'fault', 'stale', 'idle', 'stopping'
+RUNAWAY = 'runaway'
 # A braking stop ends once the brake is in its last step (|v| <= deceleration * period, where
 # the brake's force is below m a), or after this long at the latest; then the force is zero.
 BRAKE_STOP_LIMIT = 10.0  # s
@@ -91,12 +96,62 @@ class SafeCommand:
         return 0.0 if remaining <= 0.0 else math.copysign(remaining, velocity)
 
 
+class RunawayDetector:
+    """
+    Sees a loop that is losing the crane: a swing envelope that keeps growing (D22).
+
+    Time is cut into windows of one pendulum period; a window's peak |q2| counts as growing
+    when it is ``growth`` times the previous window's or more. ``periods`` growing windows in a
+    row, the last one's peak at ``swing`` or more, are a runaway. A bounded move swings up
+    within one period and then decays; a loop that has lost the crane (a drive lag beyond its
+    margin) grows by 1.2-1.6 per period until the swing limit.
+    """
+
+    def __init__(self, safety: SafetyParameters, swing_period: float) -> None:
+        self.periods: int = int(safety.runaway_periods) if swing_period > 0.0 else 0
+        self.growth: float = safety.runaway_growth
+        self.swing: float = safety.runaway_swing
+        self.window: int = int(round(swing_period * NANOSECONDS))
+        self.peaks: list[float] = []  # the peak |q2| of the last windows, the newest last
+        self.clear()
+
+    def clear(self) -> None:
+        """Forget the swing seen so far (a restart, a resume)."""
+        self.window_end: int | None = None
+        self.peak: float = 0.0
+        self.growing: int = 0
+        self.peaks = []
+
+    def update(self, stamp: int, swing: float) -> str:
+        """Take |q2| at ``stamp`` [ns]; return why it is a runaway, or '' while it is not."""
+        if self.periods <= 0:
+            return ''
+        end = self.window_end
+        if end is None:
+            self.window_end = stamp + self.window
+        elif stamp >= end:
+            previous = self.peaks[-1] if self.peaks else math.inf
+            self.growing = self.growing + 1 if self.peak >= self.growth * previous else 0
+            self.peaks = (self.peaks + [self.peak])[-(self.periods + 1):]
+            self.peak = 0.0
+            self.window_end = end + self.window * (1 + (stamp - end) // self.window)
+            if self.growing >= self.periods and self.peaks[-1] >= self.swing:
+                growth = ', '.join(f'{math.degrees(value):.1f}' for value in self.peaks)
+                return (f'runaway: the peak swing grew {self.growing} pendulum periods in a '
+                        f'row ({growth} deg), each by {self.growth:g}x or more')
+        magnitude = abs(swing)
+        if magnitude > self.peak:
+            self.peak = magnitude
+        return ''
+
+
 class ControlLoop:
     """Supervised ``controller.update`` calls (see the module docstring)."""
 
     def __init__(self, factory: Callable[[tuple[float, float] | None], CraneController],
                  nominal_period: float,
-                 reference_sync: bool = False, safety: SafetyParameters | None = None) -> None:
+                 reference_sync: bool = False, safety: SafetyParameters | None = None,
+                 swing_period: float = 0.0) -> None:
         if not nominal_period > 0.0:
             raise ValueError(f'nominal period {nominal_period!r} must be positive')
         self.factory = factory  # factory(theta_0): theta_0 None is controller.initial_estimate
@@ -114,6 +169,8 @@ class ControlLoop:
         self.trolley_velocity = HighPassFilter(limits.velocity_cutoff, nominal_period)
         self.swing_velocity = HighPassFilter(limits.velocity_cutoff, nominal_period)
         self.safe_command = SafeCommand(limits, nominal_period)
+        # the pendulum's period 2 pi sqrt(l/g): the runaway detector's window (0: no detector)
+        self.runaway = RunawayDetector(limits, swing_period)
         self.mode: str = IDLE
         self.reason: str = ''
         self.restarts: int = 0
@@ -133,12 +190,13 @@ class ControlLoop:
         self._pending: tuple[int, tuple] | None = None
         self.trolley_velocity.clear()
         self.swing_velocity.clear()
+        self.runaway.clear()
 
     def restart(self, reason: str) -> None:
         """Start afresh: a new controller from theta_hat(t0), no history."""
         self.controller = self.factory(None)
         self.restarts += 1
-        if self.mode != STOPPING:  # a stop goes on through a restart
+        if self.mode != STOPPING and self.mode != RUNAWAY:  # both go on through a restart
             self.mode = IDLE
             self.reason = reason
         self._clear()
@@ -155,7 +213,8 @@ class ControlLoop:
         if self.mode == STOPPING:  # the stop ends here: nothing to brake on any more
             self._stop_done = True
             return self._send_stop(0.0)
-        self.mode = FAULT
+        if self.mode != RUNAWAY:
+            self.mode = FAULT
         return self._send_safe(velocity)
 
     # -- stopping ----------------------------------------------------------------------
@@ -304,7 +363,7 @@ class ControlLoop:
             self._stop_done = True
             return self._send_stop(0.0)
         elapsed = (now - last) / NANOSECONDS
-        if self.mode != STALE:
+        if self.mode != STALE and self.mode != RUNAWAY:  # a runaway stays latched
             self.mode = STALE
             self.reason = f'no valid measurement for {elapsed:.3f} s'
         # Until the timeout the actuator held the last command; the brake starts now.
@@ -366,6 +425,8 @@ class ControlLoop:
             self.setpoint = setpoint
         if self.mode == STOPPING:
             return self._send_stop(dq1)
+        if self.mode == RUNAWAY:
+            return self._send_safe(dq1)
         threshold = self.swing_fault_threshold
         if abs(q2) > threshold or \
                 (self.mode == FAULT and abs(q2) >= FAULT_CLEAR_FRACTION * threshold):
@@ -373,6 +434,11 @@ class ControlLoop:
                 self.mode = FAULT
                 self.reason = (f'swing fault: |q2| = {abs(q2):.3f} rad beyond '
                                f'safety.swing_limit = {threshold:g} rad')
+            return self._send_safe(dq1)
+        runaway = self.runaway.update(stamp, q2)
+        if runaway:
+            self.mode = RUNAWAY
+            self.reason = runaway
             return self._send_safe(dq1)
         previous = self.last_update_stamp
         dt = self.nominal_period if previous is None else (stamp - previous) / NANOSECONDS

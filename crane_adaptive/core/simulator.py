@@ -6,7 +6,7 @@ controller, whose force is held on the plant over [t_k, t_k + h). The log holds 
 sample (:data:`LOG_COLUMNS`) in a float64 array, from which the summary, the recording and the
 figures are made. q1..dq2 are the true state; 'force' is the command sent, 'applied_force' what
 the drive applied over the step that follows (delay, saturation), 'mode' the loop's mode
-(:data:`MODE_CODES`: 0 running, 1 swing fault, 2 stale input, 3 idle, 4 stopping),
+(:data:`MODE_CODES`: 0 running, 1 swing fault, 2 stale input, 3 idle, 4 stopping, 5 runaway),
 'safeguard' what the adaptive law's safeguards did (:data:`SAFEGUARD_CODES`: 0 adapting,
 1 gated, 2 untrusted, 3 fallback).
 """
@@ -22,7 +22,7 @@ import numpy as np
 from .config import CraneConfig
 from .control import ControllerOutput, DIAGNOSTIC_LABELS, diagnostic_vector, SAFEGUARD_CODES
 from .controllers import make_loop
-from .loop import FAULT, IDLE, RUNNING, STALE, STOPPING
+from .loop import FAULT, IDLE, InvalidMeasurement, RUNAWAY, RUNNING, STALE, STOPPING
 from .plant import PlantSimulator
 from .reference import SetpointGenerator
 from .units import NANOSECONDS
@@ -48,7 +48,7 @@ class SimulationResult:
         return self.log[:, [LOG_COLUMNS.index('M_hat'), LOG_COLUMNS.index('m_hat')]]
 
 
-MODE_CODES = {RUNNING: 0.0, FAULT: 1.0, STALE: 2.0, IDLE: 3.0, STOPPING: 4.0}
+MODE_CODES = {RUNNING: 0.0, FAULT: 1.0, STALE: 2.0, IDLE: 3.0, STOPPING: 4.0, RUNAWAY: 5.0}
 NO_ESTIMATE = (math.nan, math.nan)  # the log's theta_hat before anything was sent
 NO_DIAGNOSTICS: tuple[float, ...] = (0.0,) * len(DIAGNOSTIC_LABELS)
 
@@ -60,7 +60,9 @@ def simulate(config: CraneConfig, duration: float | None = None, rate: float | N
     Run the closed loop; ``progress(fraction)`` is called about every 1 % of the run.
 
     The controller runs inside the same supervising :class:`ControlLoop` as the ROS node, so
-    the faults of ``config.faults`` meet the same refusals, safe commands and restarts.
+    the faults of ``config.faults`` meet the same refusals, safe commands and restarts. A
+    measurement the loop refuses (a trolley beyond ``safety.position_limit``) is dropped, as
+    the node drops it: the loop goes stale after ``input_timeout``.
     """
     length: float = config.simulation.duration if duration is None else duration
     frequency: float = config.simulation.rate if rate is None else rate
@@ -90,8 +92,14 @@ def simulate(config: CraneConfig, duration: float | None = None, rate: float | N
         if reset_at_steps and simulator.payload_step_due():
             loop.reset_estimate(reset_source)
         measured = simulator.measurement()
-        sent = loop.on_silence(stamp) if measured is None else \
-            loop.on_measurement(stamp, measured)
+        sent = None
+        if measured is not None:
+            try:
+                sent = loop.on_measurement(stamp, measured)
+            except InvalidMeasurement:  # dropped, as the node drops it (e.g. off the rail)
+                measured = None
+        if measured is None:
+            sent = loop.on_silence(stamp)
         if sent is not None:
             output = sent
             force = sent.force

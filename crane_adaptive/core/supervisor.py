@@ -28,7 +28,7 @@ import math
 from typing import Callable, Optional, Sequence
 
 from .control import AdaptiveController, ControllerOutput, FALLBACK, UNTRUSTED
-from .loop import ControlLoop, FAULT, InvalidMeasurement, RUNNING, STALE, STOPPING
+from .loop import ControlLoop, FAULT, InvalidMeasurement, RUNAWAY, RUNNING, STALE, STOPPING
 from .units import NANOSECONDS
 
 OK, WARN, ERROR = 0, 1, 2  # the levels of diagnostic_msgs/DiagnosticStatus
@@ -231,6 +231,9 @@ class Supervisor:
         if mode == FAULT:
             # a swing fault, or the law failing numerically: the reason says which
             return ERROR, f'fault, safe command: {loop.reason}'
+        if mode == RUNAWAY:
+            return ERROR, (f'safe command until the controller is deactivated and activated '
+                           f'again: {loop.reason}')
         if mode == STALE or (mode != RUNNING and self.input_stale(now)):
             return ERROR, f'no valid joint state for more than {timeout:g} s, safe command'
         if self.refused:

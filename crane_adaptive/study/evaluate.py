@@ -37,7 +37,7 @@ from .identification import (
 from ..core.config import (
     AdaptationParameters, ConfigError, CraneConfig, params_loader, parse_params_document,
     read_yaml)
-from ..core.loop import FAULT, STALE, STOPPING
+from ..core.loop import FAULT, RUNAWAY, STALE, STOPPING
 from ..core.metrics import settled_hold_error, theta_final_relative_error
 from ..core.plant import SimulationDiverged
 from ..core.simulator import MODE_CODES, simulate
@@ -61,7 +61,8 @@ SUMMARIZED = ('identification_time', 'settled_hold_error', 'oracle_settled_hold_
 SWING_FLAG_FLOOR = 10.0  # deg
 SWING_FLAG_FACTOR = 1.5
 BASELINES = ('oracle', 'frozen')  # run beside every setting on every crane
-SAFE_MODES = (MODE_CODES[FAULT], MODE_CODES[STALE], MODE_CODES[STOPPING])
+SAFE_MODES = (MODE_CODES[FAULT], MODE_CODES[STALE], MODE_CODES[STOPPING],
+              MODE_CODES[RUNAWAY])
 
 
 @dataclass(frozen=True)
@@ -142,8 +143,8 @@ def run_task(task: RunTask) -> dict:
                                        for value in theta_final_relative_error(result)],
         'payload_change_times': payload_change_times(result),
         'reidentification_times': result_reidentification_times(result, task.tolerance),
-        # seconds of samples with the safe command (a swing fault, stale input, a stop), and
-        # of those in a swing fault
+        # seconds of samples with the safe command (a swing fault, stale input, a stop, a
+        # runaway), and of those in a swing fault
         'safe_command_seconds': float(np.isin(mode, SAFE_MODES).sum() * period),
         'swing_fault_seconds': float((mode == MODE_CODES[FAULT]).sum() * period),
         'wall_time': time.perf_counter() - started,

@@ -1,0 +1,100 @@
+"""
+The runaway detector (core/loop.py, RunawayDetector; docs/derivation.md D22) in the library.
+
+A swing envelope that grows period after period latches the safe command, with the reason;
+a move's swing, which rises within one period and decays, does not. The detector on the
+measured runaways of the plant's drive lag and on the bounded runs is in test_margins.py.
+"""
+
+from dataclasses import replace
+import math
+
+from crane_adaptive.core.config import CraneConfig, SafetyParameters
+from crane_adaptive.core.controllers import make_loop
+from crane_adaptive.core.loop import RUNAWAY, RUNNING, RunawayDetector, STALE
+from crane_adaptive.core.units import NANOSECONDS
+import pytest
+
+PERIOD = 2.0  # s, the window: one pendulum period
+RATE = 100.0
+
+
+def swing_trace(envelope, seconds: float):
+    """(stamp ns, q2) at RATE of a swing at the pendulum frequency with ``envelope(t)``."""
+    return [(int(round(k / RATE * NANOSECONDS)),
+             envelope(k / RATE) * math.sin(2.0 * math.pi * k / RATE / PERIOD))
+            for k in range(int(seconds * RATE))]
+
+
+def first_runaway(detector: RunawayDetector, trace) -> tuple:
+    """Return (the time [s] at which ``detector`` calls ``trace`` a runaway, why), or (None, '')."""
+    for stamp, swing in trace:
+        why = detector.update(stamp, swing)
+        if why:
+            return stamp / NANOSECONDS, why
+    return None, ''
+
+
+def test_a_swing_growing_by_a_third_each_period_is_a_runaway_once_past_the_floor():
+    safety = SafetyParameters()
+    grown = swing_trace(lambda t: 0.02 * 1.33 ** (t / PERIOD), 60.0)
+    at, why = first_runaway(RunawayDetector(safety, PERIOD), grown)
+    assert at is not None and why.startswith('runaway: the peak swing grew')
+    assert int(why.split('grew ')[1].split()[0]) >= safety.runaway_periods
+    # the envelope at the end of the window that fired reached the floor, the one before not
+    reached = 0.02 * 1.33 ** (at / PERIOD)
+    assert reached >= safety.runaway_swing > 0.02 * 1.33 ** ((at - 2 * PERIOD) / PERIOD)
+
+
+@pytest.mark.parametrize('name, envelope', [
+    ('constant', lambda t: 0.3),
+    ('a move: up in one period, then decaying', lambda t: 0.3 * min(1.0, t / PERIOD)
+     * math.exp(-max(0.0, t - PERIOD) / 20.0)),
+    ('growing slower than the factor', lambda t: 0.05 * 1.1 ** (t / PERIOD)),
+    ('growing but small', lambda t: 0.001 * 1.5 ** (t / PERIOD) if t < 20.0 else 0.0),
+])
+def test_swings_that_do_not_keep_growing_are_left_to_the_law(name, envelope):
+    assert first_runaway(RunawayDetector(SafetyParameters(), PERIOD),
+                         swing_trace(envelope, 120.0)) == (None, '')
+
+
+def test_periods_zero_and_no_window_switch_the_detector_off():
+    grown = swing_trace(lambda t: 0.02 * 1.5 ** (t / PERIOD), 60.0)
+    assert first_runaway(RunawayDetector(SafetyParameters(runaway_periods=0.0), PERIOD),
+                         grown) == (None, '')
+    assert first_runaway(RunawayDetector(SafetyParameters(), 0.0), grown) == (None, '')
+    above_the_floor = swing_trace(lambda t: 0.15 * 1.2 ** (t / PERIOD), 30.0)
+    more = first_runaway(RunawayDetector(SafetyParameters(runaway_periods=5.0), PERIOD),
+                         above_the_floor)
+    fewer = first_runaway(RunawayDetector(SafetyParameters(), PERIOD), above_the_floor)
+    assert fewer[0] == pytest.approx(4 * PERIOD, abs=0.02)  # the first window has no before
+    assert more[0] == pytest.approx(fewer[0] + 2 * PERIOD, abs=0.02)
+
+
+def test_the_loop_latches_the_safe_command_until_resumed():
+    config = CraneConfig()
+    config = replace(config, crane=replace(config.crane, cable_length=9.81 / (math.pi ** 2)))
+    loop = make_loop(config, 'frozen', RATE)  # the window is the model's period, here 2 s
+    assert loop.runaway.window == int(PERIOD * NANOSECONDS)
+    grown = swing_trace(lambda t: min(1.2, 0.02 * 1.4 ** (t / PERIOD)), 40.0)
+    modes = []
+    for stamp, swing in grown:
+        loop.on_reference(0.0)
+        output = loop.on_measurement(stamp, (0.0, 0.0, swing, 0.0))
+        modes.append(loop.mode)
+        if loop.mode == RUNAWAY:
+            assert output.force == 0.0
+    assert RUNAWAY in modes and modes[-1] == RUNAWAY and 'runaway' in loop.reason
+    tripped = modes.index(RUNAWAY)
+    assert all(mode == RUNNING for mode in modes[1:tripped])
+    # neither a calm crane, a restart of the time source nor stale input clears it
+    last = grown[-1][0]
+    loop.on_measurement(last + 10_000_000, (0.0, 0.0, 0.0, 0.0))
+    loop.on_measurement(last - 5 * NANOSECONDS, (0.0, 0.0, 0.0, 0.0))
+    assert loop.mode == RUNAWAY and loop.restarts == 1
+    assert loop.on_silence(last + 10 * NANOSECONDS).force == 0.0 and loop.mode == RUNAWAY
+    assert loop.mode != STALE
+    loop.resume()  # the operator: a lifecycle deactivate and activate
+    loop.on_reference(0.0)
+    loop.on_measurement(last + 11 * NANOSECONDS, (0.0, 0.0, 0.0, 0.0))
+    assert loop.mode == RUNNING
