@@ -12,7 +12,7 @@ export ROS_AUTOMATIC_DISCOVERY_RANGE ?= LOCALHOST
 export ROS_DOMAIN_ID ?= 42
 export MPLBACKEND ?= Agg
 
-.PHONY: demo test stress lint bench robustness identification install clean
+.PHONY: demo test stress lint bench robustness identification margins install clean
 
 install: $(STAMP)
 	$(BIN)/python -m crane_adaptive.ament_layout --prefix $(VENV)
@@ -71,6 +71,14 @@ identification: $(STAMP)
 		--cranes $(IDENT_PAYLOAD_CRANES) --family-json docs/identification/evaluate.json \
 		$(if $(wildcard config/tuned.yaml),--tuned config/tuned.yaml,--tuned config/paper.yaml) \
 		--json docs/identification/payload.json --append docs/identification.md
+
+# docs/margins.md: every departure of the plant from (2.1) swept on its own (drive lag, rope
+# length, hook, rigging, cable mass, friction, wind, initial sway) for every law, on the paper's
+# crane with config/crane.yaml and on MARGIN_CRANES cranes of the family; the margins.
+MARGIN_CRANES ?= 6
+margins: $(STAMP)
+	$(BIN)/crane-adaptive margins --cranes $(MARGIN_CRANES) --json docs/margins/margins.json \
+		--markdown docs/margins.md --plots docs/margins
 
 # Regenerates docs/benchmarks.md (and its plots and the README summary) from measured runs.
 RESULTS := docs/benchmarks

@@ -1,5 +1,5 @@
 """
-``crane-adaptive evaluate``, ``tune`` and ``payload-report``: the family-wide commands.
+The family-wide commands: ``evaluate``, ``tune``, ``payload-report`` and ``margins``.
 
 The work is done by :mod:`crane_adaptive.study`; here are their options (``--help``; see
 docs/usage.md and docs/identification.md) and their output.
@@ -18,12 +18,17 @@ from ..study.evaluate import (
     apply_overrides, crane_table, evaluate, load_setting, parse_assignment, plot_cdf, Runner,
     Setting, summary_table, SWING_FLAG_FACTOR, SWING_FLAG_FLOOR, write_json)
 from ..study.family import family_documentation, load_family
+from ..study.margins import (
+    AXES, AXIS_NAMES, LAWS, margins_table, sweep, write_report, write_sweep_json)
 from ..study.payload_report import payload_report
 from ..study.tune import HOLD_RATIO, MAX_SWING_DEG, PAYLOAD_CHECK_LIMIT, tune, write_params_file
 
 DEFAULT_CRANES = 20
 DEFAULT_DURATION = 600.0
 DEFAULT_STORAGE = 'sqlite:///runs/tune.db'
+MARGIN_CRANES = 6
+MARGIN_DURATION = 400.0
+MARGIN_FAMILY_DURATION = 200.0
 
 
 def _common(parser: argparse.ArgumentParser) -> None:
@@ -113,6 +118,32 @@ def add_commands(commands) -> None:
     report.add_argument('--json', type=Path)
     report.add_argument('--append', type=Path,
                         help='Markdown file to append the report to (else stdout)')
+    margins = commands.add_parser(
+        'margins', help='sweep each departure of the plant from (2.1) for every law; margins',
+        description="Sweep each departure of the plant from the controller's model (2.1) on "
+                    'its own (drive lag, rope-length error, hook, rigging, cable mass, '
+                    'friction, wind, initial sway) for every law, on the base crane and on '
+                    "cranes of the family; report each law's margin per axis "
+                    '(docs/margins.md).')
+    margins.add_argument('--config', type=Path, default=Path('config/crane.yaml'),
+                         help='params file of the crane and the adaptive law, on top of '
+                              'config/paper.yaml (default config/crane.yaml)')
+    margins.add_argument('--family', type=Path, help='family ranges file')
+    margins.add_argument('--cranes', type=int, default=MARGIN_CRANES,
+                         help=f'family cranes (default {MARGIN_CRANES}; 0: the base only)')
+    margins.add_argument('--seed', type=int, default=1, help='family seed (default 1)')
+    margins.add_argument('--duration', type=positive_float, default=MARGIN_DURATION,
+                         help=f'simulated s on the base crane (default {MARGIN_DURATION:g})')
+    margins.add_argument('--family-duration', type=positive_float,
+                         default=MARGIN_FAMILY_DURATION,
+                         help=f'simulated s on a family crane (default '
+                              f'{MARGIN_FAMILY_DURATION:g})')
+    margins.add_argument('--laws', nargs='+', choices=CONTROLLER_KINDS, default=list(LAWS))
+    margins.add_argument('--axes', nargs='+', choices=AXIS_NAMES, default=list(AXIS_NAMES))
+    margins.add_argument('--workers', type=positive_int)
+    margins.add_argument('--json', type=Path, help='write every cell as JSON')
+    margins.add_argument('--markdown', type=Path, help='write the report (docs/margins.md)')
+    margins.add_argument('--plots', type=Path, help='directory of the per-axis plots')
 
 
 def _runner(arguments) -> Runner:
@@ -285,4 +316,31 @@ def run_payload_report(arguments, stream=None, out=None) -> None:
         write_json(arguments.json, document)
 
 
-COMMANDS = {'evaluate': run_evaluate, 'tune': run_tune, 'payload-report': run_payload_report}
+def run_margins(arguments, stream=None, out=None):
+    """Run ``crane-adaptive margins``; return the :class:`Sweep`."""
+    stream = sys.stderr if stream is None else stream
+    out = sys.stdout if out is None else out
+    base = load_config(arguments.config)
+    axes = [axis for axis in AXES if axis.name in arguments.axes]
+    with Runner('pool', arguments.workers) as runner:
+        stream.write(f'crane-adaptive margins: {len(arguments.laws)} laws, {len(axes)} axes, '
+                     f'the base crane and {arguments.cranes} of family seed {arguments.seed}, '
+                     f'{runner.describe()}\n')
+        result = sweep(base, load_family(arguments.family), arguments.cranes, arguments.seed,
+                       arguments.duration, arguments.family_duration, arguments.laws, axes,
+                       runner, Progress(stream))
+    out.write(margins_table(result, result.margins(0)) + '\n')
+    diverged = result.diverged_while_commanding()
+    out.write(f'{sum(len(crane["cells"]) for crane in result.cranes)} runs in '
+              f'{result.wall_time:.0f} s; {len(diverged)} diverged\n')
+    if arguments.json is not None:
+        write_sweep_json(result, arguments.json)
+    if arguments.markdown is not None:
+        command = ' '.join(['crane-adaptive margins', *sys.argv[2:]]) \
+            if sys.argv[1:2] == ['margins'] else 'crane-adaptive margins'
+        write_report(result, arguments.markdown, arguments.plots, command)
+    return result
+
+
+COMMANDS = {'evaluate': run_evaluate, 'tune': run_tune, 'payload-report': run_payload_report,
+            'margins': run_margins}

@@ -27,7 +27,7 @@ def _on_level(result) -> np.ndarray:
     return np.abs(result['x1d'] - result['square_wave']) <= tolerance
 
 
-def _last_residual_swing(cycles: list):
+def last_residual_swing(cycles: list):
     """Return the larger residual swing of the last cycle with both hold phases, else None."""
     residual = [max(row['positive']['residual_swing_deg'], row['negative']['residual_swing_deg'])
                 for row in cycles if row['positive'] and row['negative']]
@@ -63,8 +63,13 @@ def final_true_theta(result) -> np.ndarray:
     return true_theta_at(result['t'][-1:], result.config)[0]
 
 
-def hold_phase_cycles(result) -> list:
-    """Per square-wave cycle and polarity: the hold-phase errors (see the module docstring)."""
+def hold_phase_cycles(result, swing=None) -> list:
+    """
+    Per square-wave cycle and polarity: the hold-phase errors (see the module docstring).
+
+    ``swing`` is the swing angle per sample [rad] (default: x3, the rope at the trolley; the
+    payload's, ``result.payload_swing``, where the plant has a hook or a heavy cable).
+    """
     t = result['t']
     level = result['square_wave']
     period = result.config.reference.period
@@ -72,7 +77,7 @@ def hold_phase_cycles(result) -> list:
     cycle = np.floor((t - t[0]) / period + 1e-9).astype(int)
     tracking_error = np.abs(result['q1'] - result['x1_ref'])
     setpoint_error = np.abs(result['q1'] - result['x1d'])
-    swing = np.abs(result['q2'])
+    swing = np.abs(result['q2'] if swing is None else swing)
     cycles = []
     for index in range(int(cycle[-1]) + 1):
         row = {'cycle': index + 1, 'start_time': float(t[0] + index * period)}
@@ -110,7 +115,7 @@ def run_metrics(result) -> dict:
     error = result['q1'] - result['x1d']
     return {
         'max_swing_deg': float(np.degrees(np.abs(result['q2']).max())),
-        'residual_swing_deg': _last_residual_swing(hold_phase_cycles(result)),
+        'residual_swing_deg': last_residual_swing(hold_phase_cycles(result)),
         'max_force': float(np.abs(force).max()),
         'force_l2': float(math.sqrt(np.sum(force * force) * dt)),
         'trolley_error_l2': float(math.sqrt(np.sum(error * error) * dt)),

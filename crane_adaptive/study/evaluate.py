@@ -188,22 +188,22 @@ class Runner:
             return f'process pool of {self.workers}'
         return f'dask ({self._client.scheduler.address})'
 
-    def run(self, tasks: Sequence[RunTask],
-            progress: Callable[[int, int], object] | None = None) -> list:
-        """Run ``tasks``; return their results in the same order."""
+    def run(self, tasks: Sequence, progress: Callable[[int, int], object] | None = None,
+            function: Callable = run_task) -> list:
+        """Run ``function(task)`` (a module-level function) for ``tasks``; results in order."""
         results: list = [None] * len(tasks)
         if progress is not None:
             progress(0, len(tasks))
         if self.backend == 'serial':  # (index, result) pairs, each run as it is asked for
-            completed = ((index, run_task(task)) for index, task in enumerate(tasks))
+            completed = ((index, function(task)) for index, task in enumerate(tasks))
         else:
             if self.backend == 'pool':
-                submitted = [self._pool.submit(run_task, task) for task in tasks]
+                submitted = [self._pool.submit(function, task) for task in tasks]
                 finished = as_completed(submitted)
             else:
                 from distributed import as_completed as dask_as_completed
 
-                submitted = self._client.map(run_task, list(tasks), pure=False)
+                submitted = self._client.map(function, list(tasks), pure=False)
                 finished = dask_as_completed(submitted)
             futures = {future: index for index, future in enumerate(submitted)}
             completed = ((futures[future], future.result()) for future in finished)
