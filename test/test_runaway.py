@@ -11,7 +11,7 @@ import math
 
 from crane_adaptive.core.config import CraneConfig, SafetyParameters
 from crane_adaptive.core.controllers import make_loop
-from crane_adaptive.core.loop import RUNAWAY, RUNNING, RunawayDetector, STALE
+from crane_adaptive.core.loop import RUNAWAY, RunawayDetector, RUNNING, STALE
 from crane_adaptive.core.units import NANOSECONDS
 import pytest
 
@@ -27,7 +27,7 @@ def swing_trace(envelope, seconds: float):
 
 
 def first_runaway(detector: RunawayDetector, trace) -> tuple:
-    """Return (the time [s] at which ``detector`` calls ``trace`` a runaway, why), or (None, '')."""
+    """Return (the time [s] when ``detector`` calls ``trace`` a runaway, why), or (None, '')."""
     for stamp, swing in trace:
         why = detector.update(stamp, swing)
         if why:

@@ -261,7 +261,7 @@ class SafetyParameters(_Section):
                                         'many pendulum periods in a row whose peak |q2| grows '
                                         'latch the safe command; 0: off (an integer)')
     runaway_growth: float = _param(1.15, Bound(low=1.0, low_inclusive=False),
-                                   doc='the factor by which each period\'s peak |q2| must '
+                                   doc="the factor by which each period's peak |q2| must "
                                        'exceed the one before to count as growing')
     runaway_swing: float = _param(0.14, POSITIVE,
                                   doc='the peak |q2| [rad] the last growing period must reach '
