@@ -9,9 +9,10 @@ from dataclasses import replace
 from .baselines import EnergyController, LqrController
 from .config import CraneConfig
 from .control import AdaptiveController, CraneController, IdealController
+from .industrial import ShapedPidController, SlidingModeController
 from .loop import ControlLoop
 
-CONTROLLER_KINDS = ('adaptive', 'oracle', 'frozen', 'lqr', 'energy')
+CONTROLLER_KINDS = ('adaptive', 'oracle', 'frozen', 'lqr', 'energy', 'zv', 'zvd', 'smc')
 CONTROLLER_ALIASES = {'ideal': 'oracle'}  # the name before the baselines came
 
 
@@ -20,7 +21,8 @@ def make_controller(kind: str, config: CraneConfig) -> CraneController:
     Build the controller named ``kind`` (one of CONTROLLER_KINDS) for ``config``.
 
     adaptive: (3.31)-(3.32); oracle: (3.23) with the true theta; frozen: (3.23) with
-    theta_hat(t0); lqr and energy: the baselines of :mod:`.baselines`.
+    theta_hat(t0); lqr and energy: the baselines of :mod:`.baselines`; zv, zvd (input shaping
+    around a trolley PID loop) and smc (sliding mode): the industrial ones of :mod:`.industrial`.
     """
     kind = CONTROLLER_ALIASES.get(kind, kind)
     crane, controller, safety = config.crane, config.controller, config.safety
@@ -34,6 +36,10 @@ def make_controller(kind: str, config: CraneConfig) -> CraneController:
         return LqrController(crane, controller, safety)
     if kind == 'energy':
         return EnergyController(crane, controller, safety)
+    if kind in ('zv', 'zvd'):
+        return ShapedPidController(crane, controller, safety, kind)
+    if kind == 'smc':
+        return SlidingModeController(crane, controller, safety)
     raise ValueError(f'controller kind {kind!r} is not one of {list(CONTROLLER_KINDS)}')
 
 
