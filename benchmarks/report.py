@@ -113,7 +113,7 @@ def findings(compare: dict) -> str:
                      f' of {len(ratios)} scenarios; the ratio adaptive / oracle is {low:.2f} to'
                      f' {high:.2f}.' + (f' Outside: {", ".join(outside)}.' if outside else ''))
     reference = settled(runs.get((REJECTION_SCENARIO, 'adaptive')))
-    for rival in ('frozen', 'lqr', 'energy'):
+    for rival in ('frozen', 'lqr', 'energy', 'zv', 'zvd', 'smc'):
         other = runs.get((REJECTION_SCENARIO, rival))
         if reference and settled(other):
             verdict = 'beats' if reference < settled(other) else 'does not beat'

@@ -2,7 +2,7 @@
 Start the simulated crane: plant, reference and controller, optionally recorded.
 
     ros2 launch crane_adaptive crane_sim.launch.py [params_file:=FILE] [duration:=S]
-        [controller_kind:=adaptive|oracle|frozen|lqr|energy] [clock:=lockstep|wall]
+        [controller_kind:=adaptive|oracle|frozen|lqr|energy|zv|zvd|smc] [clock:=lockstep|wall]
         [namespace:=NS] [record:=PATH.mcap]
 
 ``clock:=lockstep`` (the default): the nodes run on simulated time, the plant publishes /clock
@@ -88,7 +88,7 @@ def generate_launch_description():
             description="simulated seconds (simulation.duration); '' keeps the params file's"),
         DeclareLaunchArgument(
             'controller_kind', default_value='adaptive',
-            description='adaptive, or a baseline: oracle, frozen, lqr, energy'),
+            description='adaptive, or a baseline: oracle, frozen, lqr, energy, zv, zvd, smc'),
         DeclareLaunchArgument(
             'clock', default_value='lockstep', choices=list(CLOCKS),
             description='lockstep: simulated time, deterministic; wall: the system clock'),

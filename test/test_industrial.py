@@ -88,7 +88,7 @@ def test_shaped_step_leaves_no_residual_swing_of_an_undamped_pendulum():
     unshaped = pendulum_residual(((1.0,), (0.0,)), OMEGA)
     assert unshaped > 0.99  # the pendulum swings about the step with amplitude 1
     # At the design frequency: the impulse at T_d / 2 = 1.0035 s falls between samples, and
-    # the shaper's interpolation honours it (rounded to 1.00 s the ZV residual would be 0.6 %).
+    # the shaper's interpolation honours it (rounded to 1.00 s the ZV residual would be 0.5 %).
     assert pendulum_residual(zv_impulses(OMEGA), OMEGA) < 2e-3
     assert pendulum_residual(zvd_impulses(OMEGA), OMEGA) < 2e-3
     # 1 % off the frequency, ZV leaves ~ pi / 2 %, ZVD its square.

@@ -82,7 +82,8 @@ def controller_parameters() -> list:
         NodeParameter('controller_kind', 'adaptive',
                       f'Control law: one of {", ".join(CONTROLLER_KINDS)} (oracle: (3.23) '
                       f'with the true masses of crane.*; frozen: (3.23) with theta_hat(t0); '
-                      f'lqr, energy: the baselines).',
+                      f'lqr, energy: the baselines; zv, zvd: input shaping around a PID; '
+                      f'smc: sliding mode).',
                       lambda kind: None if kind in CONTROLLER_KINDS
                       else f'must be one of {list(CONTROLLER_KINDS)}'),
         NodeParameter('reference_sync', False,
