@@ -211,7 +211,7 @@ def test_new_laws_stay_bounded_on_the_paper_scenario(paper_runs, kind):
     metrics = run_metrics(run)
     assert np.all(np.isfinite(run.log))
     assert np.all(run['mode'] == 0.0)  # never a swing fault, never a safe command
-    # measured: max swing 22.2 (zv), 9.7 (zvd), 10.4 (smc) deg; swing_limit is 57 deg
+    # measured: max swing 19.0 (zv), 9.7 (zvd), 10.4 (smc) deg; swing_limit is 57 deg
     assert metrics['max_swing_deg'] < 25.0
     assert metrics['max_force'] <= CraneConfig().safety.max_effort
     assert np.abs(run['q1']).max() < 11.0
