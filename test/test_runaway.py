@@ -98,3 +98,17 @@ def test_the_loop_latches_the_safe_command_until_resumed():
     loop.on_reference(0.0)
     loop.on_measurement(last + 11 * NANOSECONDS, (0.0, 0.0, 0.0, 0.0))
     assert loop.mode == RUNNING
+
+
+def test_a_move_from_rest_is_not_a_runaway_though_its_swing_grows_from_nothing():
+    """SMC on the paper's crane: 0.1, 0.2, 0.2, then 9.9 deg in four periods: a move (D22)."""
+    from crane_adaptive.core.loop import RUNAWAY_ONSET
+
+    safety = SafetyParameters()
+    peaks = (0.1, 0.2, 0.23, 9.9, 9.9)  # deg, one per period
+    trace = swing_trace(lambda t: math.radians(peaks[min(int(t / PERIOD), 4)]), 10.0)
+    assert first_runaway(RunawayDetector(safety, PERIOD), trace) == (None, '')
+    above_onset = [max(peak, 1.2 * math.degrees(RUNAWAY_ONSET * safety.runaway_swing))
+                   * 1.3 ** index for index, peak in enumerate(peaks[:4])]
+    trace = swing_trace(lambda t: math.radians(above_onset[min(int(t / PERIOD), 3)]), 8.5)
+    assert first_runaway(RunawayDetector(safety, PERIOD), trace)[0] is not None

@@ -61,6 +61,9 @@ class InvalidMeasurement(ValueError):
 FAULT_CLEAR_FRACTION = 0.9  # hysteresis: a swing fault clears below 0.9 swing_limit
 RUNNING, FAULT, STALE, IDLE, STOPPING = 'running', 'fault', 'stale', 'idle', 'stopping'
 RUNAWAY = 'runaway'
+# A growing window counts only from a swing of this fraction of safety.runaway_swing on:
+# a move from rest (0.1 deg, 0.2 deg, then 10 deg) is not a runaway (D22)
+RUNAWAY_ONSET = 0.25
 # A braking stop ends once the brake is in its last step (|v| <= deceleration * period, where
 # the brake's force is below m a), or after this long at the latest; then the force is zero.
 BRAKE_STOP_LIMIT = 10.0  # s
@@ -101,10 +104,12 @@ class RunawayDetector:
     Sees a loop that is losing the crane: a swing envelope that keeps growing (D22).
 
     Time is cut into windows of one pendulum period; a window's peak |q2| counts as growing
-    when it is ``growth`` times the previous window's or more. ``periods`` growing windows in a
-    row, the last one's peak at ``swing`` or more, are a runaway. A bounded move swings up
-    within one period and then decays; a loop that has lost the crane (a drive lag beyond its
-    margin) grows by 1.2-1.6 per period until the swing limit.
+    when it is ``growth`` times the previous window's or more, and the previous one was at
+    RUNAWAY_ONSET x ``swing`` or more. ``periods`` growing windows in a row, the last one's peak
+    at ``swing`` or more, are a runaway. A move swings up from rest within a period or two and
+    then decays (from a crane at rest, its first windows are below the onset); a loop that has
+    lost the crane (a drive lag beyond its margin) grows by 1.2-2.3 per period from a swing
+    already there until the swing limit.
     """
 
     def __init__(self, safety: SafetyParameters, swing_period: float) -> None:
@@ -131,7 +136,8 @@ class RunawayDetector:
             self.window_end = stamp + self.window
         elif stamp >= end:
             previous = self.peaks[-1] if self.peaks else math.inf
-            self.growing = self.growing + 1 if self.peak >= self.growth * previous else 0
+            self.growing = self.growing + 1 if self.peak >= self.growth * previous \
+                and previous >= RUNAWAY_ONSET * self.swing else 0
             self.peaks = (self.peaks + [self.peak])[-(self.periods + 1):]
             self.peak = 0.0
             self.window_end = end + self.window * (1 + (stamp - end) // self.window)
