@@ -61,7 +61,7 @@
       position_limit: 1000.0
       velocity_limit: 100.0
       restart_jump: 1.0
-      # the runaway detector (D22): armed, it never fires on the paper's run
+      # the runaway detector (D23): armed, it never fires on the paper's run
       runaway_periods: 3.0
       runaway_growth: 1.15
       runaway_swing: 0.14

@@ -3,7 +3,7 @@ The margins sweep (study/margins.py) and the runaway detector on the runaways it
 
 The margin of a law on an axis, from the cells it holds; a small sweep end to end (its JSON
 and Markdown); the measured runaway of a drive lag beyond the law's margin, stopped by the
-supervisor with the reason (D22), where without the detector the same run loses the crane;
+supervisor with the reason (D23), where without the detector the same run loses the crane;
 and the detector silent on bounded runs of the sweep and the family.
 """
 

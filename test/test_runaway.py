@@ -1,5 +1,5 @@
 """
-The runaway detector (core/loop.py, RunawayDetector; docs/derivation.md D22) in the library.
+The runaway detector (core/loop.py, RunawayDetector; docs/derivation.md D23) in the library.
 
 A swing envelope that grows period after period latches the safe command, with the reason;
 a move's swing, which rises within one period and decays, does not. The detector on the
@@ -101,7 +101,7 @@ def test_the_loop_latches_the_safe_command_until_resumed():
 
 
 def test_a_move_from_rest_is_not_a_runaway_though_its_swing_grows_from_nothing():
-    """SMC on the paper's crane: 0.1, 0.2, 0.2, then 9.9 deg in four periods: a move (D22)."""
+    """SMC on the paper's crane: 0.1, 0.2, 0.2, then 9.9 deg in four periods: a move (D23)."""
     from crane_adaptive.core.loop import RUNAWAY_ONSET
 
     safety = SafetyParameters()

@@ -177,3 +177,31 @@ def test_the_status_and_the_log_say_when_the_fallback_holds_and_when_adaptation_
         sample(paper, step, q2=0.3)
     assert dict(paper.report())['safeguard'] == 'adapting'
     assert dict(paper.report())['handovers'] == '0'
+
+
+def test_a_runaway_is_an_error_with_its_reason_in_the_log_until_resumed():
+    import math
+
+    from crane_adaptive.core.loop import RUNAWAY
+
+    events = []
+    watch = supervisor(log=events)
+    period = watch.loop.runaway.window / 1e9  # the pendulum period of the model
+    step = 0
+    while watch.loop.mode != RUNAWAY and step < 6000:  # a swing growing 1.4x per period
+        t = step * PERIOD / 1e9
+        swing = min(1.0, 0.02 * 1.4 ** (t / period)) * math.sin(2.0 * math.pi * t / period)
+        watch.on_reference(0.0)
+        sample(watch, step, q2=swing)
+        step += 1
+    assert watch.loop.mode == RUNAWAY
+    level, message = watch.status(step * PERIOD)
+    assert level == ERROR and 'runaway: the peak swing grew' in message
+    assert 'deactivated and activated again' in message
+    assert events[-1][0] == 'safe_command' and 'runaway' in events[-1][1]
+    assert sample(watch, step + 1).force == 0.0 and watch.loop.mode == RUNAWAY
+    watch.begin_stop('deactivate')
+    watch.resume()
+    watch.on_reference(0.0)
+    sample(watch, step + 2)
+    assert watch.loop.mode == RUNNING and watch.status((step + 2) * PERIOD)[0] != ERROR

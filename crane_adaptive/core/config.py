@@ -257,7 +257,7 @@ class SafetyParameters(_Section):
                                  doc='a stamp this many s older than the last restarts the '
                                      'controller; a smaller step back is dropped')
     runaway_periods: float = _param(3.0, NON_NEGATIVE,
-                                    doc='the runaway detector (docs/derivation.md, D22): this '
+                                    doc='the runaway detector (docs/derivation.md, D23): this '
                                         'many pendulum periods in a row whose peak |q2| grows '
                                         'latch the safe command; 0: off (an integer)')
     runaway_growth: float = _param(1.15, Bound(low=1.0, low_inclusive=False),

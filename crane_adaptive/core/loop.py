@@ -32,7 +32,7 @@ brake that decelerates the trolley to rest) and reports why in :attr:`mode`:
   controller restarts from theta_hat(t0) and the safe command goes out for that sample;
 - ``runaway``: the law is losing the crane: the peak |q2| of ``safety.runaway_periods``
   pendulum periods in a row grew, each by ``runaway_growth`` or more, to ``runaway_swing`` or
-  more (:class:`RunawayDetector`, docs/derivation.md D22). The safe command is latched: only
+  more (:class:`RunawayDetector`, docs/derivation.md D23). The safe command is latched: only
   :meth:`resume` (a lifecycle deactivate and activate: the operator) commands again;
 - ``stopping``: the controller was told to stop (:meth:`begin_stop`: a signal, a lifecycle
   deactivate); every sample gets the safe command until :meth:`stopped`, and :meth:`resume`
@@ -62,7 +62,7 @@ FAULT_CLEAR_FRACTION = 0.9  # hysteresis: a swing fault clears below 0.9 swing_l
 RUNNING, FAULT, STALE, IDLE, STOPPING = 'running', 'fault', 'stale', 'idle', 'stopping'
 RUNAWAY = 'runaway'
 # A growing window counts only from a swing of this fraction of safety.runaway_swing on:
-# a move from rest (0.1 deg, 0.2 deg, then 10 deg) is not a runaway (D22)
+# a move from rest (0.1 deg, 0.2 deg, then 10 deg) is not a runaway (D23)
 RUNAWAY_ONSET = 0.25
 # A braking stop ends once the brake is in its last step (|v| <= deceleration * period, where
 # the brake's force is below m a), or after this long at the latest; then the force is zero.
@@ -101,7 +101,7 @@ class SafeCommand:
 
 class RunawayDetector:
     """
-    Sees a loop that is losing the crane: a swing envelope that keeps growing (D22).
+    Sees a loop that is losing the crane: a swing envelope that keeps growing (D23).
 
     Time is cut into windows of one pendulum period; a window's peak |q2| counts as growing
     when it is ``growth`` times the previous window's or more, and the previous one was at

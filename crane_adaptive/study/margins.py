@@ -9,7 +9,7 @@ it, so that the same sweep means the same on every crane of the family. Every la
 :data:`LAWS` runs every cell on the paper's crane and on cranes of the family.
 
 A run's *outcome* is ``bounded`` (it ran to the end), ``stopped`` (the supervisor's runaway
-detector latched the safe command, D22) or ``diverged`` (the plant left its domain; the
+detector latched the safe command, D23) or ``diverged`` (the plant left its domain; the
 mode at that time says whether the controller was commanding). A law *holds* a cell when the
 run is bounded and the payload's max swing stays below :data:`SWING_MARGIN` (or below the
 initial sway, on that axis: the law must not swing the load more than it found it). Its
@@ -393,7 +393,7 @@ def write_report(sweep_result: Sweep, path, plots=None, command: str = '') -> No
         f'axis: less than the initial sway, if that is larger). Its *margin* is the largest '
         f'departure up to which it holds every cell; "fails": it does not hold even on (2.1). '
         f'{runs} runs in {sweep_result.wall_time:.0f} s ({sweep_result.backend}); '
-        f'{len(diverged)} diverged, {stopped} stopped by the runaway detector (D22).', '',
+        f'{len(diverged)} diverged, {stopped} stopped by the runaway detector (D23).', '',
         "## Margins on the paper's crane", '',
         margins_table(sweep_result, sweep_result.margins(0)), '']
     if families:
