@@ -87,3 +87,21 @@
       # more payload changes (lift, set down): parallel lists, factor 1 = none
       payload_step_times: [0.0]
       payload_step_factors: [1.0]
+    plant:
+      # The simulated crane's structure beyond (2.1) (docs/derivation.md, D20; simulator and
+      # plant node only; the controller's model stays (2.1)); all off: the paper's crane.
+      cable_length: 0.0  # 0: crane.cable_length
+      cable_mass: 0.0
+      cable_links: 1
+      hook_mass: 0.0  # 0: no hook
+      rigging_length: 0.0
+      drive_time_constant: 0.0
+      drive_rate_limit: 0.0
+      viscous_friction: 0.0
+      coulomb_friction: 0.0
+      static_friction: 0.0  # 0: coulomb_friction
+      stick_velocity: 0.001
+      wind_mean: 0.0
+      wind_gust_std: 0.0
+      wind_gust_time_constant: 2.0
+      wind_seed: 0

@@ -51,6 +51,8 @@ NON_NEGATIVE = Bound(low=0.0)
 FINITE = Bound()
 
 
+# plant.cable_links at most: beyond, a run gets slow (benchmarks/bench_plant_structure.py)
+MAX_CABLE_LINKS = 100.0
 ANY_LENGTH = -1  # a list of one number or more (ROS 2 params files cannot type an empty one)
 
 
@@ -393,6 +395,78 @@ class FaultParameters(_Section):
 
 
 @dataclass(frozen=True)
+class PlantParameters(_Section):
+    """
+    The plant's structure beyond (2.1) (docs/derivation.md, D20); the defaults are (2.1).
+
+    The controller's model stays (2.1) with crane.cable_length; these change only the simulated
+    crane (the library simulator and the plant node): its rope, a heavy cable of lumped links,
+    a hook and rigging, a lagging and rate-limited drive, trolley friction with stick-slip and
+    wind on the payload. With every part off the plant is :class:`CranePlant`, unchanged.
+    """
+
+    cable_length: float = _param(0.0, Bound(low=0.0, high=1.0e3),
+                                 doc='rope from trolley to hook (or payload) [m]; 0: '
+                                     'crane.cable_length')
+    cable_mass: float = _param(0.0, Bound(low=0.0, high=1.0e5),
+                               doc='mass of the rope [kg], lumped at the ends of its links; '
+                                   '0: massless')
+    cable_links: float = _param(1.0, Bound(low=1.0, high=MAX_CABLE_LINKS),
+                                doc='number of rigid links of a heavy rope (an integer; '
+                                    'HoistingToolbox uses 19); matters with cable_mass > 0')
+    hook_mass: float = _param(0.0, Bound(low=0.0, high=1.0e5),
+                              doc="hook at the rope's end [kg]; 0: no hook")
+    rigging_length: float = _param(0.0, Bound(low=0.0, high=1.0e3),
+                                   doc='rigging from hook to payload [m] (a double pendulum); '
+                                       '0: the payload is lumped with the hook')
+    drive_time_constant: float = _param(0.0, Bound(low=0.0, high=1.0e2),
+                                        doc='first-order lag of the drive force behind the '
+                                            'command [s]; 0: none')
+    drive_rate_limit: float = _param(0.0, NON_NEGATIVE,
+                                     doc='largest |d force/dt| of the drive [N/s]; 0: none')
+    viscous_friction: float = _param(0.0, NON_NEGATIVE,
+                                     doc='trolley viscous friction [N s/m]')
+    coulomb_friction: float = _param(0.0, NON_NEGATIVE,
+                                     doc='trolley kinetic (Coulomb) friction [N]')
+    static_friction: float = _param(0.0, NON_NEGATIVE,
+                                    doc='largest friction force holding a stuck trolley [N]; '
+                                        '0: coulomb_friction')
+    stick_velocity: float = _param(1.0e-3, Bound(low=0.0, high=1.0, low_inclusive=False),
+                                   doc='|dq1| [m/s] below which the trolley sticks (Karnopp)')
+    wind_mean: float = _param(0.0, Bound(low=-1.0e6, high=1.0e6),
+                              doc='mean horizontal wind force on the payload [N]')
+    wind_gust_std: float = _param(0.0, Bound(low=0.0, high=1.0e6),
+                                  doc='stationary std of the gusts [N] (low-pass filtered '
+                                      'white noise); 0: no gusts')
+    wind_gust_time_constant: float = _param(2.0, Bound(low=0.0, high=1.0e4,
+                                                       low_inclusive=False),
+                                            doc='correlation time of the gusts [s]')
+    wind_seed: float = _param(0.0, Bound(low=0.0, high=2.0 ** 53),
+                              doc='gust generator seed (an integer)')
+
+    def _check_relations(self):
+        for name in ('cable_links', 'wind_seed'):
+            value = getattr(self, name)
+            if value != int(value):
+                raise ConfigError(f'plant.{name} = {value!r} must be an integer')
+        if 0.0 < self.static_friction < self.coulomb_friction:
+            raise ConfigError(f'plant.static_friction = {self.static_friction!r} must be 0 '
+                              f'(equal to coulomb_friction) or at least plant.coulomb_friction '
+                              f'= {self.coulomb_friction!r}: a stuck trolley holds at least '
+                              f'the kinetic friction')
+
+    @property
+    def links(self) -> int:
+        """Return cable_links as an int."""
+        return int(self.cable_links)
+
+    @property
+    def breakaway_friction(self) -> float:
+        """Return the static friction in force: static_friction, or coulomb_friction if 0."""
+        return self.static_friction if self.static_friction > 0.0 else self.coulomb_friction
+
+
+@dataclass(frozen=True)
 class CraneConfig:
     """The whole configuration; each section is validated on construction."""
 
@@ -404,6 +478,7 @@ class CraneConfig:
     safety: SafetyParameters = field(default_factory=SafetyParameters)
     adaptation: AdaptationParameters = field(default_factory=AdaptationParameters)
     faults: FaultParameters = field(default_factory=FaultParameters)
+    plant: PlantParameters = field(default_factory=PlantParameters)
 
     def __post_init__(self):
         adaptation, safety = self.adaptation, self.safety
