@@ -134,6 +134,11 @@ class CranePlant:
         self.filtered_disturbance = w
         return self.state
 
+    @property
+    def payload_angle(self) -> float:
+        """Return the payload's swing [rad]: q2, a point mass on a rigid rope."""
+        return self.state[2]
+
 
 def _rates(q2: float, dq2: float, push: float, trolley_mass: float, payload_mass: float,
            total_mass: float, length: float, gravity: float) -> tuple[float, float]:

@@ -3,7 +3,9 @@ The simulated crane on the sample grid, with its faults: what the simulator and 
 
 It imports no control law, so the plant node does not load them. Plain Python: it defines a
 RuntimeError subclass (which mypyc does not compile), and its work per sample is small beside
-the integrator it calls (:class:`CranePlant`, compiled).
+the integrator it calls: :class:`CranePlant` (compiled), the crane (2.1), or, when
+``config.plant`` asks for more than (2.1) (a heavy rope, a hook, a lagging drive, friction,
+wind), :class:`StructuredPlant` (core/rigging.py, docs/derivation.md D20).
 """
 
 from collections import deque
@@ -13,6 +15,7 @@ import random
 
 from .config import CraneConfig, FaultParameters
 from .model import CranePlant, Disturbance
+from .rigging import is_paper_model, paper_crane, StructuredPlant
 from .transforms import State
 from .units import satisfies_assumption_1
 
@@ -32,6 +35,11 @@ class PlantSimulator:
     at t_k: the state with ``faults.noise_std`` white noise on q1 and q2, or None during a
     dropout. The payload mass changes of ``FaultParameters.payload_steps`` take effect from the
     first sample at or after their time.
+
+    The plant is ``config.plant``'s (:meth:`_plant_for`): with every part off,
+    :class:`CranePlant` exactly as before (the paper's runs are bit-identical), else a
+    :class:`StructuredPlant`, whose ``state`` (and so ``measurement()``) is the rope's angle at
+    the trolley; :attr:`payload_angle` is the payload's.
     """
 
     def __init__(self, config: CraneConfig, rate: float) -> None:
@@ -41,13 +49,41 @@ class PlantSimulator:
         self.initial_time: float = config.controller.initial_time
         self.step_index: int = 0
         self.disturbance = Disturbance(config.disturbance, self.initial_time)
-        self.plant = CranePlant(config.crane, self.disturbance, config.simulation.initial_state,
-                                config.simulation.plant_max_step,
-                                config.controller.filter_gain, self.initial_time)
+        self.plant: CranePlant | StructuredPlant = self._plant_for(
+            config, config.simulation.initial_state, self.initial_time, None)
         self.applied_force: float = 0.0
         self.noise = random.Random(int(config.faults.noise_seed))
         self._commands: deque[float] = deque()
         self._set_faults(config.faults)
+
+    def _plant_for(self, config: CraneConfig, state: State, time: float,
+                   current: CranePlant | StructuredPlant | None) -> CranePlant | StructuredPlant:
+        """
+        Return the plant of ``config`` at ``state``, ``current`` retuned if of the right kind.
+
+        (2.1) (:func:`is_paper_model`) is :class:`CranePlant` with the plant's rope as its
+        cable (``config.crane`` itself when the rope is crane.cable_length). A new plant takes
+        over ``current``'s filtered disturbance w.
+        """
+        simulation = config.simulation
+        if is_paper_model(config.plant):
+            crane = paper_crane(config.crane, config.plant)
+            if isinstance(current, CranePlant):
+                current.crane = crane
+                return current
+            plant: CranePlant | StructuredPlant = CranePlant(
+                crane, self.disturbance, state, simulation.plant_max_step,
+                config.controller.filter_gain, time)
+        else:
+            if isinstance(current, StructuredPlant):
+                current.retune(config.crane, config.plant)
+                return current
+            plant = StructuredPlant(config.crane, config.plant, self.disturbance, state,
+                                    simulation.plant_max_step, config.controller.filter_gain,
+                                    time)
+        if current is not None:
+            plant.filtered_disturbance = current.filtered_disturbance
+        return plant
 
     def _set_faults(self, faults: FaultParameters) -> None:
         self.faults = faults
@@ -80,6 +116,11 @@ class PlantSimulator:
     def state(self) -> State:
         """Return the true state x(t_k)."""
         return self.plant.state
+
+    @property
+    def payload_angle(self) -> float:
+        """Return the payload's swing at t_k: the trolley-payload line's angle (q2 on (2.1))."""
+        return self.plant.payload_angle
 
     def disturbance_now(self) -> float:
         """tau_d(t_k) (4.34)."""
@@ -121,15 +162,22 @@ class PlantSimulator:
         except (ValueError, OverflowError) as error:  # math domain error on inf/nan
             raise SimulationDiverged(f'the plant diverged during [{t:.3f}, {t + period:.3f}] s '
                                      f'({error})') from error
-        self.applied_force = applied
+        self.applied_force = applied if isinstance(self.plant, CranePlant) \
+            else self.plant.applied_force
         self.step_index += 1
         if not satisfies_assumption_1(x[2]):
             raise SimulationDiverged(f'the payload swung past +-90 deg at t = {t + period:.3f} s')
         return x
 
     def retune(self, config: CraneConfig) -> None:
-        """Take new crane, disturbance and fault parameters from the next step (same state)."""
+        """
+        Take new crane, disturbance, fault and plant parameters from the next step.
+
+        From the same state: a plant of another kind (or with other links) starts from the
+        trolley's state and the rope's angle and rate at the trolley, every link at that angle
+        (:meth:`StructuredPlant.retune`).
+        """
         self.disturbance = Disturbance(config.disturbance, self.initial_time)
-        self.plant.crane = config.crane
+        self.plant = self._plant_for(config, self.plant.state, self.time, self.plant)
         self.plant.disturbance = self.disturbance
         self._set_faults(config.faults)

@@ -8,7 +8,10 @@ figures are made. q1..dq2 are the true state; 'force' is the command sent, 'appl
 the drive applied over the step that follows (delay, saturation), 'mode' the loop's mode
 (:data:`MODE_CODES`: 0 running, 1 swing fault, 2 stale input, 3 idle, 4 stopping),
 'safeguard' what the adaptive law's safeguards did (:data:`SAFEGUARD_CODES`: 0 adapting,
-1 gated, 2 untrusted, 3 fallback).
+1 gated, 2 untrusted, 3 fallback). Beside the log, ``payload_swing`` holds the payload's
+swing per sample (the angle of the trolley-payload line, :attr:`PlantSimulator.payload_angle`):
+q2 itself on the crane (2.1), the payload's own angle on a plant with a hook or a heavy rope
+(``config.plant``, where q2 is the rope's angle at the trolley, what the sensor measures).
 """
 
 from array import array
@@ -34,11 +37,20 @@ LOG_COLUMNS = ('t', 'q1', 'dq1', 'q2', 'dq2', 'x1d', 'square_wave', 'force', 'M_
 
 @dataclass
 class SimulationResult:
-    """The per-sample log of a run, one column per name in LOG_COLUMNS."""
+    """
+    The per-sample log of a run, one column per name in LOG_COLUMNS, and the payload's swing.
+
+    ``payload_swing`` (one per sample) defaults to the q2 column, which it is on (2.1).
+    """
 
     log: np.ndarray
     config: CraneConfig
     wall_time: float
+    payload_swing: np.ndarray | None = None
+
+    def __post_init__(self) -> None:
+        if self.payload_swing is None:
+            self.payload_swing = self.log[:, LOG_COLUMNS.index('q2')].copy()
 
     def __getitem__(self, column: str) -> np.ndarray:
         return self.log[:, LOG_COLUMNS.index(column)]
@@ -75,6 +87,7 @@ def simulate(config: CraneConfig, duration: float | None = None, rate: float | N
                                  config.simulation.initial_state[0])
 
     log = array('d')
+    swing = array('d')
     progress_every = max(1, steps // 100)
     started = wallclock.perf_counter()
     x1d = setpoint.value
@@ -111,6 +124,7 @@ def simulate(config: CraneConfig, duration: float | None = None, rate: float | N
         log.append(0.0)  # applied_force, known once the step is taken
         log.append(MODE_CODES[loop.mode])
         log.append(safeguard)
+        swing.append(simulator.payload_angle)
         if progress is not None and step % progress_every == 0:
             progress(step / steps)
         simulator.advance(force)
@@ -120,4 +134,5 @@ def simulate(config: CraneConfig, duration: float | None = None, rate: float | N
     if progress is not None:
         progress(1.0)
     table = np.frombuffer(log, dtype=np.float64).reshape(steps, len(LOG_COLUMNS))
-    return SimulationResult(log=table, config=config, wall_time=wall_time)
+    return SimulationResult(log=table, config=config, wall_time=wall_time,
+                            payload_swing=np.frombuffer(swing, dtype=np.float64).copy())

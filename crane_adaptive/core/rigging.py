@@ -1,0 +1,463 @@
+"""
+The crane beyond (2.1): heavy rope, hook and rigging, lagging drive, friction, wind (D20).
+
+A heavy rope of lumped links, a hook and rigging, a lagging and rate-limited drive, trolley
+friction with stick-slip and wind on the payload (docs/derivation.md, D20). The plant's
+structure is ``config.plant`` (:class:`PlantParameters`); the controller's model stays (2.1).
+:class:`StructuredPlant` has the interface :class:`PlantSimulator` uses of :class:`CranePlant`
+(``state``, ``step(force, dt)``, ``time``, ``crane``, ``disturbance``,
+``filtered_disturbance``), so the simulator and the plant node run it unchanged. With every
+part off (:func:`is_paper_model`) the simulator keeps :class:`CranePlant` instead.
+
+The mechanics: a trolley (q1) carrying a chain of n rigid massless links of absolute angles
+phi_i from the vertical, with point masses at their lower ends (:class:`Chain`):
+
+    M(phi) [q1'', phi''] = Q - c(phi, phi') - G(phi)
+
+with M_00 = M_total, M_0j = mu_j l_j cos phi_j, M_jk = mu_max(j,k) l_j l_k cos(phi_j - phi_k),
+c_0 = -sum_j mu_j l_j sin phi_j phi_j'^2, c_j = sum_k mu_max(j,k) l_j l_k sin(phi_j - phi_k)
+phi_k'^2, G_j = g mu_j l_j sin phi_j and mu_j the mass at or below node j. The n + 1 equations
+are solved per RK4 stage (numpy, a dense solve: a few tens of microseconds for 20 links;
+benchmarks/bench_plant_structure.py). Plain Python, not compiled by mypyc.
+"""
+
+from dataclasses import dataclass, replace
+import math
+from typing import Sequence
+
+import numpy as np
+
+from .config import CraneParameters, PlantParameters
+from .model import Disturbance
+from .transforms import State
+
+# The RK4 substep is also kept below STABILITY / omega_max, omega_max the fastest mode of the
+# chain hanging at rest (RK4 is stable up to h omega = 2.83; at 1 it loses (h omega)^6 / 144
+# of that mode's energy per substep). A light rope under a heavy payload is stiff.
+STABILITY = 1.0
+
+
+def is_paper_model(plant: PlantParameters) -> bool:
+    """
+    Tell whether the plant is (2.1): one massless rope, no hook, an ideal drive, no friction.
+
+    The rope may still differ in length from crane.cable_length (plant.cable_length, and
+    rigging without a hook, which only lengthens it): that is (2.1) with another l.
+    """
+    return (plant.cable_mass == 0.0 and plant.hook_mass == 0.0
+            and plant.drive_time_constant == 0.0 and plant.drive_rate_limit == 0.0
+            and plant.viscous_friction == 0.0 and plant.coulomb_friction == 0.0
+            and plant.static_friction == 0.0
+            and plant.wind_mean == 0.0 and plant.wind_gust_std == 0.0)
+
+
+def rope_length(crane: CraneParameters, plant: PlantParameters) -> float:
+    """Return the plant's rope from trolley to hook: plant.cable_length, or crane's if 0."""
+    return plant.cable_length if plant.cable_length > 0.0 else crane.cable_length
+
+
+def paper_crane(crane: CraneParameters, plant: PlantParameters) -> CraneParameters:
+    """Return the crane (2.1) of a plant that :func:`is_paper_model`: ``crane`` with its rope."""
+    length = rope_length(crane, plant) + plant.rigging_length
+    return crane if length == crane.cable_length else replace(crane, cable_length=length)
+
+
+@dataclass(frozen=True)
+class Chain:
+    """
+    The pendulum hanging from the trolley: links with point masses at their lower ends.
+
+    Link i (from the top) of length ``lengths[i]`` carries ``masses[i]`` at its lower end; the
+    payload is the last node. ``trolley_mass`` includes the rope's top half-segment.
+    """
+
+    trolley_mass: float
+    lengths: tuple
+    masses: tuple
+
+    @property
+    def links(self) -> int:
+        """Return the number of links n."""
+        return len(self.lengths)
+
+
+def build_chain(crane: CraneParameters, plant: PlantParameters) -> Chain:
+    """
+    Lump the rope, hook, rigging and payload into a :class:`Chain` (D20).
+
+    The rope (:func:`rope_length`, ``plant.cable_mass``) is ``plant.cable_links`` equal links;
+    node k = 1..n at the lower end of link k carries cable_mass/n, the last cable_mass/(2n),
+    and the trolley the top half-segment cable_mass/(2n). The hook adds ``hook_mass`` to the
+    rope's end; ``rigging_length`` > 0 hangs the payload from it by one more link, else the
+    payload is lumped there too. A node without mass (a massless rope, no hook) joins the
+    links on either side into one: a massless joint under tension is straight.
+    """
+    rope = rope_length(crane, plant)
+    count = plant.links if plant.cable_mass > 0.0 else 1
+    segment = plant.cable_mass / count
+    lengths = [rope / count] * count
+    masses = [segment] * (count - 1) + [0.5 * segment + plant.hook_mass]
+    if plant.rigging_length > 0.0:
+        lengths.append(plant.rigging_length)
+        masses.append(crane.payload_mass)
+    else:
+        masses[-1] += crane.payload_mass
+    joined_lengths: list = []
+    joined_masses: list = []
+    carried = 0.0
+    for length, mass in zip(lengths, masses):
+        carried += length
+        if mass > 0.0:
+            joined_lengths.append(carried)
+            joined_masses.append(mass)
+            carried = 0.0
+    return Chain(crane.trolley_mass + 0.5 * segment, tuple(joined_lengths),
+                 tuple(joined_masses))
+
+
+class Drive:
+    """
+    The drive force F behind the held command u: F' = sat((u - F) / T, R), solved exactly.
+
+    T = ``time_constant`` (0: none), R = ``rate_limit`` (0: none). Over a control period u is
+    held, so F(tau) is a ramp at +-R until |u - F| = R T, then u - sign R T e^{-(tau - t_r)/T}
+    (with T = 0: the ramp, then u; with R = 0: the exponential from the start).
+    """
+
+    def __init__(self, time_constant: float, rate_limit: float, force: float = 0.0) -> None:
+        self.time_constant = time_constant
+        self.rate_limit = rate_limit
+        self.force = force  # at the start of the period
+        self._command = force
+        self._sign = 0.0
+        self._ramp_time = 0.0
+        self._gap = 0.0  # |u - F| where the exponential starts
+
+    @property
+    def ideal(self) -> bool:
+        """Tell whether the force is the command itself (no lag, no rate limit)."""
+        return self.time_constant == 0.0 and self.rate_limit == 0.0
+
+    def command(self, command: float) -> None:
+        """Hold ``command`` from now (tau = 0) on."""
+        self._command = command
+        gap = command - self.force
+        distance = abs(gap)
+        self._sign = math.copysign(1.0, gap)
+        time_constant, rate = self.time_constant, self.rate_limit
+        if rate > 0.0 and distance > rate * time_constant:
+            self._ramp_time = (distance - rate * time_constant) / rate
+            self._gap = rate * time_constant
+        else:
+            self._ramp_time = 0.0
+            self._gap = distance
+
+    def force_at(self, tau: float) -> float:
+        """Return F(tau), tau seconds after :meth:`command`."""
+        if self.ideal:
+            return self._command
+        if tau < self._ramp_time:
+            return self.force + self._sign * self.rate_limit * tau
+        if self.time_constant == 0.0:
+            return self._command
+        return self._command - self._sign * self._gap * math.exp(
+            -(tau - self._ramp_time) / self.time_constant)
+
+    def impulse(self, tau: float) -> float:
+        """Return the integral of F over [0, tau]."""
+        if self.ideal:
+            return self._command * tau
+        ramp = min(tau, self._ramp_time)
+        total = self.force * ramp + 0.5 * self._sign * self.rate_limit * ramp * ramp
+        rest = tau - ramp
+        if rest > 0.0:
+            total += self._command * rest
+            if self.time_constant > 0.0:
+                total -= self._sign * self._gap * self.time_constant * (
+                    1.0 - math.exp(-rest / self.time_constant))
+        return total
+
+    def finish(self, tau: float) -> None:
+        """End the period after ``tau`` seconds: F(tau) is the next period's start."""
+        self.force = self.force_at(tau)
+
+
+class Wind:
+    """
+    The horizontal wind force on the payload: mean + gust, held over each control period.
+
+    The gust is seeded white noise through a first-order low-pass of time constant T_g, exactly
+    discretised on the sample grid: g_{k+1} = a g_k + sqrt(1 - a^2) sigma n_k, a = e^{-h/T_g},
+    n_k ~ N(0, 1), g_0 ~ N(0, sigma^2): stationary from the start, std sigma, correlation
+    e^{-|t - s| / T_g}.
+    """
+
+    def __init__(self, mean: float, gust_std: float, time_constant: float, seed: int) -> None:
+        self.mean = mean
+        self.gust_std = gust_std
+        self.time_constant = time_constant
+        self.random = np.random.default_rng(seed)
+        self.gust = gust_std * float(self.random.standard_normal()) if gust_std > 0.0 else 0.0
+
+    @property
+    def force(self) -> float:
+        """Return the force over the current period [N]."""
+        return self.mean + self.gust
+
+    def advance(self, period: float) -> None:
+        """Move to the next sample, ``period`` seconds on."""
+        if self.gust_std > 0.0:
+            decay = math.exp(-period / self.time_constant)
+            self.gust = decay * self.gust + math.sqrt(1.0 - decay * decay) * self.gust_std \
+                * float(self.random.standard_normal())
+
+
+def wind_from(plant: PlantParameters) -> Wind:
+    """Return the :class:`Wind` of ``plant`` (seeded by plant.wind_seed)."""
+    return Wind(plant.wind_mean, plant.wind_gust_std, plant.wind_gust_time_constant,
+                int(plant.wind_seed))
+
+
+def _wind_key(plant: PlantParameters) -> tuple:
+    return (plant.wind_mean, plant.wind_gust_std, plant.wind_gust_time_constant,
+            plant.wind_seed)
+
+
+class StructuredPlant:
+    """
+    The crane of ``plant`` (a :class:`Chain` with drive, friction and wind), by fixed-step RK4.
+
+    The interface of :class:`CranePlant`: ``state`` is (q1, q1', phi_1, phi_1'), the rope's
+    angle at the trolley (what the sensor measures); ``angles`` and ``rates`` hold every link.
+    ``initial_state``'s q2, q2' set every link (a rigid initial sway). Each ``step`` is split
+    into ceil(dt / h_max) substeps, h_max the smaller of ``max_step`` and
+    :data:`STABILITY` / omega_max; the disturbance tau_d (on the trolley) and the drive force
+    are evaluated at every stage time, the wind is held over the step. ``applied_force`` is the
+    drive's force on the trolley averaged over the last step (its impulse / dt; friction not
+    included). w = k/(s+k)[tau_d] is integrated alongside as by :class:`CranePlant`.
+    ``crane.payload_mass`` is the payload node's (a payload step changes it).
+    """
+
+    def __init__(self, crane: CraneParameters, plant: PlantParameters,
+                 disturbance: Disturbance, initial_state: Sequence[float], max_step: float,
+                 filter_gain: float = 1.0, initial_time: float = 0.0) -> None:
+        self.crane = crane
+        self.parameters = plant
+        self.disturbance = disturbance
+        self.max_step: float = max_step
+        self.filter_gain: float = filter_gain
+        self.time: float = initial_time
+        self.filtered_disturbance: float = 0.0
+        self.applied_force: float = 0.0
+        self.drive = Drive(plant.drive_time_constant, plant.drive_rate_limit)
+        self.wind = wind_from(plant)
+        self._built: tuple = ()
+        self._prepare()
+        q1, dq1, q2, dq2 = (float(value) for value in initial_state)
+        if not abs(q2) < 0.5 * math.pi:
+            raise ValueError(f'initial swing angle {q2!r} outside (-pi/2, pi/2)')
+        links = self.chain.links
+        self.position = q1
+        self.velocity = dq1
+        self.angles = np.full(links, q2)
+        self.rates = np.full(links, dq2)
+
+    # -- the model -------------------------------------------------------------------------
+    def _prepare(self) -> None:
+        """(Re)build the chain's constant arrays when the crane or the parameters changed."""
+        key = (self.crane, self.parameters)
+        if self._built == key:
+            return
+        self._built = key
+        plant = self.parameters
+        chain = build_chain(self.crane, plant)
+        self.chain = chain
+        lengths = np.array(chain.lengths)
+        masses = np.array(chain.masses)
+        below = np.cumsum(masses[::-1])[::-1]  # mu_j: the mass at or below node j
+        index = np.arange(chain.links)
+        self._lengths = lengths
+        self._moments = below * lengths  # mu_j l_j
+        self._inertia = below[np.maximum.outer(index, index)] * np.outer(lengths, lengths)
+        self._total_mass = chain.trolley_mass + float(masses.sum())
+        self._gravity = self.crane.gravity
+        self._viscous = plant.viscous_friction
+        self._coulomb = plant.coulomb_friction
+        self._static = plant.breakaway_friction
+        self._stick_velocity = plant.stick_velocity
+        self._friction = self._viscous > 0.0 or self._coulomb > 0.0 or self._static > 0.0
+        self._unit = np.zeros(chain.links + 1)
+        self._unit[0] = 1.0
+        self.fastest_mode = self._fastest_mode()
+
+    def mass_matrix(self, angles: np.ndarray) -> np.ndarray:
+        """Return M(phi), (n + 1) x (n + 1), rows and columns [q1, phi_1..phi_n]."""
+        sine, cosine = np.sin(angles), np.cos(angles)
+        links = len(angles)
+        matrix = np.empty((links + 1, links + 1))
+        matrix[0, 0] = self._total_mass
+        matrix[0, 1:] = matrix[1:, 0] = self._moments * cosine
+        matrix[1:, 1:] = self._inertia * (np.outer(cosine, cosine) + np.outer(sine, sine))
+        return matrix
+
+    def _fastest_mode(self) -> float:
+        """omega_max [rad/s] of the chain hanging at rest, the trolley free."""
+        links = self.chain.links
+        stiffness = np.zeros((links + 1, links + 1))
+        stiffness[1:, 1:] = np.diag(self._gravity * self._moments)
+        squares = np.linalg.eigvals(np.linalg.solve(self.mass_matrix(np.zeros(links)),
+                                                    stiffness))
+        return math.sqrt(max(float(np.max(squares.real)), 0.0))
+
+    def _equations(self, angles: np.ndarray, rates: np.ndarray, push: float,
+                   wind: float) -> tuple[np.ndarray, np.ndarray]:
+        """Return M(phi) and Q - c - G: the right-hand side without the trolley friction."""
+        sine, cosine = np.sin(angles), np.cos(angles)
+        squared = rates * rates
+        moments = self._moments
+        right = np.empty(len(angles) + 1)
+        right[0] = push + wind + float(np.dot(moments * sine, squared))
+        right[1:] = (self._inertia * (np.outer(cosine, sine) - np.outer(sine, cosine))) \
+            @ squared - self._gravity * moments * sine + wind * self._lengths * cosine
+        return self.mass_matrix(angles), right
+
+    def accelerations(self, angles: np.ndarray, rates: np.ndarray, velocity: float,
+                      push: float, wind: float) -> np.ndarray:
+        """
+        Return [q1'', phi_1''..phi_n''] under the trolley force ``push`` and the wind ``wind``.
+
+        ``push`` is the drive's force plus tau_d, ``wind`` the horizontal force on the payload;
+        the trolley friction at the trolley velocity ``velocity`` is added (Karnopp, D20).
+        """
+        matrix, right = self._equations(angles, rates, push, wind)
+        if not self._friction:
+            return np.linalg.solve(matrix, right)
+        # M [a, b] = [right, e_0]: the accelerations are a + f b for a friction force f.
+        solved = np.linalg.solve(matrix, np.column_stack((right, self._unit)))
+        free, unit = solved[:, 0], solved[:, 1]
+        if abs(velocity) < self._stick_velocity:
+            holding = -free[0] / unit[0]  # the force that makes q1'' = 0 (Karnopp)
+            friction = max(-self._static, min(self._static, holding))
+        else:
+            friction = -math.copysign(self._coulomb, velocity) - self._viscous * velocity
+        return free + friction * unit
+
+    def holds(self, angles: np.ndarray, rates: np.ndarray, push: float, wind: float) -> bool:
+        """Tell whether static friction can hold the trolley still (q1'' = 0) here."""
+        matrix, right = self._equations(angles, rates, push, wind)
+        solved = np.linalg.solve(matrix, np.column_stack((right, self._unit)))
+        return abs(float(solved[0, 0] / solved[0, 1])) <= self._static
+
+    def _derivative(self, y: np.ndarray, push: float, wind: float) -> np.ndarray:
+        links = self.chain.links
+        accelerations = self.accelerations(y[1:links + 1], y[links + 2:], float(y[links + 1]),
+                                           push, wind)
+        return np.concatenate((y[links + 1:], accelerations))
+
+    # -- stepping --------------------------------------------------------------------------
+    def step(self, force: float, dt: float) -> State:
+        """Advance by ``dt`` with the command ``force`` held on the drive; return the state."""
+        self._prepare()
+        largest = self.max_step
+        if self.fastest_mode > 0.0:
+            largest = min(largest, STABILITY / self.fastest_mode)
+        substeps = max(1, math.ceil(dt / largest - 1e-9))
+        h = dt / substeps
+        half = 0.5 * h
+        sixth = h / 6.0
+        disturbance = self.disturbance
+        filter_gain = self.filter_gain
+        drive = self.drive
+        drive.command(force)
+        wind = self.wind.force
+
+        links = self.chain.links
+        y = np.concatenate(([self.position], self.angles, [self.velocity], self.rates))
+        t = self.time
+        w = self.filtered_disturbance
+        start_push = disturbance(t)
+        tau = 0.0
+        for index in range(substeps):
+            mid_push = disturbance(t + half)
+            end_push = disturbance(t + h)
+            start_drive = drive.force_at(tau)
+            mid_drive = drive.force_at(tau + half)
+            end_drive = drive.force_at(tau + h)
+            k1 = self._derivative(y, start_drive + start_push, wind)
+            aw = filter_gain * (start_push - w)
+            k2 = self._derivative(y + half * k1, mid_drive + mid_push, wind)
+            bw = filter_gain * (mid_push - w - half * aw)
+            k3 = self._derivative(y + half * k2, mid_drive + mid_push, wind)
+            cw = filter_gain * (mid_push - w - half * bw)
+            k4 = self._derivative(y + h * k3, end_drive + end_push, wind)
+            dw = filter_gain * (end_push - w - h * cw)
+            y = y + sixth * (k1 + 2.0 * (k2 + k3) + k4)
+            w += sixth * (aw + 2.0 * (bw + cw) + dw)
+            if self._friction and abs(y[links + 1]) < self._stick_velocity and self.holds(
+                    y[1:links + 1], y[links + 2:], end_drive + end_push, wind):
+                y[links + 1] = 0.0  # it sticks (the stick event of Karnopp's model)
+            t += h
+            tau = (index + 1) * h
+            start_push = end_push
+        if not np.all(np.isfinite(y)):
+            raise OverflowError('the structured plant left the finite numbers')
+        self.position = float(y[0])
+        self.angles = y[1:links + 1]
+        self.velocity = float(y[links + 1])
+        self.rates = y[links + 2:]
+        self.time = t
+        self.filtered_disturbance = w
+        self.applied_force = drive.impulse(dt) / dt
+        drive.finish(dt)
+        self.wind.advance(dt)
+        return self.state
+
+    def retune(self, crane: CraneParameters, plant: PlantParameters) -> None:
+        """
+        Take a new crane and plant structure from the next step, from the current state.
+
+        The drive keeps its force, the wind its gust unless a wind parameter changed (then it
+        restarts from plant.wind_seed). If the links changed (their number or lengths), every
+        new link starts at the first link's angle and rate (a rigid sway, as at t0).
+        """
+        old_lengths = self.chain.lengths
+        if _wind_key(plant) != _wind_key(self.parameters):
+            self.wind = wind_from(plant)
+        self.drive.time_constant = plant.drive_time_constant
+        self.drive.rate_limit = plant.drive_rate_limit
+        self.crane = crane
+        self.parameters = plant
+        self._prepare()
+        if self.chain.lengths != old_lengths:
+            self.angles = np.full(self.chain.links, float(self.angles[0]))
+            self.rates = np.full(self.chain.links, float(self.rates[0]))
+
+    # -- what is observed ------------------------------------------------------------------
+    @property
+    def state(self) -> State:
+        """(q1, q1', phi_1, phi_1'): the trolley and the rope's angle at the trolley."""
+        return (self.position, self.velocity, float(self.angles[0]), float(self.rates[0]))
+
+    @property
+    def payload_angle(self) -> float:
+        """Return the angle from the vertical of the line from trolley to payload [rad]."""
+        lengths = self._lengths
+        return math.atan2(float(np.dot(lengths, np.sin(self.angles))),
+                          float(np.dot(lengths, np.cos(self.angles))))
+
+    @property
+    def drive_force(self) -> float:
+        """Return the drive's force on the trolley now [N]."""
+        return self.drive.force
+
+    def energy(self) -> float:
+        """T + V [J], V = 0 with every link hanging (gravity only; no potential of friction)."""
+        velocities = np.concatenate(([self.velocity], self.rates))
+        kinetic = 0.5 * float(velocities @ self.mass_matrix(self.angles) @ velocities)
+        potential = self._gravity * float(np.dot(self._moments, 1.0 - np.cos(self.angles)))
+        return kinetic + potential
+
+    def momentum(self) -> float:
+        """Return the horizontal momentum of the whole crane [kg m/s] (dp/dt = the forces)."""
+        velocities = np.concatenate(([self.velocity], self.rates))
+        return float(self.mass_matrix(self.angles)[0] @ velocities)

@@ -1,0 +1,437 @@
+"""
+The plant beyond (2.1) (core/rigging.py, docs/derivation.md D20): the physics checks.
+
+The paper's runs stay bit-identical with the plant section at its defaults; one link is (2.1);
+energy and momentum are conserved; the double pendulum's normal modes are the closed form's;
+the lumped chain tends to the hanging chain; the drive lags and is rate-limited; the trolley
+sticks and slides; the wind is seeded, stationary and pushes the payload.
+"""
+
+import math
+from pathlib import Path
+
+from crane_adaptive.core.config import (
+    ConfigError, CraneConfig, CraneParameters, DisturbanceParameters, load_config,
+    PlantParameters)
+from crane_adaptive.core.model import CranePlant, Disturbance
+from crane_adaptive.core.plant import PlantSimulator
+from crane_adaptive.core.rigging import build_chain, is_paper_model, StructuredPlant, Wind
+from crane_adaptive.core.simulator import LOG_COLUMNS, simulate
+import numpy as np
+import pytest
+from scipy.special import jn_zeros
+import yaml
+
+ROOT = Path(__file__).resolve().parents[1]
+CRANE = CraneParameters()
+G = CRANE.gravity
+CALM = Disturbance(DisturbanceParameters(amplitude=0.0, offset=0.0))
+HELD = 1.0e12  # a trolley mass that holds the trolley still [kg]
+# main's theta_hat at 200 s on config/paper.yaml (before the plant section existed)
+PAPER_THETA_HAT_200S = [3187.149248504807, 252.8087230786097]
+
+
+def structured(plant: PlantParameters, crane: CraneParameters = CRANE,
+               initial=(0.0, 0.0, 0.0, 0.0), disturbance=CALM, max_step=0.002):
+    return StructuredPlant(crane, plant, disturbance, initial, max_step)
+
+
+def swing_jacobian(plant: StructuredPlant) -> np.ndarray:
+    """d(phi'')/d(phi) at rest, by central differences of the plant's own right-hand side."""
+    links = plant.chain.links
+    zero = np.zeros(links)
+    jacobian = np.empty((links, links))
+    step = 1e-7
+    for column in range(links):
+        up, down = zero.copy(), zero.copy()
+        up[column], down[column] = step, -step
+        jacobian[:, column] = (plant.accelerations(up, zero, 0.0, 0.0, 0.0)[1:]
+                               - plant.accelerations(down, zero, 0.0, 0.0, 0.0)[1:]) / (2 * step)
+    return jacobian
+
+
+# -- the paper's crane is untouched ----------------------------------------------------------
+
+def test_the_paper_run_is_bit_identical_with_the_plant_section_spelled_out(
+        tmp_path, paper_run_200s):
+    document = yaml.safe_load((ROOT / 'config' / 'paper.yaml').read_text())
+    parameters = document['/**']['ros__parameters']
+    parameters.pop('plant', None)
+    without = tmp_path / 'without_plant.yaml'
+    without.write_text(yaml.safe_dump(document))
+    defaults = CraneConfig().to_parameters()
+    parameters['plant'] = {name.partition('.')[2]: value for name, value in defaults.items()
+                           if name.startswith('plant.')}
+    parameters['plant']['cable_length'] = parameters['crane']['cable_length']  # the same rope
+    spelled = tmp_path / 'spelled_out.yaml'
+    spelled.write_text(yaml.safe_dump(document))
+    runs = [simulate(load_config(path), duration=200.0, rate=100.0)
+            for path in (without, spelled)]
+    for run in runs:
+        assert np.array_equal(run.log, paper_run_200s.log)
+        assert np.array_equal(run.payload_swing, run['q2'])
+    assert paper_run_200s.theta_hat[-1].tolist() == PAPER_THETA_HAT_200S
+    assert isinstance(PlantSimulator(load_config(spelled), 100.0).plant, CranePlant)
+
+
+def test_one_link_without_hook_friction_lag_or_wind_is_the_crane_2_1():
+    disturbance = Disturbance(DisturbanceParameters())
+    initial = (0.5, -0.2, 0.3, 0.1)
+    reference = CranePlant(CRANE, disturbance, initial, 0.002)
+    plant = structured(PlantParameters(), initial=initial, disturbance=disturbance)
+    rng = np.random.default_rng(3)
+    largest = 0.0
+    for _ in range(3000):  # 30 s under random forces and the disturbance (4.34)
+        force = float(rng.normal() * 3000.0)
+        reference.step(force, 0.01)
+        plant.step(force, 0.01)
+        largest = max(largest, float(np.max(np.abs(np.subtract(reference.state, plant.state)))))
+        assert plant.applied_force == pytest.approx(force, rel=1e-12)
+    assert largest < 1e-9
+    assert abs(max(abs(value) for value in reference.state[2:])) > 0.01  # it did swing
+    assert plant.filtered_disturbance == pytest.approx(reference.filtered_disturbance,
+                                                       rel=1e-12)
+    assert plant.payload_angle == pytest.approx(plant.state[2], abs=1e-15)
+
+
+# -- the chain -------------------------------------------------------------------------------
+
+def test_the_rope_hook_and_rigging_are_lumped_into_links():
+    crane = CraneParameters(trolley_mass=1000.0, payload_mass=500.0, cable_length=4.0)
+    heavy = build_chain(crane, PlantParameters(cable_mass=40.0, cable_links=4, hook_mass=30.0,
+                                               rigging_length=1.5))
+    assert heavy.lengths == (1.0, 1.0, 1.0, 1.0, 1.5)
+    assert heavy.masses == (10.0, 10.0, 10.0, 5.0 + 30.0, 500.0)
+    assert heavy.trolley_mass == 1000.0 + 5.0  # the top half-segment
+    lumped = build_chain(crane, PlantParameters(hook_mass=30.0, cable_length=6.0))
+    assert (lumped.lengths, lumped.masses) == ((6.0,), (530.0,))
+    # massless joints are straight: a massless rope of 5 links, rigging without a hook
+    straight = build_chain(crane, PlantParameters(cable_links=5, rigging_length=1.5))
+    assert (straight.lengths, straight.masses) == ((5.5,), (500.0,))
+    assert is_paper_model(PlantParameters(cable_links=5, rigging_length=1.5, cable_length=2.0))
+    assert not is_paper_model(PlantParameters(hook_mass=1.0))
+
+
+def test_a_payload_step_changes_the_payload_node_only(paper_config):
+    config = paper_config.with_parameters(
+        plant={'hook_mass': 100.0, 'rigging_length': 0.5},
+        faults={'payload_step_time': 0.05, 'payload_step_factor': 1.5})
+    simulator = PlantSimulator(config, 100.0)
+    assert simulator.plant.chain.masses == (100.0, 800.0)
+    for _ in range(6):
+        simulator.advance(0.0)
+    assert simulator.plant.chain.masses == (100.0, 1200.0)
+
+
+# -- energy, momentum and the normal modes --------------------------------------------------
+
+@pytest.mark.parametrize('parameters', [
+    {},
+    {'hook_mass': 200.0, 'rigging_length': 2.0},
+    {'cable_mass': 100.0, 'cable_links': 19, 'hook_mass': 50.0, 'cable_length': 5.0},
+], ids=['single', 'double', '19 links'])
+def test_energy_and_momentum_are_conserved_without_input_disturbance_or_friction(parameters):
+    plant = structured(PlantParameters(**parameters), initial=(0.0, 0.5, 0.4, 0.0))
+    energy, momentum = plant.energy(), plant.momentum()
+    drift = 0.0
+    for _ in range(2000):  # 20 s
+        plant.step(0.0, 0.01)
+        drift = max(drift, abs(plant.energy() - energy) / energy)
+    assert drift < 1e-6
+    assert plant.momentum() == pytest.approx(momentum, rel=1e-9)
+    assert np.ptp(plant.angles) > 1e-3 or plant.chain.links == 1  # the links bent
+
+
+def test_the_double_pendulum_swings_at_its_two_normal_mode_frequencies():
+    upper, lower, length, rigging = 200.0, 800.0, 1.0, 0.5
+    crane = CraneParameters(trolley_mass=HELD, payload_mass=lower, cable_length=length)
+    total = upper + lower
+    root = math.sqrt(total * (total * (length + rigging) ** 2 - 4 * upper * length * rigging))
+    closed_form = [math.sqrt(G * (total * (length + rigging) + sign * root)
+                             / (2 * upper * length * rigging)) for sign in (-1.0, 1.0)]
+    # The textbook linearisation (pivot held) gives the mode shapes to start from.
+    mass = np.array([[total * length ** 2, lower * length * rigging],
+                     [lower * length * rigging, lower * rigging ** 2]])
+    stiffness = np.diag([total * G * length, lower * G * rigging])
+    squares, shapes = np.linalg.eig(np.linalg.solve(mass, stiffness))
+    order = np.argsort(squares)
+    np.testing.assert_allclose(np.sqrt(squares[order]), closed_form, rtol=1e-12)
+    parameters = PlantParameters(hook_mass=upper, rigging_length=rigging)
+    linearised = np.sort(np.sqrt(-np.linalg.eigvals(swing_jacobian(structured(
+        parameters, crane)))))
+    np.testing.assert_allclose(linearised, closed_form, rtol=1e-6)
+    for mode, omega in zip(order, closed_form):
+        plant = structured(parameters, crane)
+        shape = shapes[:, mode] / np.max(np.abs(shapes[:, mode]))
+        plant.angles = 1e-3 * shape
+        times, angles = [], []
+        period = 2 * math.pi / omega
+        for _ in range(int(10 * period / 0.005)):
+            plant.step(0.0, 0.005)
+            times.append(plant.time)
+            angles.append(plant.angles[0])
+        angles = np.array(angles)
+        times = np.array(times)
+        sign_changes = np.nonzero(np.diff(np.sign(angles)))[0]
+        crossings = times[sign_changes] - angles[sign_changes] * (
+            times[sign_changes + 1] - times[sign_changes]) / (
+            angles[sign_changes + 1] - angles[sign_changes])
+        measured = math.pi * (len(crossings) - 1) / (crossings[-1] - crossings[0])
+        assert measured == pytest.approx(omega, rel=1e-3)
+        # in a normal mode the two links keep their ratio: the other mode is not excited
+        assert np.max(np.abs(plant.angles / plant.angles[0] - shape / shape[0])) < 1e-2 \
+            or abs(plant.angles[0]) < 2e-4
+
+
+def test_a_uniform_heavy_chain_tends_to_the_hanging_chain_frequencies():
+    length = 1.0
+    exact = jn_zeros(0, 3) / 2.0 * math.sqrt(G / length)
+    crane = CraneParameters(trolley_mass=HELD, payload_mass=1e-9, cable_length=length)
+    errors = []
+    for links in (5, 10, 19):
+        plant = structured(PlantParameters(cable_mass=10.0, cable_links=links), crane)
+        lowest = np.sort(np.sqrt(-np.linalg.eigvals(swing_jacobian(plant)).real))[:3]
+        errors.append(np.abs(lowest - exact) / exact)
+    errors = np.array(errors)
+    assert np.all(np.diff(errors, axis=0) < 0.0)  # every mode converges with the links
+    # at 19 links (HoistingToolbox's): 0.08 %, 1.1 % and 4.1 % for the first three modes
+    assert np.all(errors[-1] < [0.002, 0.015, 0.05])
+    assert errors[-1][0] < errors[0][0] / 10.0
+
+
+# -- the drive -------------------------------------------------------------------------------
+
+def test_the_lagging_drive_follows_the_step_response_and_the_crane_feels_it():
+    lag, command, period = 0.4, 1000.0, 0.01
+    plant = structured(PlantParameters(drive_time_constant=lag))
+    impulse = 0.0
+    for step in range(1, 201):
+        plant.step(command, period)
+        t = step * period
+        assert plant.drive_force == pytest.approx(command * (1 - math.exp(-t / lag)), rel=1e-9)
+        mean = command * (1 - lag * (math.exp(-(t - period) / lag) - math.exp(-t / lag))
+                          / period)
+        assert plant.applied_force == pytest.approx(mean, rel=1e-9)
+        impulse += plant.applied_force * period
+    # dp/dt = F: the crane's momentum is the drive's impulse, u (t - T (1 - e^{-t/T}))
+    expected = command * (2.0 - lag * (1 - math.exp(-2.0 / lag)))
+    assert plant.momentum() == pytest.approx(expected, rel=1e-9)
+    assert impulse == pytest.approx(expected, rel=1e-9)
+
+
+def test_the_rate_limited_drive_ramps_and_never_exceeds_its_rate():
+    rate, period = 2000.0, 0.01
+    plant = structured(PlantParameters(drive_rate_limit=rate))
+    forces = []
+    for _ in range(100):
+        plant.step(1000.0, period)
+        forces.append(plant.drive_force)
+    t = period * np.arange(1, 101)
+    np.testing.assert_allclose(forces, np.minimum(rate * t, 1000.0), rtol=1e-12)
+    assert plant.momentum() == pytest.approx(1000.0 * (1.0 - 0.25), rel=1e-9)  # ramp 0.5 s
+    both = structured(PlantParameters(drive_rate_limit=rate, drive_time_constant=0.2))
+    previous = 0.0
+    for command in [3000.0] * 500 + [-3000.0] * 500:
+        both.step(command, period)
+        assert abs(both.drive_force - previous) <= rate * period * (1 + 1e-12)
+        previous = both.drive_force
+    assert both.drive_force == pytest.approx(-3000.0, abs=1.0)
+
+
+def test_through_the_simulator_applied_force_is_the_drives_mean_force(paper_config):
+    config = paper_config.with_parameters(plant={'drive_time_constant': 0.3},
+                                          simulation={'duration': 5.0})
+    result = simulate(config)
+    applied, sent = result['applied_force'], result['force']
+    assert list(result.log.shape) == [501, len(LOG_COLUMNS)]
+    lag = 0.3
+    # the drive's first-order lag of the held command, exactly discretised
+    decay = math.exp(-0.01 / lag)
+    force, expected = 0.0, []
+    for command in sent:
+        mean = command - (command - force) * lag * (1 - decay) / 0.01
+        force = command - (command - force) * decay
+        expected.append(mean)
+    np.testing.assert_allclose(applied[:-1], expected[:-1], rtol=1e-9, atol=1e-9)
+    assert np.max(np.abs(applied - sent)) > 10.0
+
+
+# -- friction --------------------------------------------------------------------------------
+
+def test_below_static_friction_the_trolley_stays_stuck_above_it_slides_on_the_kinetic_force():
+    friction = PlantParameters(coulomb_friction=500.0, static_friction=800.0)
+    stuck = structured(friction)
+    for _ in range(500):
+        stuck.step(790.0, 0.01)
+    assert np.max(np.abs(stuck.state)) < 1e-12
+    sliding = structured(friction)
+    momenta, velocities = [], []
+    for _ in range(500):
+        sliding.step(810.0, 0.01)
+        momenta.append(sliding.momentum())
+        velocities.append(sliding.velocity)
+    # it breaks away: 10 N above the static friction take it out of the band in 0.47 s
+    (outside,) = np.nonzero(np.array(velocities) > friction.stick_velocity)
+    broke_away = outside[0] + 1
+    assert 40 < broke_away < 60 and len(outside) == len(velocities) - outside[0]
+    # then dp/dt = force - coulomb_friction (the payload's swing does not change it)
+    rates = np.diff(momenta[broke_away:]) / 0.01
+    np.testing.assert_allclose(rates, 810.0 - 500.0, rtol=1e-9)
+
+
+def test_a_sliding_trolley_decelerates_on_coulomb_and_viscous_friction_and_stops():
+    crane = CraneParameters(payload_mass=1.0)
+    total = crane.trolley_mass + crane.payload_mass
+    plant = structured(PlantParameters(coulomb_friction=500.0), crane,
+                       initial=(0.0, 0.5, 0.0, 0.0))
+    for _ in range(200):
+        plant.step(0.0, 0.01)
+    assert plant.momentum() == pytest.approx(total * 0.5 - 500.0 * 2.0, rel=1e-9)
+    for _ in range(800):  # it stops at 4.66 s, 1.165 m on, and stays
+        plant.step(0.0, 0.01)
+    stopped_at = plant.position
+    assert stopped_at == pytest.approx(total * 0.5 ** 2 / (2 * 500.0), rel=1e-3)
+    assert abs(plant.velocity) < plant.parameters.stick_velocity
+    viscous = structured(PlantParameters(viscous_friction=200.0), crane,
+                         initial=(0.0, 0.5, 0.0, 0.0))
+    for _ in range(1000):
+        viscous.step(0.0, 0.01)
+    # a trolley with a 1 kg hook swings it a little: e^{-c t / (M + m)} to the swing's share
+    assert viscous.velocity == pytest.approx(0.5 * math.exp(-200.0 * 10.0 / total), rel=1e-3)
+
+
+# -- wind ------------------------------------------------------------------------------------
+
+def test_the_gusts_are_seeded_stationary_with_their_std_and_correlation_time():
+    def series(seed, count):
+        wind = Wind(0.0, 300.0, 2.0, seed)
+        values = np.empty(count)
+        for index in range(count):
+            values[index] = wind.force
+            wind.advance(0.01)
+        return values
+
+    first = series(5, 400_000)
+    assert np.array_equal(first[:1000], series(5, 1000))
+    assert not np.array_equal(first[:1000], series(6, 1000))
+    assert first.std() == pytest.approx(300.0, rel=0.06)
+    assert abs(first.mean()) < 30.0
+    lag = 200  # samples: one correlation time
+    correlation = np.corrcoef(first[:-lag], first[lag:])[0, 1]
+    assert correlation == pytest.approx(math.exp(-1.0), abs=0.05)
+    assert first[0] != 0.0  # drawn from the stationary law, not started at zero
+
+
+def test_a_mean_wind_holds_the_payload_at_atan_f_over_m_g_and_acts_on_the_payload():
+    force = 400.0
+    crane = CraneParameters(trolley_mass=HELD)
+    angle = math.atan(force / (crane.payload_mass * G))
+    single = structured(PlantParameters(wind_mean=force), crane, initial=(0, 0, angle, 0))
+    for _ in range(500):
+        single.step(0.0, 0.01)
+    assert single.payload_angle == pytest.approx(angle, abs=1e-9)
+    # with a hook: each link leans by the wind over the weight below it
+    hook, rigging = 200.0, 0.5
+    parameters = PlantParameters(wind_mean=force, hook_mass=hook, rigging_length=rigging)
+    lean = [math.atan(force / ((hook + crane.payload_mass) * G)),
+            math.atan(force / (crane.payload_mass * G))]
+    double = structured(parameters, crane)
+    double.angles = np.array(lean)
+    calm = structured(PlantParameters(hook_mass=hook, rigging_length=rigging), crane)
+    calm.angles = np.array(lean)
+    for _ in range(500):
+        double.step(0.0, 0.01)
+        calm.step(0.0, 0.01)
+    np.testing.assert_allclose(double.angles, lean, atol=1e-9)
+    assert np.max(np.abs(calm.angles - lean)) > 1e-2  # without the wind it swings back
+    expected = math.atan2(math.sin(lean[0]) + rigging * math.sin(lean[1]),
+                          math.cos(lean[0]) + rigging * math.cos(lean[1]))
+    assert double.payload_angle == pytest.approx(expected, abs=1e-9)
+    # on a free trolley the wind is an outside force: dp/dt = F
+    free = structured(PlantParameters(wind_mean=force))
+    for _ in range(100):
+        free.step(0.0, 0.01)
+    assert free.momentum() == pytest.approx(force * 1.0, rel=1e-9)
+    assert free.angles[0] > 0.0  # the payload is blown ahead of the trolley
+
+
+def test_the_gusts_are_reproducible_through_the_simulator(paper_config):
+    config = paper_config.with_parameters(plant={'wind_gust_std': 200.0, 'wind_seed': 3})
+    runs = [PlantSimulator(config, 100.0) for _ in range(3)]
+    runs[2] = PlantSimulator(config.with_parameters(plant={'wind_seed': 4}), 100.0)
+    for _ in range(300):
+        for run in runs:
+            run.advance(100.0)
+    assert runs[0].state == runs[1].state
+    assert runs[0].state != runs[2].state
+
+
+# -- the simulator and the sensor -----------------------------------------------------------
+
+def test_the_sensor_measures_the_ropes_angle_and_the_log_the_payloads_swing(paper_config):
+    config = paper_config.with_parameters(plant={'hook_mass': 100.0, 'rigging_length': 1.0},
+                                          simulation={'initial_state': [0.0, 0.0, 0.2, 0.0]})
+    simulator = PlantSimulator(config, 100.0)
+    for _ in range(150):
+        simulator.advance(500.0)
+    plant = simulator.plant
+    assert simulator.measurement() == simulator.state == plant.state
+    assert simulator.state[2] == plant.angles[0] != plant.angles[1]
+    assert simulator.payload_angle == plant.payload_angle
+    result = simulate(config, duration=20.0)
+    assert result.payload_swing.shape == (2001,)
+    assert result.payload_swing[0] == pytest.approx(0.2, abs=1e-15)  # a rigid initial sway
+    assert np.max(np.abs(result.payload_swing - result['q2'])) > 1e-3
+
+
+def test_retuning_keeps_the_state_and_switches_the_plant(paper_config):
+    simulator = PlantSimulator(paper_config, 100.0)
+    for _ in range(100):
+        simulator.advance(1000.0)
+    before = simulator.state
+    simulator.retune(paper_config.with_parameters(plant={'hook_mass': 50.0,
+                                                         'rigging_length': 0.5}))
+    assert isinstance(simulator.plant, StructuredPlant) and simulator.state == before
+    assert list(simulator.plant.angles) == [before[2], before[2]]  # a rigid sway
+    for _ in range(100):
+        simulator.advance(1000.0)
+    angles = simulator.plant.angles.copy()
+    simulator.retune(paper_config.with_parameters(plant={'hook_mass': 50.0,
+                                                         'rigging_length': 0.5,
+                                                         'coulomb_friction': 100.0}))
+    assert np.array_equal(simulator.plant.angles, angles)  # the same links: kept
+    simulator.retune(paper_config)
+    assert isinstance(simulator.plant, CranePlant) and simulator.state[2] == angles[0]
+
+
+# -- configuration ---------------------------------------------------------------------------
+
+@pytest.mark.parametrize('name, value, expected', [
+    ('cable_mass', -1.0, r'plant\.cable_mass = -1\.0 is out of range: allowed \[0'),
+    ('cable_links', 0, r'plant\.cable_links = 0\.0 is out of range: allowed \[1, 100\]'),
+    ('cable_links', 2.5, r'plant\.cable_links = 2\.5 must be an integer'),
+    ('cable_links', 1000, r'plant\.cable_links = 1000\.0 is out of range'),
+    ('hook_mass', -5.0, r'plant\.hook_mass = -5\.0 is out of range'),
+    ('rigging_length', -0.5, r'plant\.rigging_length = -0\.5 is out of range'),
+    ('cable_length', -1.0, r'plant\.cable_length = -1\.0 is out of range'),
+    ('drive_time_constant', -0.1, r'plant\.drive_time_constant = -0\.1 is out of range'),
+    ('drive_rate_limit', -1.0, r'plant\.drive_rate_limit = -1\.0 is out of range'),
+    ('viscous_friction', -1.0, r'plant\.viscous_friction = -1\.0 is out of range'),
+    ('coulomb_friction', -1.0, r'plant\.coulomb_friction = -1\.0 is out of range'),
+    ('stick_velocity', 0.0, r'plant\.stick_velocity = 0\.0 is out of range: allowed \(0, 1\]'),
+    ('wind_gust_std', -1.0, r'plant\.wind_gust_std = -1\.0 is out of range'),
+    ('wind_gust_time_constant', 0.0, r'plant\.wind_gust_time_constant = 0\.0 is out of range'),
+    ('wind_seed', -1, r'plant\.wind_seed = -1\.0 is out of range'),
+    ('wind_seed', 0.5, r'plant\.wind_seed = 0\.5 must be an integer'),
+    ('hook_mass', 'heavy', r'plant\.hook_mass must be a number'),
+])
+def test_invalid_plant_values_are_refused_naming_the_field(name, value, expected):
+    with pytest.raises(ConfigError, match=expected):
+        CraneConfig.from_parameters({f'plant.{name}': value})
+
+
+def test_static_friction_below_the_kinetic_is_refused():
+    with pytest.raises(ConfigError, match=r'plant\.static_friction = 100\.0 must be 0'):
+        PlantParameters(coulomb_friction=200.0, static_friction=100.0)
+    assert PlantParameters(coulomb_friction=200.0).breakaway_friction == 200.0
+    assert PlantParameters(cable_links=19).links == 19
