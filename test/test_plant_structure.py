@@ -435,3 +435,63 @@ def test_static_friction_below_the_kinetic_is_refused():
         PlantParameters(coulomb_friction=200.0, static_friction=100.0)
     assert PlantParameters(coulomb_friction=200.0).breakaway_friction == 200.0
     assert PlantParameters(cable_links=19).links == 19
+
+
+# -- the plant node ---------------------------------------------------------------------------
+
+def test_the_plant_node_runs_the_structured_crane_like_the_library(ros_context):
+    """Over DDS, in lockstep: the joint states follow PlantSimulator fed the same commands."""
+    from crane_adaptive import topics
+    from crane_adaptive.nodes.plant import PlantNode
+    from node_helpers import NodeRig, overrides
+    from rclpy.node import Node
+    from rclpy.parameter import Parameter
+    from sensor_msgs.msg import JointState
+    from std_msgs.msg import Float64MultiArray
+
+    structure = {'plant.hook_mass': 150.0, 'plant.rigging_length': 1.5,
+                 'plant.drive_time_constant': 0.1, 'plant.coulomb_friction': 200.0,
+                 'plant.wind_mean': 300.0, 'plant.wind_gust_std': 100.0, 'plant.wind_seed': 2}
+    duration = 3.0
+
+    def command(stamp: float) -> float:
+        return 3000.0 * math.sin(2.0 * stamp) + 500.0
+
+    received = []
+    with NodeRig(ros_context) as rig:
+        plant = rig.add(PlantNode(context=ros_context, parameter_overrides=overrides({
+            'use_sim_time': True, 'lockstep': True, 'simulation.duration': duration,
+            **structure})))
+        driver = rig.add(Node('driver', context=ros_context))
+        commands = driver.create_publisher(Float64MultiArray, topics.EFFORT_COMMANDS, 100)
+
+        def reply(message: JointState) -> None:
+            received.append(message)
+            stamp = message.header.stamp.sec + 1e-9 * message.header.stamp.nanosec
+            commands.publish(Float64MultiArray(data=[command(stamp)]))
+        driver.create_subscription(JointState, topics.JOINT_STATES, reply, 100)
+        rig.spin_until(lambda: plant.finished, timeout=60.0, what='the run to finish')
+        assert isinstance(plant.simulator.plant, StructuredPlant)
+        # a run-time change is validated and applied, like crane.* and faults.*
+        (refused,) = plant.set_parameters([Parameter('plant.cable_links', value=2.5)])
+        assert not refused.successful and 'plant.cable_links' in refused.reason
+        (accepted,) = plant.set_parameters([Parameter('plant.cable_mass', value=60.0)])
+        assert accepted.successful, accepted.reason
+        assert plant.simulator.plant.parameters.cable_mass == 60.0
+    config = CraneConfig.from_parameters({'simulation.duration': duration, **structure})
+    library = PlantSimulator(config, config.simulation.rate)
+    expected, payload = [], []
+    for _ in range(int(round(duration * config.simulation.rate)) + 1):
+        expected.append(library.measurement())
+        payload.append(library.payload_angle)
+        library.advance(command(library.time))
+    assert len(received) == len(expected)
+    published = np.array([[m.position[0], m.velocity[0], m.position[1], m.velocity[1]]
+                          for m in received])
+    np.testing.assert_allclose(published, np.array(expected), rtol=1e-12, atol=1e-12)
+    # the structure was applied: the rope's angle is not the payload's, and (2.1) differs
+    assert np.max(np.abs(np.array(payload) - published[:, 2])) > 1e-3
+    paper = PlantSimulator(CraneConfig(), 100.0)
+    for stamp in [m.header.stamp.sec + 1e-9 * m.header.stamp.nanosec for m in received][:-1]:
+        paper.advance(command(stamp))
+    assert abs(paper.state[2] - published[-1, 2]) > 1e-3

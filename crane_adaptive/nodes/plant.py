@@ -19,7 +19,11 @@ Clocks:
 
 The integration is the library's :class:`PlantSimulator`, the one ``crane-adaptive simulate``
 uses, so a lockstep run reproduces the library run, faults included (``faults.*``: noise on the
-published positions, a sensor dropout, input delay, actuator saturation, a payload mass step).
+published positions, a sensor dropout, input delay, actuator saturation, a payload mass step),
+and so is the crane's structure (``plant.*``: the rope's length and mass in links, a hook and
+rigging, the drive's lag and rate limit, trolley friction, wind on the payload; docs/derivation.md
+D20). The swing joint published is the rope's angle at the trolley, what a rope-angle sensor
+measures, also when a hook or a heavy rope make the payload's own angle differ.
 During a dropout no joint state is published; in lockstep the plant then advances one period
 per ``lockstep_timeout / 100`` of wall time with the last command held, so that the controller,
 on the published /clock, sees the input go stale.
@@ -285,10 +289,16 @@ class PlantNode(Node):
         self.joint_states_publisher.wait_for_all_acked(Duration(seconds=1))
 
     def _reconfigure(self, config: CraneConfig, names: set) -> None:
-        """Apply crane and disturbance changes from the next step, from the current state."""
+        """
+        Apply crane, disturbance, fault and plant changes from the next step.
+
+        From the current state (:meth:`PlantSimulator.retune`: new links start as a rigid
+        sway at the rope's angle at the trolley).
+        """
         if 'joints' in names:
             self.joint_state_encoder = joint_state_encoder(self.parameters.values['joints'])
-        if any(name.startswith(('crane.', 'disturbance.', 'faults.')) for name in names):
+        if any(name.startswith(('crane.', 'disturbance.', 'faults.', 'plant.'))
+               for name in names):
             self.simulator.retune(config)
             self.get_logger().info('plant parameters changed; applied from the next step')
 
