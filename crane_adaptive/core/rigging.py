@@ -26,6 +26,7 @@ import math
 from typing import Sequence
 
 import numpy as np
+from scipy.linalg.lapack import dposv
 
 from .config import CraneParameters, PlantParameters
 from .model import Disturbance
@@ -223,6 +224,14 @@ def _wind_key(plant: PlantParameters) -> tuple:
             plant.wind_seed)
 
 
+def _solve(matrix: np.ndarray, right: np.ndarray) -> np.ndarray:
+    """Solve M x = right by Cholesky (M, a mass matrix, is symmetric positive definite)."""
+    _, solution, info = dposv(matrix, right)
+    if info != 0:
+        raise ValueError(f'the mass matrix is not positive definite (LAPACK dposv: {info})')
+    return solution
+
+
 class StructuredPlant:
     """
     The crane of ``plant`` (a :class:`Chain` with drive, friction and wind), by fixed-step RK4.
@@ -313,13 +322,20 @@ class StructuredPlant:
                    wind: float) -> tuple[np.ndarray, np.ndarray]:
         """Return M(phi) and Q - c - G: the right-hand side without the trolley friction."""
         sine, cosine = np.sin(angles), np.cos(angles)
+        phase = cosine + 1j * sine
+        relative = phase[:, None] * phase.conj()  # cos(phi_j - phi_k) + i sin(phi_j - phi_k)
+        inertia, moments = self._inertia, self._moments
+        links = len(angles)
+        matrix = np.empty((links + 1, links + 1))
+        matrix[0, 0] = self._total_mass
+        matrix[0, 1:] = matrix[1:, 0] = moments * cosine
+        matrix[1:, 1:] = inertia * relative.real
         squared = rates * rates
-        moments = self._moments
-        right = np.empty(len(angles) + 1)
+        right = np.empty(links + 1)
         right[0] = push + wind + float(np.dot(moments * sine, squared))
-        right[1:] = (self._inertia * (np.outer(cosine, sine) - np.outer(sine, cosine))) \
-            @ squared - self._gravity * moments * sine + wind * self._lengths * cosine
-        return self.mass_matrix(angles), right
+        right[1:] = -(inertia * relative.imag) @ squared - self._gravity * moments * sine \
+            + wind * self._lengths * cosine
+        return matrix, right
 
     def accelerations(self, angles: np.ndarray, rates: np.ndarray, velocity: float,
                       push: float, wind: float) -> np.ndarray:
@@ -331,9 +347,9 @@ class StructuredPlant:
         """
         matrix, right = self._equations(angles, rates, push, wind)
         if not self._friction:
-            return np.linalg.solve(matrix, right)
+            return _solve(matrix, right)
         # M [a, b] = [right, e_0]: the accelerations are a + f b for a friction force f.
-        solved = np.linalg.solve(matrix, np.column_stack((right, self._unit)))
+        solved = _solve(matrix, np.column_stack((right, self._unit)))
         free, unit = solved[:, 0], solved[:, 1]
         if abs(velocity) < self._stick_velocity:
             holding = -free[0] / unit[0]  # the force that makes q1'' = 0 (Karnopp)
@@ -345,7 +361,7 @@ class StructuredPlant:
     def holds(self, angles: np.ndarray, rates: np.ndarray, push: float, wind: float) -> bool:
         """Tell whether static friction can hold the trolley still (q1'' = 0) here."""
         matrix, right = self._equations(angles, rates, push, wind)
-        solved = np.linalg.solve(matrix, np.column_stack((right, self._unit)))
+        solved = _solve(matrix, np.column_stack((right, self._unit)))
         return abs(float(solved[0, 0] / solved[0, 1])) <= self._static
 
     def _derivative(self, y: np.ndarray, push: float, wind: float) -> np.ndarray:
