@@ -390,9 +390,13 @@ def test_retuning_keeps_the_state_and_switches_the_plant(paper_config):
         simulator.advance(1000.0)
     before = simulator.state
     simulator.retune(paper_config.with_parameters(plant={'hook_mass': 50.0,
-                                                         'rigging_length': 0.5}))
+                                                         'rigging_length': 0.5,
+                                                         'drive_time_constant': 0.5}))
     assert isinstance(simulator.plant, StructuredPlant) and simulator.state == before
     assert list(simulator.plant.angles) == [before[2], before[2]]  # a rigid sway
+    assert simulator.plant.drive_force == 1000.0  # the lagging drive goes on from 1000 N
+    simulator.advance(0.0)
+    assert simulator.applied_force > 900.0
     for _ in range(100):
         simulator.advance(1000.0)
     angles = simulator.plant.angles.copy()

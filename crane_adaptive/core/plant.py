@@ -63,7 +63,7 @@ class PlantSimulator:
 
         (2.1) (:func:`is_paper_model`) is :class:`CranePlant` with the plant's rope as its
         cable (``config.crane`` itself when the rope is crane.cable_length). A new plant takes
-        over ``current``'s filtered disturbance w.
+        over ``current``'s filtered disturbance w (and a new drive the force last applied).
         """
         simulation = config.simulation
         if is_paper_model(config.plant):
@@ -81,6 +81,8 @@ class PlantSimulator:
             plant = StructuredPlant(config.crane, config.plant, self.disturbance, state,
                                     simulation.plant_max_step, config.controller.filter_gain,
                                     time)
+            if current is not None:  # the drive goes on from the force it applied
+                plant.drive.force = self.applied_force
         if current is not None:
             plant.filtered_disturbance = current.filtered_disturbance
         return plant
