@@ -50,7 +50,8 @@ def test_a_swing_growing_by_a_third_each_period_is_a_runaway_once_past_the_floor
     ('constant', lambda t: 0.3),
     ('a move: up in one period, then decaying', lambda t: 0.3 * min(1.0, t / PERIOD)
      * math.exp(-max(0.0, t - PERIOD) / 20.0)),
-    ('growing slower than the factor', lambda t: 0.05 * 1.1 ** (t / PERIOD)),
+    ('growing slower than the factor', lambda t: min(0.3, 0.05 * 1.1 ** (t / PERIOD))),
+    ('large, then damped within 4 periods', lambda t: 0.8 * 0.6 ** (t / PERIOD)),
     ('growing but small', lambda t: 0.001 * 1.5 ** (t / PERIOD) if t < 20.0 else 0.0),
 ])
 def test_swings_that_do_not_keep_growing_are_left_to_the_law(name, envelope):
@@ -112,3 +113,16 @@ def test_a_move_from_rest_is_not_a_runaway_though_its_swing_grows_from_nothing()
                    * 1.3 ** index for index, peak in enumerate(peaks[:4])]
     trace = swing_trace(lambda t: math.radians(above_onset[min(int(t / PERIOD), 3)]), 8.5)
     assert first_runaway(RunawayDetector(safety, PERIOD), trace)[0] is not None
+
+
+def test_a_large_swing_the_law_does_not_damp_is_a_runaway_after_two_runaway_periods():
+    from crane_adaptive.core.loop import RUNAWAY_PERSISTENT
+
+    safety = SafetyParameters()
+    level = 1.05 * RUNAWAY_PERSISTENT * safety.runaway_swing
+    at, why = first_runaway(RunawayDetector(safety, PERIOD), swing_trace(lambda t: level, 60.0))
+    assert at == pytest.approx(2 * safety.runaway_periods * PERIOD, abs=0.02)
+    assert 'not damped' in why
+    below = 0.95 * RUNAWAY_PERSISTENT * safety.runaway_swing
+    assert first_runaway(RunawayDetector(safety, PERIOD),
+                         swing_trace(lambda t: below, 60.0)) == (None, '')

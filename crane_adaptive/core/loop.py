@@ -64,6 +64,11 @@ RUNAWAY = 'runaway'
 # A growing window counts only from a swing of this fraction of safety.runaway_swing on:
 # a move from rest (0.1 deg, 0.2 deg, then 10 deg) is not a runaway (D23)
 RUNAWAY_ONSET = 0.25
+# A swing this many times safety.runaway_swing (20 deg) that stays for 2 runaway_periods
+# periods is a runaway too: the law no longer damps it (ZVD behind a 0.4-0.5 s drive lag swings
+# 25-30 deg for 10 periods before it loses the crane), where every law damps a 45 deg initial
+# sway below it within 4 periods (D23)
+RUNAWAY_PERSISTENT = 2.5
 # A braking stop ends once the brake is in its last step (|v| <= deceleration * period, where
 # the brake's force is below m a), or after this long at the latest; then the force is zero.
 BRAKE_STOP_LIMIT = 10.0  # s
@@ -106,7 +111,8 @@ class RunawayDetector:
     Time is cut into windows of one pendulum period; a window's peak |q2| counts as growing
     when it is ``growth`` times the previous window's or more, and the previous one was at
     RUNAWAY_ONSET x ``swing`` or more. ``periods`` growing windows in a row, the last one's peak
-    at ``swing`` or more, are a runaway. A move swings up from rest within a period or two and
+    at ``swing`` or more, are a runaway; so are 2 ``periods`` windows in a row whose peaks are
+    all RUNAWAY_PERSISTENT x ``swing`` or more (a large swing the law does not damp). A move swings up from rest within a period or two and
     then decays (from a crane at rest, its first windows are below the onset); a loop that has
     lost the crane (a drive lag beyond its margin) grows by 1.2-2.3 per period from a swing
     already there until the swing limit.
@@ -125,6 +131,7 @@ class RunawayDetector:
         self.window_end: int | None = None
         self.peak: float = 0.0
         self.growing: int = 0
+        self.high: int = 0  # windows in a row whose peak is RUNAWAY_PERSISTENT x swing or more
         self.peaks = []
 
     def update(self, stamp: int, swing: float) -> str:
@@ -138,13 +145,19 @@ class RunawayDetector:
             previous = self.peaks[-1] if self.peaks else math.inf
             self.growing = self.growing + 1 if self.peak >= self.growth * previous \
                 and previous >= RUNAWAY_ONSET * self.swing else 0
+            self.high = self.high + 1 if self.peak >= RUNAWAY_PERSISTENT * self.swing else 0
             self.peaks = (self.peaks + [self.peak])[-(self.periods + 1):]
             self.peak = 0.0
             self.window_end = end + self.window * (1 + (stamp - end) // self.window)
+            growth = ', '.join(f'{math.degrees(value):.1f}' for value in self.peaks)
             if self.growing >= self.periods and self.peaks[-1] >= self.swing:
-                growth = ', '.join(f'{math.degrees(value):.1f}' for value in self.peaks)
                 return (f'runaway: the peak swing grew {self.growing} pendulum periods in a '
                         f'row ({growth} deg), each by {self.growth:g}x or more')
+            if self.high >= 2 * self.periods:
+                return (f'runaway: the peak swing stayed above '
+                        f'{math.degrees(RUNAWAY_PERSISTENT * self.swing):.0f} deg for '
+                        f'{self.high} pendulum periods ({growth} deg in the last ones): not '
+                        f'damped')
         magnitude = abs(swing)
         if magnitude > self.peak:
             self.peak = magnitude

@@ -9,9 +9,9 @@ it, so that the same sweep means the same on every crane of the family. Every la
 :data:`LAWS` runs every cell on the paper's crane and on cranes of the family.
 
 A run's *outcome* is ``bounded`` (it ran to the end), ``stopped`` (the supervisor's runaway
-detector latched the safe command, D23) or ``diverged`` (the plant left its domain; the
-mode at that time says whether the controller was commanding). A law *holds* a cell when the
-run is bounded and the payload's max swing stays below :data:`SWING_MARGIN` (or below the
+detector latched the safe command, D23) or ``diverged`` (the plant left its domain: the
+payload past 90 deg). A law *holds* a cell when the
+run is bounded and the payload's max swing stays below :data:`SWING_MARGIN` (or at the
 initial sway, on that axis: the law must not swing the load more than it found it). Its
 *margin* on an axis is the largest departure up to which it holds every cell of the sweep, on
 each side of "none" (a departure it fails at ends its margin, whatever follows).
@@ -24,7 +24,7 @@ from typing import Any, Callable, Mapping, Sequence
 
 import numpy as np
 
-from .evaluate import SAFE_MODES, write_json
+from .evaluate import json_safe, SAFE_MODES, write_json
 from .family import CraneFamily, generate_family
 from ..core.config import CraneConfig
 from ..core.loop import FAULT, RUNAWAY
@@ -35,6 +35,7 @@ from ..core.simulator import MODE_CODES, simulate
 
 LAWS = ('adaptive', 'oracle', 'frozen', 'lqr', 'energy', 'zv', 'zvd', 'smc')
 SWING_MARGIN = 15.0  # deg: a law holds a cell if the payload swings less than this
+FLOOR_TOLERANCE = 0.05  # deg: on the initial-sway axis, never more than it started at
 HOLD_SETTLE = 5.0  # s into a hold phase before its error counts (as evaluate)
 SETTLED_FRACTION = 0.8  # the hold error over the last 20 % of the run
 CABLE_LINKS = 19  # HoistingToolbox's heavy cable
@@ -43,6 +44,10 @@ HOOK_FOR_RIGGING = 0.25  # hook mass / payload mass on the rigging axis
 STATIC_TO_COULOMB = 1.25  # static friction / Coulomb friction (a rail's stick-slip)
 GUST_TO_MEAN = 0.5  # the gusts' standard deviation / the mean wind
 WIND_SEED = 7
+# The plant's RK4 step in the sweep (the structured plant takes 1/omega_max if smaller):
+# 10 ms is 4x faster than simulation.plant_max_step's 2 ms on a double pendulum, and
+# changes the max swing of the paper's run by less than 0.001 deg
+SWEEP_PLANT_STEP = 0.01
 
 
 def _gravity_load(config: CraneConfig) -> float:
@@ -145,7 +150,8 @@ def run_cell(task: CellTask) -> dict:
     outcome = 'stopped' if runaway.size else 'bounded'
     return {
         'outcome': outcome, 'failure': None,
-        'holds': outcome == 'bounded' and max_swing < max(SWING_MARGIN, task.margin_floor),
+        'holds': outcome == 'bounded' and (max_swing < SWING_MARGIN or
+                                           max_swing <= task.margin_floor + FLOOR_TOLERANCE),
         'max_swing_deg': max_swing,
         'residual_swing_deg': last_residual_swing(hold_phase_cycles(result, payload)),
         'settled_hold_error': settled_hold_error(
@@ -260,7 +266,9 @@ def sweep(base: CraneConfig, family: CraneFamily | None = None, cranes: int = 0,
                 floor = value if axis.name == 'initial_sway' else 0.0
                 for law in laws:
                     tasks.append(CellTask((name, axis.name, value, law),
-                                          {**parameters, **overrides}, law, length, floor))
+                                          {**parameters, **overrides,
+                                           'simulation.plant_max_step': SWEEP_PLANT_STEP},
+                                          law, length, floor))
     runner = runner or Runner('serial')
     results = runner.run(tasks, progress, run_cell)
     outcome = Sweep(duration, family_duration, tuple(laws), tuple(axes),
@@ -390,7 +398,7 @@ def write_report(sweep_result: Sweep, path, plots=None, command: str = '') -> No
         f'{families} cranes of the family ({sweep_result.family_duration:g} s each). A law '
         f'*holds* a cell when the run stays bounded (not stopped by the supervisor, not '
         f'diverged) and the payload swings less than {SWING_MARGIN:g} deg (on the initial-sway '
-        f'axis: less than the initial sway, if that is larger). Its *margin* is the largest '
+        f'axis: no more than the initial sway, if that is larger). Its *margin* is the largest '
         f'departure up to which it holds every cell; "fails": it does not hold even on (2.1). '
         f'{runs} runs in {sweep_result.wall_time:.0f} s ({sweep_result.backend}); '
         f'{len(diverged)} diverged, {stopped} stopped by the runaway detector (D23).', '',
@@ -421,5 +429,5 @@ def write_report(sweep_result: Sweep, path, plots=None, command: str = '') -> No
 
 
 def write_sweep_json(sweep_result: Sweep, path) -> None:
-    """Write the sweep's every cell as JSON."""
-    write_json(path, sweep_result.to_json())
+    """Write the sweep's every cell as JSON (NaN as null)."""
+    write_json(path, json_safe(sweep_result.to_json()))
