@@ -42,3 +42,64 @@ def test_every_axis_starts_from_none_and_none_is_the_plain_plant():
                 changed = axis.overrides(value, config)
                 assert changed and all(name.startswith(('plant.', 'simulation.initial_state'))
                                        for name in changed), (axis.name, changed)
+
+
+def test_a_small_sweep_end_to_end_writes_the_margins_json_and_report(tmp_path):
+    report, data = tmp_path / 'margins.md', tmp_path / 'margins.json'
+    assert main(['margins', '--config', 'config/crane.yaml', '--cranes', '1',
+                 '--duration', '60', '--family-duration', '40', '--laws', 'adaptive', 'lqr',
+                 '--axes', 'initial_sway', '--workers', '1', '--json', str(data),
+                 '--markdown', str(report), '--plots', str(tmp_path / 'plots')]) == 0
+    document = json.loads(data.read_text())
+    cells = document['cranes'][0]['cells']
+    sway = next(axis for axis in AXES if axis.name == 'initial_sway')
+    assert len(document['cranes']) == 2 and len(cells) == 2 * len(sway.values)
+    for cell in cells:  # the load starts at the sway: the max swing is at least that
+        assert cell['max_swing_deg'] >= cell['value'] - 1e-6
+        assert cell['outcome'] == 'bounded' and cell['runaway_time'] is None
+    text = report.read_text()
+    assert '## Margins on the paper\'s crane' in text and '| adaptive |' in text
+    assert (tmp_path / 'plots' / 'initial_sway.png').stat().st_size > 1000
+
+
+def _lagged(lag: float, **safety) -> object:
+    config = load_config('config/crane.yaml')
+    config = config.with_parameters(plant={'drive_time_constant': lag}, safety=safety,
+                                    simulation={'plant_max_step': 0.01})
+    return config
+
+
+def test_the_detector_stops_the_measured_runaway_of_a_drive_lag_with_its_reason():
+    """Behind a 0.5 s drive lag the law loses the crane (issue 20); the supervisor stops it."""
+    from crane_adaptive.core.plant import SimulationDiverged
+
+    try:  # without the detector: the swing the law then runs into
+        unguarded = simulate(_lagged(0.5, runaway_periods=0.0), duration=100.0)
+        lost = float(np.degrees(np.abs(unguarded.payload_swing).max()))
+    except SimulationDiverged:
+        lost = 90.0
+    assert lost > 45.0
+    guarded = simulate(_lagged(0.5), duration=100.0)
+    mode = guarded['mode']
+    stopped = np.flatnonzero(mode == MODE_CODES[RUNAWAY])
+    assert stopped.size and np.all(mode[stopped[0]:] == MODE_CODES[RUNAWAY])  # latched
+    assert np.all(guarded['force'][stopped[0]:] == 0.0)  # the safe command from then on
+    before = np.degrees(np.abs(guarded.payload_swing[:stopped[0]]).max())
+    assert before < 30.0 < lost  # seen coming, well before the crane is lost
+
+
+@pytest.mark.parametrize('law', ['adaptive', 'oracle', 'frozen', 'lqr', 'energy', 'zv', 'zvd',
+                                 'smc'])
+def test_the_detector_is_silent_on_bounded_runs(law):
+    """The nominal crane, a 0.1 s drive lag, a 30 deg initial sway, two family cranes."""
+    from crane_adaptive.core.config import CraneConfig
+    from crane_adaptive.study.family import CraneFamily, generate_family
+
+    base = load_config('config/crane.yaml')
+    swayed = replace(base, simulation=replace(base.simulation,
+                                              initial_state=(0.0, 0.0, math.radians(30), 0.0)))
+    accepted, _ = generate_family(CraneFamily(), base, 1, 2)
+    for config in (base, _lagged(0.1), swayed, *(member.config for member in accepted)):
+        assert isinstance(config, CraneConfig)
+        result = simulate(config, duration=120.0, controller_kind=law)
+        assert not np.any(result['mode'] == MODE_CODES[RUNAWAY])
