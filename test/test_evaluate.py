@@ -3,6 +3,7 @@
 import io
 import json
 import math
+import os
 from pathlib import Path
 import sys
 
@@ -212,3 +213,40 @@ def test_one_progress_bar_shows_every_run_of_a_command_from_its_start():
         '  ran   0 % (0/4 runs)', '  ran  25 % (1/4 runs)', '  ran  50 % (2/4 runs)',
         '  ran  75 % (3/4 runs)', '  ran 100 % (4/4 runs)',
         '  ran   0 % (0/2 runs)', '  ran  50 % (1/2 runs)', '  ran 100 % (2/2 runs)']
+
+
+def test_a_terminated_evaluate_leaves_no_worker_running():
+    """SIGTERM to the command: its pool's workers end within seconds (they watch it)."""
+    import signal
+    import subprocess
+    import time
+
+    def session(sid):
+        members = []
+        for process in Path('/proc').iterdir():
+            try:
+                fields = (process / 'stat').read_text().rsplit(')', 1)[1].split()
+            except (OSError, IndexError):
+                continue
+            if process.name.isdigit() and int(fields[3]) == sid:
+                members.append(int(process.name))
+        return members
+
+    command = Path(sys.executable).with_name('crane-adaptive')
+    owner = subprocess.Popen([str(command), 'evaluate', '--cranes', '4', '--duration', '3000',
+                              '--workers', '2'], stdout=subprocess.DEVNULL,
+                             stderr=subprocess.DEVNULL, start_new_session=True)
+    try:
+        deadline = time.monotonic() + 30.0
+        while len(session(owner.pid)) < 4 and time.monotonic() < deadline:  # and 2 workers
+            time.sleep(0.2)
+        assert len(session(owner.pid)) >= 4
+        owner.send_signal(signal.SIGTERM)
+        owner.wait(timeout=10.0)
+        deadline = time.monotonic() + 10.0
+        while session(owner.pid) and time.monotonic() < deadline:
+            time.sleep(0.2)
+        assert session(owner.pid) == []
+    finally:
+        for pid in session(owner.pid):
+            os.kill(pid, signal.SIGKILL)

@@ -151,6 +151,32 @@ def run_task(task: RunTask) -> dict:
     }
 
 
+OWNER_CHECK_PERIOD = 1.0  # s
+
+
+def end_with_the_owner(owner: int) -> None:
+    """
+    Pool worker initializer: end this worker within a second of the process ``owner`` ending.
+
+    Without it, a SIGTERM to ``crane-adaptive evaluate`` (or tune, margins) left its workers
+    computing their task for up to 40 minutes: their parent is the forkserver, which outlives
+    the command.
+    """
+    import threading
+
+    def watch() -> None:
+        while True:
+            time.sleep(OWNER_CHECK_PERIOD)
+            try:
+                os.kill(owner, 0)
+            except ProcessLookupError:
+                os._exit(1)
+            except PermissionError:  # a process of another user took the pid: ours is gone
+                os._exit(1)
+
+    threading.Thread(target=watch, name='owner_watch', daemon=True).start()
+
+
 class Runner:
     """
     Runs :class:`RunTask` lists: serially, in a process pool or on Dask; reusable.
@@ -170,7 +196,9 @@ class Runner:
             context = multiprocessing.get_context('forkserver')
             context.set_forkserver_preload(['crane_adaptive.study.evaluate',
                                             'crane_adaptive.core.simulator'])
-            self._pool = ProcessPoolExecutor(self.workers, mp_context=context)
+            self._pool = ProcessPoolExecutor(self.workers, mp_context=context,
+                                             initializer=end_with_the_owner,
+                                             initargs=(os.getpid(),))
         elif self.backend == 'dask':
             from distributed import Client, LocalCluster
 
