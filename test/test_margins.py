@@ -15,7 +15,7 @@ from crane_adaptive.cli import main
 from crane_adaptive.core.config import load_config
 from crane_adaptive.core.loop import RUNAWAY
 from crane_adaptive.core.simulator import MODE_CODES, simulate
-from crane_adaptive.study.margins import AXES, Axis, CellTask, margin, run_cell, sweep
+from crane_adaptive.study.margins import AXES, Axis, margin
 import numpy as np
 import pytest
 
@@ -58,7 +58,7 @@ def test_a_small_sweep_end_to_end_writes_the_margins_json_and_report(tmp_path):
         assert cell['max_swing_deg'] >= cell['value'] - 1e-6
         assert cell['outcome'] == 'bounded' and cell['runaway_time'] is None
     text = report.read_text()
-    assert '## Margins on the paper\'s crane' in text and '| adaptive |' in text
+    assert "## Margins on the paper's crane" in text and '| adaptive |' in text
     assert (tmp_path / 'plots' / 'initial_sway.png').stat().st_size > 1000
 
 

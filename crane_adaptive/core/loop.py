@@ -112,10 +112,10 @@ class RunawayDetector:
     when it is ``growth`` times the previous window's or more, and the previous one was at
     RUNAWAY_ONSET x ``swing`` or more. ``periods`` growing windows in a row, the last one's peak
     at ``swing`` or more, are a runaway; so are 2 ``periods`` windows in a row whose peaks are
-    all RUNAWAY_PERSISTENT x ``swing`` or more (a large swing the law does not damp). A move swings up from rest within a period or two and
-    then decays (from a crane at rest, its first windows are below the onset); a loop that has
-    lost the crane (a drive lag beyond its margin) grows by 1.2-2.3 per period from a swing
-    already there until the swing limit.
+    all RUNAWAY_PERSISTENT x ``swing`` or more (a large swing the law does not damp). A move
+    swings up from rest within a period or two and then decays (from a crane at rest, its
+    first windows are below the onset); a loop that has lost the crane (a drive lag beyond its
+    margin) grows by 1.2-2.3 per period from a swing already there until the swing limit.
     """
 
     def __init__(self, safety: SafetyParameters, swing_period: float) -> None:
