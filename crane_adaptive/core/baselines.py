@@ -57,6 +57,24 @@ def linearised_crane(trolley_mass: float, payload_mass: float, cable_length: flo
     return a, b
 
 
+def integrate_clamped(integral: float, step: float, feedback: float, gain: float,
+                      limit: float) -> float:
+    """
+    Advance the integral of tau = -(gain integral + feedback) by ``step``, without windup.
+
+    Winding up (the command beyond +-``limit`` with the step pushing it further): advance only
+    to where the command reaches the limit, if the step passes it, else not at all (the
+    feedback alone already saturates). The LQR's integral state and the shapers' PID share it.
+    """
+    demanded = -(gain * (integral + step) + feedback)
+    if (demanded > limit or demanded < -limit) and -gain * step * demanded > 0.0:
+        edge = (-math.copysign(limit, demanded) - feedback) / gain
+        if min(integral, integral + step) < edge < max(integral, integral + step):
+            return edge
+        return integral
+    return integral + step
+
+
 def lqr_gains(trolley_mass: float, payload_mass: float, cable_length: float, gravity: float,
               max_deviations: Sequence[float] = LQR_MAX_DEVIATIONS,
               max_force: float = LQR_MAX_FORCE) -> Gains5:
@@ -153,22 +171,10 @@ class LqrController(CraneController):
         reference = weight * setpoint + (1.0 - weight) * self.anchor
         feedback = self.position_gain * (q1 - reference) + self.velocity_gain * dq1 \
             + self.swing_gain * q2 + self.swing_rate_gain * dq2
-        integral = self.integral
         if not first:  # no time has passed before the first sample
-            step = (q1 - setpoint) * dt
-            demanded = -(self.integral_gain * (integral + step) + feedback)
-            limit = self.max_effort
-            if (demanded > limit or demanded < -limit) \
-                    and -self.integral_gain * step * demanded > 0.0:
-                # Winding up: advance only to where the command reaches the limit, if the
-                # step passes it, else not at all (feedback alone already saturates).
-                edge = (-math.copysign(limit, demanded) - feedback) / self.integral_gain
-                if min(integral, integral + step) < edge < max(integral, integral + step):
-                    integral = edge
-            else:
-                integral += step
-            self.integral = integral
-        demanded = -(self.integral_gain * integral + feedback)
+            self.integral = integrate_clamped(self.integral, (q1 - setpoint) * dt, feedback,
+                                              self.integral_gain, self.max_effort)
+        demanded = -(self.integral_gain * self.integral + feedback)
         return self._finish_plain(setpoint, dt, demanded, self.theta)
 
 

@@ -24,6 +24,7 @@ from collections import deque
 import math
 from typing import Final, Sequence
 
+from .baselines import integrate_clamped
 from .config import ControllerParameters, CraneParameters, SafetyParameters
 from .control import ControllerOutput, CraneController
 from .model import accelerations
@@ -226,20 +227,10 @@ class ShapedPidController(CraneController):
         self.shaped = shaped
         error = q1 - shaped
         feedback = self.position_gain * error + self.velocity_gain * (dq1 - shaped_rate)
-        integral = self.integral
         if not first:
-            step = error * dt
-            demanded = -(self.integral_gain * (integral + step) + feedback)
-            limit = self.max_effort
-            if (demanded > limit or demanded < -limit) \
-                    and -self.integral_gain * step * demanded > 0.0:
-                edge = (-math.copysign(limit, demanded) - feedback) / self.integral_gain
-                if min(integral, integral + step) < edge < max(integral, integral + step):
-                    integral = edge
-            else:
-                integral += step
-            self.integral = integral
-        demanded = -(self.integral_gain * integral + feedback)
+            self.integral = integrate_clamped(self.integral, error * dt, feedback,
+                                              self.integral_gain, self.max_effort)
+        demanded = -(self.integral_gain * self.integral + feedback)
         output = self._finish_plain(setpoint, dt, demanded, self.theta)
         output.x_ref = (shaped, shaped_rate, 0.0, 0.0)
         return output
