@@ -32,7 +32,8 @@ brake that decelerates the trolley to rest) and reports why in :attr:`mode`:
   controller restarts from theta_hat(t0) and the safe command goes out for that sample;
 - ``runaway``: the law is losing the crane: the peak |q2| of ``safety.runaway_periods``
   pendulum periods in a row grew, each by ``runaway_growth`` or more, to ``runaway_swing`` or
-  more (:class:`RunawayDetector`, docs/derivation.md D23). The safe command is latched: only
+  more, or a swing of 2.5 ``runaway_swing`` or more was not damped for twice as many periods
+  (:class:`RunawayDetector`, docs/derivation.md D23). The safe command is latched: only
   :meth:`resume` (a lifecycle deactivate and activate: the operator) commands again;
 - ``stopping``: the controller was told to stop (:meth:`begin_stop`: a signal, a lifecycle
   deactivate); every sample gets the safe command until :meth:`stopped`, and :meth:`resume`
