@@ -73,7 +73,10 @@ def test_every_crane_is_compared_with_the_frozen_law_and_flagged_if_it_swings_mo
                 row['max_swing_deg'] / row['frozen_max_swing_deg'])
             assert row['swing_flag'] == (
                 row['max_swing_deg'] > max(10.0, 1.5 * row['frozen_max_swing_deg']))
-            assert row['safe_command_seconds'] == row['swing_fault_seconds'] == 0.0
+            assert row['swing_fault_seconds'] == 0.0
+            # the paper's settings never need the safe command; gamma = 1e5 runs away on
+            # cranes 0 and 1 (the swing past 35 deg without the runaway detector, D23)
+            assert row['safe_command_seconds'] == 0.0 or setting is fast
         assert setting['summary']['swing_flags'] == [row['index'] for row in setting['cranes']
                                                      if row['swing_flag']]
     # The frozen law runs on theta_hat(t0), which the estimator settings do not change.
@@ -108,7 +111,8 @@ def test_a_dask_local_cluster_gives_the_serial_results(serial):
 
 
 def test_a_diverged_run_is_a_failure_with_its_reason():
-    unstable = Setting('delayed', {'faults.input_delay': 1.0})  # a dead time of 1 s
+    unstable = Setting('delayed', {'faults.input_delay': 1.0,  # a dead time of 1 s
+                                   'safety.runaway_periods': 0.0})  # not stopped (D23)
     evaluation = evaluate(DEFAULT_FAMILY, PAPER, [unstable], 2, 3, 30.0, 50.0)
     summary = evaluation.settings[0]['summary']
     assert summary['failures'] == 3
