@@ -64,7 +64,7 @@
       # the runaway detector (D23): armed, it never fires on the paper's run
       runaway_periods: 3.0
       runaway_growth: 1.15
-      runaway_swing: 0.14
+      runaway_swing: 0.175
     adaptation:
       # Not in the paper: the safeguards of adaptation (docs/derivation.md, D16-D19), all off
       # here, so this is the paper's estimator; config/crane.yaml turns them on for real cranes.

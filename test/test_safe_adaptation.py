@@ -15,8 +15,9 @@ from pathlib import Path
 from crane_adaptive.core.config import AdaptationParameters, ConfigError, CraneConfig, load_config
 from crane_adaptive.core.control import AdaptiveController, SAFEGUARD_CODES
 from crane_adaptive.core.estimator import consistent, IvDremEstimator
+from crane_adaptive.core.loop import RUNAWAY
 from crane_adaptive.core.scenarios import scenario
-from crane_adaptive.core.simulator import simulate
+from crane_adaptive.core.simulator import MODE_CODES, simulate
 from crane_adaptive.nodes.bringup import Bringup
 from node_helpers import Listener
 import numpy as np
@@ -51,12 +52,17 @@ def runaway():
 
 
 def test_the_drift_is_reproduced_and_prevented_on_the_measured_crane(runaway):
-    paper = simulate(runaway, duration=150.0)
+    # the drift itself, without the runaway detector (D23), which stops it late (below)
+    paper = simulate(runaway.with_parameters(safety={'runaway_periods': 0.0}), duration=150.0)
     frozen = simulate(runaway, duration=150.0, controller_kind='frozen')
     guarded = simulate(_crane_defaults(runaway, **RUNAWAY_DATASHEET), duration=150.0)
     # The paper's estimator: M_hat to the 100 kg floor of the box, the load past 45 deg.
     assert paper.theta_hat[:, 0].min() == 100.0
     assert _max_swing_deg(paper) > 45.0
+    # The detector alone: the safe command latched before the swing fault, the load below 45
+    stopped = simulate(runaway, duration=150.0)
+    assert np.any(stopped['mode'] == MODE_CODES[RUNAWAY]) and not np.any(stopped['mode'] == 1)
+    assert _max_swing_deg(stopped) < 45.0
     assert _max_swing_deg(frozen) < 6.0
     # The crane defaults: M_hat within the data sheet's box, the swing the frozen law's.
     lower, upper = _crane_defaults(runaway, **RUNAWAY_DATASHEET).adaptation.bounds(

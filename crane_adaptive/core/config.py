@@ -265,7 +265,7 @@ class SafetyParameters(_Section):
     runaway_growth: float = _param(1.15, Bound(low=1.0, low_inclusive=False),
                                    doc="the factor by which each period's peak |q2| must "
                                        'exceed the one before to count as growing')
-    runaway_swing: float = _param(0.14, POSITIVE,
+    runaway_swing: float = _param(0.175, POSITIVE,
                                   doc='the peak |q2| [rad] the last growing period must reach '
                                       'for a runaway (below it a swing is left to the law)')
 

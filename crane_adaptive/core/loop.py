@@ -32,7 +32,7 @@ brake that decelerates the trolley to rest) and reports why in :attr:`mode`:
   controller restarts from theta_hat(t0) and the safe command goes out for that sample;
 - ``runaway``: the law is losing the crane: the peak |q2| of ``safety.runaway_periods``
   pendulum periods in a row grew, each by ``runaway_growth`` or more, to ``runaway_swing`` or
-  more, or a swing of 2.5 ``runaway_swing`` or more was not damped for twice as many periods
+  more, or a swing of 2 ``runaway_swing`` or more was not damped for twice as many periods
   (:class:`RunawayDetector`, docs/derivation.md D23). The safe command is latched: only
   :meth:`resume` (a lifecycle deactivate and activate: the operator) commands again;
 - ``stopping``: the controller was told to stop (:meth:`begin_stop`: a signal, a lifecycle
@@ -69,7 +69,7 @@ RUNAWAY_ONSET = 0.25
 # periods is a runaway too: the law no longer damps it (ZVD behind a 0.4-0.5 s drive lag swings
 # 25-30 deg for 10 periods before it loses the crane), where every law damps a 45 deg initial
 # sway below it within 4 periods (D23)
-RUNAWAY_PERSISTENT = 2.5
+RUNAWAY_PERSISTENT = 2.0
 # A braking stop ends once the brake is in its last step (|v| <= deceleration * period, where
 # the brake's force is below m a), or after this long at the latest; then the force is zero.
 BRAKE_STOP_LIMIT = 10.0  # s
