@@ -26,9 +26,9 @@ from ..study.tune import HOLD_RATIO, MAX_SWING_DEG, PAYLOAD_CHECK_LIMIT, tune, w
 DEFAULT_CRANES = 20
 DEFAULT_DURATION = 600.0
 DEFAULT_STORAGE = 'sqlite:///runs/tune.db'
-MARGIN_CRANES = 3
+MARGIN_CRANES = 2
 MARGIN_DURATION = 200.0
-MARGIN_FAMILY_DURATION = 120.0
+MARGIN_FAMILY_DURATION = 100.0
 
 
 def _common(parser: argparse.ArgumentParser) -> None:
