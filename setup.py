@@ -42,6 +42,8 @@ setup(
         ('share/' + package_name, ['package.xml']),
         ('share/' + package_name + '/config', glob('config/*.yaml')),
         ('share/' + package_name + '/launch', glob('launch/*.launch.py')),
+        ('share/' + package_name + '/urdf', glob('urdf/*.urdf')),
+        ('share/' + package_name + '/foxglove', glob('foxglove/*.json')),
     ],
     install_requires=['setuptools'],
     zip_safe=False,
@@ -59,6 +61,7 @@ setup(
             'reference = crane_adaptive.nodes.entry:reference',
             'recorder = crane_adaptive.nodes.entry:recorder',
             'bringup = crane_adaptive.nodes.entry:bringup',
+            'visualizer = crane_adaptive.nodes.entry:visualizer',
         ],
     },
 )

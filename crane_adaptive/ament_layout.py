@@ -9,7 +9,8 @@ In PREFIX (default: ``sys.prefix``, the venv) it creates what is missing of:
   ``../../bin/<script>`` (``ros2 run`` looks in ``lib/<package>``);
 - ``share/ament_index/resource_index/packages/crane_adaptive``, the ament index marker
   (``ros2 pkg``, ``get_package_share_directory``);
-- ``share/crane_adaptive/``: ``package.xml``, ``config/*.yaml``, ``launch/*.launch.py``.
+- ``share/crane_adaptive/``: ``package.xml``, ``config/*.yaml``, ``launch/*.launch.py``,
+  ``urdf/*.urdf``, ``foxglove/*.json``.
 
 A non-editable ``pip install .`` has already put the marker and ``share/crane_adaptive/`` there
 (setup.py's data_files); only ``lib/crane_adaptive`` is added. For an editable install
@@ -26,7 +27,8 @@ from pathlib import Path
 import sys
 
 PACKAGE = 'crane_adaptive'
-SHARED_FILES = ('package.xml', 'config/*.yaml', 'launch/*.launch.py')  # as setup.py's
+SHARED_FILES = ('package.xml', 'config/*.yaml', 'launch/*.launch.py', 'urdf/*.urdf',
+                'foxglove/*.json')  # as setup.py's
 SOURCE_TREE = Path(__file__).resolve().parents[1]  # the checkout, for an editable install
 
 
