@@ -19,6 +19,9 @@
   <exec_depend>rcl_interfaces</exec_depend>
   <exec_depend>lifecycle_msgs</exec_depend>
   <depend>std_srvs</depend>
+  <!-- the visualizer -->
+  <exec_depend>visualization_msgs</exec_depend>
+  <exec_depend>geometry_msgs</exec_depend>
   <exec_depend>rmw_implementation</exec_depend>
   <!-- launch/crane_sim.launch.py only -->
   <exec_depend>launch</exec_depend>
@@ -30,6 +33,7 @@
   <exec_depend>python3-matplotlib</exec_depend>
   <exec_depend>python3-lz4</exec_depend>
   <!-- mcap and mcap-ros2-support come from pip (requirements.txt): no rosdep key. -->
+  <!-- foxglove-sdk (the visualizer's foxglove_port) comes from pip: no rosdep key. -->
   <!-- crane-adaptive evaluate / tune: dask, distributed, optuna (with SQLAlchemy and alembic)
        come from pip (requirements.txt): no rosdep key. -->
 

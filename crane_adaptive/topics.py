@@ -18,12 +18,16 @@ CONTROLLER_STATE = '/controller/state'
 PLANT_DISTURBANCE = '/plant/disturbance'
 DIAGNOSTICS = '/diagnostics'
 CLOCK = '/clock'
+MARKERS = '/crane/markers'  # visualization_msgs/MarkerArray (the visualizer)
+TRUE_THETA = '/crane/theta'  # the true masses [M, m] when known (the visualizer)
+SCENE = '/crane/scene'  # foxglove.SceneUpdate, live over the Foxglove WebSocket only
 
 TROLLEY_JOINT = 'trolley_joint'
 PAYLOAD_JOINT = 'payload_swing_joint'
 JOINT_NAMES = (TROLLEY_JOINT, PAYLOAD_JOINT)
 
 THETA_HAT_LABELS = ('M_hat', 'm_hat')
+TRUE_THETA_LABELS = ('M', 'm')
 EFFORT_LABELS = (TROLLEY_JOINT,)
 
 

@@ -59,3 +59,8 @@ def recorder() -> int:
 def bringup() -> int:
     """``ros2 run crane_adaptive bringup``."""
     return _run('.bringup')
+
+
+def visualizer() -> int:
+    """``ros2 run crane_adaptive visualizer``."""
+    return _run('.visualizer')

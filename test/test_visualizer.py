@@ -1,0 +1,132 @@
+"""The ``visualizer`` node over DDS in-process: the crane's markers, where the model puts them."""
+
+import math
+
+from crane_adaptive import topics
+from crane_adaptive.core.scene import NAMES
+from crane_adaptive.nodes.messages import split_stamp
+from crane_adaptive.nodes.visualizer import VisualizerNode
+from node_helpers import count_callbacks, joint_state, Listener, NodeRig, overrides
+import pytest
+from rclpy.duration import Duration
+from rosgraph_msgs.msg import Clock
+from sensor_msgs.msg import JointState
+from std_msgs.msg import Float64, Float64MultiArray
+from visualization_msgs.msg import Marker, MarkerArray
+
+LENGTH = 1.7  # m: not the default, so that the cable length is seen to come from the params
+
+
+@pytest.fixture
+def ros_context():
+    import rclpy
+    from rclpy.context import Context
+
+    context = Context()
+    rclpy.init(context=context)
+    yield context
+    rclpy.try_shutdown(context=context)
+
+
+def _markers(array: MarkerArray) -> dict:
+    return {marker.ns: marker for marker in array.markers}
+
+
+def _send(rig, publisher, message, handled: dict, topic: str) -> None:
+    """Publish ``message``, acknowledged, then spin until the visualizer has handled it."""
+    before = handled[topic]
+    publisher.publish(message)
+    assert publisher.wait_for_all_acked(Duration(seconds=10.0))
+    rig.spin_until(lambda: handled[topic] > before, 10.0, f'the visualizer to take {topic}')
+
+
+@pytest.mark.parametrize('q2', [0.3, -0.3])
+def test_the_payload_marker_is_where_the_model_puts_it(ros_context, q2):
+    with NodeRig(ros_context) as rig:
+        visualizer = rig.add(VisualizerNode(context=ros_context, parameter_overrides=overrides(
+            {'crane.cable_length': LENGTH, 'crane.trolley_mass': 4000.0})))
+        handled = count_callbacks(visualizer)
+        listener = rig.add(Listener(ros_context))
+        received = listener.listen(topics.MARKERS, MarkerArray)
+        theta = listener.listen(topics.TRUE_THETA, Float64MultiArray,
+                                lambda message: list(message.data))
+        states = listener.create_publisher(JointState, topics.JOINT_STATES, 10)
+        reference = listener.create_publisher(Float64, topics.REFERENCE, 10)
+        commands = listener.create_publisher(Float64MultiArray, topics.EFFORT_COMMANDS, 10)
+        theta_hat = listener.create_publisher(Float64MultiArray, topics.THETA_HAT, 10)
+        rig.wait_connected()
+        _send(rig, reference, Float64(data=4.0), handled, topics.REFERENCE)
+        _send(rig, commands, Float64MultiArray(data=[-1500.0]), handled, topics.EFFORT_COMMANDS)
+        _send(rig, theta_hat, Float64MultiArray(data=[3000.0, 500.0]), handled,
+              topics.THETA_HAT)
+        # other joints in the message, in another order: looked up by name
+        _send(rig, states, joint_state(0, [9.9, q2, 2.0],
+                                       names=['hoist', topics.PAYLOAD_JOINT,
+                                              topics.TROLLEY_JOINT]),
+              handled, topics.JOINT_STATES)
+        rig.spin_until(lambda: received and theta, 10.0, 'the markers')
+    markers = _markers(received[-1])
+    assert set(markers) == set(NAMES)
+    payload = markers['payload']
+    assert payload.type == Marker.SPHERE and payload.header.frame_id == 'world'
+    position = payload.pose.position
+    assert position.x == pytest.approx(2.0 + LENGTH * math.sin(q2), abs=1e-9)
+    assert position.y == 0.0
+    assert position.z == pytest.approx(-LENGTH * math.cos(q2), abs=1e-9)
+    assert (position.x > 2.0) == (q2 > 0)  # positive q2: toward +x
+    rope = markers['rope']
+    assert rope.type == Marker.LINE_STRIP
+    assert rope.points[1].x == pytest.approx(position.x, abs=1e-9)
+    assert markers['trolley'].pose.position.x == 2.0
+    assert markers['setpoint'].points[0].x == 4.0
+    assert markers['force'].points[1].x < markers['force'].points[0].x  # -1500 N: toward -x
+    assert 'M_hat = 3000 kg' in markers['theta_hat'].text
+    assert 'M = 4000 kg' in markers['theta_hat'].text
+    assert theta[-1] == [4000.0, 800.0]
+
+
+def test_the_marker_rate_is_bounded_on_the_simulated_clock(ros_context):
+    rate, steps = 30.0, 101  # 100 Hz of joint states for 1 s of simulated time
+    with NodeRig(ros_context) as rig:
+        visualizer = rig.add(VisualizerNode(context=ros_context, parameter_overrides=overrides(
+            {'use_sim_time': True, 'rate': rate})))
+        handled = count_callbacks(visualizer)
+        listener = rig.add(Listener(ros_context))
+        received = listener.listen(topics.MARKERS, MarkerArray)
+        clock = listener.create_publisher(Clock, topics.CLOCK, 10)
+        states = listener.create_publisher(JointState, topics.JOINT_STATES, 10)
+        rig.wait_connected()
+        for step in range(steps):
+            stamp = 10_000_000 * step
+            message = Clock()
+            message.clock.sec, message.clock.nanosec = split_stamp(stamp)
+            _send(rig, clock, message, handled, topics.CLOCK)
+            _send(rig, states, joint_state(stamp, [0.01 * step, 0.1]), handled,
+                  topics.JOINT_STATES)
+        rig.spin_until(lambda: len(received) >= 30, 10.0, 'the markers')
+        rig.spin_for(0.2)
+        assert visualizer.published == len(received)
+    stamps = [array.markers[0].header.stamp.sec * 1_000_000_000
+              + array.markers[0].header.stamp.nanosec for array in received]
+    # 30 Hz in phase of 1 s at 100 Hz: t = 0, 0.04, 0.07, 0.10, ... 1.0 s
+    assert len(received) == 31
+    assert stamps[0] == 0 and stamps[-1] == 1_000_000_000
+    assert all(later - earlier >= 20_000_000 for earlier, later in zip(stamps, stamps[1:]))
+    for start in stamps:  # no window of a second holds more than rate + 1
+        assert sum(start <= stamp < start + 1_000_000_000 for stamp in stamps) <= rate + 1
+    # the trolley moves with the joint states
+    trolleys = [_markers(array)['trolley'].pose.position.x for array in received]
+    assert trolleys == sorted(trolleys) and trolleys[-1] == pytest.approx(1.0)
+
+
+def test_joint_states_without_the_crane_joints_draw_nothing(ros_context):
+    with NodeRig(ros_context) as rig:
+        visualizer = rig.add(VisualizerNode(context=ros_context))
+        handled = count_callbacks(visualizer)
+        listener = rig.add(Listener(ros_context))
+        states = listener.create_publisher(JointState, topics.JOINT_STATES, 10)
+        rig.wait_connected()
+        _send(rig, states, joint_state(0, [1.0, 0.2], names=['a', 'b']), handled,
+              topics.JOINT_STATES)
+        _send(rig, states, joint_state(0, [math.nan, 0.2]), handled, topics.JOINT_STATES)
+        assert visualizer.published == 0 and visualizer.primitives() == []
