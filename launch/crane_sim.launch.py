@@ -1,9 +1,9 @@
 """
-Start the simulated crane: plant, reference and controller, optionally recorded.
+Start the simulated crane: plant, reference, controller and visualizer, optionally recorded.
 
     ros2 launch crane_adaptive crane_sim.launch.py [params_file:=FILE] [duration:=S]
         [controller_kind:=adaptive|oracle|frozen|lqr|energy|zv|zvd|smc] [clock:=lockstep|wall]
-        [namespace:=NS] [record:=PATH.mcap]
+        [namespace:=NS] [record:=PATH.mcap] [visualizer:=true|false] [foxglove_port:=PORT]
 
 ``clock:=lockstep`` (the default): the nodes run on simulated time, the plant publishes /clock
 and waits for each step's command, the controller pairs each joint state with the set-point of
@@ -13,7 +13,9 @@ system clock, the plant at ``simulation.rate`` with the last command held.
 ``duration`` (default: the params file's ``simulation.duration``) is given to every node.
 ``record:=PATH`` starts the ``recorder`` on every topic, and the plant 2 s after it; in
 lockstep the plant then waits for both the controller and the recorder, so the first steps are
-recorded. The launch ends when
+recorded. ``visualizer:=true`` (the default) runs the ``visualizer``: the crane's markers on
+``crane/markers`` (recorded too), and with ``foxglove_port:=8765`` the scene live over the
+Foxglove WebSocket protocol. The launch ends when
 the plant does (at the end of the simulation): the other nodes get SIGINT and stop cleanly.
 Without launch, ``bringup`` runs the same composition in one process.
 """
@@ -52,9 +54,11 @@ def launch_nodes(context):
                     namespace=namespace, output='screen',
                     parameters=[params_file, common, *overrides], **options)
 
+    visualizer = argument('visualizer').lower() in ('true', '1', 'yes', 'on')
     plant_parameters = {'lockstep': lockstep}
-    if lockstep and record:
-        plant_parameters['min_subscribers'] = 2  # the controller and the recorder
+    if lockstep and (record or visualizer):
+        # joint_states subscribers: the controller, the recorder, the visualizer
+        plant_parameters['min_subscribers'] = 1 + bool(record) + visualizer
     plant = node('plant', plant_parameters)
     actions = [
         node('reference'),
@@ -64,6 +68,8 @@ def launch_nodes(context):
             target_action=plant,
             on_exit=[EmitEvent(event=Shutdown(reason='simulation finished'))])),
     ]
+    if visualizer:
+        actions.append(node('visualizer', {'foxglove_port': int(argument('foxglove_port'))}))
     if not record:
         return [plant] + actions
     # The plant waits for the recorder's joint_states subscription, not for its others:
@@ -97,5 +103,11 @@ def generate_launch_description():
         DeclareLaunchArgument(
             'record', default_value='',
             description="MCAP file to record every topic to ('' records nothing)"),
+        DeclareLaunchArgument(
+            'visualizer', default_value='true', choices=['true', 'false'],
+            description='run the visualizer (crane/markers, recorded with the rest)'),
+        DeclareLaunchArgument(
+            'foxglove_port', default_value='0',
+            description="the visualizer's live Foxglove WebSocket port (0: off; e.g. 8765)"),
         OpaqueFunction(function=launch_nodes),
     ])

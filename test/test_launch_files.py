@@ -13,7 +13,8 @@ import pytest
 LAUNCH = Path(__file__).resolve().parents[1] / 'launch'
 ARGUMENTS = {
     'crane_sim.launch.py': {'params_file': None, 'duration': '', 'controller_kind': 'adaptive',
-                            'clock': 'lockstep', 'namespace': '', 'record': ''},
+                            'clock': 'lockstep', 'namespace': '', 'record': '',
+                            'visualizer': 'true', 'foxglove_port': '0'},
     'crane_hw.launch.py': {'params_file': None, 'namespace': '',
                            'joints': 'trolley_joint,payload_swing_joint',
                            'joint_states_topic': '/joint_states',

@@ -299,3 +299,27 @@ def test_the_recording_is_read_by_the_mcap_typescript_reader(lockstep_run):
     assert read['profile'] == 'ros2'
     assert read['total'] == read['statistics'] == sum(len(s) for s in series.values())
     assert read['counts'] == {topic: len(recorded) for topic, recorded in series.items()}
+
+
+def test_the_recording_holds_the_visualizer_markers_at_its_rate(lockstep_run):
+    """The bringup runs the visualizer: 30 Hz of MarkerArray on the simulated clock, decoded."""
+    from crane_adaptive.core.scene import NAMES
+
+    series = lockstep_run['series']
+    markers = series[topics.MARKERS]
+    assert markers.schema_name == 'visualization_msgs/msg/MarkerArray'
+    assert len(markers) == int(DURATION * 30) + 1  # t = 0 ... 30 s at 30 Hz, in phase
+    assert len(series[topics.TRUE_THETA]) == len(markers)
+    np.testing.assert_array_equal(series[topics.TRUE_THETA].values[-1], CraneConfig().crane.theta)
+    joints = series[topics.JOINT_STATES]
+    by_stamp = dict(zip(joints.stamps_ns.tolist(), zip(joints.joint(topics.TROLLEY_JOINT),
+                                                       joints.joint(topics.PAYLOAD_JOINT))))
+    length = CraneConfig().crane.cable_length
+    for array in markers.messages[::50]:
+        shapes = {marker.ns: marker for marker in array.markers}
+        assert set(shapes) == set(NAMES)
+        stamp = shapes['payload'].header.stamp
+        q1, q2 = by_stamp[stamp.sec * 1_000_000_000 + stamp.nanosec]
+        position = shapes['payload'].pose.position
+        assert position.x == pytest.approx(q1 + length * math.sin(q2), abs=1e-9)
+        assert position.z == pytest.approx(-length * math.cos(q2), abs=1e-9)

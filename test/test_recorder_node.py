@@ -125,7 +125,7 @@ def test_by_default_it_records_the_nodes_topics_in_its_namespace_and_clock_at_th
         '/clock', '/diagnostics', '/crane1/joint_states', '/crane1/plant/disturbance',
         '/crane1/reference', '/crane1/reference_stamped', '/crane1/effort_controller/commands',
         '/crane1/controller/theta_hat', '/crane1/controller/disturbance_estimate',
-        '/crane1/controller/state'}
+        '/crane1/controller/state', '/crane1/crane/markers', '/crane1/crane/theta'}
 
 
 def test_an_existing_output_file_is_refused_and_left_as_it_was(ros_context, tmp_path):

@@ -1,7 +1,8 @@
 """
 ``bringup``: plant, reference and controller in one process, on one executor, recorded.
 
-    bringup [--out DIR] [--no-record] [--wall-clock] [--executor events|single|multi]
+    bringup [--out DIR] [--no-record] [--no-visualizer] [--wall-clock]
+            [--executor events|single|multi]
             [--ros-args --params-file config/paper.yaml -p simulation.duration:=30.0 ...]
 
 By default it runs the simulation in lockstep on simulated time (``use_sim_time``, the plant
@@ -9,6 +10,8 @@ publishing /clock, the controller pairing each joint state with the set-point of
 stamp), as fast as the loop goes, for ``simulation.duration`` seconds of simulated time. It
 records every topic to ``DIR/run.mcap`` and then writes ``summary.json`` and the figures from
 the recording. ``--wall-clock`` runs the nodes on the system clock in real time instead.
+The ``visualizer`` (the crane's markers, recorded too) runs with them unless
+``--no-visualizer``.
 
 :class:`Bringup` is the same composition as a library object; the tests use it in-process.
 """
@@ -31,6 +34,7 @@ from .reference import ReferenceNode
 from .runtime import DEFAULT_EXECUTOR, EXECUTORS, init_rclpy, make_executor
 from .runtime import quiet_garbage_collector, spin_until_shutdown, until_done_or_stopped
 from .signals import StopSignals
+from .visualizer import VisualizerNode
 from .. import topics
 
 
@@ -42,7 +46,7 @@ def lockstep_overrides(sim_time: bool = True) -> list:
 
 class Bringup:
     """
-    The three nodes (and a recorder) on one executor of ``context``.
+    The three nodes (the visualizer with ``visualize``, and a recorder) on one executor.
 
     ``parameter_overrides`` apply to every node (each takes the ones it declares), after the
     lockstep settings; command-line ``--ros-args`` reach the nodes through ``context``.
@@ -50,7 +54,7 @@ class Bringup:
 
     def __init__(self, context=None, record_path=None, sim_time: bool = True,
                  parameter_overrides: Iterable[Parameter] = (),
-                 executor_kind: str = DEFAULT_EXECUTOR) -> None:
+                 executor_kind: str = DEFAULT_EXECUTOR, visualize: bool = True) -> None:
         overrides = lockstep_overrides(sim_time) + list(parameter_overrides)
         if context is None:
             import rclpy
@@ -69,6 +73,8 @@ class Bringup:
             self.controller = self.add(ControllerNode(
                 context=context,
                 parameter_overrides=overrides + [Parameter('autostart', value=True)]))
+            self.visualizer = self.add(VisualizerNode(
+                context=context, parameter_overrides=overrides)) if visualize else None
             if record_path is not None:
                 now = (lambda: self.plant.stamp) if sim_time else time.time_ns
                 self.recorder = PublicationRecorder(now, record_path, RECORDED_TOPICS)
@@ -196,6 +202,8 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument('--out', type=Path, default=None,
                         help='output folder (default: a new folder under ./runs/)')
     parser.add_argument('--no-record', action='store_true', help='do not record')
+    parser.add_argument('--no-visualizer', action='store_true',
+                        help='do not run the visualizer (no crane/markers)')
     parser.add_argument('--wall-clock', action='store_true',
                         help='run on the system clock in real time instead of lockstep')
     parser.add_argument('--executor', choices=EXECUTORS, default=DEFAULT_EXECUTOR)
@@ -226,7 +234,8 @@ def main(args=None, signals=None) -> int:
     completed = False
     try:
         bringup = Bringup(record_path=record_path, sim_time=not options.wall_clock,
-                          executor_kind=options.executor)
+                          executor_kind=options.executor,
+                          visualize=not options.no_visualizer)
         config = bringup.config
         mode = 'wall clock' if options.wall_clock else 'lockstep, simulated time'
         print(f'bringup: {config.simulation.duration:g} s at {config.simulation.rate:g} Hz '

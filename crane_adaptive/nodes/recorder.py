@@ -33,6 +33,7 @@ from rclpy.serialization import serialize_message
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64, Float64MultiArray
+from visualization_msgs.msg import MarkerArray
 
 from .runtime import destroy_on_failure, follow_clock, QOS_DEPTH
 from .. import topics as topic_names
@@ -54,9 +55,13 @@ RECORDED_TOPICS = {
     topic_names.DISTURBANCE_ESTIMATE: Float64,
     topic_names.CONTROLLER_STATE: Float64MultiArray,
     topic_names.DIAGNOSTICS: DiagnosticArray,
+    topic_names.MARKERS: MarkerArray,  # the visualizer, at its rate
+    topic_names.TRUE_THETA: Float64MultiArray,
 }
 
-PER_STEP_TOPICS = tuple(topic for topic in RECORDED_TOPICS if topic != topic_names.DIAGNOSTICS)
+# published once per step (the drain at the end of a run waits for them)
+PER_STEP_TOPICS = tuple(topic for topic in RECORDED_TOPICS if topic not in (
+    topic_names.DIAGNOSTICS, topic_names.MARKERS, topic_names.TRUE_THETA))
 
 
 def type_name(message_type) -> str:
