@@ -8,6 +8,7 @@ subscription id u32, log time u64 ns, payload), without the SDK's own client cod
 """
 
 import json
+import math
 import socket
 import struct
 import time
@@ -16,7 +17,9 @@ from crane_adaptive import topics
 from crane_adaptive.nodes.visualizer import VisualizerNode
 from node_helpers import joint_state, Listener, NodeRig, overrides
 import pytest
+from rclpy.serialization import deserialize_message
 from sensor_msgs.msg import JointState
+from visualization_msgs.msg import MarkerArray
 from websockets.sync.client import connect
 
 SUBPROTOCOL = 'foxglove.sdk.v1'
@@ -73,8 +76,12 @@ def test_a_foxglove_client_gets_the_scene_and_joint_states_live(ros_context):
                                      for channel in message['channels']})
             assert server_info['name'] == 'crane_adaptive'
             assert channels[topics.SCENE]['schemaName'] == 'foxglove.SceneUpdate'
-            assert channels[topics.JOINT_STATES]['encoding'] == 'json'
-            subscriptions = {1: topics.SCENE, 2: topics.JOINT_STATES}
+            for topic, type_name in ((topics.JOINT_STATES, 'sensor_msgs/msg/JointState'), (
+                    topics.MARKERS, 'visualization_msgs/msg/MarkerArray')):
+                assert channels[topic]['encoding'] == 'cdr'
+                assert channels[topic]['schemaName'] == type_name
+                assert channels[topic]['schemaEncoding'] == 'ros2msg'
+            subscriptions = {1: topics.SCENE, 2: topics.JOINT_STATES, 3: topics.MARKERS}
             client.send(json.dumps({'op': 'subscribe', 'subscriptions': [
                 {'id': key, 'channelId': channels[topic]['id']}
                 for key, topic in subscriptions.items()]}))
@@ -95,10 +102,15 @@ def test_a_foxglove_client_gets_the_scene_and_joint_states_live(ros_context):
         times = [log_time for log_time, _ in messages]
         assert all(later > earlier for earlier, later in zip(times, times[1:])), key
         assert abs(times[-1] / 1e9 - time.time()) < 60.0  # the node clock: wall time here
-    joint_states = [json.loads(payload) for _, payload in received[2]]
-    assert all(message['name'] == list(topics.JOINT_NAMES) for message in joint_states)
-    trolley = [message['position'][0] for message in joint_states]
+    joint_states = [deserialize_message(payload, JointState) for _, payload in received[2]]
+    assert all(list(message.name) == list(topics.JOINT_NAMES) for message in joint_states)
+    trolley = [message.position[0] for message in joint_states]
     assert trolley == sorted(trolley) and trolley[-1] > 0.0
+    for _, payload in received[3]:
+        shapes = {marker.ns: marker for marker in deserialize_message(
+            payload, MarkerArray).markers}
+        assert shapes['payload'].pose.position.x == pytest.approx(
+            shapes['trolley'].pose.position.x + math.sin(0.2), abs=1e-9)
     # SceneUpdate as protobuf: the entities' ids are there as strings
     assert all(b'payload' in payload and b'trolley' in payload for _, payload in received[1])
 

@@ -3,9 +3,11 @@ The visualizer's live view: a Foxglove WebSocket server (``foxglove-sdk``) of th
 
 Channels, on their own :class:`foxglove.Context` (so two servers in a process do not mix):
 ``/crane/scene`` (foxglove.SceneUpdate: one entity per scene primitive, the ids of
-:data:`crane_adaptive.core.scene.NAMES`) and ``/joint_states`` (JSON: name, position,
-velocity, effort, and the stamp). Messages carry the node clock's time as their log time.
-Connect Foxglove to ``ws://localhost:8765`` (the port is the visualizer's ``foxglove_port``).
+:data:`crane_adaptive.core.scene.NAMES`), and ``/crane/markers`` and ``/joint_states`` as ROS 2
+messages (``cdr`` with the ``ros2msg`` schema rosbag2 writes, the very bytes published), so
+that the shipped layout (foxglove/crane.json) shows the same topics live as in a recording.
+Messages carry the node clock's time as their log time. Connect Foxglove to
+``ws://localhost:8765`` (the port is the visualizer's ``foxglove_port``).
 """
 
 from typing import Sequence
@@ -19,17 +21,7 @@ from foxglove.messages import (
 from .. import topics
 from ..core.scene import ARROW, arrow_pose, CUBE, LINE, SPHERE, TEXT
 from ..core.units import NANOSECONDS
-
-JOINT_STATE_SCHEMA = {
-    'type': 'object',
-    'properties': {
-        'stamp_ns': {'type': 'integer'},
-        'name': {'type': 'array', 'items': {'type': 'string'}},
-        'position': {'type': 'array', 'items': {'type': 'number'}},
-        'velocity': {'type': 'array', 'items': {'type': 'number'}},
-        'effort': {'type': 'array', 'items': {'type': 'number'}},
-    },
-}
+from ..recording.ros2_schemas import message_definition
 
 
 def _color(rgba: Sequence[float]) -> Color:
@@ -76,8 +68,9 @@ class FoxgloveLive:
     def __init__(self, host: str, port: int) -> None:
         self.context = foxglove.Context()
         self.scene_channel = SceneUpdateChannel(topics.SCENE, context=self.context)
-        self.joint_channel = foxglove.Channel(topics.JOINT_STATES, schema=JOINT_STATE_SCHEMA,
-                                              context=self.context)
+        self.ros_channels = {topic: self._ros_channel(topic, type_name) for topic, type_name in (
+            (topics.JOINT_STATES, 'sensor_msgs/msg/JointState'),
+            (topics.MARKERS, 'visualization_msgs/msg/MarkerArray'))}
         self.server = foxglove.start_server(name='crane_adaptive', host=host, port=port,
                                             context=self.context)
 
@@ -95,13 +88,17 @@ class FoxgloveLive:
             entity(primitive, frame_id, timestamp) for primitive in primitives]),
             log_time=stamp)
 
-    def joint_states(self, stamp: int, names, position, velocity, effort) -> None:
-        """Send one joint state at ``stamp`` ns (to subscribed clients only)."""
-        if not self.joint_channel.has_sinks():
-            return
-        self.joint_channel.log({'stamp_ns': stamp, 'name': list(names),
-                                'position': list(position), 'velocity': list(velocity),
-                                'effort': list(effort)}, log_time=stamp)
+    def _ros_channel(self, topic: str, type_name: str):
+        schema = foxglove.Schema(name=type_name, encoding='ros2msg',
+                                 data=message_definition(type_name).encode('utf-8'))
+        return foxglove.Channel(topic, schema=schema, message_encoding='cdr',
+                                context=self.context)
+
+    def ros_message(self, topic: str, stamp: int, data: bytes) -> None:
+        """Send one serialized ROS message of ``topic`` at ``stamp`` ns (if subscribed)."""
+        channel = self.ros_channels[topic]
+        if channel.has_sinks():
+            channel.log(data, log_time=stamp)
 
     def close(self) -> None:
         """Stop the server."""

@@ -13,9 +13,10 @@ set-point, the force arrow and the label of theta_hat (with the true masses
 them on ``crane/theta``, Float64MultiArray [M, m], for plots against theta_hat). The
 geometry is the core's; this node only maps it to messages.
 
-With ``foxglove_port`` > 0 it also serves the scene (foxglove.SceneUpdate on
-``/crane/scene``) and the joint states (JSON on ``/joint_states``) live over the Foxglove
-WebSocket protocol (``foxglove-sdk``) on ``foxglove_host:foxglove_port``.
+With ``foxglove_port`` > 0 it also serves, at the same rate, the scene (foxglove.SceneUpdate on
+``/crane/scene``), the markers and the joint states (as ROS 2 messages, the topics of the
+recordings) live over the Foxglove WebSocket protocol (``foxglove-sdk``) on
+``foxglove_host:foxglove_port``.
 """
 
 import math
@@ -24,6 +25,7 @@ from typing import Optional
 from builtin_interfaces.msg import Time as TimeMessage
 from geometry_msgs.msg import Point
 from rclpy.node import Node
+from rclpy.serialization import serialize_message
 from sensor_msgs.msg import JointState
 from std_msgs.msg import ColorRGBA, Float64, Float64MultiArray
 from visualization_msgs.msg import Marker, MarkerArray
@@ -145,7 +147,7 @@ class VisualizerNode(Node):
         self.next_due = now + self.period if resync else due + self.period
         self.publish(now)
         if self.live is not None:
-            self.live.joint_states(now, names, position, velocity, effort)
+            self.live.ros_message(topics.JOINT_STATES, now, data)
 
     def _on_reference(self, data: bytes) -> None:
         self.setpoint = decode_float64(data)
@@ -179,10 +181,12 @@ class VisualizerNode(Node):
                 gone.header.frame_id = frame_id
                 gone.header.stamp = stamp
                 markers.append(gone)
-        self.markers_publisher.publish(MarkerArray(markers=markers))
+        data = serialize_message(MarkerArray(markers=markers))
+        self.markers_publisher.publish(data)
         if self.theta is not None:
             self.theta_publisher.publish(self.theta_encoder.encode(self.theta))
         if self.live is not None:
+            self.live.ros_message(topics.MARKERS, now, data)
             self.live.scene(now, primitives, frame_id)
         self.published += 1
 
