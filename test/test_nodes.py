@@ -323,3 +323,47 @@ def test_the_recording_holds_the_visualizer_markers_at_its_rate(lockstep_run):
         position = shapes['payload'].pose.position
         assert position.x == pytest.approx(q1 + length * math.sin(q2), abs=1e-9)
         assert position.z == pytest.approx(-length * math.cos(q2), abs=1e-9)
+
+
+def _layout_panels(item) -> list:
+    if item.get('type') == 'split':
+        return [panel for child in item['items'] for panel in _layout_panels(child['content'])]
+    return [item]
+
+
+def test_every_topic_and_message_path_of_the_shipped_layout_is_in_the_recording(lockstep_run):
+    """foxglove/crane.json is the generated layout, and the recording has what it shows."""
+    import re
+
+    pytest.importorskip('foxglove')
+    from crane_adaptive.cli.layout import crane_layout
+
+    shipped = (ROOT / 'foxglove' / 'crane.json').read_text(encoding='utf-8')
+    assert shipped == crane_layout()
+    panels = _layout_panels(json.loads(shipped)['content'])
+    scene_topics = [topic for panel in panels if panel['panelType'] == 'ThreeDee'
+                    for topic in panel['config']['topics']]
+    paths = [series['value'] for panel in panels if panel['panelType'] == 'Plot'
+             for series in panel['config']['paths']]
+    assert scene_topics == [topics.MARKERS] and len(paths) >= 12
+    first = {}
+    with open(lockstep_run['path'], 'rb') as stream:
+        reader = make_reader(stream, decoder_factories=[DecoderFactory()])
+        for _, channel, _, message in reader.iter_decoded_messages():
+            first.setdefault(channel.topic, message)
+    assert set(scene_topics) <= set(first)
+    for path in paths:
+        match = re.fullmatch(r'(/[\w/]+)\.(\w+)(?:\[(\d+)\])?', path)
+        assert match, path
+        topic, field, index = match.groups()
+        assert topic in first, path
+        value = getattr(first[topic], field)  # AttributeError: no such field
+        if index is None:
+            assert isinstance(value, float), path
+        else:
+            assert int(index) < len(value), path
+    # the labels of the paths into controller/state are those the controller publishes
+    state = first[topics.CONTROLLER_STATE]
+    labels = state.layout.dim[0].label.split(',')
+    assert '/controller/state.data[%d]' % labels.index('x1_ref') in paths
+    assert '/controller/state.data[%d]' % labels.index('x3_ref') in paths
