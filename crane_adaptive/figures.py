@@ -132,3 +132,105 @@ def make_figures(mcap_path, out_dir, true_theta, joints=names.JOINT_NAMES, topic
     _plot_theta_hat(topics, tuple(float(value) for value in true_theta), theta_path)
     _plot_tracking(topics, tracking_path, joints)
     return [theta_path, tracking_path]
+
+
+ANIMATION_TOPICS = (names.JOINT_STATES, names.THETA_HAT)
+
+
+def animation_frame_times(start: float, end: float, speed: float, fps: float) -> np.ndarray:
+    """Return the simulated times of the frames: every speed / fps s from start to end."""
+    if not (speed > 0 and fps > 0):
+        raise ValueError(f'speed and fps must be positive, got {speed!r}, {fps!r}')
+    count = int(np.floor((end - start) * fps / speed + 1e-9)) + 1
+    return start + np.arange(max(count, 1)) * (speed / fps)
+
+
+def animate(mcap_path, gif_path, cable_length, true_theta=None, speed=10.0, fps=10.0,
+            progress=None, joints=(names.TROLLEY_JOINT, names.PAYLOAD_JOINT)):
+    """
+    Write a GIF of the crane moving, with theta_hat and x1 beside it; return the frame count.
+
+    One frame per ``speed / fps`` s of simulated time (``speed`` x real time at ``fps``
+    frames per second), the crane drawn from :func:`crane_adaptive.core.scene.scene` as a side
+    view (x, z). ``true_theta`` (default: the recording's crane/theta, if any) is drawn as
+    dashed lines. ``progress(done, total)`` is called per frame written.
+    """
+    from matplotlib.animation import FuncAnimation, PillowWriter
+    from matplotlib.patches import Circle, Rectangle
+
+    from .core.scene import payload_position, RAIL_HALF_LENGTH, TROLLEY_SIZE
+
+    topics = read_topics(mcap_path)
+    for topic in ANIMATION_TOPICS:
+        if topic not in topics or len(topics[topic]) == 0:
+            raise ValueError(f'required topic {topic!r} has no messages in {mcap_path}')
+    states = topics[names.JOINT_STATES]
+    times = states.log_times_s
+    q1, q2 = states.joint(joints[0]), states.joint(joints[1])
+    theta_hat = topics[names.THETA_HAT]
+    if true_theta is None and len(topics.get(names.TRUE_THETA, ())):
+        true_theta = topics[names.TRUE_THETA].values[-1]
+    reference = topics.get(names.REFERENCE)
+    frame_times = animation_frame_times(times[0], times[-1], speed, fps)
+
+    def at(series_times, values, t):
+        index = max(int(np.searchsorted(series_times, t, side='right')) - 1, 0)
+        return values[index]
+
+    figure = Figure(figsize=(9.0, 4.5), dpi=80)
+    crane = figure.add_subplot(1, 2, 1)
+    estimate = figure.add_subplot(2, 2, 2)
+    trolley = figure.add_subplot(2, 2, 4, sharex=estimate)
+    reach = max(float(np.max(np.abs(q1))) + cable_length + 1.0, 2.0)
+    crane.set_xlim(-min(reach, RAIL_HALF_LENGTH), min(reach, RAIL_HALF_LENGTH))
+    crane.set_ylim(-1.3 * cable_length, 0.6)
+    crane.set_aspect('equal')
+    crane.set_xlabel('x [m]')
+    crane.set_ylabel('z [m]')
+    crane.plot([-RAIL_HALF_LENGTH, RAIL_HALF_LENGTH], [TROLLEY_SIZE[2] / 2] * 2, color='0.5',
+               linewidth=3)
+    body = crane.add_patch(Rectangle((0, -TROLLEY_SIZE[2] / 2), TROLLEY_SIZE[0],
+                                     TROLLEY_SIZE[2], color='tab:blue'))
+    (rope,) = crane.plot([], [], color='k', linewidth=1.5)
+    load = crane.add_patch(Circle((0, -cable_length), 0.08 * cable_length + 0.05,
+                                  color='tab:orange'))
+    (setpoint,) = crane.plot([], [], 'v', color='tab:green', markersize=10)
+    label = crane.set_title('')
+    for index, (name, color) in enumerate((('M_hat', 'tab:blue'), ('m_hat', 'tab:orange'))):
+        estimate.plot(theta_hat.log_times_s, theta_hat.values[:, index], color=color,
+                      label=name)
+        if true_theta is not None:
+            estimate.axhline(true_theta[index], color=color, linestyle='--', linewidth=0.8)
+    estimate.set_ylabel('theta_hat [kg]')
+    estimate.legend(loc='lower right', fontsize='small')
+    trolley.plot(times, q1, label='x1')
+    if reference is not None and len(reference):
+        trolley.plot(reference.log_times_s, reference.values, label='x_1d', linestyle='--')
+    trolley.set_xlabel('t [s]')
+    trolley.set_ylabel('x [m]')
+    trolley.legend(loc='lower right', fontsize='small')
+    cursors = [axes.axvline(times[0], color='r', linewidth=0.8) for axes in (estimate, trolley)]
+    figure.tight_layout()
+
+    def draw(frame):
+        t = frame_times[frame]
+        x, angle = at(times, q1, t), at(times, q2, t)
+        px, _, pz = payload_position(x, angle, cable_length)
+        body.set_x(x - TROLLEY_SIZE[0] / 2)
+        rope.set_data([x, px], [0.0, pz])
+        load.center = (px, pz)
+        if reference is not None and len(reference):
+            setpoint.set_data([at(reference.log_times_s, reference.values, t)],
+                              [TROLLEY_SIZE[2] + 0.1])
+        M_hat, m_hat = at(theta_hat.log_times_s, theta_hat.values, t)[:2]
+        label.set_text(f't = {t:.1f} s   M_hat = {M_hat:.0f} kg, m_hat = {m_hat:.0f} kg')
+        for cursor in cursors:
+            cursor.set_xdata([t, t])
+        return []
+
+    animation = FuncAnimation(figure, draw, frames=len(frame_times), blit=False)
+    gif_path = Path(gif_path)
+    gif_path.parent.mkdir(parents=True, exist_ok=True)
+    callback = None if progress is None else (lambda done, total: progress(done + 1, total))
+    animation.save(gif_path, writer=PillowWriter(fps=fps), progress_callback=callback)
+    return len(frame_times)

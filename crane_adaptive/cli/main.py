@@ -4,7 +4,7 @@
 ``crane-adaptive simulate`` runs the closed loop of the paper's Section 4 and writes
 ``run.mcap``, ``summary.json`` and the figures into a new folder under ``runs/`` (or ``--out``).
 ``crane-adaptive evaluate``, ``tune`` and ``payload-report`` work on a family of cranes
-(:mod:`.study`).
+(:mod:`.study`). ``crane-adaptive animate RUN.mcap`` writes a GIF of the crane moving.
 """
 
 import argparse
@@ -60,7 +60,36 @@ def build_parser() -> argparse.ArgumentParser:
                      help='apply a named scenario on top of the configuration, e.g. '
                           'delay_100ms (docs/robustness.md)')
     add_commands(commands)  # evaluate, tune, payload-report
+    animate = commands.add_parser(
+        'animate', help='write a GIF of the crane moving from a recording (run.mcap)',
+        description='Animate a recording: the crane (trolley, rope, payload, set-point) with '
+                    'theta_hat and x1 beside it, time-compressed by --speed.')
+    animate.add_argument('recording', type=Path, help='a run.mcap (make demo, simulate)')
+    animate.add_argument('--out', type=Path, default=None,
+                         help='the GIF (default: crane.gif beside the recording)')
+    animate.add_argument('--speed', type=positive_float, default=10.0,
+                         help='simulated seconds per second of the GIF (default 10)')
+    animate.add_argument('--fps', type=positive_float, default=10.0,
+                         help='frames per second of the GIF (default 10)')
+    animate.add_argument('--config', type=Path, default=None,
+                         help='params file of the run, for the cable length and the true '
+                              'masses (default: the paper scenario)')
     return parser
+
+
+def run_animate(arguments, stream=None) -> Path:
+    from ..figures import animate
+
+    stream = sys.stderr if stream is None else stream
+    config = load_config(arguments.config)
+    out = arguments.out or arguments.recording.with_name('crane.gif')
+    stream.write(f'crane-adaptive animate: {arguments.recording} at {arguments.speed:g}x, '
+                 f'{arguments.fps:g} fps -> {out}\n')
+    frames = animate(arguments.recording, out, config.crane.cable_length,
+                     speed=arguments.speed, fps=arguments.fps,
+                     progress=Progress(stream, 'drew', 'frames'))
+    stream.write(f'  {frames} frames, {out.stat().st_size / 1e6:.2f} MB: {out}\n')
+    return out
 
 
 def run_simulate(arguments, stream=sys.stderr) -> Path:
@@ -111,6 +140,8 @@ def main(argv=None) -> int:
     try:
         if arguments.command == 'simulate':
             run_simulate(arguments)
+        elif arguments.command == 'animate':
+            run_animate(arguments)
         else:
             COMMANDS[arguments.command](arguments)
     except ConfigError as error:
@@ -118,6 +149,9 @@ def main(argv=None) -> int:
         return 2
     except OSError as error:
         print(f'crane-adaptive: cannot write the outputs: {error}', file=sys.stderr)
+        return 1
+    except ValueError as error:  # animate: a recording without the topics it needs
+        print(f'crane-adaptive: {error}', file=sys.stderr)
         return 1
     except SimulationDiverged as error:  # e.g. the payload swung past 90 deg
         print(f'crane-adaptive: simulation failed: {error}', file=sys.stderr)
