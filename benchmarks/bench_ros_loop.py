@@ -4,9 +4,10 @@ Benchmark the three-node lockstep loop against the bare rclpy floor, in the same
 
 1. The floor: two nodes on one executor echo a round trip, JointState -> Float64MultiArray
    -> the next JointState, with plain rclpy messages: the least a ROS control loop can cost.
-2. The loop: plant, reference and controller (``Bringup``, lockstep, simulated time) on one
-   executor, without and with the MCAP recording; steps per second of wall time, and the
-   seconds recording adds (``--steps 20001`` is the demo: 200 s at 100 Hz, 180,000 messages).
+2. The loop: plant, reference and controller (``Bringup``, lockstep, simulated time; without
+   the visualizer, which benchmarks/bench_visualizer.py measures) on one executor, without
+   and with the MCAP recording; steps per second of wall time, and the seconds recording
+   adds (``--steps 20001`` is the demo: 200 s at 100 Hz, 180,000 messages).
 
 Target: the loop (without recording) reaches >= 50 % of the floor's round trips per second.
 Both use the same executor (``--executor``, default rclpy's EventsExecutor). Measurements are
@@ -90,7 +91,7 @@ def lockstep_loop(steps: int, executor_kind: str, record: bool) -> tuple:
     rclpy.init(context=context)
     folder = tempfile.mkdtemp(prefix='crane-bench-')
     try:
-        bringup = Bringup(context=context, executor_kind=executor_kind,
+        bringup = Bringup(context=context, executor_kind=executor_kind, visualize=False,
                           record_path=Path(folder) / 'run.mcap' if record else None,
                           parameter_overrides=[
                               Parameter('simulation.duration', value=(steps - 1) / 100.0)])

@@ -30,6 +30,7 @@ against rclpy's serializer and deserializer.
 """
 
 from dataclasses import dataclass
+import struct
 from typing import NamedTuple
 
 import numpy as np
@@ -379,3 +380,124 @@ def decode_joint_state_messages(payloads, names, frame_id='', position_count=Non
         else:
             arrays[field_name] = np.empty((payloads.shape[0], 0), dtype=np.float64)
     return JointStateArrays(stamps_ns=sec * NANOSECONDS + nanosec, **arrays)
+
+
+# -- visualization_msgs/MarkerArray, one message at a time (the visualizer) -------------------
+
+MARKER_ARRAY = 'visualization_msgs/msg/MarkerArray'
+
+
+class MarkerFields(NamedTuple):
+    """The fields of a visualization_msgs/Marker the visualizer sets; the rest stay empty."""
+
+    sec: int
+    nanosec: int
+    frame_id: str
+    ns: str
+    marker_id: int
+    marker_type: int
+    action: int
+    position: tuple = (0.0, 0.0, 0.0)
+    orientation: tuple = (0.0, 0.0, 0.0, 1.0)  # x, y, z, w
+    scale: tuple = (0.0, 0.0, 0.0)
+    color: tuple = (0.0, 0.0, 0.0, 0.0)  # r, g, b, a (float32)
+    points: tuple = ()  # (x, y, z) each
+    text: str = ''
+
+
+class _CdrFormat:
+    """
+    Build one struct format (and its values) of a plain little-endian CDR message.
+
+    Alignment is counted from the first byte after the encapsulation header; padding goes in
+    as ``x`` pad bytes, so the message is packed in one call (``struct`` caches the formats).
+    """
+
+    def __init__(self) -> None:
+        self.format = ['<']
+        self.values: list = []
+        self.position = 0
+
+    def add(self, align: int, pattern: str, size: int, *values) -> None:
+        padding = -self.position % align
+        self.format.append('x' * padding + pattern)
+        self.values.extend(values)
+        self.position += padding + size
+
+    def string(self, text: str) -> None:
+        data = text.encode('utf-8')
+        self.add(4, f'I{len(data) + 1}s', 4 + len(data) + 1, len(data) + 1, data)
+
+    def pack(self) -> bytes:
+        return ENCAPSULATION_HEADER + struct.pack(''.join(self.format), *self.values)
+
+
+_MARKER_ARRAY_FORMATS: dict = {}  # shape -> struct.Struct (a few: the text's length varies)
+_EMPTY_STRING = b'\x01\x00\x00\x00\x00'  # a CDR string '': its length 1, then the NUL
+
+
+def encode_marker_array(markers) -> bytes:
+    """
+    Serialize a visualization_msgs/MarkerArray of :class:`MarkerFields` (Jazzy's Marker).
+
+    Lifetime 0 (for ever), frame_locked false, no per-point colours, texture, UV coordinates
+    or mesh: the bytes rclpy's serializer gives for the same message (test_codec.py), in a
+    tenth of the time of building and serializing the rclpy objects.
+    """
+    encoded = [(marker.frame_id.encode('utf-8'), marker.ns.encode('utf-8'),
+                marker.text.encode('utf-8')) for marker in markers]
+    shape = tuple((len(frame_id), len(ns), len(text), len(marker.points))
+                  for marker, (frame_id, ns, text) in zip(markers, encoded))
+    packer = _MARKER_ARRAY_FORMATS.get(shape)
+    if packer is None:
+        if len(_MARKER_ARRAY_FORMATS) > 256:
+            _MARKER_ARRAY_FORMATS.clear()
+        packer = _MARKER_ARRAY_FORMATS[shape] = struct.Struct(_marker_array_format(shape))
+    values: list = [len(markers)]
+    for marker, (frame_id, ns, text) in zip(markers, encoded):
+        values += (marker.sec, marker.nanosec, len(frame_id) + 1, frame_id, len(ns) + 1, ns,
+                   marker.marker_id, marker.marker_type, marker.action, *marker.position,
+                   *marker.orientation, *marker.scale, *marker.color, len(marker.points))
+        for point in marker.points:
+            values += point
+        values += (_EMPTY_STRING, _EMPTY_STRING, _EMPTY_STRING, len(text) + 1, text,
+                   _EMPTY_STRING, _EMPTY_STRING)
+    return ENCAPSULATION_HEADER + packer.pack(*values)
+
+
+def _marker_array_format(shape) -> str:
+    """
+    Return the struct format of a MarkerArray of markers of ``shape``.
+
+    ``shape`` is (len(frame_id), len(ns), len(text), points) of each marker, in bytes; the
+    constant fields (lifetime, frame_locked, the empty colours, texture, UV coordinates and
+    mesh) are pad bytes (zeros) or the empty strings (_EMPTY_STRING) of the values.
+    """
+    cdr = _CdrFormat()
+    cdr.add(4, 'I', 4)
+    for frame_id, ns, text, points in shape:
+        cdr.add(4, 'iI', 8)
+        cdr.add(4, f'I{frame_id + 1}s', 5 + frame_id)
+        cdr.add(4, f'I{ns + 1}s', 5 + ns)
+        cdr.add(4, 'iii', 12)
+        cdr.add(8, '10d', 80)  # position, orientation, scale
+        cdr.add(4, '4f', 16)  # color
+        cdr.add(4, '9x', 9)  # lifetime (0 s, 0 ns), frame_locked (false)
+        cdr.add(4, 'I', 4)  # points
+        for _ in range(points):
+            cdr.add(8, '3d', 24)
+        # colors (none), texture_resource '', texture: stamp 0 0, frame_id '', format '',
+        # data (none); uv_coordinates (none): as bytes
+        cdr.add(4, '4x', 4)
+        cdr.add(4, '5s', 5)
+        cdr.add(4, '8x', 8)
+        cdr.add(4, '5s', 5)
+        cdr.add(4, '5s', 5)
+        cdr.add(4, '8x', 8)
+        cdr.add(4, f'I{text + 1}s', 5 + text)
+        # mesh_resource '', mesh_file: filename '', data (none); mesh_use_embedded_materials
+        cdr.add(4, '5s', 5)
+        cdr.add(4, '5s', 5)
+        cdr.add(4, '4x', 4)
+        cdr.add(1, 'x', 1)
+    return ''.join(cdr.format)

@@ -109,3 +109,38 @@ def test_bulk_decoders_refuse_another_layout():
         codec.decode_float64_multiarray_messages(rows, ['a', 'c'])
     with pytest.raises(ValueError, match='separator'):
         codec.float64_multiarray_messages(np.zeros((1, 1)), ['a,b'])
+
+
+@pytest.mark.parametrize('q2', [0.3, -0.3])
+@pytest.mark.parametrize('complete', [True, False])
+def test_the_marker_array_encoding_is_rclpys(q2, complete):
+    """
+    The visualizer's MarkerArray bytes decode (rclpy) to the markers built as rclpy objects.
+
+    Byte for byte only up to padding: rclpy does not zero the padding it leaves.
+    """
+    from crane_adaptive.core.scene import NAMES, scene
+    from crane_adaptive.nodes.visualizer import marker, marker_fields
+    from visualization_msgs.msg import Marker, MarkerArray
+
+    extra = {'setpoint': 4.0, 'force': -1234.5, 'theta_hat': (4100.0, 750.0),
+             'theta': (4660.0, 800.0)} if complete else {}
+    primitives = scene(2.5, q2, 1.3, **extra)
+    stamp = Time(sec=12, nanosec=340_000_000)
+    shown = {primitive.name for primitive in primitives}
+    expected = [marker(primitive, 'world', stamp, NAMES.index(primitive.name))
+                for primitive in primitives]
+    for index, name in enumerate(NAMES):
+        if name not in shown:
+            gone = Marker(ns=name, id=index, action=Marker.DELETE)
+            gone.header.frame_id = 'world'
+            gone.header.stamp = stamp
+            expected.append(gone)
+    order = {name: index for index, name in enumerate(NAMES)}
+    expected.sort(key=lambda message: order[message.ns])
+    encoded = codec.encode_marker_array(marker_fields(primitives, 'world', 12, 340_000_000))
+    decoded = deserialize_message(encoded, MarkerArray)
+    reference = serialize_message(MarkerArray(markers=expected))  # colours: float32 there
+    assert decoded == deserialize_message(reference, MarkerArray)
+    assert len(encoded) == len(reference)
+    assert [message.ns for message in decoded.markers] == list(NAMES)

@@ -25,17 +25,35 @@ import time
 from typing import Iterable, Optional
 
 from rclpy.parameter import Parameter
+from rclpy.publisher import Publisher
 
 from .controller import ControllerNode
 from .plant import PlantNode
 
-from .recorder import PER_STEP_TOPICS, PublicationRecorder, RECORDED_TOPICS
+from .recorder import PER_STEP_TOPICS, PublicationRecorder, RECORDED_TOPICS, TappedPublisher
 from .reference import ReferenceNode
 from .runtime import DEFAULT_EXECUTOR, EXECUTORS, init_rclpy, make_executor
 from .runtime import quiet_garbage_collector, spin_until_shutdown, until_done_or_stopped
 from .signals import StopSignals
 from .visualizer import VisualizerNode
 from .. import topics
+
+
+def feed_at_source(node, feeds: dict) -> None:
+    """
+    Hand what ``node`` publishes on the topics of ``feeds`` (topic -> callback) over directly.
+
+    Each such publisher (plain or already tapped by the recorder) goes behind a
+    :class:`TappedPublisher` that gives the serialized message to the callback: the visualizer
+    in the bringup takes its inputs so, with no DDS subscription and no executor callback per
+    message (over DDS it made the demo loop up to twice as slow).
+    """
+    for name, publisher in list(vars(node).items()):
+        if name.startswith('_') or not isinstance(publisher, (Publisher, TappedPublisher)):
+            continue
+        feed = feeds.get(publisher.topic_name)
+        if feed is not None:
+            setattr(node, name, TappedPublisher(publisher, feed))
 
 
 def lockstep_overrides(sim_time: bool = True) -> list:
@@ -74,12 +92,16 @@ class Bringup:
                 context=context,
                 parameter_overrides=overrides + [Parameter('autostart', value=True)]))
             self.visualizer = self.add(VisualizerNode(
-                context=context, parameter_overrides=overrides)) if visualize else None
+                subscribe=False, context=context, parameter_overrides=overrides)) \
+                if visualize else None
             if record_path is not None:
                 now = (lambda: self.plant.stamp) if sim_time else time.time_ns
                 self.recorder = PublicationRecorder(now, record_path, RECORDED_TOPICS)
                 for node in self.nodes:
                     self.recorder.tap(node)
+            if self.visualizer is not None:
+                for node in (self.plant, self.reference, self.controller):
+                    feed_at_source(node, self.visualizer.feeds)
         except Exception:
             self.close()
             raise

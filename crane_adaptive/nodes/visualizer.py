@@ -24,17 +24,20 @@ from typing import Optional
 
 from builtin_interfaces.msg import Time as TimeMessage
 from geometry_msgs.msg import Point
+from rclpy.clock_type import ClockType
 from rclpy.node import Node
-from rclpy.serialization import serialize_message
+from rclpy.time import Time
 from sensor_msgs.msg import JointState
 from std_msgs.msg import ColorRGBA, Float64, Float64MultiArray
 from visualization_msgs.msg import Marker, MarkerArray
 
-from .messages import decode_float64, decode_float64_array, JointStateDecoder
+from .messages import decode_clock, decode_float64, decode_float64_array, JointStateDecoder
 from .messages import labelled_array_encoder, split_stamp
 from .parameters import joint_names_check, NodeParameter, NodeParameters, positive_check
 from .runtime import destroy_on_failure, follow_clock, QOS_DEPTH, quiet_after_shutdown
+from .runtime import take_over_clock
 from .. import topics
+from ..codec import encode_marker_array, MarkerFields
 from ..core.config import Bound, CraneConfig
 from ..core.scene import ARROW, CUBE, FRAME, LINE, NAMES, scene, SPHERE, TEXT
 from ..core.units import NANOSECONDS
@@ -66,8 +69,32 @@ def visualizer_parameters() -> list:
     ]
 
 
+def marker_fields(primitives, frame_id: str, sec: int, nanosec: int) -> list:
+    """
+    Return the markers of a scene, by name: ADD for each primitive, DELETE for the others.
+
+    Marker ids are the index in :data:`NAMES`, so that an input that went away (no set-point
+    yet, a non-finite force) removes its marker.
+    """
+    shown = {primitive.name: primitive for primitive in primitives}
+    markers = []
+    for index, name in enumerate(NAMES):
+        primitive = shown.get(name)
+        if primitive is None:
+            markers.append(MarkerFields(sec, nanosec, frame_id, name, index, Marker.ARROW,
+                                        Marker.DELETE))
+            continue
+        markers.append(MarkerFields(
+            sec, nanosec, frame_id, name, index, MARKER_TYPES[primitive.kind], Marker.ADD,
+            tuple(float(value) for value in primitive.position), (0.0, 0.0, 0.0, 1.0),
+            tuple(float(value) for value in primitive.scale), tuple(primitive.color),
+            tuple(tuple(float(value) for value in point) for point in primitive.points),
+            primitive.text))
+    return markers
+
+
 def marker(primitive, frame_id: str, stamp: TimeMessage, index: int) -> Marker:
-    """Return the visualization_msgs/Marker of one scene primitive."""
+    """Return the visualization_msgs/Marker of one scene primitive (as rclpy objects)."""
     message = Marker(ns=primitive.name, id=index, type=MARKER_TYPES[primitive.kind],
                      action=Marker.ADD, frame_locked=False, text=primitive.text)
     message.header.frame_id = frame_id
@@ -87,30 +114,46 @@ class VisualizerNode(Node):
     """The crane's markers (see the module docstring)."""
 
     @destroy_on_failure
-    def __init__(self, **kwargs) -> None:
+    def __init__(self, subscribe: bool = True, **kwargs) -> None:
+        """
+        Build the node; ``subscribe=False``: no subscriptions, :attr:`feeds` instead.
+
+        :attr:`feeds` maps each input topic (/clock too under ``use_sim_time``) to the
+        callback that takes its serialized messages, for a composition that hands them over
+        at the publisher (bringup), without a DDS subscription and a callback each.
+        """
         super().__init__('visualizer', **kwargs)
         self.parameters = NodeParameters(self, visualizer_parameters(), self._reconfigure)
         self._reconfigure(self.parameters.config, set())
         self.position: Optional[tuple] = None  # (q1, q2)
-        self.setpoint: Optional[float] = None
-        self.force: Optional[float] = None
-        self.theta_hat: Optional[list] = None
+        # the newest set-point, command and theta_hat as received (serialized): decoded only
+        # when the markers are published, at ``rate``, not at every message
+        self._inputs: dict = {topics.REFERENCE: None, topics.EFFORT_COMMANDS: None,
+                              topics.THETA_HAT: None}
+        self._sim_now: Optional[int] = None  # fed at the source: the last /clock, in ns
         self.next_due: Optional[int] = None  # ns on the node clock: the next publication
         self.published = 0
         self.theta_encoder = labelled_array_encoder(topics.TRUE_THETA_LABELS)
-        follow_clock(self)
         self.markers_publisher = self.create_publisher(
             MarkerArray, topics.relative(topics.MARKERS), QOS_DEPTH)
         self.theta_publisher = self.create_publisher(
             Float64MultiArray, topics.relative(topics.TRUE_THETA), QOS_DEPTH)
-        self.create_subscription(JointState, topics.relative(topics.JOINT_STATES),
-                                 self._on_joint_state, QOS_DEPTH, raw=True)
-        self.create_subscription(Float64, topics.relative(topics.REFERENCE),
-                                 self._on_reference, QOS_DEPTH, raw=True)
-        self.create_subscription(Float64MultiArray, topics.relative(topics.EFFORT_COMMANDS),
-                                 self._on_command, QOS_DEPTH, raw=True)
-        self.create_subscription(Float64MultiArray, topics.relative(topics.THETA_HAT),
-                                 self._on_theta_hat, QOS_DEPTH, raw=True)
+        inputs = {topics.JOINT_STATES: (JointState, self._on_joint_state),
+                  topics.REFERENCE: (Float64, self._on_reference),
+                  topics.EFFORT_COMMANDS: (Float64MultiArray, self._on_command),
+                  topics.THETA_HAT: (Float64MultiArray, self._on_theta_hat)}
+        if subscribe:
+            follow_clock(self)
+            for topic, (message_type, callback) in inputs.items():
+                self.create_subscription(message_type, topics.relative(topic),
+                                         callback, QOS_DEPTH, raw=True)
+            self.feeds: dict = {}
+        else:  # fed at the source (bringup): topic -> what takes its serialized messages
+            self.feeds = {self.resolve_topic_name(topics.relative(topic)): callback
+                          for topic, (_, callback) in inputs.items()}
+            if self.get_parameter('use_sim_time').value:
+                self.feeds[topics.CLOCK] = self._on_clock
+                self._clock = take_over_clock(self)
         self.live = None
         port = self.parameters.values['foxglove_port']
         if port:
@@ -138,7 +181,8 @@ class VisualizerNode(Node):
         if not (math.isfinite(q1) and math.isfinite(q2)):
             return
         self.position = (q1, q2)
-        now = self.get_clock().now().nanoseconds
+        now = self._sim_now if self._sim_now is not None \
+            else self.get_clock().now().nanoseconds
         due = self.next_due
         if due is not None and now < due and due - now <= self.period:
             return  # (a clock that jumped back by more than a period publishes at once)
@@ -149,15 +193,36 @@ class VisualizerNode(Node):
         if self.live is not None:
             self.live.ros_message(topics.JOINT_STATES, now, data)
 
+    def _on_clock(self, data: bytes) -> None:
+        self._sim_now = decode_clock(data)
+
     def _on_reference(self, data: bytes) -> None:
-        self.setpoint = decode_float64(data)
+        self._inputs[topics.REFERENCE] = data
 
     def _on_command(self, data: bytes) -> None:
-        values = decode_float64_array(data)
-        self.force = values[0] if len(values) == 1 else None
+        self._inputs[topics.EFFORT_COMMANDS] = data
 
     def _on_theta_hat(self, data: bytes) -> None:
-        self.theta_hat = decode_float64_array(data)
+        self._inputs[topics.THETA_HAT] = data
+
+    @property
+    def setpoint(self) -> Optional[float]:
+        """Return the newest x_1d received (None before the first)."""
+        data = self._inputs[topics.REFERENCE]
+        return None if data is None else decode_float64(data)
+
+    @property
+    def force(self) -> Optional[float]:
+        """Return the newest trolley force commanded (None before, or if not one number)."""
+        data = self._inputs[topics.EFFORT_COMMANDS]
+        values = [] if data is None else decode_float64_array(data)
+        return values[0] if len(values) == 1 else None
+
+    @property
+    def theta_hat(self) -> Optional[list]:
+        """Return the newest theta_hat received (None before the first)."""
+        data = self._inputs[topics.THETA_HAT]
+        return None if data is None else decode_float64_array(data)
 
     def primitives(self) -> list:
         """Return the scene of the newest inputs (empty before the first joint state)."""
@@ -168,26 +233,19 @@ class VisualizerNode(Node):
 
     def publish(self, now: int) -> None:
         """Publish the markers (and the true masses) stamped ``now`` ns."""
+        if self._sim_now is not None:  # fed at the source: the node clock follows /clock here
+            self._clock.set_ros_time_override(Time(nanoseconds=now,
+                                                   clock_type=ClockType.ROS_TIME))
         primitives = self.primitives()
         sec, nanosec = split_stamp(now)
-        stamp = TimeMessage(sec=sec, nanosec=nanosec)
-        frame_id = self.parameters.values['frame_id']
-        shown = {primitive.name for primitive in primitives}
-        markers = [marker(primitive, frame_id, stamp, NAMES.index(primitive.name))
-                   for primitive in primitives]
-        for index, name in enumerate(NAMES):  # an input that went away: its marker too
-            if name not in shown:
-                gone = Marker(ns=name, id=index, action=Marker.DELETE)
-                gone.header.frame_id = frame_id
-                gone.header.stamp = stamp
-                markers.append(gone)
-        data = serialize_message(MarkerArray(markers=markers))
+        data = encode_marker_array(marker_fields(primitives, self.parameters.values[
+            'frame_id'], sec, nanosec))
         self.markers_publisher.publish(data)
         if self.theta is not None:
             self.theta_publisher.publish(self.theta_encoder.encode(self.theta))
         if self.live is not None:
             self.live.ros_message(topics.MARKERS, now, data)
-            self.live.scene(now, primitives, frame_id)
+            self.live.scene(now, primitives, self.parameters.values['frame_id'])
         self.published += 1
 
     def destroy_node(self) -> None:
