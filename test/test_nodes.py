@@ -315,9 +315,10 @@ def test_the_recording_holds_the_visualizer_markers_at_its_rate(lockstep_run):
     by_stamp = dict(zip(joints.stamps_ns.tolist(), zip(joints.joint(topics.TROLLEY_JOINT),
                                                        joints.joint(topics.PAYLOAD_JOINT))))
     length = CraneConfig().crane.cable_length
-    for array in markers.messages[::50]:
+    for array in markers.messages[1::50]:  # at t = 0 no command yet: no force arrow
         shapes = {marker.ns: marker for marker in array.markers}
         assert set(shapes) == set(NAMES)
+        assert all(marker.action == 0 for marker in array.markers)  # ADD: every input known
         stamp = shapes['payload'].header.stamp
         q1, q2 = by_stamp[stamp.sec * 1_000_000_000 + stamp.nanosec]
         position = shapes['payload'].pose.position

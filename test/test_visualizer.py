@@ -67,6 +67,7 @@ def test_the_payload_marker_is_where_the_model_puts_it(ros_context, q2):
         rig.spin_until(lambda: received and theta, 10.0, 'the markers')
     markers = _markers(received[-1])
     assert set(markers) == set(NAMES)
+    assert all(marker.action == Marker.ADD for marker in markers.values())
     payload = markers['payload']
     assert payload.type == Marker.SPHERE and payload.header.frame_id == 'world'
     position = payload.pose.position
