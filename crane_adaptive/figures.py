@@ -152,7 +152,7 @@ def animate(mcap_path, gif_path, cable_length, true_theta=None, speed=10.0, fps=
 
     One frame per ``speed / fps`` s of simulated time (``speed`` x real time at ``fps``
     frames per second), the crane drawn from :func:`crane_adaptive.core.scene.scene` as a side
-    view (x, z). ``true_theta`` (default: the recording's crane/theta, if any) is drawn as
+    view (x, z) that follows the trolley. ``true_theta`` (default: the recording's crane/theta, if any) is drawn as
     dashed lines. ``progress(done, total)`` is called per frame written.
     """
     from matplotlib.animation import FuncAnimation, PillowWriter
@@ -181,9 +181,9 @@ def animate(mcap_path, gif_path, cable_length, true_theta=None, speed=10.0, fps=
     crane = figure.add_subplot(1, 2, 1)
     estimate = figure.add_subplot(2, 2, 2)
     trolley = figure.add_subplot(2, 2, 4, sharex=estimate)
-    reach = max(float(np.max(np.abs(q1))) + cable_length + 1.0, 2.0)
-    crane.set_xlim(-min(reach, RAIL_HALF_LENGTH), min(reach, RAIL_HALF_LENGTH))
-    crane.set_ylim(-1.3 * cable_length, 0.6)
+    half_width = 1.5 * cable_length + 0.5  # m: the view follows the trolley
+    crane.set_xlim(-half_width, half_width)
+    crane.set_ylim(-1.3 * cable_length, 0.3 + 0.2 * cable_length)
     crane.set_aspect('equal')
     crane.set_xlabel('x [m]')
     crane.set_ylabel('z [m]')
@@ -216,6 +216,7 @@ def animate(mcap_path, gif_path, cable_length, true_theta=None, speed=10.0, fps=
         t = frame_times[frame]
         x, angle = at(times, q1, t), at(times, q2, t)
         px, _, pz = payload_position(x, angle, cable_length)
+        crane.set_xlim(x - half_width, x + half_width)
         body.set_x(x - TROLLEY_SIZE[0] / 2)
         rope.set_data([x, px], [0.0, pz])
         load.center = (px, pz)

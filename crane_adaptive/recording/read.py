@@ -7,6 +7,7 @@ for the 1.4 M messages of a ``crane-adaptive simulate`` recording would be half 
 Any other payload (other types, other layouts) is decoded by mcap_ros2.
 """
 
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 import os
 from typing import Optional
@@ -21,6 +22,7 @@ from .. import codec
 from ..codec import FLOAT64, FLOAT64_MULTIARRAY, JOINT_STATE
 
 _CDR = 'cdr'
+LAZY_TYPES = (codec.MARKER_ARRAY,)  # decoded on access only (LazyMessages)
 _ROS2MSG = 'ros2msg'
 
 
@@ -39,8 +41,9 @@ class TopicSeries:
     position: Optional[np.ndarray] = None  # JointState: (N, J)
     velocity: Optional[np.ndarray] = None  # JointState: (N, J)
     effort: Optional[np.ndarray] = None  # JointState: (N, J)
-    # Other types only: the mcap_ros2-decoded messages (ros2msg schemas), else the raw payloads
-    messages: Optional[list] = None
+    # Other types only: the mcap_ros2-decoded messages (ros2msg schemas; LAZY_TYPES decoded on
+    # access, a LazyMessages), else the raw payloads
+    messages: Optional[Sequence] = None
 
     def __len__(self):
         return int(self.log_times_ns.size)
@@ -137,11 +140,37 @@ def _decode_topic(topic, schema, message_encoding, log_times, payloads):
         _fill_empty(series)
         return series
     decode = DecoderFactory().decoder_for(message_encoding, schema)
+    if schema_name in LAZY_TYPES:
+        series.messages = LazyMessages(decode, payloads)
+        return series
     first = decode(bytes(payloads[0]))
     if isinstance(payloads, np.ndarray) and _decode_fixed_layout(series, first, payloads):
         return series
     _decode_generic(series, [decode(bytes(payload)) for payload in payloads])
     return series
+
+
+class LazyMessages(Sequence):
+    """
+    Messages decoded (by mcap_ros2) when read, not before: a list of them to the reader.
+
+    For the types in LAZY_TYPES: the visualizer's 6001 MarkerArrays of a demo recording took
+    mcap_ros2 about 0.5 ms each, several times what the 186,000 other messages take, for
+    figures and a summary that do not look at them.
+    """
+
+    def __init__(self, decode, payloads) -> None:
+        self._decode = decode
+        self._payloads = payloads
+
+    def __len__(self) -> int:
+        return len(self._payloads)
+
+    def __getitem__(self, index):
+        if isinstance(index, slice):
+            return [self._decode(bytes(self._payloads[item]))
+                    for item in range(*index.indices(len(self)))]
+        return self._decode(bytes(self._payloads[index]))
 
 
 def _fill_empty(series):
