@@ -152,8 +152,9 @@ def animate(mcap_path, gif_path, cable_length, true_theta=None, speed=10.0, fps=
 
     One frame per ``speed / fps`` s of simulated time (``speed`` x real time at ``fps``
     frames per second), the crane drawn from :func:`crane_adaptive.core.scene.scene` as a side
-    view (x, z) that follows the trolley. ``true_theta`` (default: the recording's crane/theta, if any) is drawn as
-    dashed lines. ``progress(done, total)`` is called per frame written.
+    view (x, z) that follows the trolley. ``true_theta`` (default: the recording's
+    crane/theta, if any) is drawn as dashed lines. ``progress(done, total)`` is called per
+    frame written.
     """
     from matplotlib.animation import FuncAnimation, PillowWriter
     from matplotlib.patches import Circle, Rectangle
