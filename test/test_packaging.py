@@ -43,7 +43,8 @@ def test_colcon_build_installs_console_scripts_into_lib_and_config_into_share(tm
     assert completed.returncode == 0, completed.stdout + completed.stderr
     prefix = tmp_path / 'install' / 'crane_adaptive'
     executable = prefix / 'lib' / 'crane_adaptive' / 'crane-adaptive'
-    for name in ('crane-adaptive', 'plant', 'controller', 'reference', 'recorder', 'bringup'):
+    for name in ('crane-adaptive', 'plant', 'controller', 'reference', 'recorder', 'bringup',
+                 'visualizer'):
         script = prefix / 'lib' / 'crane_adaptive' / name  # where `ros2 run` looks
         assert script.is_file() and os.access(script, os.X_OK), name
     share = prefix / 'share' / 'crane_adaptive'
@@ -51,6 +52,8 @@ def test_colcon_build_installs_console_scripts_into_lib_and_config_into_share(tm
     assert (share / 'launch' / 'crane_sim.launch.py').is_file()
     assert (share / 'launch' / 'crane_hw.launch.py').is_file()
     assert (share / 'config' / 'paper.yaml').is_file()
+    assert (share / 'urdf' / 'crane.urdf').is_file()
+    assert (share / 'foxglove' / 'crane.json').is_file()
     marker = prefix / 'share' / 'ament_index' / 'resource_index' / 'packages' / 'crane_adaptive'
     assert marker.is_file()
     # The install space is self-contained pure Python: run its console script on it alone
@@ -114,14 +117,14 @@ def test_make_install_gives_the_venv_the_layout_ros2_run_and_ros2_launch_look_fo
     from importlib.metadata import distribution
     scripts = {entry.name for entry in distribution('crane_adaptive').entry_points
                if entry.group == 'console_scripts'}
-    assert {'plant', 'controller', 'reference', 'recorder', 'bringup'} <= scripts
+    assert {'plant', 'controller', 'reference', 'recorder', 'bringup', 'visualizer'} <= scripts
     for name in scripts:
         script = prefix / 'lib' / 'crane_adaptive' / name  # where `ros2 run` looks
         assert script.resolve() == (prefix / 'bin' / name).resolve(), name
         assert os.access(script, os.X_OK), name
     share = prefix / 'share' / 'crane_adaptive'
     for relative in ('package.xml', 'config/paper.yaml', 'launch/crane_sim.launch.py',
-                     'launch/crane_hw.launch.py'):
+                     'launch/crane_hw.launch.py', 'urdf/crane.urdf', 'foxglove/crane.json'):
         # editable install: links to the tree, file by file (ros2 launch skips linked folders)
         assert (share / relative).resolve() == ROOT / relative, relative
         assert not (share / relative).parent.is_symlink(), relative
