@@ -3,20 +3,21 @@
 
 Subscribes ``joint_states`` (the two joints looked up by the names in ``joints``), the
 set-point ``reference`` (std_msgs/Float64, x_1d), the command ``effort_controller/commands``
-(data[0], the trolley force) and ``controller/theta_hat`` ([M_hat, m_hat]). On a joint state,
-at most ``rate`` times per second of the node's clock (simulated time under
-``use_sim_time``, from /clock; at 100 Hz of joint states, 30 Hz is 30 publications a second,
-in phase), it publishes on ``crane/markers``
-the scene of :func:`crane_adaptive.core.scene.scene`: rail, trolley, rope, payload, the
-set-point, the force arrow and the label of theta_hat (with the true masses
-``crane.trolley_mass``, ``crane.payload_mass`` when ``show_true_masses``, which also publishes
-them on ``crane/theta``, Float64MultiArray [M, m], for plots against theta_hat). The
-geometry is the core's; this node only maps it to messages.
+(data[0], the trolley force) and ``controller/theta_hat`` ([M_hat, m_hat]); ``bringup``
+hands them over at the publishers instead (``subscribe=False``, :attr:`VisualizerNode.feeds`).
+On a joint state, at most ``rate`` times per second of the node's clock (simulated time under
+``use_sim_time``, from /clock; 30 Hz of a 100 Hz loop is 30 publications a second, in phase),
+it publishes on ``crane/markers`` the scene of :func:`crane_adaptive.core.scene.scene`:
+rail, trolley, rope, payload, the set-point, the force arrow and the label of theta_hat (with
+the true masses ``crane.trolley_mass``, ``crane.payload_mass`` when ``show_true_masses``,
+which also publishes them on ``crane/theta``, Float64MultiArray [M, m], for plots against
+theta_hat). The geometry is the core's, the serialization the codec's
+(:func:`crane_adaptive.codec.encode_marker_array`); this node only maps one to the other.
 
 With ``foxglove_port`` > 0 it also serves, at the same rate, the scene (foxglove.SceneUpdate on
 ``/crane/scene``), the markers and the joint states (as ROS 2 messages, the topics of the
 recordings) live over the Foxglove WebSocket protocol (``foxglove-sdk``) on
-``foxglove_host:foxglove_port``.
+``foxglove_host:foxglove_port`` (read at start).
 """
 
 import math
