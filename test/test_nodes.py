@@ -299,3 +299,72 @@ def test_the_recording_is_read_by_the_mcap_typescript_reader(lockstep_run):
     assert read['profile'] == 'ros2'
     assert read['total'] == read['statistics'] == sum(len(s) for s in series.values())
     assert read['counts'] == {topic: len(recorded) for topic, recorded in series.items()}
+
+
+def test_the_recording_holds_the_visualizer_markers_at_its_rate(lockstep_run):
+    """The bringup runs the visualizer: 30 Hz of MarkerArray on the simulated clock, decoded."""
+    from crane_adaptive.core.scene import NAMES
+
+    series = lockstep_run['series']
+    markers = series[topics.MARKERS]
+    assert markers.schema_name == 'visualization_msgs/msg/MarkerArray'
+    assert len(markers) == int(DURATION * 30) + 1  # t = 0 ... 30 s at 30 Hz, in phase
+    assert len(series[topics.TRUE_THETA]) == len(markers)
+    np.testing.assert_array_equal(series[topics.TRUE_THETA].values[-1], CraneConfig().crane.theta)
+    joints = series[topics.JOINT_STATES]
+    by_stamp = dict(zip(joints.stamps_ns.tolist(), zip(joints.joint(topics.TROLLEY_JOINT),
+                                                       joints.joint(topics.PAYLOAD_JOINT))))
+    length = CraneConfig().crane.cable_length
+    for array in markers.messages[1::50]:  # at t = 0 no command yet: no force arrow
+        shapes = {marker.ns: marker for marker in array.markers}
+        assert set(shapes) == set(NAMES)
+        assert all(marker.action == 0 for marker in array.markers)  # ADD: every input known
+        stamp = shapes['payload'].header.stamp
+        q1, q2 = by_stamp[stamp.sec * 1_000_000_000 + stamp.nanosec]
+        position = shapes['payload'].pose.position
+        assert position.x == pytest.approx(q1 + length * math.sin(q2), abs=1e-9)
+        assert position.z == pytest.approx(-length * math.cos(q2), abs=1e-9)
+
+
+def _layout_panels(item) -> list:
+    if item.get('type') == 'split':
+        return [panel for child in item['items'] for panel in _layout_panels(child['content'])]
+    return [item]
+
+
+def test_every_topic_and_message_path_of_the_shipped_layout_is_in_the_recording(lockstep_run):
+    """foxglove/crane.json is the generated layout, and the recording has what it shows."""
+    import re
+
+    pytest.importorskip('foxglove')
+    from crane_adaptive.cli.layout import crane_layout
+
+    shipped = (ROOT / 'foxglove' / 'crane.json').read_text(encoding='utf-8')
+    assert shipped == crane_layout()
+    panels = _layout_panels(json.loads(shipped)['content'])
+    scene_topics = [topic for panel in panels if panel['panelType'] == 'ThreeDee'
+                    for topic in panel['config']['topics']]
+    paths = [series['value'] for panel in panels if panel['panelType'] == 'Plot'
+             for series in panel['config']['paths']]
+    assert scene_topics == [topics.MARKERS] and len(paths) >= 12
+    first = {}
+    with open(lockstep_run['path'], 'rb') as stream:
+        reader = make_reader(stream, decoder_factories=[DecoderFactory()])
+        for _, channel, _, message in reader.iter_decoded_messages():
+            first.setdefault(channel.topic, message)
+    assert set(scene_topics) <= set(first)
+    for path in paths:
+        match = re.fullmatch(r'(/[\w/]+)\.(\w+)(?:\[(\d+)\])?', path)
+        assert match, path
+        topic, field, index = match.groups()
+        assert topic in first, path
+        value = getattr(first[topic], field)  # AttributeError: no such field
+        if index is None:
+            assert isinstance(value, float), path
+        else:
+            assert int(index) < len(value), path
+    # the labels of the paths into controller/state are those the controller publishes
+    state = first[topics.CONTROLLER_STATE]
+    labels = state.layout.dim[0].label.split(',')
+    assert '/controller/state.data[%d]' % labels.index('x1_ref') in paths
+    assert '/controller/state.data[%d]' % labels.index('x3_ref') in paths

@@ -1,0 +1,263 @@
+"""
+``visualizer``: the crane as visualization_msgs/MarkerArray (RViz, Foxglove), at a bounded rate.
+
+Subscribes ``joint_states`` (the two joints looked up by the names in ``joints``), the
+set-point ``reference`` (std_msgs/Float64, x_1d), the command ``effort_controller/commands``
+(data[0], the trolley force) and ``controller/theta_hat`` ([M_hat, m_hat]); ``bringup``
+hands them over at the publishers instead (``subscribe=False``, :attr:`VisualizerNode.feeds`).
+On a joint state, at most ``rate`` times per second of the node's clock (simulated time under
+``use_sim_time``, from /clock; 30 Hz of a 100 Hz loop is 30 publications a second, in phase),
+it publishes on ``crane/markers`` the scene of :func:`crane_adaptive.core.scene.scene`:
+rail, trolley, rope, payload, the set-point, the force arrow and the label of theta_hat (with
+the true masses ``crane.trolley_mass``, ``crane.payload_mass`` when ``show_true_masses``,
+which also publishes them on ``crane/theta``, Float64MultiArray [M, m], for plots against
+theta_hat). The geometry is the core's, the serialization the codec's
+(:func:`crane_adaptive.codec.encode_marker_array`); this node only maps one to the other.
+
+With ``foxglove_port`` > 0 it also serves, at the same rate, the scene (foxglove.SceneUpdate on
+``/crane/scene``), the markers and the joint states (as ROS 2 messages, the topics of the
+recordings) live over the Foxglove WebSocket protocol (``foxglove-sdk``) on
+``foxglove_host:foxglove_port`` (read at start).
+"""
+
+import math
+from typing import Optional
+
+from builtin_interfaces.msg import Time as TimeMessage
+from geometry_msgs.msg import Point
+from rclpy.clock_type import ClockType
+from rclpy.node import Node
+from rclpy.time import Time
+from sensor_msgs.msg import JointState
+from std_msgs.msg import ColorRGBA, Float64, Float64MultiArray
+from visualization_msgs.msg import Marker, MarkerArray
+
+from .messages import decode_clock, decode_float64, decode_float64_array, JointStateDecoder
+from .messages import labelled_array_encoder, split_stamp
+from .parameters import joint_names_check, NodeParameter, NodeParameters, positive_check
+from .runtime import destroy_on_failure, follow_clock, QOS_DEPTH, quiet_after_shutdown
+from .runtime import take_over_clock
+from .. import topics
+from ..codec import encode_marker_array, MarkerFields
+from ..core.config import Bound, CraneConfig
+from ..core.scene import ARROW, CUBE, FRAME, LINE, NAMES, scene, SPHERE, TEXT
+from ..core.units import NANOSECONDS
+
+MARKER_TYPES = {CUBE: Marker.CUBE, SPHERE: Marker.SPHERE, LINE: Marker.LINE_STRIP,
+                ARROW: Marker.ARROW, TEXT: Marker.TEXT_VIEW_FACING}
+
+
+def visualizer_parameters() -> list:
+    """Return the visualizer node's own parameters (besides the library configuration)."""
+    return [
+        NodeParameter('joints', list(topics.JOINT_NAMES),
+                      'Joint names to read from joint_states: [trolley, payload swing].',
+                      joint_names_check),
+        NodeParameter('rate', 30.0, 'Largest marker publication rate on the node clock [Hz].',
+                      positive_check, Bound(low=0.0, low_inclusive=False)),
+        NodeParameter('frame_id', FRAME, 'Frame of the markers (the URDF root link).',
+                      lambda name: None if name else 'must not be empty'),
+        NodeParameter('show_true_masses', True,
+                      'Label the true masses (crane.trolley_mass, crane.payload_mass) and '
+                      'publish them on crane/theta: true for the simulated crane.'),
+        NodeParameter('foxglove_port', 0,
+                      'Serve the scene live over the Foxglove WebSocket protocol on this '
+                      'port; 0: off.',
+                      lambda port: None if isinstance(port, int) and 0 <= port <= 65535
+                      else 'must be a port number, 0..65535'),
+        NodeParameter('foxglove_host', '127.0.0.1', 'Address the Foxglove server binds to.',
+                      lambda host: None if host else 'must not be empty'),
+    ]
+
+
+def marker_fields(primitives, frame_id: str, sec: int, nanosec: int) -> list:
+    """
+    Return the markers of a scene, by name: ADD for each primitive, DELETE for the others.
+
+    Marker ids are the index in :data:`NAMES`, so that an input that went away (no set-point
+    yet, a non-finite force) removes its marker.
+    """
+    shown = {primitive.name: primitive for primitive in primitives}
+    markers = []
+    for index, name in enumerate(NAMES):
+        primitive = shown.get(name)
+        if primitive is None:
+            markers.append(MarkerFields(sec, nanosec, frame_id, name, index, Marker.ARROW,
+                                        Marker.DELETE))
+            continue
+        markers.append(MarkerFields(
+            sec, nanosec, frame_id, name, index, MARKER_TYPES[primitive.kind], Marker.ADD,
+            tuple(float(value) for value in primitive.position), (0.0, 0.0, 0.0, 1.0),
+            tuple(float(value) for value in primitive.scale), tuple(primitive.color),
+            tuple(tuple(float(value) for value in point) for point in primitive.points),
+            primitive.text))
+    return markers
+
+
+def marker(primitive, frame_id: str, stamp: TimeMessage, index: int) -> Marker:
+    """Return the visualization_msgs/Marker of one scene primitive (as rclpy objects)."""
+    message = Marker(ns=primitive.name, id=index, type=MARKER_TYPES[primitive.kind],
+                     action=Marker.ADD, frame_locked=False, text=primitive.text)
+    message.header.frame_id = frame_id
+    message.header.stamp = stamp
+    message.pose.position.x, message.pose.position.y, message.pose.position.z = \
+        (float(value) for value in primitive.position)
+    message.pose.orientation.w = 1.0
+    message.scale.x, message.scale.y, message.scale.z = (float(value)
+                                                         for value in primitive.scale)
+    message.color = ColorRGBA(r=primitive.color[0], g=primitive.color[1], b=primitive.color[2],
+                              a=primitive.color[3])
+    message.points = [Point(x=float(x), y=float(y), z=float(z)) for x, y, z in primitive.points]
+    return message
+
+
+class VisualizerNode(Node):
+    """The crane's markers (see the module docstring)."""
+
+    @destroy_on_failure
+    def __init__(self, subscribe: bool = True, **kwargs) -> None:
+        """
+        Build the node; ``subscribe=False``: no subscriptions, :attr:`feeds` instead.
+
+        :attr:`feeds` maps each input topic (/clock too under ``use_sim_time``) to the
+        callback that takes its serialized messages, for a composition that hands them over
+        at the publisher (bringup), without a DDS subscription and a callback each.
+        """
+        super().__init__('visualizer', **kwargs)
+        self.parameters = NodeParameters(self, visualizer_parameters(), self._reconfigure)
+        self._reconfigure(self.parameters.config, set())
+        self.position: Optional[tuple] = None  # (q1, q2)
+        # the newest set-point, command and theta_hat as received (serialized): decoded only
+        # when the markers are published, at ``rate``, not at every message
+        self._inputs: dict = {topics.REFERENCE: None, topics.EFFORT_COMMANDS: None,
+                              topics.THETA_HAT: None}
+        self._sim_now: Optional[int] = None  # fed at the source: the last /clock, in ns
+        self.next_due: Optional[int] = None  # ns on the node clock: the next publication
+        self.published = 0
+        self.theta_encoder = labelled_array_encoder(topics.TRUE_THETA_LABELS)
+        self.markers_publisher = self.create_publisher(
+            MarkerArray, topics.relative(topics.MARKERS), QOS_DEPTH)
+        self.theta_publisher = self.create_publisher(
+            Float64MultiArray, topics.relative(topics.TRUE_THETA), QOS_DEPTH)
+        inputs = {topics.JOINT_STATES: (JointState, self._on_joint_state),
+                  topics.REFERENCE: (Float64, self._on_reference),
+                  topics.EFFORT_COMMANDS: (Float64MultiArray, self._on_command),
+                  topics.THETA_HAT: (Float64MultiArray, self._on_theta_hat)}
+        if subscribe:
+            follow_clock(self)
+            for topic, (message_type, callback) in inputs.items():
+                self.create_subscription(message_type, topics.relative(topic),
+                                         callback, QOS_DEPTH, raw=True)
+            self.feeds: dict = {}
+        else:  # fed at the source (bringup): topic -> what takes its serialized messages
+            self.feeds = {self.resolve_topic_name(topics.relative(topic)): callback
+                          for topic, (_, callback) in inputs.items()}
+            if self.get_parameter('use_sim_time').value:
+                self.feeds[topics.CLOCK] = self._on_clock
+                self._clock = take_over_clock(self)
+        self.live = None
+        port = self.parameters.values['foxglove_port']
+        if port:
+            from .foxglove_live import FoxgloveLive
+            self.live = FoxgloveLive(self.parameters.values['foxglove_host'], port)
+            self.get_logger().info(f'Foxglove WebSocket server on ws://'
+                                   f'{self.parameters.values["foxglove_host"]}:{port}')
+
+    def _reconfigure(self, config: CraneConfig, names: set) -> None:
+        values = self.parameters.values
+        self.decoder = JointStateDecoder(values['joints'])
+        self.joints = tuple(values['joints'])
+        self.period = int(round(NANOSECONDS / values['rate']))
+        self.cable_length = config.crane.cable_length
+        self.theta = config.crane.theta if values['show_true_masses'] else None
+
+    @quiet_after_shutdown
+    def _on_joint_state(self, data: bytes) -> None:
+        stamp, names, position, velocity, effort = self.decoder.decode(data)
+        try:
+            trolley, swing = (names.index(name) for name in self.joints)
+            q1, q2 = position[trolley], position[swing]
+        except (ValueError, IndexError):
+            return  # not the crane's joints: nothing to draw
+        if not (math.isfinite(q1) and math.isfinite(q2)):
+            return
+        self.position = (q1, q2)
+        now = self._sim_now if self._sim_now is not None \
+            else self.get_clock().now().nanoseconds
+        due = self.next_due
+        if due is not None and now < due and due - now <= self.period:
+            return  # (a clock that jumped back by more than a period publishes at once)
+        # at most one publication per period, in phase: 30 Hz of a 100 Hz input is 30 Hz
+        resync = due is None or now < due or now >= due + self.period
+        self.next_due = now + self.period if resync else due + self.period
+        self.publish(now)
+        if self.live is not None:
+            self.live.ros_message(topics.JOINT_STATES, now, data)
+
+    def _on_clock(self, data: bytes) -> None:
+        self._sim_now = decode_clock(data)
+
+    def _on_reference(self, data: bytes) -> None:
+        self._inputs[topics.REFERENCE] = data
+
+    def _on_command(self, data: bytes) -> None:
+        self._inputs[topics.EFFORT_COMMANDS] = data
+
+    def _on_theta_hat(self, data: bytes) -> None:
+        self._inputs[topics.THETA_HAT] = data
+
+    @property
+    def setpoint(self) -> Optional[float]:
+        """Return the newest x_1d received (None before the first)."""
+        data = self._inputs[topics.REFERENCE]
+        return None if data is None else decode_float64(data)
+
+    @property
+    def force(self) -> Optional[float]:
+        """Return the newest trolley force commanded (None before, or if not one number)."""
+        data = self._inputs[topics.EFFORT_COMMANDS]
+        values = [] if data is None else decode_float64_array(data)
+        return values[0] if len(values) == 1 else None
+
+    @property
+    def theta_hat(self) -> Optional[list]:
+        """Return the newest theta_hat received (None before the first)."""
+        data = self._inputs[topics.THETA_HAT]
+        return None if data is None else decode_float64_array(data)
+
+    def primitives(self) -> list:
+        """Return the scene of the newest inputs (empty before the first joint state)."""
+        if self.position is None:
+            return []
+        return scene(self.position[0], self.position[1], self.cable_length, self.setpoint,
+                     self.force, self.theta_hat, self.theta)
+
+    def publish(self, now: int) -> None:
+        """Publish the markers (and the true masses) stamped ``now`` ns."""
+        if self._sim_now is not None:  # fed at the source: the node clock follows /clock here
+            self._clock.set_ros_time_override(Time(nanoseconds=now,
+                                                   clock_type=ClockType.ROS_TIME))
+        primitives = self.primitives()
+        sec, nanosec = split_stamp(now)
+        data = encode_marker_array(marker_fields(primitives, self.parameters.values[
+            'frame_id'], sec, nanosec))
+        self.markers_publisher.publish(data)
+        if self.theta is not None:
+            self.theta_publisher.publish(self.theta_encoder.encode(self.theta))
+        if self.live is not None:
+            self.live.ros_message(topics.MARKERS, now, data)
+            self.live.scene(now, primitives, self.parameters.values['frame_id'])
+        self.published += 1
+
+    def destroy_node(self) -> None:
+        """Stop the Foxglove server, then the node."""
+        if self.live is not None:
+            self.live.close()
+            self.live = None
+        super().destroy_node()
+
+
+def main(args=None, signals=None) -> int:
+    """``ros2 run crane_adaptive visualizer``."""
+    from .runtime import run_nodes
+    return run_nodes([VisualizerNode], args, signals=signals)
