@@ -303,7 +303,7 @@ def recover(node: ControllerNode, feed, base: int, steps: int = 3) -> None:
             feed('reference', float64_bytes(0.5))
         assert len(node.command_publisher.messages) == before + step + 1, \
             f'no command for the valid sample {step} after the random input ' \
-            f'({node.last_reason})'
+            f'({node.supervisor.last_reason}; mode {node.loop.mode}: {node.loop.reason})'
     check_commands(node, before)
     assert node.loop.mode == RUNNING
     assert ord(node.level) < ERROR, node.status_message  # OK, or WARN for dropped samples
