@@ -75,7 +75,7 @@ identification: $(STAMP)
 # docs/margins.md: every departure of the plant from (2.1) swept on its own (drive lag, rope
 # length, hook, rigging, cable mass, friction, wind, initial sway) for every law, on the paper's
 # crane with config/crane.yaml and on MARGIN_CRANES cranes of the family; the margins.
-MARGIN_CRANES ?= 2
+MARGIN_CRANES ?= 1
 margins: $(STAMP)
 	$(BIN)/crane-adaptive margins --cranes $(MARGIN_CRANES) --json docs/margins/margins.json \
 		--markdown docs/margins.md --plots docs/margins
