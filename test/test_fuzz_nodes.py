@@ -22,7 +22,7 @@ import struct
 
 from crane_adaptive import topics
 from crane_adaptive.core.config import CraneConfig
-from crane_adaptive.core.loop import RUNNING
+from crane_adaptive.core.loop import RUNAWAY, RUNNING
 from crane_adaptive.core.units import NANOSECONDS
 from crane_adaptive.nodes.controller import ControllerNode
 from crane_adaptive.nodes.messages import (
@@ -315,6 +315,18 @@ CONTROLLER_CASES = 1000
 
 
 @pytest.mark.trials
+def operator_resumes_a_runaway(controller) -> None:
+    """
+    Resume a loop the random swings latched in ``runaway`` (D23), as an operator would.
+
+    Random valid samples can swing up period after period: the loop then keeps the safe
+    command through restarts until a deactivate and activate, which this stands for.
+    """
+    if controller.loop.mode == RUNAWAY:
+        controller.loop.begin_stop('the operator')
+        controller.loop.resume()
+
+
 def test_random_messages_into_the_controller_callbacks(controller, record_property):
     """No exception escapes; commands stay finite and limited; valid input is then obeyed."""
     counts = {'cases': 0, 'messages': 0, 'commands': 0}
@@ -331,6 +343,7 @@ def test_random_messages_into_the_controller_callbacks(controller, record_proper
         events = genome.events()
         note(f'events = {events!r}')
         feeder = Feeder()
+        operator_resumes_a_runaway(controller)
         controller.loop.restart('next case')  # start each case afresh
         published = len(controller.command_publisher.messages)
         for event in events:
@@ -342,6 +355,7 @@ def test_random_messages_into_the_controller_callbacks(controller, record_proper
         if base is None:
             base = feeder.recovery_base(not restart)
         assume(base is not None)  # both ends of builtin_interfaces/Time were sent
+        operator_resumes_a_runaway(controller)
         recover(controller, feed, base)
         counts['cases'] += 1
         counts['messages'] += len(events)
