@@ -17,17 +17,6 @@ from visualization_msgs.msg import Marker, MarkerArray
 LENGTH = 1.7  # m: not the default, so that the cable length is seen to come from the params
 
 
-@pytest.fixture
-def ros_context():
-    import rclpy
-    from rclpy.context import Context
-
-    context = Context()
-    rclpy.init(context=context)
-    yield context
-    rclpy.try_shutdown(context=context)
-
-
 def _markers(array: MarkerArray) -> dict:
     return {marker.ns: marker for marker in array.markers}
 
