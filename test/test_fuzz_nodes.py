@@ -314,7 +314,6 @@ def recover(node: ControllerNode, feed, base: int, steps: int = 3) -> None:
 CONTROLLER_CASES = 1000
 
 
-@pytest.mark.trials
 def operator_resumes_a_runaway(controller) -> None:
     """
     Resume a loop the random swings latched in ``runaway`` (D23), as an operator would.
@@ -327,6 +326,7 @@ def operator_resumes_a_runaway(controller) -> None:
         controller.loop.resume()
 
 
+@pytest.mark.trials
 def test_random_messages_into_the_controller_callbacks(controller, record_property):
     """No exception escapes; commands stay finite and limited; valid input is then obeyed."""
     counts = {'cases': 0, 'messages': 0, 'commands': 0}
