@@ -36,7 +36,7 @@ $(STAMP): requirements.txt setup.py setup.cfg pyproject.toml package.xml $(CORE_
 	touch $(STAMP)
 
 demo: $(STAMP)
-	$(BIN)/bringup --ros-args --params-file config/paper.yaml
+	$(BIN)/bringup --animate --ros-args --params-file config/paper.yaml
 
 # Every behaviour, with 3 signal trials per stop pattern and the fuzzers' base case counts.
 test: $(STAMP)

@@ -4,8 +4,10 @@ Benchmark what the visualizer costs the lockstep demo loop, and what its markers
 
 ``Bringup`` (plant, reference, controller, lockstep on simulated time, recorded to MCAP, as
 ``make demo`` runs it) without and with the visualizer (crane/markers at 30 Hz of simulated
-time), interleaved and repeated; medians reported: the wall time of the loop (connect excluded,
-closing the recording included), steps per second, and the recording's size.
+time), interleaved and repeated, each run in a process of its own as ``make demo`` is, in the
+order without-with, with-without, ... (a drift of the machine then favours neither); medians
+reported: the wall time of the loop (connect excluded, closing the recording included), steps
+per second, and the recording's size.
 
 Usage: ``python benchmarks/bench_visualizer.py [--steps N] [--repeat N] [--json FILE]``
 (``--steps 20001`` is the demo: 200 s at 100 Hz).
@@ -17,6 +19,7 @@ import os
 from pathlib import Path
 import shutil
 import statistics
+import subprocess
 import sys
 import tempfile
 import time
@@ -57,16 +60,29 @@ def demo_loop(steps: int, visualize: bool) -> dict:
         shutil.rmtree(folder, ignore_errors=True)
 
 
+def demo_loop_in_a_process(steps: int, visualize: bool) -> dict:
+    """Run :func:`demo_loop` in a new Python process; return what it measured."""
+    completed = subprocess.run(
+        [sys.executable, __file__, '--steps', str(steps), '--child',
+         'with' if visualize else 'without'], check=True, capture_output=True, text=True)
+    return json.loads(completed.stdout.strip().splitlines()[-1])
+
+
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.split('\n\n')[0])
     parser.add_argument('--steps', type=int, default=20001, help='steps per measurement')
-    parser.add_argument('--repeat', type=int, default=3)
+    parser.add_argument('--repeat', type=int, default=5)
     parser.add_argument('--json', type=Path, default=None, help='also write the results here')
+    parser.add_argument('--child', choices=('with', 'without'), help=argparse.SUPPRESS)
     arguments = parser.parse_args()
+    if arguments.child:  # one measurement, as JSON on the last line
+        print(json.dumps(demo_loop(arguments.steps, arguments.child == 'with')))
+        return 0
     runs = {'without': [], 'with': []}
-    for _ in range(arguments.repeat):
-        runs['without'].append(demo_loop(arguments.steps, False))
-        runs['with'].append(demo_loop(arguments.steps, True))
+    for pair in range(arguments.repeat):
+        for visualize in ((False, True) if pair % 2 == 0 else (True, False)):
+            runs['with' if visualize else 'without'].append(
+                demo_loop_in_a_process(arguments.steps, visualize))
     medians = {kind: {key: statistics.median(run[key] for run in values)
                       for key in values[0]} for kind, values in runs.items()}
     overhead = medians['with']['wall_s'] / medians['without']['wall_s'] - 1

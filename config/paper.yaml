@@ -65,6 +65,7 @@
       runaway_periods: 3.0
       runaway_growth: 1.15
       runaway_swing: 0.175
+      runaway_rate: 2.0
     adaptation:
       # Not in the paper: the safeguards of adaptation (docs/derivation.md, D16-D19), all off
       # here, so this is the paper's estimator; config/crane.yaml turns them on for real cranes.

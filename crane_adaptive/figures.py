@@ -13,6 +13,7 @@ from matplotlib.figure import Figure
 import numpy as np
 
 from . import topics as names
+from .core.scene import ANIMATION_FPS, ANIMATION_SPEED
 from .recording.read import read_topics
 
 REQUIRED_TOPICS = (names.THETA_HAT, names.CONTROLLER_STATE, names.JOINT_STATES, names.REFERENCE,
@@ -135,6 +136,10 @@ def make_figures(mcap_path, out_dir, true_theta, joints=names.JOINT_NAMES, topic
 
 
 ANIMATION_TOPICS = (names.JOINT_STATES, names.THETA_HAT)
+ANIMATION_EXTRA_TOPICS = (names.TRUE_THETA, names.REFERENCE)  # drawn when recorded
+GIF_COLORS = 64  # one palette for every frame; from PALETTE_SAMPLES frames spread over the run
+PALETTE_SAMPLES = 5
+ANIMATION_COLORS = ('tab:blue', 'tab:orange', 'tab:green', 'r', 'k', '0.5', '0.3')
 
 
 def animation_frame_times(start: float, end: float, speed: float, fps: float) -> np.ndarray:
@@ -145,94 +150,167 @@ def animation_frame_times(start: float, end: float, speed: float, fps: float) ->
     return start + np.arange(max(count, 1)) * (speed / fps)
 
 
-def animate(mcap_path, gif_path, cable_length, true_theta=None, speed=10.0, fps=10.0,
-            progress=None, joints=(names.TROLLEY_JOINT, names.PAYLOAD_JOINT)):
+def animate(mcap_path, gif_path, cable_length, true_theta=None, speed=ANIMATION_SPEED,
+            fps=ANIMATION_FPS, progress=None, joints=(names.TROLLEY_JOINT, names.PAYLOAD_JOINT),
+            start=None, end=None, topics=None):
     """
     Write a GIF of the crane moving, with theta_hat and x1 beside it; return the frame count.
 
     One frame per ``speed / fps`` s of simulated time (``speed`` x real time at ``fps``
-    frames per second), the crane drawn from :func:`crane_adaptive.core.scene.scene` as a side
-    view (x, z) that follows the trolley. ``true_theta`` (default: the recording's
-    crane/theta, if any) is drawn as dashed lines. ``progress(done, total)`` is called per
-    frame written.
+    frames per second) from ``start`` to ``end`` (default: the whole recording), the crane
+    drawn from :func:`crane_adaptive.core.scene.scene` as a side view (x, z) that follows the
+    trolley. ``true_theta`` (default: the recording's crane/theta, if any) is drawn as dashed
+    lines. ``progress(done, total)`` is called per frame written; ``topics`` is the
+    recording if already read (:func:`read_topics`).
+
+    Every frame is quantised, without dithering, to one palette of GIF_COLORS colours: the
+    frames then differ only where the picture moves, which the GIF encoder crops to (the
+    demo's 201 frames at 10 fps: 0.51 MB, against 3.4 MB with a palette per frame, dithered).
     """
-    from matplotlib.animation import FuncAnimation, PillowWriter
-    from matplotlib.patches import Circle, Rectangle
+    from PIL import Image
 
-    from .core.scene import payload_position, RAIL_HALF_LENGTH, TROLLEY_SIZE
-
-    topics = read_topics(mcap_path)
+    if topics is None:
+        topics = read_topics(mcap_path, ANIMATION_TOPICS + ANIMATION_EXTRA_TOPICS)
     for topic in ANIMATION_TOPICS:
         if topic not in topics or len(topics[topic]) == 0:
             raise ValueError(f'required topic {topic!r} has no messages in {mcap_path}')
     states = topics[names.JOINT_STATES]
     times = states.log_times_s
-    q1, q2 = states.joint(joints[0]), states.joint(joints[1])
-    theta_hat = topics[names.THETA_HAT]
+    first = times[0] if start is None else max(float(start), times[0])
+    last = times[-1] if end is None else min(float(end), times[-1])
+    if not first <= last:
+        raise ValueError(f'the recording runs {times[0]:.3f}..{times[-1]:.3f} s: nothing to '
+                         f'animate from {start} to {end} s')
     if true_theta is None and len(topics.get(names.TRUE_THETA, ())):
         true_theta = topics[names.TRUE_THETA].values[-1]
+    frame_times = animation_frame_times(first, last, speed, fps)
+    draw = animation_renderer(topics, joints, cable_length, true_theta)
+
+    def render(t):
+        return Image.fromarray(draw(t))
+
+    palette = _shared_palette([render(t) for t in frame_times[np.linspace(
+        0, len(frame_times) - 1, min(PALETTE_SAMPLES, len(frame_times))).astype(int)]])
+    frames = []
+    for index, t in enumerate(frame_times):
+        frames.append(render(t).quantize(palette=palette, dither=Image.Dither.NONE))
+        if progress is not None:
+            progress(index + 1, len(frame_times))
+    gif_path = Path(gif_path)
+    gif_path.parent.mkdir(parents=True, exist_ok=True)
+    frames[0].save(gif_path, save_all=True, append_images=frames[1:], loop=0,
+                   duration=round(1000.0 / fps))
+    return len(frame_times)
+
+
+def _shared_palette(samples):
+    """Return a P image whose palette of GIF_COLORS suits every frame like ``samples``."""
+    from matplotlib.colors import to_rgb
+    from PIL import Image
+
+    width, height = samples[0].size
+    swatch = width // len(ANIMATION_COLORS)
+    montage = Image.new('RGB', (width, height * (len(samples) + 1)))
+    for index, sample in enumerate(samples):
+        montage.paste(sample, (0, index * height))
+    # the figure's own colours as swatches too: a small marker's colour would be lost
+    for index, color in enumerate(ANIMATION_COLORS):
+        montage.paste(tuple(round(255 * value) for value in to_rgb(color)),
+                      (index * swatch, len(samples) * height, (index + 1) * swatch,
+                       (len(samples) + 1) * height))
+    return montage.quantize(colors=GIF_COLORS, dither=Image.Dither.NONE)
+
+
+def animation_renderer(topics, joints, cable_length, true_theta):
+    """
+    Return ``render(t)``: the RGB array of the animation's figure at simulated time t.
+
+    The crane's view follows the trolley (x - x1 on its axis, the rail's metre marks sliding
+    by), so that nothing but the moving parts changes from frame to frame: the rest is drawn
+    once and each frame only redraws those (blitting: the demo's 201 frames took 29 s drawn in
+    full, 3.3 s so, reading the recording aside).
+    """
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.patches import Circle, Rectangle
+
+    from .core.scene import payload_position, TROLLEY_SIZE
+
+    states = topics[names.JOINT_STATES]
+    times = states.log_times_s
+    q1, q2 = states.joint(joints[0]), states.joint(joints[1])
+    theta_hat = topics[names.THETA_HAT]
     reference = topics.get(names.REFERENCE)
-    frame_times = animation_frame_times(times[0], times[-1], speed, fps)
+    if reference is not None and not len(reference):
+        reference = None
 
     def at(series_times, values, t):
         index = max(int(np.searchsorted(series_times, t, side='right')) - 1, 0)
         return values[index]
 
     figure = Figure(figsize=(9.0, 4.5), dpi=80)
+    canvas = FigureCanvasAgg(figure)
     crane = figure.add_subplot(1, 2, 1)
     estimate = figure.add_subplot(2, 2, 2)
     trolley = figure.add_subplot(2, 2, 4, sharex=estimate)
-    half_width = 1.5 * cable_length + 0.5  # m: the view follows the trolley
+    half_width = 1.5 * cable_length + 0.5  # m
+    rail_height = TROLLEY_SIZE[2] / 2
     crane.set_xlim(-half_width, half_width)
     crane.set_ylim(-1.3 * cable_length, 0.3 + 0.2 * cable_length)
     crane.set_aspect('equal')
-    crane.set_xlabel('x [m]')
+    crane.set_xlabel('x - x1 [m] (the view follows the trolley)')
     crane.set_ylabel('z [m]')
-    crane.plot([-RAIL_HALF_LENGTH, RAIL_HALF_LENGTH], [TROLLEY_SIZE[2] / 2] * 2, color='0.5',
-               linewidth=3)
-    body = crane.add_patch(Rectangle((0, -TROLLEY_SIZE[2] / 2), TROLLEY_SIZE[0],
-                                     TROLLEY_SIZE[2], color='tab:blue'))
-    (rope,) = crane.plot([], [], color='k', linewidth=1.5)
-    load = crane.add_patch(Circle((0, -cable_length), 0.08 * cable_length + 0.05,
-                                  color='tab:orange'))
-    (setpoint,) = crane.plot([], [], 'v', color='tab:green', markersize=10)
-    label = crane.set_title('')
+    crane.axhline(rail_height, color='0.5', linewidth=3)
+    crane.add_patch(Rectangle((-TROLLEY_SIZE[0] / 2, -TROLLEY_SIZE[2] / 2), TROLLEY_SIZE[0],
+                              TROLLEY_SIZE[2], color='tab:blue'))
+    moving = [
+        crane.plot([], [], '|', color='0.3', markersize=12)[0],  # the rail's metre marks
+        crane.plot([], [], color='k', linewidth=1.5)[0],  # the rope
+        crane.add_patch(Circle((0, -cable_length), 0.08 * cable_length + 0.05,
+                               color='tab:orange')),
+        crane.plot([], [], 'v', color='tab:green', markersize=10)[0],  # the set-point
+        crane.set_title(''),
+        crane.text(0.02, 0.96, '', transform=crane.transAxes, va='top'),  # x1
+    ]
+    marks, rope, load, setpoint, label, position = moving
     for index, (name, color) in enumerate((('M_hat', 'tab:blue'), ('m_hat', 'tab:orange'))):
-        estimate.plot(theta_hat.log_times_s, theta_hat.values[:, index], color=color,
-                      label=name)
+        estimate.plot(*decimate(theta_hat.log_times_s, theta_hat.values[:, index]),
+                      color=color, label=name)
         if true_theta is not None:
             estimate.axhline(true_theta[index], color=color, linestyle='--', linewidth=0.8)
     estimate.set_ylabel('theta_hat [kg]')
     estimate.legend(loc='lower right', fontsize='small')
-    trolley.plot(times, q1, label='x1')
-    if reference is not None and len(reference):
-        trolley.plot(reference.log_times_s, reference.values, label='x_1d', linestyle='--')
+    trolley.plot(*decimate(times, q1), label='x1')
+    if reference is not None:
+        trolley.plot(*decimate(reference.log_times_s, reference.values), label='x_1d',
+                     linestyle='--')
     trolley.set_xlabel('t [s]')
     trolley.set_ylabel('x [m]')
     trolley.legend(loc='lower right', fontsize='small')
-    cursors = [axes.axvline(times[0], color='r', linewidth=0.8) for axes in (estimate, trolley)]
+    moving += [axes.axvline(times[0], color='r', linewidth=0.8) for axes in (estimate, trolley)]
     figure.tight_layout()
+    for artist in moving:
+        artist.set_animated(True)
+    canvas.draw()
+    background = canvas.copy_from_bbox(figure.bbox)
 
-    def draw(frame):
-        t = frame_times[frame]
+    def render(t):
         x, angle = at(times, q1, t), at(times, q2, t)
-        px, _, pz = payload_position(x, angle, cable_length)
-        crane.set_xlim(x - half_width, x + half_width)
-        body.set_x(x - TROLLEY_SIZE[0] / 2)
-        rope.set_data([x, px], [0.0, pz])
+        px, _, pz = payload_position(0.0, angle, cable_length)
+        metres = np.arange(np.ceil(x - half_width), np.floor(x + half_width) + 1.0)
+        marks.set_data(metres - x, np.full(len(metres), rail_height))
+        rope.set_data([0.0, px], [0.0, pz])
         load.center = (px, pz)
-        if reference is not None and len(reference):
-            setpoint.set_data([at(reference.log_times_s, reference.values, t)],
+        if reference is not None:
+            setpoint.set_data([at(reference.log_times_s, reference.values, t) - x],
                               [TROLLEY_SIZE[2] + 0.1])
         M_hat, m_hat = at(theta_hat.log_times_s, theta_hat.values, t)[:2]
         label.set_text(f't = {t:.1f} s   M_hat = {M_hat:.0f} kg, m_hat = {m_hat:.0f} kg')
-        for cursor in cursors:
+        position.set_text(f'x1 = {x:.2f} m')
+        for cursor in moving[-2:]:
             cursor.set_xdata([t, t])
-        return []
+        canvas.restore_region(background)
+        for artist in moving:
+            figure.draw_artist(artist)
+        return np.asarray(canvas.buffer_rgba())[..., :3].copy()
 
-    animation = FuncAnimation(figure, draw, frames=len(frame_times), blit=False)
-    gif_path = Path(gif_path)
-    gif_path.parent.mkdir(parents=True, exist_ok=True)
-    callback = None if progress is None else (lambda done, total: progress(done + 1, total))
-    animation.save(gif_path, writer=PillowWriter(fps=fps), progress_callback=callback)
-    return len(frame_times)
+    return render

@@ -12,10 +12,10 @@ import json
 import math
 
 from crane_adaptive.cli import main
-from crane_adaptive.core.config import load_config
+from crane_adaptive.core.config import CraneConfig, load_config
 from crane_adaptive.core.loop import RUNAWAY
 from crane_adaptive.core.simulator import MODE_CODES, simulate
-from crane_adaptive.study.margins import AXES, Axis, margin
+from crane_adaptive.study.margins import AXES, Axis, AXIS_NAMES, margin
 import numpy as np
 import pytest
 
@@ -92,7 +92,6 @@ def test_the_detector_stops_the_measured_runaway_of_a_drive_lag_with_its_reason(
                                  'smc'])
 def test_the_detector_is_silent_on_bounded_runs(law):
     """The nominal crane, a 0.1 s drive lag, a 30 deg initial sway, two family cranes."""
-    from crane_adaptive.core.config import CraneConfig
     from crane_adaptive.study.family import CraneFamily, generate_family
 
     base = load_config('config/crane.yaml')
@@ -103,3 +102,24 @@ def test_the_detector_is_silent_on_bounded_runs(law):
         assert isinstance(config, CraneConfig)
         result = simulate(config, duration=120.0, controller_kind=law)
         assert not np.any(result['mode'] == MODE_CODES[RUNAWAY])
+
+
+def test_the_rope_rate_rule_stops_the_lqr_whipping_a_heavy_rope_before_it_diverges():
+    """The LQR on a 19-link rope of 5 % of the payload: the sweep's runaway (docs/margins.md)."""
+    from crane_adaptive.core.plant import SimulationDiverged
+
+    base = load_config('config/crane.yaml')
+    heavy = {**base.to_parameters(), **AXES[AXIS_NAMES.index('cable_mass')].overrides(
+        0.05, base), 'simulation.plant_max_step': 0.01}
+    unguarded = CraneConfig.from_parameters({**heavy, 'safety.runaway_rate': 0.0})
+    with pytest.raises(SimulationDiverged):  # the period windows alone do not see the whip
+        simulate(unguarded, duration=30.0, controller_kind='lqr')
+    guarded = simulate(CraneConfig.from_parameters(heavy), duration=30.0,
+                       controller_kind='lqr')
+    mode = guarded['mode']
+    stopped = np.flatnonzero(mode == MODE_CODES[RUNAWAY])
+    assert stopped.size and np.all(mode[stopped[0]:] == MODE_CODES[RUNAWAY])
+    assert np.all(guarded['force'][stopped[0]:] == 0.0)
+    assert guarded['t'][stopped[0]] < 5.0
+    # the payload stays where it was when the law was stopped: bounded to the end, below 10 deg
+    assert np.degrees(np.abs(guarded.payload_swing).max()) < 10.0

@@ -309,7 +309,11 @@ def test_the_recording_holds_the_visualizer_markers_at_its_rate(lockstep_run):
     markers = series[topics.MARKERS]
     assert markers.schema_name == 'visualization_msgs/msg/MarkerArray'
     assert len(markers) == int(DURATION * 30) + 1  # t = 0 ... 30 s at 30 Hz, in phase
-    assert len(series[topics.TRUE_THETA]) == len(markers)
+    # the true masses go out with the first markers of each second (they do not change here)
+    marker_times = markers.log_times_ns
+    firsts = np.searchsorted(marker_times, np.arange(0, DURATION + 1) * 1_000_000_000)
+    np.testing.assert_array_equal(series[topics.TRUE_THETA].log_times_ns,
+                                  marker_times[firsts[firsts < len(marker_times)]])
     np.testing.assert_array_equal(series[topics.TRUE_THETA].values[-1], CraneConfig().crane.theta)
     joints = series[topics.JOINT_STATES]
     by_stamp = dict(zip(joints.stamps_ns.tolist(), zip(joints.joint(topics.TROLLEY_JOINT),

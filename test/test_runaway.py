@@ -11,8 +11,10 @@ import math
 
 from crane_adaptive.core.config import CraneConfig, SafetyParameters
 from crane_adaptive.core.controllers import make_loop
-from crane_adaptive.core.loop import RUNAWAY, RunawayDetector, RUNNING, STALE
+from crane_adaptive.core.loop import (
+    rigid_rope_rate, RUNAWAY, RUNAWAY_RATE_SAMPLES, RunawayDetector, RUNNING, STALE)
 from crane_adaptive.core.units import NANOSECONDS
+import numpy as np
 import pytest
 
 PERIOD = 2.0  # s, the window: one pendulum period
@@ -126,3 +128,66 @@ def test_a_large_swing_the_law_does_not_damp_is_a_runaway_after_two_runaway_peri
     below = 0.95 * RUNAWAY_PERSISTENT * safety.runaway_swing
     assert first_runaway(RunawayDetector(safety, PERIOD),
                          swing_trace(lambda t: below, 60.0)) == (None, '')
+
+
+def _fastest_rigid_rate(swing_limit: float, policy, seconds: float = 4.0) -> float:
+    """Return max |dq2| of (2.1)'s 1 m rope from rest at -swing_limit; a = policy(q, dq)."""
+    gravity, length, step = 9.81, 1.0, 1e-4
+    angle, rate, fastest = -swing_limit, 0.0, 0.0
+
+    def acceleration(q, dq):
+        return -(policy(q, dq) * math.cos(q) + gravity * math.sin(q)) / length
+
+    for _ in range(int(seconds / step)):  # RK4
+        k1 = (rate, acceleration(angle, rate))
+        k2 = (rate + step / 2 * k1[1], acceleration(angle + step / 2 * k1[0],
+                                                    rate + step / 2 * k1[1]))
+        k3 = (rate + step / 2 * k2[1], acceleration(angle + step / 2 * k2[0],
+                                                    rate + step / 2 * k2[1]))
+        k4 = (rate + step * k3[1], acceleration(angle + step * k3[0], rate + step * k3[1]))
+        angle += step / 6 * (k1[0] + 2 * k2[0] + 2 * k3[0] + k4[0])
+        rate += step / 6 * (k1[1] + 2 * k2[1] + 2 * k3[1] + k4[1])
+        if abs(angle) > swing_limit + 1e-9:
+            return math.nan  # the policy swung the rope past the limit: not a candidate
+        fastest = max(fastest, abs(rate))
+        if rate < 0.0:  # the half swing is over
+            break
+    return fastest
+
+
+@pytest.mark.parametrize('swing_limit', [0.3, 1.0])
+def test_the_rope_rate_bound_is_the_fastest_a_rigid_rope_turns_within_the_limit(swing_limit):
+    period = 2.0 * math.pi * math.sqrt(1.0 / 9.81)
+    bound = rigid_rope_rate(period, swing_limit)
+    # the worst trolley acceleration, -g all the way (the bound's case), reaches it
+    pushed = _fastest_rigid_rate(swing_limit, lambda q, dq: -9.81)
+    if not math.isnan(pushed):
+        assert pushed == pytest.approx(bound, rel=1e-3)
+    # no bang-bang trolley acceleration within |a| <= g that keeps the rope within the limit
+    # turns it faster
+    for switch in np.linspace(-swing_limit, swing_limit, 41):
+        for sign in (1.0, -1.0):
+            rate = _fastest_rigid_rate(
+                swing_limit, lambda q, dq: -sign * 9.81 if q < switch else sign * 9.81)
+            assert math.isnan(rate) or rate <= bound * (1 + 1e-6)
+
+
+def test_a_rope_turning_faster_than_a_rigid_one_can_is_a_runaway_on_the_third_sample():
+    safety = SafetyParameters()
+    detector = RunawayDetector(safety, PERIOD)
+    limit = safety.runaway_rate * rigid_rope_rate(PERIOD, safety.swing_limit)
+    assert limit == pytest.approx(2.0 * 2 * math.pi / PERIOD * math.sqrt(
+        2 * (math.sin(1.0) - math.cos(1.0) + math.sqrt(2))))
+    step = int(NANOSECONDS / RATE)
+    window = int(PERIOD * RATE)  # samples
+    spiky = [(k * step, 0.3, (1.01 if k % window in (50, 120) else 0.5) * limit)
+             for k in range(3 * window)]
+    # two samples above the limit in each window are spikes, not a whip
+    assert all(detector.update(*sample) == '' for sample in spiky)
+    answers = [detector.update(k * step, 0.3, 1.2 * limit)
+               for k in range(3 * window, 3 * window + RUNAWAY_RATE_SAMPLES)]
+    why = answers[-1]
+    assert answers[:-1] == [''] * (RUNAWAY_RATE_SAMPLES - 1) and RUNAWAY_RATE_SAMPLES == 3
+    assert why.startswith('runaway: the rope turned at') and 'high modes' in why
+    off = RunawayDetector(replace(safety, runaway_rate=0.0), PERIOD)
+    assert all(off.update(k * step, 0.3, 10 * limit) == '' for k in range(50))

@@ -205,3 +205,28 @@ def test_a_runaway_is_an_error_with_its_reason_in_the_log_until_resumed():
     watch.on_reference(0.0)
     sample(watch, step + 2)
     assert watch.loop.mode == RUNNING and watch.status((step + 2) * PERIOD)[0] != ERROR
+
+
+def test_a_resume_and_a_reset_start_from_an_estimate_on_the_box_floor():
+    """m_hat = 0 is on the box (safety.theta_min m = 0): a deactivate-activate must take it."""
+    from crane_adaptive.core.config import ConfigError
+
+    floor = CONFIG.with_parameters(controller={'initial_estimate': [2330.0, 0.0]})
+    watch = Supervisor(make_loop(floor), JOINTS, 0.01, lambda event, text: None)
+    plant = PlantSimulator(floor, 100.0)
+    force = 0.0
+    for step in range(3):
+        plant.advance(force)
+        q1, dq1, q2, dq2 = plant.measurement()
+        output = watch.on_joint_state(step * PERIOD, JOINTS, (q1, q2), (dq1, dq2))
+        force = output.force
+    watch.begin_stop('deactivate')
+    watch.resume()
+    assert watch.loop.controller.theta_hat[1] >= 0.0
+    for source in ('theta_hat', 'initial_estimate'):
+        assert watch.loop.reset_estimate(source)[1] >= 0.0
+    q1, dq1, q2, dq2 = plant.measurement()
+    assert watch.on_joint_state(3 * PERIOD, JOINTS, (q1, q2), (dq1, dq2)).theta_hat[1] >= 0.0
+    assert watch.loop.mode == RUNNING
+    with pytest.raises(ConfigError, match=r'initial_estimate\[0\]'):
+        CONFIG.with_parameters(controller={'initial_estimate': [0.0, 800.0]})

@@ -9,6 +9,7 @@ from crane_adaptive.nodes.visualizer import VisualizerNode
 from node_helpers import count_callbacks, joint_state, Listener, NodeRig, overrides
 import pytest
 from rclpy.duration import Duration
+from rclpy.parameter import Parameter
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64, Float64MultiArray
@@ -83,29 +84,42 @@ def test_the_marker_rate_is_bounded_on_the_simulated_clock(ros_context):
         handled = count_callbacks(visualizer)
         listener = rig.add(Listener(ros_context))
         received = listener.listen(topics.MARKERS, MarkerArray)
+        theta = listener.listen(topics.TRUE_THETA, Float64MultiArray,
+                                lambda message: list(message.data))
         clock = listener.create_publisher(Clock, topics.CLOCK, 10)
         states = listener.create_publisher(JointState, topics.JOINT_STATES, 10)
         rig.wait_connected()
-        for step in range(steps):
+
+        def step_to(step):
             stamp = 10_000_000 * step
             message = Clock()
             message.clock.sec, message.clock.nanosec = split_stamp(stamp)
             _send(rig, clock, message, handled, topics.CLOCK)
             _send(rig, states, joint_state(stamp, [0.01 * step, 0.1]), handled,
                   topics.JOINT_STATES)
-        rig.spin_until(lambda: len(received) >= 30, 10.0, 'the markers')
+
+        for step in range(steps):
+            step_to(step)
+        rig.spin_until(lambda: len(received) >= 30 and len(theta) >= 2, 10.0, 'the markers')
         rig.spin_for(0.2)
         assert visualizer.published == len(received)
+        first_second = list(received)
+        # the true masses: at t = 0 and 1 s, and with the next markers when they change
+        assert theta == [[4660.0, 800.0]] * 2
+        visualizer.set_parameters([Parameter('crane.payload_mass', value=1200.0)])
+        step_to(steps + 3)  # 1.04 s: due at 30 Hz
+        rig.spin_until(lambda: len(theta) >= 3, 10.0, 'the new masses')
+        assert theta[-1] == [4660.0, 1200.0]
     stamps = [array.markers[0].header.stamp.sec * 1_000_000_000
-              + array.markers[0].header.stamp.nanosec for array in received]
+              + array.markers[0].header.stamp.nanosec for array in first_second]
     # 30 Hz in phase of 1 s at 100 Hz: t = 0, 0.04, 0.07, 0.10, ... 1.0 s
-    assert len(received) == 31
+    assert len(first_second) == 31
     assert stamps[0] == 0 and stamps[-1] == 1_000_000_000
     assert all(later - earlier >= 20_000_000 for earlier, later in zip(stamps, stamps[1:]))
     for start in stamps:  # no window of a second holds more than rate + 1
         assert sum(start <= stamp < start + 1_000_000_000 for stamp in stamps) <= rate + 1
     # the trolley moves with the joint states
-    trolleys = [_markers(array)['trolley'].pose.position.x for array in received]
+    trolleys = [_markers(array)['trolley'].pose.position.x for array in first_second]
     assert trolleys == sorted(trolleys) and trolleys[-1] == pytest.approx(1.0)
 
 

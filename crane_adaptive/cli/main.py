@@ -22,6 +22,7 @@ from ..core.controllers import CONTROLLER_KINDS
 from ..core.metrics import summarize
 from ..core.plant import SimulationDiverged
 from ..core.scenarios import SCENARIOS
+from ..core.scene import ANIMATION_FPS, ANIMATION_SPEED
 from ..core.simulator import simulate
 
 
@@ -67,10 +68,16 @@ def build_parser() -> argparse.ArgumentParser:
     animate.add_argument('recording', type=Path, help='a run.mcap (make demo, simulate)')
     animate.add_argument('--out', type=Path, default=None,
                          help='the GIF (default: crane.gif beside the recording)')
-    animate.add_argument('--speed', type=positive_float, default=10.0,
-                         help='simulated seconds per second of the GIF (default 10)')
-    animate.add_argument('--fps', type=positive_float, default=10.0,
-                         help='frames per second of the GIF (default 10)')
+    animate.add_argument('--speed', type=positive_float, default=ANIMATION_SPEED,
+                         help=f'simulated seconds per second of the GIF (default '
+                              f'{ANIMATION_SPEED:g})')
+    animate.add_argument('--fps', type=positive_float, default=ANIMATION_FPS,
+                         help=f'frames per second of the GIF (default {ANIMATION_FPS:g})')
+    animate.add_argument('--start', type=float, default=None,
+                         help='simulated time of the first frame [s] (default: the first '
+                              'joint state)')
+    animate.add_argument('--end', type=float, default=None,
+                         help='simulated time of the last frame [s] (default: the last)')
     animate.add_argument('--config', type=Path, default=None,
                          help='params file of the run, for the cable length and the true '
                               'masses (default: the paper scenario)')
@@ -86,8 +93,8 @@ def run_animate(arguments, stream=None) -> Path:
     stream.write(f'crane-adaptive animate: {arguments.recording} at {arguments.speed:g}x, '
                  f'{arguments.fps:g} fps -> {out}\n')
     frames = animate(arguments.recording, out, config.crane.cable_length,
-                     speed=arguments.speed, fps=arguments.fps,
-                     progress=Progress(stream, 'drew', 'frames'))
+                     speed=arguments.speed, fps=arguments.fps, start=arguments.start,
+                     end=arguments.end, progress=Progress(stream, 'drew', 'frames'))
     stream.write(f'  {frames} frames, {out.stat().st_size / 1e6:.2f} MB: {out}\n')
     return out
 

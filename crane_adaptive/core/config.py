@@ -178,8 +178,10 @@ class ControllerParameters(_Section):
     averaging_offset: float = _param(1.0, POSITIVE, doc='F0 = F(t0) (3.26)')
     initial_time: float = _param(0.0, NON_NEGATIVE, doc='t0 [s] (3.25)-(3.26)')
     adaptation_gain: float = _param(1.0e4, POSITIVE, doc='gamma (3.32)')
-    initial_estimate: tuple = _param((2330.0, 80.0), POSITIVE, length=2,
-                                     doc='theta_hat(t0) = [M_hat, m_hat] [kg]')
+    initial_estimate: tuple = _param((2330.0, 80.0), NON_NEGATIVE, length=2,
+                                     doc='theta_hat(t0) = [M_hat, m_hat] [kg], M_hat > 0 (a '
+                                         'resume starts from the estimate, which may be '
+                                         'm_hat = 0 on the box floor)')
     forgetting: float = _param(0.0, NON_NEGATIVE,
                                doc='lambda [1/s] of F = (F0 + t^p - t0^p) e^{lambda (t - t0)}: '
                                    'bounded-memory averaging (docs/derivation.md, D14); '
@@ -189,6 +191,10 @@ class ControllerParameters(_Section):
                                   'current estimate, or initial_estimate (D15)')
 
     def _check_relations(self):
+        if not self.initial_estimate[0] > 0.0:
+            raise ConfigError(f'controller.initial_estimate[0] = {self.initial_estimate[0]!r} '
+                              f'is out of range: allowed (0, inf) (M_hat > 0 keeps phi^T '
+                              f'theta_hat away from 0)')
         minimum = self.initial_time ** self.averaging_power
         if self.averaging_offset < minimum:
             raise ConfigError(
@@ -268,6 +274,10 @@ class SafetyParameters(_Section):
     runaway_swing: float = _param(0.175, POSITIVE,
                                   doc='the peak |q2| [rad] the last growing period must reach '
                                       'for a runaway (below it a swing is left to the law)')
+    runaway_rate: float = _param(2.0, NON_NEGATIVE,
+                                 doc='|dq2| this many times the fastest a rigid rope of the '
+                                     'model turns within swing_limit, on 3 samples of a '
+                                     'period, is a runaway (a whipping rope); 0: off')
 
     def _check_relations(self):
         if self.runaway_periods != int(self.runaway_periods):

@@ -32,7 +32,9 @@ brake that decelerates the trolley to rest) and reports why in :attr:`mode`:
   controller restarts from theta_hat(t0) and the safe command goes out for that sample;
 - ``runaway``: the law is losing the crane: the peak |q2| of ``safety.runaway_periods``
   pendulum periods in a row grew, each by ``runaway_growth`` or more, to ``runaway_swing`` or
-  more, or a swing of 2 ``runaway_swing`` or more was not damped for twice as many periods
+  more, or a swing of 2 ``runaway_swing`` or more was not damped for twice as many periods,
+  or the rope turned ``runaway_rate`` times faster than a rigid rope of the model can within
+  the swing limit (a whip of its high modes) on 3 samples of a period
   (:class:`RunawayDetector`, docs/derivation.md D23). The safe command is latched: only
   :meth:`resume` (a lifecycle deactivate and activate: the operator) commands again;
 - ``stopping``: the controller was told to stop (:meth:`begin_stop`: a signal, a lifecycle
@@ -70,6 +72,9 @@ RUNAWAY_ONSET = 0.25
 # 25-30 deg for 10 periods before it loses the crane), where every law damps a 45 deg initial
 # sway below it within 4 periods (D23)
 RUNAWAY_PERSISTENT = 2.0
+# Samples of one window on which |dq2| exceeds the rope-rate bound that make a runaway: more
+# than a spike of sensor noise, fewer than a whip of the rope's high modes gives (D23)
+RUNAWAY_RATE_SAMPLES = 3
 # A braking stop ends once the brake is in its last step (|v| <= deceleration * period, where
 # the brake's force is below m a), or after this long at the latest; then the force is zero.
 BRAKE_STOP_LIMIT = 10.0  # s
@@ -117,6 +122,11 @@ class RunawayDetector:
     swings up from rest within a period or two and then decays (from a crane at rest, its
     first windows are below the onset); a loop that has lost the crane (a drive lag beyond its
     margin) grows by 1.2-2.3 per period from a swing already there until the swing limit.
+
+    The rope's rate is watched too: RUNAWAY_RATE_SAMPLES samples of one window with |dq2| above
+    ``rate`` x :func:`rigid_rope_rate` (the fastest a rigid rope of the model turns within the
+    swing limit) are a runaway at once: the rope is whipping in modes the model does not have,
+    too fast for the windows (the LQR on a heavy 19-link rope).
     """
 
     def __init__(self, safety: SafetyParameters, swing_period: float) -> None:
@@ -124,6 +134,8 @@ class RunawayDetector:
         self.growth: float = safety.runaway_growth
         self.swing: float = safety.runaway_swing
         self.window: int = int(round(swing_period * NANOSECONDS))
+        self.rate_limit: float = safety.runaway_rate * rigid_rope_rate(
+            swing_period, safety.swing_limit) if swing_period > 0.0 else 0.0
         self.peaks: list[float] = []  # the peak |q2| of the last windows, the newest last
         self.clear()
 
@@ -133,10 +145,11 @@ class RunawayDetector:
         self.peak: float = 0.0
         self.growing: int = 0
         self.high: int = 0  # windows in a row whose peak is RUNAWAY_PERSISTENT x swing or more
+        self.fast: int = 0  # samples of this window with |dq2| above rate_limit
         self.peaks = []
 
-    def update(self, stamp: int, swing: float) -> str:
-        """Take |q2| at ``stamp`` [ns]; return why it is a runaway, or '' while it is not."""
+    def update(self, stamp: int, swing: float, rate: float = 0.0) -> str:
+        """Take q2, dq2 at ``stamp`` [ns]; return why it is a runaway, or '' while it is not."""
         if self.periods <= 0:
             return ''
         end = self.window_end
@@ -149,6 +162,7 @@ class RunawayDetector:
             self.high = self.high + 1 if self.peak >= RUNAWAY_PERSISTENT * self.swing else 0
             self.peaks = (self.peaks + [self.peak])[-(self.periods + 1):]
             self.peak = 0.0
+            self.fast = 0
             self.window_end = end + self.window * (1 + (stamp - end) // self.window)
             growth = ', '.join(f'{math.degrees(value):.1f}' for value in self.peaks)
             if self.growing >= self.periods and self.peaks[-1] >= self.swing:
@@ -162,7 +176,31 @@ class RunawayDetector:
         magnitude = abs(swing)
         if magnitude > self.peak:
             self.peak = magnitude
+        limit = self.rate_limit
+        if limit > 0.0 and abs(rate) > limit:
+            self.fast += 1
+            if self.fast >= RUNAWAY_RATE_SAMPLES:
+                return (f'runaway: the rope turned at {abs(rate):.1f} rad/s, beyond the '
+                        f'{limit:.1f} rad/s a rigid rope of the model reaches within '
+                        f'safety.swing_limit ({self.fast} samples of one pendulum period): its '
+                        f'high modes are whipping')
         return ''
+
+
+def rigid_rope_rate(swing_period: float, swing_limit: float) -> float:
+    """
+    Return the fastest |dq2| [rad/s] of a rigid rope of the model that stays within the limit.
+
+    Of (2.1): l q2'' = -a cos q2 - g sin q2, the trolley's acceleration |a| <= g (more than a
+    crane's drive gives). Each half swing starts at rest at some |q2| <= A = ``swing_limit``;
+    from -A the work l dq2^2 / 2 = int (a cos q - g sin q) dq is largest with a = g, at
+    q = min(A, pi/4), where a cos q = g sin q: dq2^2 <= 2 omega^2 (sin A - cos A + sin q +
+    cos q), omega = 2 pi / T the pendulum's frequency (D23). 5.8 rad/s for A = 1 rad, 1 m.
+    """
+    omega = 2.0 * math.pi / swing_period
+    turn = min(swing_limit, 0.25 * math.pi)
+    work = math.sin(swing_limit) - math.cos(swing_limit) + math.sin(turn) + math.cos(turn)
+    return omega * math.sqrt(2.0 * work)
 
 
 class ControlLoop:
@@ -455,7 +493,7 @@ class ControlLoop:
                 self.reason = (f'swing fault: |q2| = {abs(q2):.3f} rad beyond '
                                f'safety.swing_limit = {threshold:g} rad')
             return self._send_safe(dq1)
-        runaway = self.runaway.update(stamp, q2)
+        runaway = self.runaway.update(stamp, q2, dq2)
         if runaway:
             self.mode = RUNAWAY
             self.reason = runaway

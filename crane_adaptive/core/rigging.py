@@ -393,28 +393,30 @@ class StructuredPlant:
         w = self.filtered_disturbance
         start_push = disturbance(t)
         tau = 0.0
-        for index in range(substeps):
-            mid_push = disturbance(t + half)
-            end_push = disturbance(t + h)
-            start_drive = drive.force_at(tau)
-            mid_drive = drive.force_at(tau + half)
-            end_drive = drive.force_at(tau + h)
-            k1 = self._derivative(y, start_drive + start_push, wind)
-            aw = filter_gain * (start_push - w)
-            k2 = self._derivative(y + half * k1, mid_drive + mid_push, wind)
-            bw = filter_gain * (mid_push - w - half * aw)
-            k3 = self._derivative(y + half * k2, mid_drive + mid_push, wind)
-            cw = filter_gain * (mid_push - w - half * bw)
-            k4 = self._derivative(y + h * k3, end_drive + end_push, wind)
-            dw = filter_gain * (end_push - w - h * cw)
-            y = y + sixth * (k1 + 2.0 * (k2 + k3) + k4)
-            w += sixth * (aw + 2.0 * (bw + cw) + dw)
-            if self._friction and abs(y[links + 1]) < self._stick_velocity and self.holds(
-                    y[1:links + 1], y[links + 2:], end_drive + end_push, wind):
-                y[links + 1] = 0.0  # it sticks (the stick event of Karnopp's model)
-            t += h
-            tau = (index + 1) * h
-            start_push = end_push
+        # a rope that blows up is reported below, once, as a divergence
+        with np.errstate(over='ignore', invalid='ignore'):
+            for index in range(substeps):
+                mid_push = disturbance(t + half)
+                end_push = disturbance(t + h)
+                start_drive = drive.force_at(tau)
+                mid_drive = drive.force_at(tau + half)
+                end_drive = drive.force_at(tau + h)
+                k1 = self._derivative(y, start_drive + start_push, wind)
+                aw = filter_gain * (start_push - w)
+                k2 = self._derivative(y + half * k1, mid_drive + mid_push, wind)
+                bw = filter_gain * (mid_push - w - half * aw)
+                k3 = self._derivative(y + half * k2, mid_drive + mid_push, wind)
+                cw = filter_gain * (mid_push - w - half * bw)
+                k4 = self._derivative(y + h * k3, end_drive + end_push, wind)
+                dw = filter_gain * (end_push - w - h * cw)
+                y = y + sixth * (k1 + 2.0 * (k2 + k3) + k4)
+                w += sixth * (aw + 2.0 * (bw + cw) + dw)
+                if self._friction and abs(y[links + 1]) < self._stick_velocity and self.holds(
+                        y[1:links + 1], y[links + 2:], end_drive + end_push, wind):
+                    y[links + 1] = 0.0  # it sticks (the stick event of Karnopp's model)
+                t += h
+                tau = (index + 1) * h
+                start_push = end_push
         if not np.all(np.isfinite(y)):
             raise OverflowError('the structured plant left the finite numbers')
         self.position = float(y[0])

@@ -11,9 +11,8 @@ the ``visualizer`` node turns them into visualization_msgs/Marker s, its Foxglov
 SceneUpdate entities, and ``crane-adaptive animate`` draws them.
 """
 
-from dataclasses import dataclass
 import math
-from typing import Optional, Sequence
+from typing import NamedTuple, Optional, Sequence
 
 FRAME = 'world'
 RAIL_HALF_LENGTH = 15.0  # m: the paper's set-point goes to +-10 m
@@ -23,6 +22,10 @@ ROPE_WIDTH = 0.02  # m
 FORCE_SCALE = 1.0 / 2000.0  # m of arrow per N
 TEXT_HEIGHT = 0.25  # m
 SETPOINT_HEIGHT = 0.5  # m
+# crane-adaptive animate's defaults: 10 x real time, a frame every 0.5 s of simulated time
+# (4 frames per swing of the paper's 2 s pendulum)
+ANIMATION_SPEED = 10.0
+ANIMATION_FPS = 20.0
 
 # RGBA colours
 RAIL_COLOR = (0.45, 0.45, 0.5, 1.0)
@@ -44,8 +47,7 @@ TEXT = 'text'
 NAMES = ('rail', 'trolley', 'rope', 'payload', 'setpoint', 'force', 'theta_hat')
 
 
-@dataclass(frozen=True)
-class Primitive:
+class Primitive(NamedTuple):
     """
     One shape of the scene, in the ``world`` frame.
 

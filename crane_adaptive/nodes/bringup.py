@@ -1,7 +1,7 @@
 """
 ``bringup``: plant, reference and controller in one process, on one executor, recorded.
 
-    bringup [--out DIR] [--no-record] [--no-visualizer] [--wall-clock]
+    bringup [--out DIR] [--no-record] [--no-visualizer] [--wall-clock] [--animate]
             [--executor events|single|multi]
             [--ros-args --params-file config/paper.yaml -p simulation.duration:=30.0 ...]
 
@@ -9,7 +9,8 @@ By default it runs the simulation in lockstep on simulated time (``use_sim_time`
 publishing /clock, the controller pairing each joint state with the set-point of the same
 stamp), as fast as the loop goes, for ``simulation.duration`` seconds of simulated time. It
 records every topic to ``DIR/run.mcap`` and then writes ``summary.json`` and the figures from
-the recording. ``--wall-clock`` runs the nodes on the system clock in real time instead.
+the recording (and ``crane.gif`` with ``--animate``, as ``make demo`` does). ``--wall-clock``
+runs the nodes on the system clock in real time instead.
 The ``visualizer`` (the crane's markers, recorded too) runs with them unless
 ``--no-visualizer``.
 
@@ -201,10 +202,11 @@ class Bringup:
         return statistics
 
 
-def write_outputs(record_path: Path, out: Path, config, joints=topics.JOINT_NAMES) -> list:
-    """summary.json and the figures, from the recording; return the written paths."""
+def write_outputs(record_path: Path, out: Path, config, joints=topics.JOINT_NAMES,
+                  animation: bool = False) -> list:
+    """summary.json and the figures (and crane.gif), from the recording; the written paths."""
     from ..core.metrics import summarize
-    from ..figures import make_figures
+    from ..figures import animate, make_figures
     from ..recording.read import read_topics
     from ..recording.replay import result_from_recording
 
@@ -213,8 +215,17 @@ def write_outputs(record_path: Path, out: Path, config, joints=topics.JOINT_NAME
     with open(out / 'summary.json', 'w', encoding='utf-8') as stream:
         json.dump(summary, stream, indent=2)
         stream.write('\n')
-    return [out / 'summary.json'] + make_figures(record_path, out, config.crane.theta, joints,
-                                                 topics=series)
+    written = [out / 'summary.json'] + make_figures(record_path, out, config.crane.theta,
+                                                    joints, topics=series)
+    if animation:
+        started = time.perf_counter()
+        frames = animate(record_path, out / 'crane.gif', config.crane.cable_length,
+                         config.crane.theta, joints=joints, topics=series)
+        print(f'bringup: crane.gif, {frames} frames, '
+              f'{(out / "crane.gif").stat().st_size / 1e6:.2f} MB in '
+              f'{time.perf_counter() - started:.1f} s', file=sys.stderr)
+        written.append(out / 'crane.gif')
+    return written
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -228,6 +239,8 @@ def build_parser() -> argparse.ArgumentParser:
                         help='do not run the visualizer (no crane/markers)')
     parser.add_argument('--wall-clock', action='store_true',
                         help='run on the system clock in real time instead of lockstep')
+    parser.add_argument('--animate', action='store_true',
+                        help='also write crane.gif, the run animated (crane-adaptive animate)')
     parser.add_argument('--executor', choices=EXECUTORS, default=DEFAULT_EXECUTOR)
     return parser
 
@@ -282,7 +295,8 @@ def main(args=None, signals=None) -> int:
               file=sys.stderr)
         if completed:
             written = write_outputs(record_path, out, bringup.config,
-                                    tuple(bringup.controller.parameters.values['joints']))
+                                    tuple(bringup.controller.parameters.values['joints']),
+                                    options.animate)
             print('bringup: outputs:\n' + ''.join(f'  {path}\n' for path in [record_path]
                                                   + written), file=sys.stderr, end='')
     return 0 if completed or stop.requested else 1

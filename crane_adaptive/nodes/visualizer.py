@@ -11,8 +11,9 @@ it publishes on ``crane/markers`` the scene of :func:`crane_adaptive.core.scene.
 rail, trolley, rope, payload, the set-point, the force arrow and the label of theta_hat (with
 the true masses ``crane.trolley_mass``, ``crane.payload_mass`` when ``show_true_masses``,
 which also publishes them on ``crane/theta``, Float64MultiArray [M, m], for plots against
-theta_hat). The geometry is the core's, the serialization the codec's
-(:func:`crane_adaptive.codec.encode_marker_array`); this node only maps one to the other.
+theta_hat: once a second, and when they change). The geometry is the core's, the
+serialization the codec's (:func:`crane_adaptive.codec.encode_marker_array`); this node only
+maps one to the other.
 
 With ``foxglove_port`` > 0 it also serves, at the same rate, the scene (foxglove.SceneUpdate on
 ``/crane/scene``), the markers and the joint states (as ROS 2 messages, the topics of the
@@ -43,6 +44,11 @@ from ..core.config import Bound, CraneConfig
 from ..core.scene import ARROW, CUBE, FRAME, LINE, NAMES, scene, SPHERE, TEXT
 from ..core.units import NANOSECONDS
 
+IDENTITY = (0.0, 0.0, 0.0, 1.0)  # the markers' orientation (x, y, z, w)
+# crane/theta (the true masses, constant for a run) goes out with the first markers, then with
+# the first markers of each second and whenever the masses change: enough for a plot against
+# theta_hat, and 1 message a second where 30 cost the lockstep demo loop 2 % (bench_visualizer)
+TRUE_THETA_PERIOD = NANOSECONDS
 MARKER_TYPES = {CUBE: Marker.CUBE, SPHERE: Marker.SPHERE, LINE: Marker.LINE_STRIP,
                 ARROW: Marker.ARROW, TEXT: Marker.TEXT_VIEW_FACING}
 
@@ -75,7 +81,7 @@ def marker_fields(primitives, frame_id: str, sec: int, nanosec: int) -> list:
     Return the markers of a scene, by name: ADD for each primitive, DELETE for the others.
 
     Marker ids are the index in :data:`NAMES`, so that an input that went away (no set-point
-    yet, a non-finite force) removes its marker.
+    yet, a non-finite force) removes its marker. The scene's numbers are floats already.
     """
     shown = {primitive.name: primitive for primitive in primitives}
     markers = []
@@ -84,13 +90,11 @@ def marker_fields(primitives, frame_id: str, sec: int, nanosec: int) -> list:
         if primitive is None:
             markers.append(MarkerFields(sec, nanosec, frame_id, name, index, Marker.ARROW,
                                         Marker.DELETE))
-            continue
-        markers.append(MarkerFields(
-            sec, nanosec, frame_id, name, index, MARKER_TYPES[primitive.kind], Marker.ADD,
-            tuple(float(value) for value in primitive.position), (0.0, 0.0, 0.0, 1.0),
-            tuple(float(value) for value in primitive.scale), tuple(primitive.color),
-            tuple(tuple(float(value) for value in point) for point in primitive.points),
-            primitive.text))
+        else:
+            markers.append(MarkerFields(
+                sec, nanosec, frame_id, name, index, MARKER_TYPES[primitive.kind], Marker.ADD,
+                primitive.position, IDENTITY, primitive.scale, primitive.color,
+                primitive.points, primitive.text))
     return markers
 
 
@@ -134,6 +138,8 @@ class VisualizerNode(Node):
         self._sim_now: Optional[int] = None  # fed at the source: the last /clock, in ns
         self.next_due: Optional[int] = None  # ns on the node clock: the next publication
         self.published = 0
+        self._theta_sent: Optional[tuple] = None  # the masses last sent on crane/theta
+        self._theta_due: Optional[int] = None  # ns on the node clock: when they go out again
         self.theta_encoder = labelled_array_encoder(topics.TRUE_THETA_LABELS)
         self.markers_publisher = self.create_publisher(
             MarkerArray, topics.relative(topics.MARKERS), QOS_DEPTH)
@@ -173,6 +179,12 @@ class VisualizerNode(Node):
 
     @quiet_after_shutdown
     def _on_joint_state(self, data: bytes) -> None:
+        now = self._sim_now if self._sim_now is not None \
+            else self.get_clock().now().nanoseconds
+        due = self.next_due
+        if due is not None and now < due and due - now <= self.period:
+            return  # (a clock that jumped back by more than a period publishes at once)
+        # decoded only when due: at 30 Hz of a 100 Hz input, 7 of 10 are not
         stamp, names, position, velocity, effort = self.decoder.decode(data)
         try:
             trolley, swing = (names.index(name) for name in self.joints)
@@ -182,11 +194,6 @@ class VisualizerNode(Node):
         if not (math.isfinite(q1) and math.isfinite(q2)):
             return
         self.position = (q1, q2)
-        now = self._sim_now if self._sim_now is not None \
-            else self.get_clock().now().nanoseconds
-        due = self.next_due
-        if due is not None and now < due and due - now <= self.period:
-            return  # (a clock that jumped back by more than a period publishes at once)
         # at most one publication per period, in phase: 30 Hz of a 100 Hz input is 30 Hz
         resync = due is None or now < due or now >= due + self.period
         self.next_due = now + self.period if resync else due + self.period
@@ -243,11 +250,21 @@ class VisualizerNode(Node):
             'frame_id'], sec, nanosec))
         self.markers_publisher.publish(data)
         if self.theta is not None:
-            self.theta_publisher.publish(self.theta_encoder.encode(self.theta))
+            self._publish_theta(now)
         if self.live is not None:
             self.live.ros_message(topics.MARKERS, now, data)
             self.live.scene(now, primitives, self.parameters.values['frame_id'])
         self.published += 1
+
+    def _publish_theta(self, now: int) -> None:
+        due = self._theta_due
+        if self.theta == self._theta_sent and due is not None and \
+                due - TRUE_THETA_PERIOD <= now < due:
+            return
+        self.theta_publisher.publish(self.theta_encoder.encode(self.theta))
+        self._theta_sent = self.theta
+        in_phase = due is not None and due <= now < due + TRUE_THETA_PERIOD
+        self._theta_due = due + TRUE_THETA_PERIOD if in_phase else now + TRUE_THETA_PERIOD
 
     def destroy_node(self) -> None:
         """Stop the Foxglove server, then the node."""

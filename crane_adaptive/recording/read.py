@@ -67,23 +67,26 @@ class TopicSeries:
         return array[:, self.names.index(name)]
 
 
-def read_topics(path):
+def read_topics(path, topics=None):
     """
     Read a ROS 2 MCAP file and return ``{topic: TopicSeries}``, each in log-time order.
 
-    Topics whose channels have no messages are included with zero-length arrays.
+    Topics whose channels have no messages are included with zero-length arrays. With
+    ``topics`` (names), only those that are recorded are read.
     """
     with open(os.fspath(path), 'rb') as stream:
         reader = make_reader(stream)
         raw = {}  # channel id -> (log times, payloads)
-        for _, channel, message in reader.iter_messages(log_time_order=False):
+        for _, channel, message in reader.iter_messages(
+                topics=None if topics is None else list(topics), log_time_order=False):
             times, payloads = raw.setdefault(channel.id, ([], []))
             times.append(message.log_time)
             payloads.append(message.data)
         summary = reader.get_summary()
     by_topic = {}
     for channel_id, channel in summary.channels.items():
-        by_topic.setdefault(channel.topic, []).append(channel_id)
+        if topics is None or channel.topic in topics:
+            by_topic.setdefault(channel.topic, []).append(channel_id)
     result = {}
     for topic, channel_ids in by_topic.items():
         schema_ids = {summary.channels[channel_id].schema_id for channel_id in channel_ids}

@@ -26,8 +26,8 @@ import numpy as np
 
 from .evaluate import json_safe, SAFE_MODES, write_json
 from .family import CraneFamily, generate_family
-from ..core.config import CraneConfig
-from ..core.loop import FAULT, RUNAWAY
+from ..core.config import CraneConfig, SafetyParameters
+from ..core.loop import FAULT, rigid_rope_rate, RUNAWAY
 from ..core.metrics import (
     hold_phase_cycles, last_residual_swing, settled_hold_error, theta_final_relative_error)
 from ..core.plant import SimulationDiverged
@@ -140,7 +140,7 @@ def run_cell(task: CellTask) -> dict:
                 'settled_hold_error': math.nan, 'max_force': math.nan,
                 'theta_bias': [math.nan, math.nan], 'swing_fault_seconds': math.nan,
                 'safe_command_seconds': math.nan, 'runaway_time': None,
-                'wall_time': time.perf_counter() - started}
+                'rope_rate_ratio': math.nan, 'wall_time': time.perf_counter() - started}
     t = result['t']
     period = float(t[1] - t[0])
     mode = result['mode']
@@ -161,8 +161,16 @@ def run_cell(task: CellTask) -> dict:
         'swing_fault_seconds': float((mode == MODE_CODES[FAULT]).sum() * period),
         'safe_command_seconds': float(np.isin(mode, SAFE_MODES).sum() * period),
         'runaway_time': float(t[runaway[0]]) if runaway.size else None,
+        'rope_rate_ratio': rope_rate_ratio(config, result['dq2']),
         'wall_time': time.perf_counter() - started,
     }
+
+
+def rope_rate_ratio(config: CraneConfig, rate: np.ndarray) -> float:
+    """Return max |dq2| / the fastest a rigid rope of the model turns (the rope-rate rule, D23)."""
+    crane = config.crane
+    period = 2.0 * math.pi * math.sqrt(crane.cable_length / crane.gravity)
+    return float(np.abs(rate).max()) / rigid_rope_rate(period, config.safety.swing_limit)
 
 
 def margin(axis: Axis, holds: Mapping[float, bool]) -> tuple:
@@ -401,7 +409,8 @@ def write_report(sweep_result: Sweep, path, plots=None, command: str = '') -> No
         f'axis: no more than the initial sway, if that is larger). Its *margin* is the largest '
         f'departure up to which it holds every cell; "fails": it does not hold even on (2.1). '
         f'{runs} runs in {sweep_result.wall_time:.0f} s ({sweep_result.backend}); '
-        f'{len(diverged)} diverged, {stopped} stopped by the runaway detector (D23).', '',
+        f'{len(diverged)} diverged, {stopped} stopped by the runaway detector (D23). '
+        f'{_rope_rates(sweep_result)}', '',
         "## Margins on the paper's crane", '',
         margins_table(sweep_result, sweep_result.margins(0)), '']
     if families:
@@ -426,6 +435,21 @@ def write_report(sweep_result: Sweep, path, plots=None, command: str = '') -> No
                       family_holds_table(sweep_result, axis), '']
     path.parent.mkdir(parents=True, exist_ok=True)
     path.write_text('\n'.join(lines), encoding='utf-8')
+
+
+def _rope_rates(sweep_result: Sweep) -> str:
+    """Say how near the rope-rate rule the bounded runs came, and how far the stopped ones went."""
+    def largest(outcome: str) -> str:
+        found = [(cell['rope_rate_ratio'], crane['name'], key) for crane in sweep_result.cranes
+                 for key, cell in crane['cells'].items() if cell['outcome'] == outcome]
+        if not found:
+            return f'no {outcome} run'
+        ratio, name, (axis, value, law) = max(found)
+        return f'{ratio:.2f} on a {outcome} run ({name}, {axis} {value:g}, {law})'
+
+    return ('The rope rate |dq2| over the fastest a rigid rope of the model turns within the '
+            f'swing limit (the rope-rate rule fires at {SafetyParameters().runaway_rate:g}): at '
+            f"most {largest('bounded')}; {largest('stopped')}.")
 
 
 def write_sweep_json(sweep_result: Sweep, path) -> None:
