@@ -10,7 +10,9 @@ reported: the wall time of the loop (connect excluded, closing the recording inc
 per second, and the recording's size.
 
 Usage: ``python benchmarks/bench_visualizer.py [--steps N] [--repeat N] [--json FILE]``
-(``--steps 20001`` is the demo: 200 s at 100 Hz).
+(``--steps 20001`` is the demo: 200 s at 100 Hz). ``--micro`` times instead one scene's
+serialization per way: :class:`MarkerArrayStream` against ``encode_marker_array`` of
+``marker_fields``.
 """
 
 import argparse
@@ -60,6 +62,27 @@ def demo_loop(steps: int, visualize: bool) -> dict:
         shutil.rmtree(folder, ignore_errors=True)
 
 
+def micro(calls: int = 20000) -> None:
+    """Print the time of one scene's serialization, by the stream and by the plain encoder."""
+    import timeit
+
+    from crane_adaptive.codec import encode_marker_array, MarkerArrayStream
+    from crane_adaptive.core.scene import scene
+    from crane_adaptive.nodes.visualizer import encode_scene, marker_fields
+
+    primitives = scene(1.0, 0.1, 1.0, 2.0, 1000.0, [4000.0, 700.0], (4660.0, 800.0))
+    stream = MarkerArrayStream()
+    ways = {'scene()': lambda: scene(1.0, 0.1, 1.0, 2.0, 1000.0, [4000.0, 700.0],
+                                     (4660.0, 800.0)),
+            'encode_marker_array(marker_fields())': lambda: encode_marker_array(
+                marker_fields(primitives, 'world', 1, 2)),
+            'encode_scene (MarkerArrayStream)': lambda: encode_scene(
+                stream, primitives, 'world', 1, 2)}
+    for name, way in ways.items():
+        best = min(timeit.repeat(way, number=calls, repeat=5)) / calls
+        print(f'{name:>40}: {1e6 * best:6.1f} us a call')
+
+
 def demo_loop_in_a_process(steps: int, visualize: bool) -> dict:
     """Run :func:`demo_loop` in a new Python process; return what it measured."""
     completed = subprocess.run(
@@ -74,7 +97,11 @@ def main() -> int:
     parser.add_argument('--repeat', type=int, default=5)
     parser.add_argument('--json', type=Path, default=None, help='also write the results here')
     parser.add_argument('--child', choices=('with', 'without'), help=argparse.SUPPRESS)
+    parser.add_argument('--micro', action='store_true', help='time one scene serialization')
     arguments = parser.parse_args()
+    if arguments.micro:
+        micro()
+        return 0
     if arguments.child:  # one measurement, as JSON on the last line
         print(json.dumps(demo_loop(arguments.steps, arguments.child == 'with')))
         return 0
@@ -95,7 +122,8 @@ def main() -> int:
               f'{medians[kind]["bytes"] / 1e6:6.2f} MB, {medians[kind]["messages"]:.0f} '
               f'messages (runs: '
               f'{", ".join(format(run["wall_s"], ".2f") for run in runs[kind])} s)')
-    print(f'visualizer adds {100 * overhead:.0f} % wall time (pair by pair: '
+    print(f'visualizer adds {100 * overhead:.0f} % wall time, the median pair '
+          f'{100 * statistics.median(pairs):.1f} % (pair by pair: '
           f'{", ".join(f"{100 * value:.0f}" for value in pairs)} %), '
           f'{medians["with"]["marker_arrays"]:.0f} MarkerArrays, '
           f'{size / 1e6:+.2f} MB to the recording '
@@ -103,6 +131,7 @@ def main() -> int:
     if arguments.json is not None:
         arguments.json.write_text(json.dumps({'runs': runs, 'medians': medians,
                                               'overhead': overhead, 'pair_overheads': pairs,
+                                              'median_pair_overhead': statistics.median(pairs),
                                               'recording_bytes_added': size}, indent=2) + '\n')
     return 0
 

@@ -444,6 +444,25 @@ def encode_marker_array(markers) -> bytes:
     or mesh: the bytes rclpy's serializer gives for the same message (test_codec.py), in a
     tenth of the time of building and serializing the rclpy objects.
     """
+    packer, values, _ = marker_array_layout(markers)
+    return ENCAPSULATION_HEADER + packer.pack(*values)
+
+
+# Where a marker's fields sit among its values in marker_array_layout (from its stamp's sec)
+MARKER_NANOSEC = 1
+MARKER_POSITION = 9  # x, y, z
+MARKER_POINTS = 24  # x, y, z of each point; the text's length + 1 and the text follow them
+
+
+def marker_array_layout(markers) -> tuple:
+    """
+    Return (struct, values, starts) of a MarkerArray of :class:`MarkerFields`.
+
+    ``struct.pack(*values)`` is the message after its encapsulation header; ``starts[i]`` is
+    the index in ``values`` of marker i's stamp (sec), its other fields at the offsets
+    MARKER_NANOSEC, MARKER_POSITION, ... from there. :class:`MarkerArrayStream` keeps a layout
+    and writes only what changes into a copy of ``values``.
+    """
     encoded = [(marker.frame_id.encode('utf-8'), marker.ns.encode('utf-8'),
                 marker.text.encode('utf-8')) for marker in markers]
     shape = tuple((len(frame_id), len(ns), len(text), len(marker.points))
@@ -454,7 +473,9 @@ def encode_marker_array(markers) -> bytes:
             _MARKER_ARRAY_FORMATS.clear()
         packer = _MARKER_ARRAY_FORMATS[shape] = struct.Struct(_marker_array_format(shape))
     values: list = [len(markers)]
+    starts = []
     for marker, (frame_id, ns, text) in zip(markers, encoded):
+        starts.append(len(values))
         values += (marker.sec, marker.nanosec, len(frame_id) + 1, frame_id, len(ns) + 1, ns,
                    marker.marker_id, marker.marker_type, marker.action, *marker.position,
                    *marker.orientation, *marker.scale, *marker.color, len(marker.points))
@@ -462,7 +483,54 @@ def encode_marker_array(markers) -> bytes:
             values += point
         values += (_EMPTY_STRING, _EMPTY_STRING, _EMPTY_STRING, len(text) + 1, text,
                    _EMPTY_STRING, _EMPTY_STRING)
-    return ENCAPSULATION_HEADER + packer.pack(*values)
+    return packer, values, starts
+
+
+class MarkerArrayStream:
+    """
+    Serialize MarkerArrays that repeat a few layouts, writing only what changes (the visualizer).
+
+    A layout is everything of the markers but their stamps, positions, points and texts (those
+    of the same length): each call looks its layout up by ``layout_key`` and writes just those
+    into a copy of its values. The same bytes as :func:`encode_marker_array`
+    (test_codec.py); in the visualizer's 30 Hz scene it takes the place of building
+    :class:`MarkerFields` and encoding them: 15.3 us a call against 39.7 us
+    (benchmarks/bench_visualizer.py --micro, the 2-core machine loaded by another job).
+    """
+
+    def __init__(self) -> None:
+        self._layouts: dict = {}
+
+    def encode(self, layout_key, sec: int, nanosec: int, changes, build) -> bytes:
+        """
+        Return the MarkerArray of ``layout_key`` stamped (sec, nanosec), with ``changes``.
+
+        ``changes`` gives, marker by marker, (position, points, text bytes) (None: as in the
+        layout); ``build()`` returns the :class:`MarkerFields` of the layout, called the first
+        time the key is seen (the key must tell every field but those apart).
+        """
+        layout = self._layouts.get(layout_key)
+        if layout is None:
+            if len(self._layouts) > 256:
+                self._layouts.clear()
+            layout = self._layouts[layout_key] = marker_array_layout(build())
+        packer, template, starts = layout
+        values = template.copy()
+        for start, (position, points, text) in zip(starts, changes):
+            values[start] = sec
+            values[start + MARKER_NANOSEC] = nanosec
+            if position is not None:
+                values[start + MARKER_POSITION:start + MARKER_POSITION + 3] = position
+            if points:
+                index = start + MARKER_POINTS
+                for point in points:
+                    values[index:index + 3] = point
+                    index += 3
+                if text is not None:
+                    values[index + 4] = text
+            elif text is not None:
+                values[start + MARKER_POINTS + 4] = text
+        return ENCAPSULATION_HEADER + packer.pack(*values)
 
 
 def _marker_array_format(shape) -> str:

@@ -144,3 +144,29 @@ def test_the_marker_array_encoding_is_rclpys(q2, complete):
     assert decoded == deserialize_message(reference, MarkerArray)
     assert len(encoded) == len(reference)
     assert [message.ns for message in decoded.markers] == list(NAMES)
+
+
+def test_the_marker_stream_gives_the_bytes_of_the_marker_array_encoding():
+    """Scene after scene, inputs coming and going, texts changing length: byte for byte."""
+    from crane_adaptive.core.scene import scene
+    from crane_adaptive.nodes.visualizer import encode_scene, marker_fields
+
+    stream = codec.MarkerArrayStream()
+    generator = np.random.default_rng(5)
+    layouts = set()
+    for step in range(300):
+        extra = {}
+        if step % 7:
+            extra['setpoint'] = float(generator.uniform(-10.0, 10.0))
+        if step % 5:
+            extra['force'] = float(generator.choice([np.nan, 1.0]) * generator.normal(0, 3e3))
+        if step % 3:
+            extra['theta_hat'] = tuple(generator.uniform(0.0, 10.0 ** generator.integers(1, 6),
+                                                         size=2))
+        primitives = scene(float(generator.uniform(-10.0, 10.0)),
+                           float(generator.uniform(-1.5, 1.5)), 1.3, **extra)
+        sec, nanosec = step, int(generator.integers(0, 10**9))
+        expected = codec.encode_marker_array(marker_fields(primitives, 'world', sec, nanosec))
+        assert encode_scene(stream, primitives, 'world', sec, nanosec) == expected
+        layouts.add(len(expected))
+    assert len(layouts) > 10  # the texts' lengths and the missing inputs made many layouts

@@ -4,7 +4,7 @@ import math
 
 from crane_adaptive import topics
 from crane_adaptive.core.scene import NAMES
-from crane_adaptive.nodes.messages import split_stamp
+from crane_adaptive.nodes.messages import decode_float64, split_stamp
 from crane_adaptive.nodes.visualizer import VisualizerNode
 from node_helpers import count_callbacks, joint_state, Listener, NodeRig, overrides
 import pytest
@@ -134,3 +134,31 @@ def test_joint_states_without_the_crane_joints_draw_nothing(ros_context):
               topics.JOINT_STATES)
         _send(rig, states, joint_state(0, [math.nan, 0.2]), handled, topics.JOINT_STATES)
         assert visualizer.published == 0 and visualizer.primitives() == []
+
+
+def test_in_a_bringup_without_a_recording_the_markers_read_their_inputs_at_the_source(
+        ros_context):
+    """The set-point, the command and theta_hat as the nodes last published them, in sim time."""
+    from crane_adaptive.nodes.bringup import Bringup
+
+    bringup = Bringup(context=ros_context, parameter_overrides=[
+        Parameter('simulation.duration', value=2.0)])
+    try:
+        listener = bringup.add(Listener(ros_context))
+        received = listener.listen(topics.MARKERS, MarkerArray)
+        assert bringup.run(wall_timeout=60.0)
+        bringup.executor.spin_once(timeout_sec=0.5)
+        visualizer = bringup.visualizer
+        assert visualizer.published == 61  # 2 s at 30 Hz, in phase
+        # what the nodes published last, read when the markers are drawn
+        assert visualizer.setpoint == decode_float64(bringup.reference.publisher.last)
+        assert bringup.reference.published > 100 and visualizer.setpoint is not None
+        assert visualizer.force is not None and visualizer.theta_hat is not None
+    finally:
+        bringup.close()
+    assert len(received) >= 50
+    last = _markers(received[-1])
+    assert {'setpoint', 'force', 'theta_hat'} <= set(last)
+    assert all(marker.action == Marker.ADD for marker in last.values())
+    stamp = last['payload'].header.stamp
+    assert stamp.sec * 1_000_000_000 + stamp.nanosec <= 2_000_000_000  # simulated time

@@ -57,6 +57,28 @@ def feed_at_source(node, feeds: dict) -> None:
             setattr(node, name, TappedPublisher(publisher, feed))
 
 
+def read_at_source(node, sources: dict) -> None:
+    """
+    Let the readers of ``sources`` (topic -> what takes a getter) read what ``node`` publishes.
+
+    Each getter returns the newest serialized message of its topic (None before the first):
+    that of the recorder's :class:`TappedPublisher` where it taps the publisher, else of one
+    put there that records nothing. No call per message, where :func:`feed_at_source` makes
+    one: the visualizer reads the set-point, the command, theta_hat and /clock so, at 30 Hz
+    instead of at every step.
+    """
+    for name, publisher in list(vars(node).items()):
+        if name.startswith('_') or not isinstance(publisher, (Publisher, TappedPublisher)):
+            continue
+        source = sources.get(publisher.topic_name)
+        if source is None:
+            continue
+        if not isinstance(publisher, TappedPublisher):
+            publisher = TappedPublisher(publisher, lambda data: None)
+            setattr(node, name, publisher)
+        source(lambda tapped=publisher: tapped.last)
+
+
 def lockstep_overrides(sim_time: bool = True) -> list:
     """Return the parameters that make the composition a deterministic lockstep run."""
     return [Parameter('use_sim_time', value=sim_time), Parameter('lockstep', value=sim_time),
@@ -103,6 +125,7 @@ class Bringup:
             if self.visualizer is not None:
                 for node in (self.plant, self.reference, self.controller):
                     feed_at_source(node, self.visualizer.feeds)
+                    read_at_source(node, self.visualizer.sources)
         except Exception:
             self.close()
             raise

@@ -191,6 +191,7 @@ class TappedPublisher:
     def __init__(self, publisher, record: Callable[[bytes], None]) -> None:
         self.publisher = publisher
         self.record = record
+        self.last: Optional[bytes] = None  # the last message that went out, serialized
         self._managed = hasattr(publisher, 'is_activated')  # a lifecycle publisher
 
     def publish(self, message) -> None:
@@ -198,7 +199,9 @@ class TappedPublisher:
         self.publisher.publish(message)
         if self._managed and not self.publisher.is_activated:
             return  # an inactive lifecycle publisher drops the message
-        self.record(message if isinstance(message, bytes) else serialize_message(message))
+        data = message if isinstance(message, bytes) else serialize_message(message)
+        self.last = data
+        self.record(data)
 
     def __getattr__(self, name: str):
         """Everything else (wait_for_all_acked, counts) is the real publisher's."""

@@ -4,7 +4,8 @@
 Subscribes ``joint_states`` (the two joints looked up by the names in ``joints``), the
 set-point ``reference`` (std_msgs/Float64, x_1d), the command ``effort_controller/commands``
 (data[0], the trolley force) and ``controller/theta_hat`` ([M_hat, m_hat]); ``bringup``
-hands them over at the publishers instead (``subscribe=False``, :attr:`VisualizerNode.feeds`).
+hands them over at the publishers instead (``subscribe=False``, :attr:`VisualizerNode.feeds`,
+:attr:`VisualizerNode.sources`).
 On a joint state, at most ``rate`` times per second of the node's clock (simulated time under
 ``use_sim_time``, from /clock; 30 Hz of a 100 Hz loop is 30 publications a second, in phase),
 it publishes on ``crane/markers`` the scene of :func:`crane_adaptive.core.scene.scene`:
@@ -12,8 +13,8 @@ rail, trolley, rope, payload, the set-point, the force arrow and the label of th
 the true masses ``crane.trolley_mass``, ``crane.payload_mass`` when ``show_true_masses``,
 which also publishes them on ``crane/theta``, Float64MultiArray [M, m], for plots against
 theta_hat: once a second, and when they change). The geometry is the core's, the
-serialization the codec's (:func:`crane_adaptive.codec.encode_marker_array`); this node only
-maps one to the other.
+serialization the codec's (:class:`crane_adaptive.codec.MarkerArrayStream`, the bytes of
+:func:`crane_adaptive.codec.encode_marker_array`); this node only maps one to the other.
 
 With ``foxglove_port`` > 0 it also serves, at the same rate, the scene (foxglove.SceneUpdate on
 ``/crane/scene``), the markers and the joint states (as ROS 2 messages, the topics of the
@@ -39,7 +40,7 @@ from .parameters import joint_names_check, NodeParameter, NodeParameters, positi
 from .runtime import destroy_on_failure, follow_clock, QOS_DEPTH, quiet_after_shutdown
 from .runtime import take_over_clock
 from .. import topics
-from ..codec import encode_marker_array, MarkerFields
+from ..codec import MarkerArrayStream, MarkerFields
 from ..core.config import Bound, CraneConfig
 from ..core.scene import ARROW, CUBE, FRAME, LINE, NAMES, scene, SPHERE, TEXT
 from ..core.units import NANOSECONDS
@@ -98,6 +99,35 @@ def marker_fields(primitives, frame_id: str, sec: int, nanosec: int) -> list:
     return markers
 
 
+UNCHANGED = (None, (), None)  # a marker's (position, points, text) as in its layout
+
+
+def encode_scene(stream: MarkerArrayStream, primitives, frame_id: str, sec: int,
+                 nanosec: int) -> bytes:
+    """
+    Return the serialized MarkerArray of :func:`marker_fields` (the same bytes), by ``stream``.
+
+    A layout is which primitives there are, their kinds, sizes, colours, numbers of points and
+    lengths of text; a scene differs from the last of its layout in the stamp, the positions,
+    the points and the texts only.
+    """
+    shown = {primitive.name: primitive for primitive in primitives}
+    key: list = [frame_id]
+    changes = []
+    for name in NAMES:
+        primitive = shown.get(name)
+        if primitive is None:
+            key.append(None)
+            changes.append(UNCHANGED)
+        else:
+            text = primitive.text.encode('utf-8')
+            key.append((primitive.kind, primitive.scale, primitive.color,
+                        len(primitive.points), len(text)))
+            changes.append((primitive.position, primitive.points, text))
+    return stream.encode(tuple(key), sec, nanosec, changes,
+                         lambda: marker_fields(primitives, frame_id, sec, nanosec))
+
+
 def marker(primitive, frame_id: str, stamp: TimeMessage, index: int) -> Marker:
     """Return the visualization_msgs/Marker of one scene primitive (as rclpy objects)."""
     message = Marker(ns=primitive.name, id=index, type=MARKER_TYPES[primitive.kind],
@@ -121,11 +151,13 @@ class VisualizerNode(Node):
     @destroy_on_failure
     def __init__(self, subscribe: bool = True, **kwargs) -> None:
         """
-        Build the node; ``subscribe=False``: no subscriptions, :attr:`feeds` instead.
+        Build the node; ``subscribe=False``: no subscriptions, :attr:`feeds` and :attr:`sources`.
 
-        :attr:`feeds` maps each input topic (/clock too under ``use_sim_time``) to the
-        callback that takes its serialized messages, for a composition that hands them over
-        at the publisher (bringup), without a DDS subscription and a callback each.
+        For a composition that hands the inputs over at the publishers (bringup), without a
+        DDS subscription and a callback each: :attr:`feeds` maps joint_states to the callback
+        that takes its serialized messages, and :attr:`sources` each other input (/clock too
+        under ``use_sim_time``) to what takes a function returning its newest serialized
+        message (None before the first), read only when it is needed.
         """
         super().__init__('visualizer', **kwargs)
         self.parameters = NodeParameters(self, visualizer_parameters(), self._reconfigure)
@@ -135,9 +167,10 @@ class VisualizerNode(Node):
         # when the markers are published, at ``rate``, not at every message
         self._inputs: dict = {topics.REFERENCE: None, topics.EFFORT_COMMANDS: None,
                               topics.THETA_HAT: None}
-        self._sim_now: Optional[int] = None  # fed at the source: the last /clock, in ns
+        self._sources: dict = {}  # topic -> its newest serialized message (read at the source)
         self.next_due: Optional[int] = None  # ns on the node clock: the next publication
         self.published = 0
+        self.marker_stream = MarkerArrayStream()
         self._theta_sent: Optional[tuple] = None  # the masses last sent on crane/theta
         self._theta_due: Optional[int] = None  # ns on the node clock: when they go out again
         self.theta_encoder = labelled_array_encoder(topics.TRUE_THETA_LABELS)
@@ -155,11 +188,17 @@ class VisualizerNode(Node):
                 self.create_subscription(message_type, topics.relative(topic),
                                          callback, QOS_DEPTH, raw=True)
             self.feeds: dict = {}
-        else:  # fed at the source (bringup): topic -> what takes its serialized messages
-            self.feeds = {self.resolve_topic_name(topics.relative(topic)): callback
-                          for topic, (_, callback) in inputs.items()}
+            self.sources: dict = {}
+        else:  # read at the source (bringup)
+            def source(topic):
+                return lambda newest: self._sources.__setitem__(topic, newest)
+
+            self.feeds = {self.resolve_topic_name(topics.relative(topics.JOINT_STATES)):
+                          self._on_joint_state}
+            self.sources = {self.resolve_topic_name(topics.relative(topic)): source(topic)
+                            for topic in self._inputs}
             if self.get_parameter('use_sim_time').value:
-                self.feeds[topics.CLOCK] = self._on_clock
+                self.sources[topics.CLOCK] = source(topics.CLOCK)
                 self._clock = take_over_clock(self)
         self.live = None
         port = self.parameters.values['foxglove_port']
@@ -179,8 +218,9 @@ class VisualizerNode(Node):
 
     @quiet_after_shutdown
     def _on_joint_state(self, data: bytes) -> None:
-        now = self._sim_now if self._sim_now is not None \
-            else self.get_clock().now().nanoseconds
+        clock = self._sources.get(topics.CLOCK)
+        tick = clock() if clock is not None else None
+        now = decode_clock(tick) if tick is not None else self.get_clock().now().nanoseconds
         due = self.next_due
         if due is not None and now < due and due - now <= self.period:
             return  # (a clock that jumped back by more than a period publishes at once)
@@ -201,9 +241,6 @@ class VisualizerNode(Node):
         if self.live is not None:
             self.live.ros_message(topics.JOINT_STATES, now, data)
 
-    def _on_clock(self, data: bytes) -> None:
-        self._sim_now = decode_clock(data)
-
     def _on_reference(self, data: bytes) -> None:
         self._inputs[topics.REFERENCE] = data
 
@@ -213,23 +250,27 @@ class VisualizerNode(Node):
     def _on_theta_hat(self, data: bytes) -> None:
         self._inputs[topics.THETA_HAT] = data
 
+    def _newest(self, topic: str) -> Optional[bytes]:
+        source = self._sources.get(topic)
+        return source() if source is not None else self._inputs[topic]
+
     @property
     def setpoint(self) -> Optional[float]:
         """Return the newest x_1d received (None before the first)."""
-        data = self._inputs[topics.REFERENCE]
+        data = self._newest(topics.REFERENCE)
         return None if data is None else decode_float64(data)
 
     @property
     def force(self) -> Optional[float]:
         """Return the newest trolley force commanded (None before, or if not one number)."""
-        data = self._inputs[topics.EFFORT_COMMANDS]
+        data = self._newest(topics.EFFORT_COMMANDS)
         values = [] if data is None else decode_float64_array(data)
         return values[0] if len(values) == 1 else None
 
     @property
     def theta_hat(self) -> Optional[list]:
         """Return the newest theta_hat received (None before the first)."""
-        data = self._inputs[topics.THETA_HAT]
+        data = self._newest(topics.THETA_HAT)
         return None if data is None else decode_float64_array(data)
 
     def primitives(self) -> list:
@@ -241,13 +282,13 @@ class VisualizerNode(Node):
 
     def publish(self, now: int) -> None:
         """Publish the markers (and the true masses) stamped ``now`` ns."""
-        if self._sim_now is not None:  # fed at the source: the node clock follows /clock here
+        if topics.CLOCK in self._sources:  # read at the source: the node clock follows /clock
             self._clock.set_ros_time_override(Time(nanoseconds=now,
                                                    clock_type=ClockType.ROS_TIME))
         primitives = self.primitives()
         sec, nanosec = split_stamp(now)
-        data = encode_marker_array(marker_fields(primitives, self.parameters.values[
-            'frame_id'], sec, nanosec))
+        data = encode_scene(self.marker_stream, primitives, self.parameters.values['frame_id'],
+                            sec, nanosec)
         self.markers_publisher.publish(data)
         if self.theta is not None:
             self._publish_theta(now)
