@@ -494,8 +494,8 @@ class MarkerArrayStream:
     of the same length): each call looks its layout up by ``layout_key`` and writes just those
     into a copy of its values. The same bytes as :func:`encode_marker_array`
     (test_codec.py); in the visualizer's 30 Hz scene it takes the place of building
-    :class:`MarkerFields` and encoding them: 15.3 us a call against 39.7 us
-    (benchmarks/bench_visualizer.py --micro, the 2-core machine loaded by another job).
+    :class:`MarkerFields` and encoding them: 10.7 us a call against 22.1 us
+    (benchmarks/bench_visualizer.py --micro).
     """
 
     def __init__(self) -> None:

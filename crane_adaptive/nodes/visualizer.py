@@ -48,7 +48,7 @@ from ..core.units import NANOSECONDS
 IDENTITY = (0.0, 0.0, 0.0, 1.0)  # the markers' orientation (x, y, z, w)
 # crane/theta (the true masses, constant for a run) goes out with the first markers, then with
 # the first markers of each second and whenever the masses change: enough for a plot against
-# theta_hat, and 1 message a second where 30 cost the lockstep demo loop 2 % (bench_visualizer)
+# theta_hat, and 1 message a second where 30 took 1.4 % of the lockstep demo loop's time
 TRUE_THETA_PERIOD = NANOSECONDS
 MARKER_TYPES = {CUBE: Marker.CUBE, SPHERE: Marker.SPHERE, LINE: Marker.LINE_STRIP,
                 ARROW: Marker.ARROW, TEXT: Marker.TEXT_VIEW_FACING}
@@ -167,7 +167,7 @@ class VisualizerNode(Node):
         # when the markers are published, at ``rate``, not at every message
         self._inputs: dict = {topics.REFERENCE: None, topics.EFFORT_COMMANDS: None,
                               topics.THETA_HAT: None}
-        self._sources: dict = {}  # topic -> its newest serialized message (read at the source)
+        self._sources: dict = {}  # topic -> what returns its newest message (read at the source)
         self.next_due: Optional[int] = None  # ns on the node clock: the next publication
         self.published = 0
         self.marker_stream = MarkerArrayStream()
