@@ -156,20 +156,20 @@ def _fastest_rigid_rate(swing_limit: float, policy, seconds: float = 4.0) -> flo
 
 
 @pytest.mark.parametrize('swing_limit', [0.3, 1.0])
-def test_the_rope_rate_bound_is_the_fastest_a_rigid_rope_turns_within_the_limit(swing_limit):
+def test_the_rope_rate_bound_holds_for_a_rigid_rope_within_the_limit(swing_limit):
     period = 2.0 * math.pi * math.sqrt(1.0 / 9.81)
     bound = rigid_rope_rate(period, swing_limit)
-    # the worst trolley acceleration, -g all the way (the bound's case), reaches it
-    pushed = _fastest_rigid_rate(swing_limit, lambda q, dq: -9.81)
-    if not math.isnan(pushed):
-        assert pushed == pytest.approx(bound, rel=1e-3)
-    # no bang-bang trolley acceleration within |a| <= g that keeps the rope within the limit
-    # turns it faster
+    # no bang-bang trolley acceleration |a| = g that keeps the rope within the limit turns it
+    # faster; the fastest of them comes within 30 % of the bound (it must also stop the rope
+    # before the limit, which the bound does not ask)
+    fastest = 0.0
     for switch in np.linspace(-swing_limit, swing_limit, 41):
         for sign in (1.0, -1.0):
             rate = _fastest_rigid_rate(
                 swing_limit, lambda q, dq: -sign * 9.81 if q < switch else sign * 9.81)
             assert math.isnan(rate) or rate <= bound * (1 + 1e-6)
+            fastest = rate if rate > fastest else fastest
+    assert 0.7 * bound <= fastest <= bound
 
 
 def test_a_rope_turning_faster_than_a_rigid_one_can_is_a_runaway_on_the_third_sample():

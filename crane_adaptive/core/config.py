@@ -275,9 +275,10 @@ class SafetyParameters(_Section):
                                   doc='the peak |q2| [rad] the last growing period must reach '
                                       'for a runaway (below it a swing is left to the law)')
     runaway_rate: float = _param(2.0, NON_NEGATIVE,
-                                 doc='|dq2| this many times the fastest a rigid rope of the '
-                                     'model turns within swing_limit, on 3 samples of a '
-                                     'period, is a runaway (a whipping rope); 0: off')
+                                 doc='|dq2| this many times the bound on how fast a rigid '
+                                     'rope of the model turns within swing_limit, on 3 '
+                                     'samples of a period, is a runaway (a whipping rope); '
+                                     '0: off')
 
     def _check_relations(self):
         if self.runaway_periods != int(self.runaway_periods):

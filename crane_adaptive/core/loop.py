@@ -124,9 +124,9 @@ class RunawayDetector:
     margin) grows by 1.2-2.3 per period from a swing already there until the swing limit.
 
     The rope's rate is watched too: RUNAWAY_RATE_SAMPLES samples of one window with |dq2| above
-    ``rate`` x :func:`rigid_rope_rate` (the fastest a rigid rope of the model turns within the
-    swing limit) are a runaway at once: the rope is whipping in modes the model does not have,
-    too fast for the windows (the LQR on a heavy 19-link rope).
+    ``rate`` x :func:`rigid_rope_rate` (the bound on how fast a rigid rope of the model turns
+    within the swing limit) are a runaway at once: the rope is whipping in modes the model does
+    not have, too fast for the windows (the LQR on a heavy 19-link rope).
     """
 
     def __init__(self, safety: SafetyParameters, swing_period: float) -> None:
@@ -189,13 +189,14 @@ class RunawayDetector:
 
 def rigid_rope_rate(swing_period: float, swing_limit: float) -> float:
     """
-    Return the fastest |dq2| [rad/s] of a rigid rope of the model that stays within the limit.
+    Return a bound on |dq2| [rad/s] of a rigid rope of the model that stays within the limit.
 
     Of (2.1): l q2'' = -a cos q2 - g sin q2, the trolley's acceleration |a| <= g (more than a
     crane's drive gives). Each half swing starts at rest at some |q2| <= A = ``swing_limit``;
     from -A the work l dq2^2 / 2 = int (a cos q - g sin q) dq is largest with a = g, at
     q = min(A, pi/4), where a cos q = g sin q: dq2^2 <= 2 omega^2 (sin A - cos A + sin q +
-    cos q), omega = 2 pi / T the pendulum's frequency (D23). 5.8 rad/s for A = 1 rad, 1 m.
+    cos q), omega = 2 pi / T the pendulum's frequency (D23). 5.8 rad/s for A = 1 rad, 1 m;
+    the fastest bang-bang acceleration that also stops the rope within A reaches 87 % of it.
     """
     omega = 2.0 * math.pi / swing_period
     turn = min(swing_limit, 0.25 * math.pi)

@@ -167,7 +167,7 @@ def run_cell(task: CellTask) -> dict:
 
 
 def rope_rate_ratio(config: CraneConfig, rate: np.ndarray) -> float:
-    """Return max |dq2| / the fastest a rigid rope of the model turns (the rope-rate rule, D23)."""
+    """Return max |dq2| over the bound on a rigid rope's rate (the rope-rate rule, D23)."""
     crane = config.crane
     period = 2.0 * math.pi * math.sqrt(crane.cable_length / crane.gravity)
     return float(np.abs(rate).max()) / rigid_rope_rate(period, config.safety.swing_limit)
@@ -447,9 +447,10 @@ def _rope_rates(sweep_result: Sweep) -> str:
         ratio, name, (axis, value, law) = max(found)
         return f'{ratio:.2f} on a {outcome} run ({name}, {axis} {value:g}, {law})'
 
-    return ('The rope rate |dq2| over the fastest a rigid rope of the model turns within the '
-            f'swing limit (the rope-rate rule fires at {SafetyParameters().runaway_rate:g}): at '
-            f"most {largest('bounded')}; {largest('stopped')}.")
+    factor = SafetyParameters().runaway_rate
+    return ('The rope rate |dq2| over the bound on how fast a rigid rope of the model turns '
+            f'within the swing limit (the rope-rate rule fires at {factor:g}): at most '
+            f"{largest('bounded')}; {largest('stopped')}.")
 
 
 def write_sweep_json(sweep_result: Sweep, path) -> None:
