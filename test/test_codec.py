@@ -65,6 +65,21 @@ def test_float64_multiarray_agrees_with_rclpy(labels):
     np.testing.assert_array_equal(codec.decode_float64_multiarray_messages(rows, labels), data)
 
 
+def test_the_array_decoder_that_learns_the_last_layout_reads_every_message_as_rclpy():
+    """Float64ArrayDecoder: layouts, labels and counts change; each message reads as rclpy's."""
+    decoder = messages.Float64ArrayDecoder()
+    sequence = []
+    for labels in (['M_hat', 'm_hat'], ['M_hat', 'm_hat'], ['trolley_joint'], ['a_hat', 'b_hat'],
+                   ['M_hat', 'm_hat'], ['a'] * 7):
+        for values in (np.arange(len(labels)) + 0.5, -np.arange(len(labels)) * 1e300):
+            sequence += [codec.float64_multiarray_messages(values[None, :], labels)[0].tobytes(),
+                         serialize_message(multiarray(values, labels)),
+                         serialize_message(Float64MultiArray(data=list(values)))]
+    sequence.append(serialize_message(Float64MultiArray(data=[])))
+    for data in sequence:
+        assert decoder.decode(data) == list(deserialize_message(data, Float64MultiArray).data)
+
+
 def test_joint_state_agrees_with_rclpy_both_ways_negative_stamps_included():
     stamps = np.array([0, 1_700_000_000, -1_700_000_000, 2 ** 31 * codec.NANOSECONDS - 1])
     position, velocity, effort = (np.arange(8, dtype=float).reshape(4, 2) * sign
@@ -82,6 +97,7 @@ def test_joint_state_agrees_with_rclpy_both_ways_negative_stamps_included():
         assert decoder.decode(expected) == (int(stamps[index]), tuple(NAMES),
                                             tuple(position[index]), tuple(velocity[index]),
                                             tuple(effort[index]))
+        assert messages.joint_state_stamp(expected) == int(stamps[index])
     arrays = codec.decode_joint_state_messages(rows, NAMES)
     np.testing.assert_array_equal(arrays.stamps_ns, stamps)
     np.testing.assert_array_equal(arrays.effort, effort)

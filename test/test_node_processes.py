@@ -133,12 +133,18 @@ def test_bringup_stopped_by_a_signal_leaves_a_valid_complete_recording(tmp_path,
     with open(path, 'rb') as stream:
         reader = make_reader(stream)
         summary = reader.get_summary()
-        log_times = [message.log_time for _, _, message in
-                     reader.iter_messages(log_time_order=False)]  # in file order
+        in_file_order = [(channel.topic, message.log_time) for _, channel, message in
+                         reader.iter_messages(log_time_order=False)]
     assert summary is not None
-    assert summary.statistics.message_count == len(log_times) == \
+    assert summary.statistics.message_count == len(in_file_order) == \
         sum(len(recorded) for recorded in series.values())
-    assert np.all(np.diff(log_times) >= 0)
+    # in log-time order, but for the markers that were not live: drawn at the end
+    assert np.all(np.diff([time for topic, time in in_file_order if topic != topics.MARKERS])
+                  >= 0)
+    # the markers at 30 Hz of simulated time up to the stop
+    markers = series[topics.MARKERS].log_times_ns
+    assert markers[0] == 0 and set(np.diff(markers)) <= {30_000_000, 40_000_000}
+    assert 0 <= series[topics.JOINT_STATES].log_times_ns[-1] - markers[-1] < 40_000_000
     counts = {topic: len(series[topic]) for topic in PER_STEP_TOPICS}
     assert min(counts.values()) > 100
     # Every step's messages are there, up to the step in flight when the signal came.

@@ -48,8 +48,10 @@ def lockstep_run(tmp_path_factory):
         statistics = bringup.close()
         rclpy.try_shutdown(context=context)
     library = simulate(CraneConfig(), duration=DURATION, rate=RATE)
+    visualizer = bringup.visualizer
     return {'completed': completed, 'steps': steps, 'path': path, 'statistics': statistics,
-            'series': read_topics(path), 'library': library}
+            'series': read_topics(path), 'library': library, 'wall_time': bringup.run_wall_time,
+            'markers_live': visualizer.published, 'markers_drawn_late': visualizer.drawn_late}
 
 
 def test_the_lockstep_run_completes_every_step(lockstep_run):
@@ -328,6 +330,24 @@ def test_the_recording_holds_the_visualizer_markers_at_its_rate(lockstep_run):
         position = shapes['payload'].pose.position
         assert position.x == pytest.approx(q1 + length * math.sin(q2), abs=1e-9)
         assert position.z == pytest.approx(-length * math.cos(q2), abs=1e-9)
+
+
+def test_live_markers_follow_the_wall_clock_and_the_recording_has_every_frame(lockstep_run):
+    """
+    The lockstep runs faster than real time: 30 Hz of live markers on the wall clock.
+
+    The frames in between are drawn for the recording when the run ends, each logged at its
+    stamp: the recording has all of them, at 30 Hz of simulated time, in log-time order.
+    """
+    markers = lockstep_run['series'][topics.MARKERS]
+    live, late = lockstep_run['markers_live'], lockstep_run['markers_drawn_late']
+    assert 1 <= live <= 30 * lockstep_run['wall_time'] + 2
+    assert live + late == len(markers) == int(DURATION * 30) + 1 and late > live
+    stamps = [shapes.markers[0].header.stamp for shapes in markers.messages]
+    np.testing.assert_array_equal(markers.log_times_ns,
+                                  [stamp.sec * 1_000_000_000 + stamp.nanosec for stamp in stamps])
+    intervals = np.diff(markers.log_times_ns)
+    assert set(intervals.tolist()) == {30_000_000, 40_000_000}  # 30 Hz on the 100 Hz steps
 
 
 def _layout_panels(item) -> list:

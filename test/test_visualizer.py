@@ -1,6 +1,7 @@
 """The ``visualizer`` node over DDS in-process: the crane's markers, where the model puts them."""
 
 import math
+import struct
 
 from crane_adaptive import topics
 from crane_adaptive.core.scene import NAMES
@@ -149,16 +150,42 @@ def test_in_a_bringup_without_a_recording_the_markers_read_their_inputs_at_the_s
         assert bringup.run(wall_timeout=60.0)
         bringup.executor.spin_once(timeout_sec=0.5)
         visualizer = bringup.visualizer
-        assert visualizer.published == 61  # 2 s at 30 Hz, in phase
+        # live at 30 Hz of the wall clock too (the 2 s run takes a fraction of a second); with
+        # no recording, the frames in between are not kept
+        assert 1 <= visualizer.published <= 30 * bringup.run_wall_time + 2
+        assert len(visualizer.kept) == 0 and visualizer.drawn_late == 0
         # what the nodes published last, read when the markers are drawn
         assert visualizer.setpoint == decode_float64(bringup.reference.publisher.last)
         assert bringup.reference.published > 100 and visualizer.setpoint is not None
         assert visualizer.force is not None and visualizer.theta_hat is not None
     finally:
         bringup.close()
-    assert len(received) >= 50
+    assert 1 <= len(received) <= visualizer.published
     last = _markers(received[-1])
     assert {'setpoint', 'force', 'theta_hat'} <= set(last)
     assert all(marker.action == Marker.ADD for marker in last.values())
     stamp = last['payload'].header.stamp
     assert stamp.sec * 1_000_000_000 + stamp.nanosec <= 2_000_000_000  # simulated time
+
+
+def test_kept_frames_give_back_what_was_kept_in_order_and_are_then_empty():
+    """The kept frames are copies of the inputs (None too), given back once, in order."""
+    from crane_adaptive.nodes.visualizer import KeptFrames
+
+    frames = [(0, 0.0, -0.0, None, None, None),
+              (30_000_000, 1.5, -0.25, b'\x00\x01\x00\x00' + bytes(8), None, b'x' * 61),
+              (-7, math.inf, math.nan, b'', b'\x00' * 3, b'abc'),
+              (2 ** 62, -1e300, 5e-324, b'a', b'bc', b'def')]
+    kept = KeptFrames()
+    for frame in frames:
+        message = bytearray(frame[3]) if frame[3] is not None else None
+        kept.append(*frame[:3], message, *frame[4:])
+        if message is not None:
+            message[:] = b'changed'  # a copy is kept, not the caller's buffer
+    assert len(kept) == len(frames)
+    taken = list(kept.take())
+    assert len(kept) == 0 and list(kept.take()) == []
+    for got, expected in zip(taken, frames, strict=True):
+        assert got[0] == expected[0] and got[3:] == expected[3:]
+        for value, kept_value in zip(expected[1:3], got[1:3]):  # bit for bit: -0.0, nan
+            assert struct.pack('<d', value) == struct.pack('<d', kept_value)

@@ -64,8 +64,8 @@ def read_at_source(node, sources: dict) -> None:
     Each getter returns the newest serialized message of its topic (None before the first):
     that of the recorder's :class:`TappedPublisher` where it taps the publisher, else of one
     put there that records nothing. No call per message, where :func:`feed_at_source` makes
-    one: the visualizer reads the set-point, the command, theta_hat and /clock so, at 30 Hz
-    instead of at every step.
+    one: the visualizer reads the set-point, the command and theta_hat so, at its rate instead
+    of at every step.
     """
     for name, publisher in list(vars(node).items()):
         if name.startswith('_') or not isinstance(publisher, (Publisher, TappedPublisher)):
@@ -114,14 +114,20 @@ class Bringup:
             self.controller = self.add(ControllerNode(
                 context=context,
                 parameter_overrides=overrides + [Parameter('autostart', value=True)]))
+            # in the lockstep, live markers at their rate of the wall clock too, and the others
+            # drawn for the recording when the run ends (VisualizerNode.keep_frames_for)
             self.visualizer = self.add(VisualizerNode(
-                subscribe=False, context=context, parameter_overrides=overrides)) \
-                if visualize else None
+                subscribe=False, wall_bound=sim_time, context=context,
+                parameter_overrides=overrides)) if visualize else None
             if record_path is not None:
                 now = (lambda: self.plant.stamp) if sim_time else time.time_ns
                 self.recorder = PublicationRecorder(now, record_path, RECORDED_TOPICS)
                 for node in self.nodes:
                     self.recorder.tap(node)
+                if self.visualizer is not None:
+                    markers = self.visualizer.markers_publisher.topic_name
+                    self.visualizer.keep_frames_for(
+                        lambda data, stamp: self.recorder.record_late(markers, data, stamp))
             if self.visualizer is not None:
                 for node in (self.plant, self.reference, self.controller):
                     feed_at_source(node, self.visualizer.feeds)
@@ -216,7 +222,11 @@ class Bringup:
         """
         if self.context.ok() and getattr(self, 'controller', None) is not None:
             self.controller.stop_safely(self._spin_for)
-        statistics = self.recorder.close() if self.recorder is not None else None
+        try:
+            if getattr(self, 'visualizer', None) is not None:
+                self.visualizer.draw_kept()  # into the recording, before it is closed
+        finally:
+            statistics = self.recorder.close() if self.recorder is not None else None
         for node in self.nodes:
             self.executor.remove_node(node)
             node.destroy_node()

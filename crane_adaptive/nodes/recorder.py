@@ -114,11 +114,13 @@ class Recording:
         self.closed = False
         self._last_time = 0
         self._pending: list = []  # (channel, log time, data) not yet written
+        self._channels: dict[str, int] = {}  # topic -> channel id
         self._lock = threading.Lock()
 
     def writer_for(self, topic: str, message_type: type) -> Callable[[bytes], None]:
         """Register ``topic`` (named as in the file); return what records one message of it."""
         channel = self.writer.register_channel(topic, type_name(message_type), QOS_DEPTH)
+        self._channels[topic] = channel
         self.counts[topic] = 0
         now = self.now
         counts = self.counts
@@ -136,6 +138,22 @@ class Recording:
                 if len(pending) >= BATCH:
                     self._write_pending()
         return record
+
+    def record_late(self, topic: str, data: bytes, log_time: int) -> None:
+        """
+        Record a message of ``topic`` (registered) logged at ``log_time`` ns, earlier than now.
+
+        The file is written in log-time order but for these: the visualizer of a lockstep
+        bringup draws the frames it did not publish live when the run ends (``bringup``). An
+        indexed reader (mcap's, Foxglove) still gives every topic in log-time order.
+        """
+        with self._lock:
+            if self.closed:
+                return
+            self._pending.append((self._channels[topic], log_time, data))
+            self.counts[topic] += 1
+            if len(self._pending) >= BATCH:
+                self._write_pending()
 
     def _write_pending(self) -> None:
         if self._pending:
