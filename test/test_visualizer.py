@@ -8,6 +8,7 @@ from crane_adaptive.core.scene import NAMES
 from crane_adaptive.nodes.messages import decode_float64, split_stamp
 from crane_adaptive.nodes.visualizer import VisualizerNode
 from node_helpers import count_callbacks, joint_state, Listener, NodeRig, overrides
+import numpy as np
 import pytest
 from rclpy.duration import Duration
 from rclpy.parameter import Parameter
@@ -189,3 +190,25 @@ def test_kept_frames_give_back_what_was_kept_in_order_and_are_then_empty():
         assert got[0] == expected[0] and got[3:] == expected[3:]
         for value, kept_value in zip(expected[1:3], got[1:3]):  # bit for bit: -0.0, nan
             assert struct.pack('<d', value) == struct.pack('<d', kept_value)
+
+
+def test_kept_frames_are_drawn_when_there_are_too_many_and_the_recording_has_them_all(
+        ros_context, tmp_path, monkeypatch):
+    """At KEPT_FRAMES_LIMIT kept frames they are drawn at once; the file still has every one."""
+    from crane_adaptive.nodes import visualizer as visualizer_module
+    from crane_adaptive.nodes.bringup import Bringup
+    from crane_adaptive.recording.read import read_topics
+
+    monkeypatch.setattr(visualizer_module, 'KEPT_FRAMES_LIMIT', 7)
+    bringup = Bringup(context=ros_context, record_path=tmp_path / 'run.mcap',
+                      parameter_overrides=[Parameter('simulation.duration', value=2.0)])
+    try:
+        assert bringup.run(wall_timeout=60.0)
+        visualizer = bringup.visualizer
+        assert visualizer.drawn_late >= 7 and len(visualizer.kept) < 7  # drawn during the run
+    finally:
+        bringup.close()
+    assert len(visualizer.kept) == 0
+    markers = read_topics(tmp_path / 'run.mcap', topics=[topics.MARKERS])[topics.MARKERS]
+    assert visualizer.published + visualizer.drawn_late == len(markers) == 61
+    assert set(np.diff(markers.log_times_ns).tolist()) == {30_000_000, 40_000_000}
