@@ -114,29 +114,37 @@ class Recording:
         self.closed = False
         self._last_time = 0
         self._pending: list = []  # (channel, log time, data) not yet written
-        self._channels: dict[str, int] = {}  # topic -> channel id
+        self._records: dict[str, Callable[..., None]] = {}  # topic -> its writer_for
         self._lock = threading.Lock()
 
     def writer_for(self, topic: str, message_type: type) -> Callable[[bytes], None]:
-        """Register ``topic`` (named as in the file); return what records one message of it."""
+        """
+        Register ``topic`` (named as in the file); return what records one message of it.
+
+        ``record(data)`` logs it now; ``record(data, log_time)`` at ``log_time`` ns instead,
+        earlier than now (:meth:`record_late`).
+        """
         channel = self.writer.register_channel(topic, type_name(message_type), QOS_DEPTH)
-        self._channels[topic] = channel
         self.counts[topic] = 0
         now = self.now
         counts = self.counts
         pending = self._pending
         lock = self._lock
 
-        def record(data: bytes) -> None:
+        def record(data: bytes, log_time: Optional[int] = None) -> None:
             with lock:
                 if self.closed:
                     return
-                stamp = max(now(), self._last_time)
-                self._last_time = stamp
+                if log_time is None:
+                    stamp = max(now(), self._last_time)
+                    self._last_time = stamp
+                else:
+                    stamp = log_time
                 pending.append((channel, stamp, data))
                 counts[topic] += 1
                 if len(pending) >= BATCH:
                     self._write_pending()
+        self._records[topic] = record
         return record
 
     def record_late(self, topic: str, data: bytes, log_time: int) -> None:
@@ -147,13 +155,7 @@ class Recording:
         bringup draws the frames it did not publish live when the run ends (``bringup``). An
         indexed reader (mcap's, Foxglove) still gives every topic in log-time order.
         """
-        with self._lock:
-            if self.closed:
-                return
-            self._pending.append((self._channels[topic], log_time, data))
-            self.counts[topic] += 1
-            if len(self._pending) >= BATCH:
-                self._write_pending()
+        self._records[topic](data, log_time)
 
     def _write_pending(self) -> None:
         if self._pending:
