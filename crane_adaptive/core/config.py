@@ -139,6 +139,11 @@ class CraneParameters(_Section):
         """Return the unknown parameter vector theta = [M, m] of (3.6)."""
         return (self.trolley_mass, self.payload_mass)
 
+    @property
+    def swing_period(self) -> float:
+        """Return the pendulum's period 2 pi sqrt(l / g) [s] of the model (2.1)."""
+        return 2.0 * math.pi * math.sqrt(self.cable_length / self.gravity)
+
 
 @dataclass(frozen=True)
 class DisturbanceParameters(_Section):

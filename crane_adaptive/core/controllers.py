@@ -5,7 +5,6 @@ The controller node and the simulator build their laws here; the plant imports n
 """
 
 from dataclasses import replace
-import math
 
 from .baselines import EnergyController, LqrController
 from .config import CraneConfig
@@ -55,6 +54,6 @@ def make_loop(config: CraneConfig, controller_kind: str = 'adaptive', rate: floa
             return make_controller(controller_kind, config)
         kept = replace(config, controller=replace(config.controller, initial_estimate=theta_0))
         return make_controller(controller_kind, kept)
-    crane = config.crane  # the runaway detector's window: the pendulum period of the model
-    swing_period = 2.0 * math.pi * math.sqrt(crane.cable_length / crane.gravity)
-    return ControlLoop(factory, 1.0 / frequency, reference_sync, config.safety, swing_period)
+    # the runaway detector's window: the pendulum period of the model
+    return ControlLoop(factory, 1.0 / frequency, reference_sync, config.safety,
+                       config.crane.swing_period)

@@ -168,9 +168,8 @@ def run_cell(task: CellTask) -> dict:
 
 def rope_rate_ratio(config: CraneConfig, rate: np.ndarray) -> float:
     """Return max |dq2| over the bound on a rigid rope's rate (the rope-rate rule, D23)."""
-    crane = config.crane
-    period = 2.0 * math.pi * math.sqrt(crane.cable_length / crane.gravity)
-    return float(np.abs(rate).max()) / rigid_rope_rate(period, config.safety.swing_limit)
+    bound = rigid_rope_rate(config.crane.swing_period, config.safety.swing_limit)
+    return float(np.abs(rate).max()) / bound
 
 
 def margin(axis: Axis, holds: Mapping[float, bool]) -> tuple:
