@@ -26,12 +26,12 @@ import time
 from typing import Iterable, Optional
 
 from rclpy.parameter import Parameter
-from rclpy.publisher import Publisher
 
 from .controller import ControllerNode
 from .plant import PlantNode
 
-from .recorder import PER_STEP_TOPICS, PublicationRecorder, RECORDED_TOPICS, TappedPublisher
+from .recorder import PER_STEP_TOPICS, public_publishers, PublicationRecorder
+from .recorder import RECORDED_TOPICS, TappedPublisher
 from .reference import ReferenceNode
 from .runtime import DEFAULT_EXECUTOR, EXECUTORS, init_rclpy, make_executor
 from .runtime import quiet_garbage_collector, spin_until_shutdown, until_done_or_stopped
@@ -49,9 +49,7 @@ def feed_at_source(node, feeds: dict) -> None:
     in the bringup takes its inputs so, with no DDS subscription and no executor callback per
     message (over DDS it made the demo loop up to twice as slow).
     """
-    for name, publisher in list(vars(node).items()):
-        if name.startswith('_') or not isinstance(publisher, (Publisher, TappedPublisher)):
-            continue
+    for name, publisher in public_publishers(node):
         feed = feeds.get(publisher.topic_name)
         if feed is not None:
             setattr(node, name, TappedPublisher(publisher, feed))
@@ -67,9 +65,7 @@ def read_at_source(node, sources: dict) -> None:
     one: the visualizer reads the set-point, the command and theta_hat so, at its rate instead
     of at every step.
     """
-    for name, publisher in list(vars(node).items()):
-        if name.startswith('_') or not isinstance(publisher, (Publisher, TappedPublisher)):
-            continue
+    for name, publisher in public_publishers(node):
         source = sources.get(publisher.topic_name)
         if source is None:
             continue

@@ -228,6 +228,12 @@ class TappedPublisher:
         return getattr(self.publisher, name)
 
 
+def public_publishers(node, kinds: tuple = (Publisher, TappedPublisher)) -> list:
+    """Return (attribute name, publisher) of each of ``node``'s public publishers of ``kinds``."""
+    return [(name, publisher) for name, publisher in vars(node).items()
+            if not name.startswith('_') and isinstance(publisher, kinds)]
+
+
 class PublicationRecorder(Recording):
     """
     Record what the nodes of this process publish on ``topics``, at the source.
@@ -248,9 +254,7 @@ class PublicationRecorder(Recording):
 
     def tap(self, node) -> None:
         """Record every public publisher of ``node`` whose topic is recorded."""
-        for name, publisher in list(vars(node).items()):
-            if name.startswith('_') or not isinstance(publisher, Publisher):
-                continue
+        for name, publisher in public_publishers(node, (Publisher,)):
             topic = publisher.topic_name
             if topic in self.topics:
                 if topic not in self._writers:
