@@ -97,8 +97,18 @@ class NodeRig:
         """Spin until every node is matched with the others (see :func:`connected`)."""
         self.spin_until(lambda: connected(self.nodes), timeout, 'the nodes to connect')
 
+    def spin_steps(self, plant, steps: int, timeout: float = 30.0) -> None:
+        """Spin until ``plant`` has published ``steps`` more steps (its time, not the wall's)."""
+        target = plant.steps_published + steps
+        self.spin_until(lambda: plant.steps_published >= target, timeout,
+                        f'{steps} more steps of the plant')
+
     def spin_for(self, seconds: float) -> None:
-        """Spin for ``seconds`` of wall time (let timers fire; not an assertion)."""
+        """
+        Spin for ``seconds`` of wall time: to pace a stimulus (samples at about a rate).
+
+        Not a wait for a condition: wait with :meth:`spin_until` or :meth:`spin_steps`.
+        """
         deadline = time.monotonic() + seconds
         while time.monotonic() < deadline:
             self.executor.spin_once(timeout_sec=min(0.01, max(deadline - time.monotonic(), 0)))

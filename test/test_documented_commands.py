@@ -1,4 +1,4 @@
-"""
+r"""
 Every command of the README's and the docs' code blocks runs as documented.
 
 Each fenced code block of :data:`PAGES` is marked, on the line before its opening fence, with an
@@ -10,7 +10,7 @@ HTML comment (invisible on the rendered page) that says what the test does with 
     with ``.venv/bin`` first on PATH, ``AMENT_PREFIX_PATH`` at the venv (as docs/ros.md sets
     it) and the test run's network settings: a ``ROS_DOMAIN_ID=N`` in a command is replaced
     by the test's domain. Every command must exit 0 and print no traceback. A ``sh`` block's
-    commands are its lines (``\\`` continues one); a ``console`` block's are its ``$`` lines
+    commands are its lines (``\`` continues one); a ``console`` block's are its ``$`` lines
     (the rest is output); a ``python`` block is one script. Options (shell words):
 
     ``append=TEXT`` / ``append.N=TEXT``
@@ -200,8 +200,8 @@ def script_of(block: Block, domain: str) -> tuple:
             command = command.replace(options['port'], str(free_port()))
         server = command.endswith('&') or f'ready.{number}' in options
         command = command.rstrip('&').rstrip()
-        extra = ' '.join(text for text in (options.get('append', ''),
-                                            options.get(f'append.{number}', '')) if text)
+        appended = (options.get('append', ''), options.get(f'append.{number}', ''))
+        extra = ' '.join(text for text in appended if text)
         if extra:
             command += ' ' + extra
         lines.append(f'echo {shlex.quote(f"doc-test: [{number}] {command}")}')
@@ -228,7 +228,7 @@ def folder_for(block: Block, path: Path) -> Path:
 
 
 def kill_session(session: int) -> None:
-    """SIGKILL every process of ``session`` (the script's; its servers have groups of their own)."""
+    """SIGKILL every process of ``session``, the script's (its servers: groups of their own)."""
     for stat in Path('/proc').glob('[0-9]*/stat'):
         try:
             fields = stat.read_text().rsplit(')', 1)[1].split()

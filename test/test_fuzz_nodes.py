@@ -28,7 +28,7 @@ from crane_adaptive.nodes.controller import ControllerNode
 from crane_adaptive.nodes.messages import (
     decode_float64, decode_float64_array, JointStateDecoder, labelled_array_encoder)
 from crane_adaptive.nodes.plant import PlantNode
-from hypothesis import assume, given, HealthCheck, note, settings, strategies as st
+from hypothesis import assume, given, HealthCheck, note, seed, settings, strategies as st
 from node_helpers import (
     command_bytes, count_callbacks, ERROR, float64_bytes, joint_state_bytes, Listener, NodeRig,
     overrides, RecordingPublisher)
@@ -45,7 +45,9 @@ LOWEST_STAMP, HIGHEST_STAMP = -INT32 * NANOSECONDS, (INT32 - 1) * NANOSECONDS + 
 SAFETY = CraneConfig().safety
 THETA_MIN, THETA_MAX = SAFETY.theta_min, SAFETY.theta_max
 FUZZ_SCALE = int(os.environ.get('CRANE_FUZZ_SCALE', '1'))  # cases x this (make stress: 5)
-FUZZ_SETTINGS = {'deadline': None,
+# Every case is drawn from this seed (printed with a failing case): CRANE_FUZZ_SEED=N reruns it.
+FUZZ_SEED = int(os.environ.get('CRANE_FUZZ_SEED', '0'))
+FUZZ_SETTINGS = {'deadline': None, 'database': None,
                  'suppress_health_check': [HealthCheck.too_slow, HealthCheck.data_too_large,
                                            HealthCheck.large_base_example]}
 
@@ -326,9 +328,11 @@ def test_random_messages_into_the_controller_callbacks(controller, record_proper
     def feed(target, data):
         handlers[target](data)  # must not raise
 
+    @seed(FUZZ_SEED)
     @settings(max_examples=CONTROLLER_CASES * FUZZ_SCALE, **FUZZ_SETTINGS)
     @given(data=GENOMES)
     def run(data):
+        note(f'CRANE_FUZZ_SEED={FUZZ_SEED}')
         genome = Genome(data)
         restart = genome.byte() % 2 == 1
         events = genome.events()
@@ -383,9 +387,11 @@ def test_random_commands_into_the_plant(plant, record_property):
     counts = {'cases': 0, 'messages': 0, 'commands': 0}
     encoder = labelled_array_encoder(topics.EFFORT_LABELS)
 
+    @seed(FUZZ_SEED)
     @settings(max_examples=800 * FUZZ_SCALE, **FUZZ_SETTINGS)
     @given(data=st.binary(min_size=16, max_size=400))
     def run(data):
+        note(f'CRANE_FUZZ_SEED={FUZZ_SEED}')
         plant.command = expected = 0.0
         for message in command_messages(Genome(data), encoder):
             counts['messages'] += 1
@@ -413,9 +419,11 @@ def test_the_fast_path_decoders_agree_with_rclpy(record_property):
     decoder = JointStateDecoder(topics.JOINT_NAMES)
     reference_decoder = JointStateDecoder([topics.TROLLEY_JOINT], position_only=True)
 
+    @seed(FUZZ_SEED)
     @settings(max_examples=800 * FUZZ_SCALE, **FUZZ_SETTINGS)
     @given(data=st.binary(min_size=8, max_size=200))
     def run(data):
+        note(f'CRANE_FUZZ_SEED={FUZZ_SEED}')
         genome = Genome(data)
         values = [genome.value() for _ in range(6)]
         mutations = [(genome.signed(16) % 2 ** 16, genome.byte())
@@ -472,9 +480,11 @@ def test_random_messages_over_dds_to_a_running_controller(ros_context, record_pr
     """A few hundred random messages over DDS; the commands a subscriber gets stay safe."""
     counts = {'cases': 0, 'messages': 0, 'commands': 0}
     with NodeRig(ros_context) as rig:
+        # The runaway detector off, as in the controller fixture: a random swing that latches it
+        # would leave every later case without its recovery (seen with CRANE_FUZZ_SEED=0).
         controller = rig.add(ControllerNode(context=ros_context, parameter_overrides=overrides(
             {'safety.max_effort': MAX_EFFORT, 'diagnostics_period': 0.2,
-             'safety.input_timeout': 30.0})))
+             'safety.input_timeout': 30.0, 'safety.runaway_periods': 0.0})))
         # Still published for real; kept to check each case's recovery as it happens.
         controller.command_publisher = RecordingPublisher(controller.command_publisher)
         controller.theta_hat_publisher = RecordingPublisher(controller.theta_hat_publisher)
@@ -501,9 +511,11 @@ def test_random_messages_over_dds_to_a_running_controller(ros_context, record_pr
             rig.spin_until(lambda: handled[topic] > before, timeout=5.0,
                            what=f'the controller to take a {target} message')
 
+        @seed(FUZZ_SEED)
         @settings(max_examples=8 * FUZZ_SCALE, **FUZZ_SETTINGS)
         @given(data=st.binary(min_size=1500, max_size=2000))
         def run(data):
+            note(f'CRANE_FUZZ_SEED={FUZZ_SEED}')
             events = Genome(data).events(limit=50)
             note(f'events = {events!r}')
             feeder = Feeder()

@@ -308,6 +308,12 @@ def test_new_laws_stay_bounded_on_family_cranes(family_cranes, kind):
         assert np.all(run['mode'] == 0.0)
         swing = np.abs(run['q2']).max()
         assert swing < 0.5 * config.safety.swing_limit, (config.crane, swing)
-        # Settles within a move of the set-point by the end of each hold.
-        end = int(np.flatnonzero(run['t'] < config.reference.period / 2.0 - 1e-9)[-1])
-        assert abs(run['q1'][end] - run['x1d'][end]) < 0.25 * config.reference.amplitude
+        # Settles within a move of the set-point by the end of each hold (the square wave
+        # switches every half period).
+        half = config.reference.period / 2.0
+        ends = [int(np.flatnonzero(run['t'] < k * half - 1e-9)[-1])
+                for k in range(1, int(run['t'][-1] / half + 1e-9) + 1)]
+        assert len(ends) >= 2, ends
+        for end in ends:
+            assert abs(run['q1'][end] - run['x1d'][end]) < 0.25 * config.reference.amplitude, \
+                (config.crane, run['t'][end])

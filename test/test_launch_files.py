@@ -1,7 +1,8 @@
 """
-The launch files compile; with ``launch_ros`` installed, they declare the documented arguments.
+The launch files compile and declare the documented arguments.
 
-The tests do not run ``ros2 launch`` (not installed in CI); docs/ros.md shows the measured runs.
+``launch_ros`` comes with the ROS 2 command line that ``make install`` puts in the venv (from
+ROS2_TOOLS); test_documented_commands.py runs docs/ros.md's ``ros2 launch`` lines.
 """
 
 import importlib.util
@@ -28,7 +29,8 @@ def test_the_launch_file_compiles(name, tmp_path):
 
 
 def _launch_description(name):
-    pytest.importorskip('launch_ros', reason='launch_ros is not installed (full ROS only)')
+    assert importlib.util.find_spec('launch_ros') is not None, \
+        'launch_ros is not installed: make install (ROS2_TOOLS=DIR, the ros2 command line)'
     spec = importlib.util.spec_from_file_location(name.split('.')[0], LAUNCH / name)
     module = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(module)
@@ -37,8 +39,8 @@ def _launch_description(name):
 
 @pytest.mark.parametrize('name', sorted(ARGUMENTS))
 def test_the_launch_file_declares_its_arguments_with_their_defaults(name):
-    _, description = _launch_description(name)  # skips without launch_ros
-    # imported after the skip: without ROS's launch, `launch` is this repository's folder
+    _, description = _launch_description(name)  # fails without launch_ros
+    # imported after the check: without ROS's launch, `launch` is this repository's folder
     from launch.actions import DeclareLaunchArgument
     declared = {entity.name: entity for entity in description.entities
                 if isinstance(entity, DeclareLaunchArgument)}

@@ -9,7 +9,7 @@ from lifecycle_msgs.srv import ChangeState, GetState
 from node_helpers import NodeRig, overrides
 import pytest
 from rclpy.node import Node
-from std_msgs.msg import Float64MultiArray
+from std_msgs.msg import Float64, Float64MultiArray
 
 # A short DREM window and a high gain, so that theta_hat moves within seconds.
 FAST = {'controller.window': 0.5, 'controller.adaptation_gain': 1e6,
@@ -24,7 +24,9 @@ class Operator:
         self.node = rig.add(Node('operator', context=context))
         self.change = self.node.create_client(ChangeState, '/controller/change_state')
         self.get = self.node.create_client(GetState, '/controller/get_state')
-        self.commands, self.theta_hat = [], []
+        self.commands, self.theta_hat, self.setpoints = [], [], []
+        self.node.create_subscription(Float64, topics.REFERENCE,
+                                      lambda message: self.setpoints.append(message.data), 100)
         self.node.create_subscription(Float64MultiArray, topics.EFFORT_COMMANDS,
                                       lambda message: self.commands.append(message.data[0]),
                                       100)
@@ -47,10 +49,11 @@ class Operator:
         request.transition.id = transition_id
         return self._call(self.change, request).success
 
-    def quiet_for(self, seconds: float) -> bool:
-        """Tell whether no command arrives for ``seconds``."""
-        before = len(self.commands)
-        self.rig.spin_for(seconds)
+    def quiet_for(self, setpoints: int) -> bool:
+        """Tell whether no command arrives while the reference publishes ``setpoints`` more."""
+        before, heard = len(self.commands), len(self.setpoints)
+        self.rig.spin_until(lambda: len(self.setpoints) >= heard + setpoints,
+                            what=f'{setpoints} more set-points')
         return len(self.commands) == before
 
 
@@ -68,10 +71,10 @@ def crane(ros_context):
 def test_the_controller_commands_only_while_active_and_keeps_theta_hat_across_deactivate(crane):
     rig, plant, controller, operator = crane
     assert operator.state() == 'unconfigured' and controller.supervisor is None
-    assert operator.quiet_for(0.3)
+    assert operator.quiet_for(30)  # 0.3 s of the reference's 100 Hz
     assert operator.transition(Transition.TRANSITION_CONFIGURE)
     assert operator.state() == 'inactive' and controller.supervisor is not None
-    assert operator.quiet_for(0.3)  # configured, not commanding
+    assert operator.quiet_for(30)  # configured, not commanding
 
     assert operator.transition(Transition.TRANSITION_ACTIVATE)
     assert operator.state() == 'active'
@@ -83,9 +86,9 @@ def test_the_controller_commands_only_while_active_and_keeps_theta_hat_across_de
 
     assert operator.transition(Transition.TRANSITION_DEACTIVATE)
     assert operator.state() == 'inactive'
-    rig.spin_for(0.2)
-    assert operator.commands[-1] == 0.0 and plant.command == 0.0  # the safe command, applied
-    assert operator.quiet_for(0.5)  # and nothing after it
+    rig.spin_until(lambda: operator.commands[-1] == 0.0 and plant.command == 0.0,
+                   what='the safe command, applied')
+    assert operator.quiet_for(50)  # and nothing after it
     kept = controller.loop.last_output.theta_hat
     assert kept != pytest.approx(initial, rel=1e-3)
 
@@ -109,10 +112,10 @@ def test_shutdown_from_active_sends_the_safe_command_and_ends_the_node(crane):
     assert operator.transition(Transition.TRANSITION_ACTIVATE)
     rig.spin_until(lambda: abs(plant.command) > 100.0, what='a force on the trolley')
     assert operator.transition(Transition.TRANSITION_ACTIVE_SHUTDOWN)
-    rig.spin_for(0.2)
+    rig.spin_until(lambda: operator.commands[-1] == 0.0 and plant.command == 0.0,
+                   what='the safe command, applied')
     assert operator.state() == 'finalized'
-    assert operator.commands[-1] == 0.0 and plant.command == 0.0
-    assert controller.done.done() and operator.quiet_for(0.3)
+    assert controller.done.done() and operator.quiet_for(30)
 
 
 def test_autostart_commands_at_once_and_an_invalid_kind_is_refused_at_start(ros_context):
@@ -159,7 +162,7 @@ def test_reset_estimate_is_refused_unless_active_and_restarts_the_filters_when_a
                    sent[-1][2] != pytest.approx(initial, rel=1e-3),
                    what='theta_hat to move away from theta_hat(t0)')
     old = controller.loop.controller
-    elapsed = old.time
+    old_time = old.time  # the estimator's clock [s of simulated time]
     answer = reset()
     assert answer.success, answer.message
     assert 'estimator restarted' in answer.message and controller.loop.resets == 1
@@ -171,7 +174,7 @@ def test_reset_estimate_is_refused_unless_active_and_restarts_the_filters_when_a
     assert after[0][2] == pytest.approx(before[-1][2], rel=1e-12)  # from the theta_hat sent
     assert f'{before[-1][2][0]:.6g}' in answer.message
     fresh = controller.loop.controller
-    assert fresh.time < elapsed  # its clock restarted at t0 with the filters
+    assert fresh.time < old_time  # its clock restarted at t0 with the filters
     assert controller.loop.restarts == 0 and controller.loop.mode == 'running'
 
     # controller.reset_from: initial_estimate restarts from theta_hat(t0) instead.

@@ -39,6 +39,15 @@ def test_three_processes_close_the_loop_in_sim_time_and_stop_cleanly(ros_context
         100)
     executor = make_executor('events', ros_context)
     executor.add_node(listener)
+    library = simulate(CraneConfig(), duration=DURATION, rate=100.0)
+    expected_stamps = np.rint(library['t'] * 1e9).astype(np.int64)
+
+    def arrived() -> bool:  # the last step and the final theta_hat, in flight after the plant
+        return bool(joint_states) and bool(theta_hat) and np.allclose(
+            theta_hat[-1], library.theta_hat[-1], rtol=1e-9, atol=0.0) and any(
+            message.header.stamp.sec * 10**9 + message.header.stamp.nanosec
+            == expected_stamps[-1] for message in joint_states[-5:])
+
     common = ['--ros-args', '--params-file', str(PAPER_YAML), '-p', 'use_sim_time:=true',
               '-p', f'simulation.duration:={DURATION}']
     processes = {
@@ -63,14 +72,14 @@ def test_three_processes_close_the_loop_in_sim_time_and_stop_cleanly(ros_context
                 assert processes[name].poll() is None, \
                     f'{name} exited:\n{processes[name].stdout.read()}'
             executor.spin_until_future_complete(Future(), 0.1)
-        executor.spin_until_future_complete(Future(), 1.0)  # what is still in flight
+        deadline = time.monotonic() + 10.0
+        while not arrived() and time.monotonic() < deadline:  # what is still in flight
+            executor.spin_until_future_complete(Future(), 0.05)
     finally:
         results = {name: stop(process, signal.SIGINT) for name, process in processes.items()}
         executor.remove_node(listener)
         listener.destroy_node()
     assert not sum((problems(name, *result) for name, result in results.items()), [])
-    library = simulate(CraneConfig(), duration=DURATION, rate=100.0)
-    expected_stamps = np.rint(library['t'] * 1e9).astype(np.int64)
     # Deterministic whatever the load: a step published twice (lockstep_timeout) has one
     # stamp, and a listener that falls 10 messages behind the publishers' keep-last history
     # loses some (it is not part of the lockstep; on a loaded 2-core CI machine it lost 121 of

@@ -244,8 +244,13 @@ def test_an_out_of_range_value_is_refused_at_start_up(ros_context, tmp_path):
         node.destroy_node()
 
 
-def test_on_the_wall_clock_the_plant_runs_at_its_rate_with_the_last_command_held(
+def test_on_the_wall_clock_the_plant_steps_one_period_at_a_time_with_the_last_command_held(
         ros_context):
+    """
+    Stamped with the system clock, in order; each step one period of 1/rate with the command.
+
+    What the wall clock runs at on a shared machine is not asserted (benchmarks/ measures it).
+    """
     import time
 
     from rclpy.node import Node
@@ -269,31 +274,32 @@ def test_on_the_wall_clock_the_plant_runs_at_its_rate_with_the_last_command_held
         spin_until(executor, lambda: plant.command_subscription.get_publisher_count() > 0)
         commands.publish(Float64MultiArray(data=[4660.0]))  # 1 m/s^2 on the trolley, once
         spin_until(executor, lambda: plant.commands_received == 1)
-        started, count = time.monotonic(), len(received)
-        spin_until(executor, lambda: time.monotonic() - started > 1.0)
-        rate = (len(received) - count) / (time.monotonic() - started)
+        count = len(received)
+        spin_until(executor, lambda: len(received) >= count + 50, what='50 more steps')
     finally:
         for node in (plant, driver):
             executor.remove_node(node)
             node.destroy_node()
     stamps = np.array([m.header.stamp.sec + 1e-9 * m.header.stamp.nanosec for m in received])
-    assert 60.0 < rate < 110.0  # 100 Hz nominal, on a shared machine
-    assert abs(stamps[-1] - time.time()) < 5.0  # stamped with the system clock
-    # The command is held: the trolley keeps accelerating at F / M after it was sent once.
+    assert np.all(np.diff(stamps) > 0)
+    assert 1e9 < stamps[-1] <= time.time()  # the system clock (simulated time starts at 0)
+    # The command is held: the trolley keeps accelerating at F / M after it was sent once, by
+    # F / M / rate per step (a step is one period of simulated time, whatever the wall clock).
     velocity = np.array([m.velocity[0] for m in received[count:]])
-    assert np.all(np.diff(velocity) > 0)
-    slope = np.polyfit(stamps[count:], velocity, 1)[0]
-    assert slope == pytest.approx(1.0, rel=0.15)
+    steps = np.diff(velocity) / (1.0 / 100.0)
+    assert np.all(steps > 0.5)
+    np.testing.assert_allclose(steps, np.round(steps), rtol=0, atol=1e-3)  # whole periods
+    assert np.median(steps) == pytest.approx(1.0, abs=1e-3)
 
 
 FOXGLOVE_READER = Path(__file__).parent / 'foxglove' / 'read.mjs'
 
 
-@pytest.mark.skipif(shutil.which('node') is None or
-                    not (FOXGLOVE_READER.parent / 'node_modules' / '@mcap').is_dir(),
-                    reason='needs node and `npm install --prefix test/foxglove`')
 def test_the_recording_is_read_by_the_mcap_typescript_reader(lockstep_run):
     """Foxglove's reader (@mcap/core, rosmsg2-serialization) decodes every recorded message."""
+    assert shutil.which('node') is not None and \
+        (FOXGLOVE_READER.parent / 'node_modules' / '@mcap').is_dir(), \
+        'needs node and test/foxglove/node_modules: make install (npm ci --prefix test/foxglove)'
     done = subprocess.run(['node', str(FOXGLOVE_READER), str(lockstep_run['path'])],
                           capture_output=True, text=True, timeout=120, check=True)
     read = json.loads(done.stdout)
@@ -360,7 +366,6 @@ def test_every_topic_and_message_path_of_the_shipped_layout_is_in_the_recording(
     """foxglove/crane.json is the generated layout, and the recording has what it shows."""
     import re
 
-    pytest.importorskip('foxglove')
     from crane_adaptive.cli.layout import crane_layout
 
     shipped = (ROOT / 'foxglove' / 'crane.json').read_text(encoding='utf-8')

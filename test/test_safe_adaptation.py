@@ -64,10 +64,10 @@ def test_the_drift_is_reproduced_and_prevented_on_the_measured_crane(runaway):
     assert np.any(stopped['mode'] == MODE_CODES[RUNAWAY]) and not np.any(stopped['mode'] == 1)
     assert _max_swing_deg(stopped) < 45.0
     assert _max_swing_deg(frozen) < 6.0
-    # The crane defaults: M_hat within the data sheet's box, the swing the frozen law's.
+    # The crane defaults: theta_hat within the data sheet's box, the swing the frozen law's.
     lower, upper = _crane_defaults(runaway, **RUNAWAY_DATASHEET).adaptation.bounds(
         runaway.safety)
-    assert np.all(guarded.theta_hat[1:, 0] >= lower[0])
+    assert np.all(guarded.theta_hat[1:] >= lower) and np.all(guarded.theta_hat[1:] <= upper)
     assert _max_swing_deg(guarded) <= max(10.0, 1.5 * _max_swing_deg(frozen))
     assert not np.any(guarded['mode'] == 1)  # no swing fault
 

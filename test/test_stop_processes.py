@@ -36,7 +36,16 @@ ROOT = Path(__file__).resolve().parents[1]
 PAPER_YAML = str(ROOT / 'config' / 'paper.yaml')
 # make test samples 3 trials per pattern; make stress runs the issue's 20 (CRANE_TRIALS=20)
 TRIALS = int(os.environ.get('CRANE_TRIALS', '3'))
+# The random moments of the signals come from random.Random(f'{SEED}/{pattern}/{trial}'): each
+# trial's seed is in its failure message, and CRANE_SEED=N draws another set.
+SEED = int(os.environ.get('CRANE_SEED', '0'))
 RATE = 100.0
+
+
+def trial_random(pattern: str, trial: int) -> tuple:
+    """Return the trial's random generator and its seed, as a failure message names it."""
+    name = f'{SEED}/{pattern}/{trial}'
+    return random.Random(name), f'seed {name!r} (CRANE_SEED={SEED})'
 
 
 # -- safe stop -------------------------------------------------------------------------------
@@ -70,24 +79,26 @@ def test_a_signalled_controller_leaves_the_plant_applying_the_safe_command(
         ros_context, record_property, sig):
     failures = []
     for trial in range(TRIALS):
+        draw, seed = trial_random(f'safe stop {sig.name}', trial)
         with NodeRig(ros_context) as rig:
             plant = _crane_on_the_wall_clock(rig, ros_context, command_timeout=0.0)
             controller = _controller_mid_move(rig, plant)
             commanded = plant.command
-            time.sleep(random.uniform(0.0, 0.05))
+            time.sleep(draw.uniform(0.0, 0.05))  # the signal at a random moment of the move
             controller.send_signal(sig)
             rig.spin_until(lambda: controller.poll() is not None, timeout=20.0,
                            what='the controller to exit')
-            rig.spin_for(0.2)  # the plant applies what it holds over a few steps
+            rig.spin_steps(plant, 5)  # the plant applies what it holds over a few steps
             status, output = finish(controller)
-            found = problems('controller', status, output)
+            found = [f'trial {trial}, {seed}: {problem}'
+                     for problem in problems('controller', status, output)]
             if plant.command != 0.0 or plant.simulator.applied_force != 0.0:
-                found.append(f'trial {trial}: commanded {commanded:.0f} N; after the stop '
+                found.append(f'trial {trial}, {seed}: commanded {commanded:.0f} N; after the stop '
                              f'the plant holds {plant.command!r} N')
             if 'safe command 0 N' not in output:
-                found.append(f'trial {trial}: no safe-command log line:\n{output}')
+                found.append(f'trial {trial}, {seed}: no safe-command log line:\n{output}')
             if 'not acknowledged' in output:  # the plant is there: it must acknowledge
-                found.append(f'trial {trial}: the safe command was not acknowledged')
+                found.append(f'trial {trial}, {seed}: the safe command was not acknowledged')
             failures += found
     record_property('trials', (f'safe stop, {sig.name}', TRIALS, len(failures)))
     assert not failures, '\n'.join(failures)
@@ -108,7 +119,7 @@ def test_a_signalled_controller_with_the_brake_brakes_to_rest_then_sends_zero(ro
         velocity_at_zero = plant.simulator.state[1]
         rig.spin_until(lambda: controller.poll() is not None, timeout=20.0,
                        what='the controller to exit')
-        rig.spin_for(0.2)
+        rig.spin_steps(plant, 5)
         status, output = finish(controller)
     assert not problems('controller', status, output)
     assert 'braking to rest' in output
@@ -129,11 +140,13 @@ def test_a_killed_controller_leaves_the_force_to_the_drive_watchdog(
         controller.wait()
         held = plant.command
         assert abs(held) > 1000.0
-        rig.spin_for(command_timeout + 0.5)
         if command_timeout == 0.0:  # ros2_control's behaviour: the last command stays
+            rig.spin_steps(plant, int(RATE))  # a second of the plant's steps, no command
             assert plant.command == held and not plant.watchdog_tripped
         else:
-            assert plant.watchdog_tripped and plant.command == 0.0
+            rig.spin_until(lambda: plant.watchdog_tripped, timeout=20.0, what='the watchdog')
+            assert plant.command == 0.0
+            rig.spin_steps(plant, 2)
             assert plant.simulator.applied_force == 0.0
 
 
@@ -237,6 +250,7 @@ def test_every_process_exits_cleanly_whatever_the_signal(ros_context, tmp_path,
     last_step = pattern == 'during the last step'
     duration = 4.0 if last_step else 10000.0  # free-running sim time: a step is 10 ms
     for trial in range(TRIALS):
+        draw, seed = trial_random(pattern, trial)
         record = tmp_path / f'trial{trial}' / 'run.mcap'
         with NodeRig(ros_context) as rig:
             latest = _clock_listener(rig, ros_context)
@@ -247,28 +261,28 @@ def test_every_process_exits_cleanly_whatever_the_signal(ros_context, tmp_path,
                     # nodes, discovery); the interpreter's own start-up before it is Python's
                     rig.spin_until(lambda: all(map(_handlers_installed, processes.values())),
                                    timeout=30.0, what='the processes to start')
-                    time.sleep(random.uniform(0.0, 1.0))
+                    time.sleep(draw.uniform(0.0, 1.0))  # a random moment
                 else:
-                    start = duration - 1.0 / RATE if last_step else random.uniform(0.1, 1.0)
+                    start = duration - 1.0 / RATE if last_step else draw.uniform(0.1, 1.0)
                     rig.spin_until(lambda: latest[0] >= start, timeout=60.0,
                                    what=f'the simulation to reach {start:g} s')
-                    time.sleep(random.uniform(0.0, 0.02 if last_step else 0.1))
+                    time.sleep(draw.uniform(0.0, 0.02 if last_step else 0.1))
                 sig = signal.SIGTERM if pattern == 'SIGTERM' else signal.SIGINT
                 _signal_group(processes, sig)
                 if pattern == 'SIGINT twice':
-                    time.sleep(random.uniform(0.0, 0.5))
+                    time.sleep(draw.uniform(0.0, 0.5))
                     _signal_group(processes, signal.SIGINT)
             finally:
                 results = {name: finish(process) for name, process in processes.items()}
         for name, (status, output) in results.items():
-            failures += [f'trial {trial}: {problem}'
+            failures += [f'trial {trial}, {seed}: {problem}'
                          for problem in problems(name, status, output)]
         if record.exists():
             problem = _valid_mcap(record)
             if problem:
-                failures.append(f'trial {trial}: {problem}')
+                failures.append(f'trial {trial}, {seed}: {problem}')
         elif pattern != 'during start-up':
-            failures.append(f'trial {trial}: no recording at {record}')
+            failures.append(f'trial {trial}, {seed}: no recording at {record}')
     record_property('trials', (f'clean exit, {pattern}', TRIALS, len(failures)))
     assert not failures, '\n'.join(failures)
 
@@ -297,10 +311,14 @@ def test_destroy_within_destroys_in_order_raises_here_and_gives_up_on_a_hang():
     with pytest.raises(RuntimeError, match='rcl'):
         destroy_within([_Node('c', log, failure=RuntimeError('rcl said no'))], 5.0)
     release = threading.Event()
-    started = time.monotonic()
-    assert not destroy_within([_Node('stuck', log, release=release), _Node('d', log)], 0.3)
-    assert 0.3 <= time.monotonic() - started < 2.0 and 'd' not in log
-    release.set()
+    guard = threading.Timer(30.0, release.set)  # only if it never gives up: then it fails
+    guard.start()
+    try:
+        assert not destroy_within([_Node('stuck', log, release=release), _Node('d', log)], 0.3)
+        assert not release.is_set() and 'd' not in log and 'stuck' not in log
+    finally:
+        guard.cancel()
+        release.set()
 
 
 HANGING_NODE = """
@@ -337,16 +355,16 @@ def test_a_process_whose_teardown_hangs_still_ends_cleanly_on_sigint(hang):
 
     process = start([sys.executable, '-c', HANGING_NODE.replace('HANG', HANGS[hang])])
     assert process.stdout.readline().strip() == 'ready'
-    started = time.monotonic()
     process.send_signal(signal.SIGINT)
-    status, output = finish(process, timeout=TEARDOWN_LIMIT + 10.0)
-    elapsed = time.monotonic() - started
+    # the destruction never returns: only the limits can end the process (the timeout only
+    # stops the test on a hang)
+    status, output = finish(process, timeout=TEARDOWN_LIMIT + 30.0)
     assert not problems('hanging', status, output)
+    gave_up = f'within {DESTROY_LIMIT:g} s; ending the process without waiting'
     if hang == 'waiting':  # destroy_within gives up, says so and ends the process
-        assert elapsed < DESTROY_LIMIT + 3.0
-        assert f'within {DESTROY_LIMIT:g} s; ending the process without waiting' in output
-    else:  # only the timer of end_process_after can end it
-        assert DESTROY_LIMIT < elapsed < TEARDOWN_LIMIT + 3.0
+        assert gave_up in output
+    else:  # no Python thread runs again: only the native timer of end_process_after ends it
+        assert gave_up not in output
 
 
 def test_end_process_after_ends_a_process_stuck_holding_the_gil_with_its_status():
@@ -361,11 +379,11 @@ def test_end_process_after_ends_a_process_stuck_holding_the_gil_with_its_status(
         '    time.sleep(0.6)\n'
         '    sys.exit(0)\n'
         'ctypes.PyDLL(None).pause()\n')
+    # hang: only the timer ends it, with its status 7; disarm: it outlives the 0.3 s and ends
+    # with its own 0 (the timeout only stops the test on a hang)
     for mode, expected in (('hang', 7), ('disarm', 0)):
-        started = time.monotonic()
-        completed = subprocess.run([sys.executable, '-c', script, mode], timeout=10.0)
+        completed = subprocess.run([sys.executable, '-c', script, mode], timeout=30.0)
         assert completed.returncode == expected, mode
-        assert time.monotonic() - started >= (0.3 if mode == 'hang' else 0.6)
 
 
 FINALIZATION_HANGS = """
@@ -393,7 +411,7 @@ def test_an_executable_whose_finalization_hangs_still_ends_with_its_status():
 
     process = start([sys.executable, '-c', FINALIZATION_HANGS])
     assert process.stdout.readline().strip() == 'returning'
-    returned = time.monotonic()
-    status, output = finish(process, timeout=FINALIZATION_LIMIT + 10.0)
+    # the exit handler never returns: only the timer ends the process, with main's status (the
+    # timeout only stops the test on a hang)
+    status, output = finish(process, timeout=FINALIZATION_LIMIT + 30.0)
     assert status == 3, output
-    assert FINALIZATION_LIMIT - 0.2 < time.monotonic() - returned < FINALIZATION_LIMIT + 3.0

@@ -8,6 +8,7 @@ from crane_adaptive.core.scene import NAMES
 from crane_adaptive.nodes.messages import decode_float64, split_stamp
 from crane_adaptive.nodes.visualizer import VisualizerNode
 from node_helpers import count_callbacks, joint_state, Listener, NodeRig, overrides
+from node_helpers import spin_until
 import numpy as np
 import pytest
 from rclpy.duration import Duration
@@ -103,7 +104,7 @@ def test_the_marker_rate_is_bounded_on_the_simulated_clock(ros_context):
         for step in range(steps):
             step_to(step)
         rig.spin_until(lambda: len(received) >= 30 and len(theta) >= 2, 10.0, 'the markers')
-        rig.spin_for(0.2)
+        rig.spin_until(lambda: len(received) >= visualizer.published, 10.0, 'every marker')
         assert visualizer.published == len(received)
         first_second = list(received)
         # the true masses: at t = 0 and 1 s, and with the next markers when they change
@@ -149,8 +150,9 @@ def test_in_a_bringup_without_a_recording_the_markers_read_their_inputs_at_the_s
         listener = bringup.add(Listener(ros_context))
         received = listener.listen(topics.MARKERS, MarkerArray)
         assert bringup.run(wall_timeout=60.0)
-        bringup.executor.spin_once(timeout_sec=0.5)
         visualizer = bringup.visualizer
+        spin_until(bringup.executor, lambda: len(received) >= visualizer.published >= 1, 10.0,
+                   'every live frame')
         # live at 30 Hz of the wall clock too (the 2 s run takes a fraction of a second); with
         # no recording, the frames in between are not kept
         assert 1 <= visualizer.published <= 30 * bringup.run_wall_time + 2
@@ -161,7 +163,7 @@ def test_in_a_bringup_without_a_recording_the_markers_read_their_inputs_at_the_s
         assert visualizer.force is not None and visualizer.theta_hat is not None
     finally:
         bringup.close()
-    assert 1 <= len(received) <= visualizer.published
+    assert len(received) == visualizer.published
     last = _markers(received[-1])
     assert {'setpoint', 'force', 'theta_hat'} <= set(last)
     assert all(marker.action == Marker.ADD for marker in last.values())
