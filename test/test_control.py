@@ -34,7 +34,9 @@ def test_adaptive_law_keeps_the_swing_below_10_degrees(paper_run_2000s):
     assert np.degrees(np.abs(paper_run_2000s['q2']).max()) < 10.0
 
 
-def test_hold_phase_error_shrinks_cycle_after_cycle_for_each_polarity(paper_run_200s):
+def test_hold_phase_error_shrinks_cycle_after_cycle_from_the_second_for_each_polarity(
+        paper_run_200s):
+    """From cycle 2 on: the first +10 m hold comes before the reference model has settled."""
     cycles = hold_phase_cycles(paper_run_200s)
     assert len(cycles) == 5
     for polarity in ('positive', 'negative'):
