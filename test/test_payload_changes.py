@@ -303,3 +303,29 @@ def test_the_report_compares_the_tuned_settings_with_the_papers_crane_by_crane()
     # crane 1: 1.25 x the paper's, 1.0 x its own oracle, where the paper's is 0.8 x its oracle
     assert targets['worse'] == [(1, pytest.approx(1.25), 1.0, 0.8)]
     assert targets['worst_ratio'] == pytest.approx(1.25)
+
+
+def test_the_report_of_a_run_that_diverged_says_so_and_never():
+    """A diverged tuned run (no re-identification times, no figures) is reported, not a crash."""
+    from crane_adaptive.study.evaluate import diverged_row
+    from crane_adaptive.study.payload_report import report
+
+    def row(identified, times):
+        return {'failed': False, 'identification_time': identified, 'settled_hold_error': 0.02,
+                'max_swing_deg': 5.0, 'max_force': 6000.0, 'rms_force': 900.0,
+                'settled_force_variation': 3.0, 'reidentification_times': times}
+
+    names = ['paper', 'tuned']
+    runs = {(case, name): row(300.0, [100.0, 200.0, 150.0] if case == 'changes' else [100.0])
+            for case in ('clean', 'noise', 'step', 'changes') for name in [*names, 'oracle']}
+    runs[('step', 'tuned + reset')] = diverged_row('diverged at t = 650 s', 1.0)
+    runs[('changes', 'tuned')] = diverged_row('diverged at t = 900 s', 1.0)
+    runs[('noise', 'tuned')] = diverged_row('diverged at t = 10 s', 1.0)
+    text = '\n'.join(report(runs, None, None, {'controller.window': 5.0}, names))
+    with_reset = next(line for line in text.splitlines() if 'with a reset' in line)
+    assert '| never |' in with_reset and '**not met**' in with_reset
+    forgetting = next(line for line in text.splitlines() if 'forgetting alone' in line)
+    assert '| 100 s |' in forgetting  # the step without a reset did not diverge
+    tuned_changes = next(line for line in text.splitlines() if line.startswith('| tuned | 100'))
+    assert '| diverged |' in tuned_changes
+    assert any(line.startswith('| noise | tuned | never |') for line in text.splitlines())

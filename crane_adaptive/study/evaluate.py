@@ -109,6 +109,16 @@ class RunTask:
     tolerance: tuple = IDENTIFICATION_TOLERANCE
 
 
+def diverged_row(failure: str, wall_time: float) -> dict:
+    """Return the figures of a run that diverged: never identified, no figure measured."""
+    return {'failed': True, 'failure': failure, 'identification_time': math.inf,
+            'settled_hold_error': math.nan, 'max_swing_deg': math.nan,
+            'max_force': math.nan, 'rms_force': math.nan, 'settled_force_variation': math.nan,
+            'reidentification_times': [], 'payload_change_times': [],
+            'safe_command_seconds': math.nan, 'swing_fault_seconds': math.nan,
+            'wall_time': wall_time}
+
+
 def run_task(task: RunTask) -> dict:
     """Run one crane; return its figures (a failure is a result, not an exception)."""
     config = CraneConfig.from_parameters(task.parameters)
@@ -117,11 +127,7 @@ def run_task(task: RunTask) -> dict:
         result = simulate(config, duration=task.duration, rate=task.rate,
                           controller_kind=task.controller_kind)
     except SimulationDiverged as error:
-        return {'failed': True, 'failure': str(error), 'identification_time': math.inf,
-                'settled_hold_error': math.nan, 'max_swing_deg': math.nan,
-                'max_force': math.nan, 'rms_force': math.nan, 'reidentification_times': [],
-                'payload_change_times': [], 'safe_command_seconds': math.nan,
-                'swing_fault_seconds': math.nan, 'wall_time': time.perf_counter() - started}
+        return diverged_row(str(error), time.perf_counter() - started)
     t = result['t']
     period = float(t[1] - t[0]) if t.size > 1 else 0.0
     mode = result['mode']

@@ -52,6 +52,19 @@ def _with_unit(value) -> str:
     return text if text in ('never', '-') else f'{text} s'
 
 
+def _first(row: Mapping[str, Any]) -> float:
+    """Return the first re-identification time of ``row`` (inf: never, or it diverged)."""
+    times = row['reidentification_times']
+    return times[0] if times else math.inf
+
+
+def _times(row: Mapping[str, Any]) -> str:
+    """Format the re-identification times of ``row``; 'diverged' for a run that did."""
+    if row.get('failed'):
+        return 'diverged'
+    return ', '.join(format_seconds(value) for value in row['reidentification_times'])
+
+
 def _value(value) -> str:
     """Format a setting's value: a number to 4 significant digits, a choice as it is."""
     return value if isinstance(value, str) else f'{value:.4g}'
@@ -163,14 +176,14 @@ def report(runs: Mapping[tuple, dict], family: dict | None, changes_family, tune
                     f'settings hold within {TARGET_HOLD_VS_PAPER:g} x their oracle: an '
                     f'estimator that identifies theta holds like the oracle and cannot meet '
                     f'this target on them.')
-    reset = runs[('step', f'{tuned} + reset')]['reidentification_times']
-    plain = runs[('step', tuned)]['reidentification_times']
+    reset = _first(runs[('step', f'{tuned} + reset')])
+    plain = _first(runs[('step', tuned)])
     lines.append(f'| +50 % payload step at {STEP_TIME:g} s, tuned, with a reset: back within '
-                 f'2 % / 5 % in <= {TARGET_REIDENTIFY_RESET:g} s | {_with_unit(reset[0])} | '
-                 f'{_mark(reset[0] <= TARGET_REIDENTIFY_RESET)} |')
+                 f'2 % / 5 % in <= {TARGET_REIDENTIFY_RESET:g} s | {_with_unit(reset)} | '
+                 f'{_mark(reset <= TARGET_REIDENTIFY_RESET)} |')
     lines.append(f'| the same step, forgetting alone (no reset): <= '
-                 f'{TARGET_REIDENTIFY_FORGETTING:g} s | {_with_unit(plain[0])} | '
-                 f'{_mark(plain[0] <= TARGET_REIDENTIFY_FORGETTING)} |')
+                 f'{TARGET_REIDENTIFY_FORGETTING:g} s | {_with_unit(plain)} | '
+                 f'{_mark(plain <= TARGET_REIDENTIFY_FORGETTING)} |')
     lines += ['', note, ''] if note else ['']
 
     lines += ['## Re-identification after payload changes', '',
@@ -188,9 +201,7 @@ def report(runs: Mapping[tuple, dict], family: dict | None, changes_family, tune
     changes_oracle = runs[('changes', 'oracle')]
     for name in names:
         step, changes = runs[('step', name)], runs[('changes', name)]
-        step_times = ', '.join(format_seconds(value) for value in step['reidentification_times'])
-        change_times = ', '.join(format_seconds(value)
-                                 for value in changes['reidentification_times'])
+        step_times, change_times = _times(step), _times(changes)
         ratio = changes['settled_hold_error'] / changes_oracle['settled_hold_error']
         lines.append(f'| {name} | {step_times} | {change_times} | {format_number(ratio)} | '
                      f'{format_number(changes["max_swing_deg"])} |')
