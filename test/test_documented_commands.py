@@ -304,7 +304,13 @@ def test_the_documented_commands_run(block, tmp_path):
     assert ran > 0
     environment = dict(os.environ, PATH=f'{folder / ".venv" / "bin"}:{os.environ["PATH"]}',
                        AMENT_PREFIX_PATH=str(folder / '.venv'), PYTHONUNBUFFERED='1')
-    environment.pop('MAKEFLAGS', None)
+    for variable in ('MAKEFLAGS', 'MFLAGS', 'MAKELEVEL'):  # not a sub-make of make test
+        environment.pop(variable, None)
+    if any(command.startswith('make ') for command in commands_of(block)):
+        # the folder's Makefile would rebuild the venv it links to: it must be up to date
+        assert subprocess.run(['make', '-q', '.venv/.installed'], cwd=ROOT, env=environment,
+                              capture_output=True).returncode == 0, \
+            f'{block.name}: .venv is older than its sources: make install first'
     process = subprocess.Popen(['bash', '-c', script], cwd=folder, env=environment,
                                stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
                                start_new_session=True)
