@@ -69,7 +69,7 @@ LINKED = ('.venv', 'config', 'launch', 'urdf', 'foxglove', 'crane_adaptive', 'Ma
 MARKER = re.compile(r'^\s*<!--\s*doc-test:\s*(.*?)\s*-->\s*$')
 FENCE = re.compile(r'^(\s*)```(\w*)\s*$')
 BLOCK_TIMEOUT = 600.0  # a guard against a hang only: a block takes seconds (minutes when loaded)
-READY_TIMEOUT = 60.0
+READY_TIMEOUT = 180.0  # a guard too: ros2 node list takes seconds on a loaded machine
 
 
 @dataclass
