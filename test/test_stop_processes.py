@@ -348,7 +348,7 @@ HANGS = {
 
 @pytest.mark.parametrize('hang', HANGS)
 def test_a_process_whose_teardown_hangs_still_ends_cleanly_on_sigint(hang):
-    """run_nodes gives up on a node destruction that hangs: exit status 0 within the limit."""
+    """run_nodes gives up on a node destruction that hangs: the process still ends with 0."""
     import sys
 
     from crane_adaptive.nodes.runtime import DESTROY_LIMIT, TEARDOWN_LIMIT
@@ -404,7 +404,7 @@ sys.exit(_run('hangs_at_exit'))
 
 
 def test_an_executable_whose_finalization_hangs_still_ends_with_its_status():
-    """The entry point's timer ends the process FINALIZATION_LIMIT s after main returned."""
+    """The entry point's timer ends a process whose finalization hangs, with main's status."""
     import sys
 
     from crane_adaptive.nodes.entry import FINALIZATION_LIMIT
