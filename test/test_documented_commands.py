@@ -325,7 +325,8 @@ def test_the_documented_commands_run(block, tmp_path):
     assert process.returncode == 0, f'{block.name}: exit status {process.returncode}\n' \
         f'{script}\n{output[-6000:]}'
     bad = [marker for marker in BAD_OUTPUT if marker in output]
-    assert not bad, f'{block.name}: {bad} in the output\n{output[-6000:]}'
+    first = max(min((output.index(marker) for marker in bad), default=0) - 3000, 0)
+    assert not bad, f'{block.name}: {bad} in the output:\n{output[first:first + 6000]}'
     problems = [problem for pattern in block.options.get('writes', '').split(',') if pattern
                 for problem in check_written(folder, pattern)]
     assert not problems, f'{block.name}: {problems}\n{output[-3000:]}'
