@@ -166,6 +166,10 @@ class ReferenceParameters(_Section):
     period: float = _param(40.0, POSITIVE, doc='square-wave period [s]')
     gain: float = _param(100.0, POSITIVE, doc='[1/s]')
     rate_limit: float = _param(2.0, POSITIVE, doc='max |dx1d/dt| [m/s]')
+    acceleration_limit: float = _param(0.0, NON_NEGATIVE,
+                                       doc='max |d2x1d/dt2| [m/s^2]: x_1d moves to r in the '
+                                           'least time within it and rate_limit, gain unused '
+                                           '(D24); 0: off, (4.35)')
 
 
 RESET_SOURCES = ('theta_hat', 'initial_estimate')

@@ -26,15 +26,25 @@ class SetpointGenerator:
     limit applies, so a set-point far from x_1d(t0) is approached at most at R m/s).
     Integrated exactly over each period with r taken at the middle of the period (so a switch
     that falls on a sample instant is not decided by the rounding of sin at that instant).
+
+    With ``acceleration_limit`` A > 0, x_1d is instead the double integrator x_1d'' = u,
+    |u| <= A, driven to r in the least time with |x_1d'| <= R (docs/derivation.md, D24): the
+    bang-bang control of :func:`time_optimal_plan` from the state (x_1d, ``velocity``), which
+    is the same plan whenever it is made again along it, so following it over each period is
+    the exact solution of the feedback law. G is not used (its linear band, R/G wide, is
+    where the braking curve is below G |r - x_1d|, within 2 A / G^2 of r: 0.2 mm at A = 1).
     """
 
     def __init__(self, parameters: ReferenceParameters, initial_time: float = 0.0,
-                 initial_value: float = 0.0) -> None:
+                 initial_value: float = 0.0, initial_velocity: float = 0.0) -> None:
         self.parameters = parameters
         self.constant: bool = parameters.profile == 'constant'
         self.setpoint: float = parameters.setpoint
         self.time: float = initial_time
         self.value: float = initial_value
+        self.acceleration_limit: float = parameters.acceleration_limit
+        # x_1d' with the acceleration limit (without it x_1d' is not kept)
+        self.velocity: float = initial_velocity if self.acceleration_limit > 0.0 else 0.0
 
     def target(self, t: float) -> float:
         """r(t): the square wave of (4.35), or the constant set-point."""
@@ -53,6 +63,8 @@ class SetpointGenerator:
 
     def advance(self, dt: float) -> float:
         """Integrate x_1d over [t, t + dt]; return x_1d(t + dt)."""
+        if self.acceleration_limit > 0.0:
+            return self._advance_limited(dt)
         gain: float = self.parameters.gain
         rate: float = self.parameters.rate_limit
         target = self.target(self.time + 0.5 * dt)
@@ -67,6 +79,75 @@ class SetpointGenerator:
             self.value = target - error * math.exp(-gain * (dt - ramp_time))
         self.time += dt
         return self.value
+
+    def _advance_limited(self, dt: float) -> float:
+        """Follow the time-optimal plan to r over [t, t + dt] (D24); return x_1d(t + dt)."""
+        target = self.target(self.time + 0.5 * dt)
+        value, velocity = self.value, self.velocity
+        plan = time_optimal_plan(target - value, velocity, self.parameters.rate_limit,
+                                 self.acceleration_limit)
+        remaining = dt
+        arrived = True  # the plan ends within the period (or is empty: at rest on r)
+        for acceleration, duration in plan:
+            if duration >= remaining:
+                value += (velocity + 0.5 * acceleration * remaining) * remaining
+                velocity += acceleration * remaining
+                arrived = duration == remaining and (acceleration, duration) == plan[-1]
+                break
+            value += (velocity + 0.5 * acceleration * duration) * duration
+            velocity += acceleration * duration
+            remaining -= duration
+        if arrived:  # at rest on r: exactly, not up to the rounding of the plan
+            value, velocity = target, 0.0
+        self.value, self.velocity = value, velocity
+        self.time += dt
+        return self.value
+
+
+def time_optimal_plan(error: float, velocity: float, rate: float,
+                      acceleration: float) -> list[tuple[float, float]]:
+    """
+    Return the fastest way from (0, ``velocity``) to rest at ``error``: [(u, duration), ...].
+
+    The double integrator x'' = u, |u| <= ``acceleration`` A, |x'| <= ``rate`` R (once it is
+    within R) (D24): accelerate towards the side s of the switching function
+    error - v |v| / (2 A), to the peak speed sqrt(A s error + v^2 / 2) or R, cruise at R if
+    reached, brake at A to rest on ``error``. At most three segments; none at rest on it.
+    """
+    switching = error - velocity * abs(velocity) / (2.0 * acceleration)
+    if switching == 0.0 and velocity == 0.0:
+        return []
+    side = 1.0 if switching > 0.0 or (switching == 0.0 and velocity > 0.0) else -1.0
+    speed = side * velocity  # along the side the plan moves to
+    distance = side * error
+    peak = math.sqrt(max(0.0, acceleration * distance + 0.5 * speed * speed))
+    top = min(peak, rate)
+    first = abs(top - speed) / acceleration
+    braking = top / acceleration
+    cruise = distance - 0.5 * (speed + top) * first - 0.5 * top * braking
+    plan: list[tuple[float, float]] = []
+    if first > 0.0:
+        plan.append((math.copysign(acceleration, side * (top - speed)), first))
+    if top < peak and cruise > 0.0:
+        plan.append((0.0, cruise / top))
+    plan.append((-side * acceleration, braking))
+    return plan
+
+
+def move_time(distance: float, rate: float, acceleration: float = 0.0) -> float:
+    """
+    Return how long x_1d takes to move ``distance`` from rest to rest (D24).
+
+    At the rate limit R alone (``acceleration`` 0: the ramp of (4.35), its exponential end
+    aside) |distance| / R; with the acceleration limit A, |distance| / R + R / A if it reaches
+    R (|distance| >= R^2 / A), else 2 sqrt(|distance| / A).
+    """
+    length = abs(distance)
+    if acceleration <= 0.0:
+        return length / rate
+    if length >= rate * rate / acceleration:
+        return length / rate + rate / acceleration
+    return 2.0 * math.sqrt(length / acceleration)
 
 
 TAYLOR_ORDER = 12  # with ||A h|| <= 1/2 after scaling: truncation error < 0.5^13 / 13! = 2e-14

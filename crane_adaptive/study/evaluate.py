@@ -105,7 +105,7 @@ class RunTask:
     parameters: Mapping[str, Any]  # the whole configuration, dotted names
     controller_kind: str
     duration: float
-    rate: float
+    rate: float | None  # None: the crane's simulation.rate
     tolerance: tuple = IDENTIFICATION_TOLERANCE
 
 
@@ -301,7 +301,7 @@ class Evaluation:
 
     seed: int
     duration: float
-    rate: float
+    rate: float | None  # None: each crane's simulation.rate
     family: CraneFamily
     accepted: list
     rejected: list
@@ -341,7 +341,7 @@ def write_json(path: Path, document) -> None:
 
 
 def evaluate(family: CraneFamily, base: CraneConfig, settings: Sequence[Setting], seed: int,
-             count: int, duration: float, rate: float, runner: Runner | None = None,
+             count: int, duration: float, rate: float | None, runner: Runner | None = None,
              progress: Callable[[int, int], object] | None = None,
              oracle_cache: dict | None = None,
              tolerance: Sequence[float] = IDENTIFICATION_TOLERANCE) -> Evaluation:
@@ -350,7 +350,8 @@ def evaluate(family: CraneFamily, base: CraneConfig, settings: Sequence[Setting]
 
     Beside every run are the oracle (the true theta) and the frozen law (theta_hat(t0), no
     adaptation) on the same crane: the hold error is compared with the oracle's, the swing
-    with the frozen law's (:func:`swing_flag`). ``oracle_cache`` (a dict kept by the caller,
+    with the frozen law's (:func:`swing_flag`); ``rate`` None runs each crane at its own
+    simulation.rate (a family that draws the sampling). ``oracle_cache`` (a dict kept by the caller,
     e.g. across tuning trials) holds the baselines' results by configuration, the
     estimator-only parameters aside.
     """
@@ -416,6 +417,11 @@ def summarize_cranes(cranes: Sequence[Mapping[str, Any]]) -> dict:
             'failures': len(failed),
             'failure_reasons': [f'crane {row["index"]}: {row["failure"]}' for row in failed],
             'swing_flags': [row['index'] for row in cranes if row['swing_flag']]}
+
+
+def describe_rate(rate: float | None) -> str:
+    """Say at what rate the runs went: 'R Hz', or each crane's own."""
+    return "each crane's simulation.rate" if rate is None else f'{rate:g} Hz'
 
 
 def format_seconds(value: float) -> str:
@@ -503,7 +509,7 @@ def plot_cdf(evaluation: Evaluation, path) -> None:
     axes.set_xlabel('identification time [s] (theta_hat within 2 % / 5 % to the end)')
     axes.set_ylabel('fraction of cranes')
     axes.set_title(f'{len(evaluation.accepted)} cranes, family seed {evaluation.seed}, '
-                   f'{evaluation.duration:g} s at {evaluation.rate:g} Hz')
+                   f'{evaluation.duration:g} s at {describe_rate(evaluation.rate)}')
     axes.grid(True, alpha=0.3)
     axes.legend(loc='lower right')
     figure.tight_layout()

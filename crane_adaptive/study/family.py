@@ -30,6 +30,14 @@ A drawn crane that violates the paper's assumptions is *rejected* with the reaso
 The ranges come from :data:`DEFAULT_FAMILY` or a YAML file with a top-level ``family`` block
 (``config/family.yaml``, :func:`load_family`), each entry ``[low, high]`` (uniform, or
 log-uniform for the entries marked so).
+
+``model: industrial`` in the block (``config/industrial_family.yaml``) draws instead the
+industrial cranes of :data:`INDUSTRIAL_PARAMETERS` (issue 29): every quantity of a real crane
+at once, from one scrambled Halton point per crane (:func:`draw_industrial`), on the
+structured plant (``config.plant``): hook and rigging, a heavy rope of
+:data:`INDUSTRIAL_CABLE_LINKS` links sized for the load (:func:`rope_mass_per_metre`), a
+lagging, rate- and force-limited drive, friction with stick-slip, gusts, the sampling and the
+loop delay, and moves planned within the drive's speed and acceleration.
 """
 
 from dataclasses import dataclass, field
@@ -39,7 +47,7 @@ from typing import Any, Mapping
 import numpy as np
 
 from ..core.config import ConfigError, CraneConfig
-from ..core.reference import ReferenceModel, SetpointGenerator
+from ..core.reference import move_time, ReferenceModel, SetpointGenerator
 from ..core.transforms import state_to_xi, xi_to_state
 
 
@@ -85,6 +93,76 @@ FAMILY_PARAMETERS = (
                     'the rated load is m times this', 'crane.payload_mass'),
 )
 FAMILY_NAMES = tuple(parameter.name for parameter in FAMILY_PARAMETERS)
+
+# The industrial family (model: industrial): one dimension of the Halton point per entry, in
+# this order (initial_estimate_error takes two). ``target`` is informative here: the drawn
+# values are turned into parameters by draw_industrial, which also derives the rest.
+INDUSTRIAL_PARAMETERS = (
+    FamilyParameter('suspended_load', 'plant.hook_mass + crane.payload_mass',
+                    (5000.0, 80000.0), True, True, 'hook and payload [kg]'),
+    FamilyParameter('hook_fraction', 'plant.hook_mass', (0.1, 0.4), False, True,
+                    'hook mass / payload mass'),
+    FamilyParameter('trolley_mass', 'crane.trolley_mass', (5000.0, 30000.0), True, True,
+                    'M [kg], rank-correlated with the rated load (TROLLEY_LOAD_CORRELATION)'),
+    FamilyParameter('rigging_length', 'plant.rigging_length', (0.5, 3.0), False, True,
+                    'rigging from hook to payload [m]'),
+    FamilyParameter('rope_length', 'plant.cable_length', (3.0, 30.0), True, True,
+                    'rope from trolley to hook [m]; crane.cable_length = rope + rigging'),
+    FamilyParameter('rated_load_factor', 'adaptation.rated_load', (1.0, 1.5), False, True,
+                    'the rated load is the payload times this'),
+    FamilyParameter('rope_falls', 'plant.cable_mass', (2.0, 8.0), False, True,
+                    'falls of the reeving, an even number'),
+    FamilyParameter('rope_safety_factor', 'plant.cable_mass', (3.55, 7.1), False, True,
+                    'Z_p of ISO 4308-1 (mechanism groups M3 to M7): the rope breaks at Z_p '
+                    'times its tension under the rated load and the hook'),
+    FamilyParameter('drive_time_constant', 'plant.drive_time_constant', (0.05, 0.3), False,
+                    True, "the drive's first-order lag [s]"),
+    FamilyParameter('drive_ramp_time', 'plant.drive_rate_limit', (0.1, 0.5), False, True,
+                    "the drive's rate limit is its force limit over this [s]"),
+    FamilyParameter('drive_force_fraction', 'faults.actuator_limit', (0.1, 0.3), False, True,
+                    "the drive's force limit (and safety.max_effort) over g times the moving "
+                    'mass (trolley, rope, hook, payload)'),
+    FamilyParameter('sample_period', 'simulation.rate', (0.01, 0.1), True, True,
+                    'the loop period [s], rounded to a whole ms; simulation.rate is its '
+                    'inverse'),
+    FamilyParameter('loop_delay', 'faults.input_delay', (0.0, 0.15), False, False,
+                    'dead time [s], rounded to a whole number of periods within the range'),
+    FamilyParameter('coulomb_friction', 'plant.coulomb_friction', (0.005, 0.03), True, True,
+                    "Coulomb friction over the moving mass's weight"),
+    FamilyParameter('static_to_coulomb', 'plant.static_friction', (1.0, 1.5), False, True,
+                    'static / Coulomb friction, the static kept within coulomb_friction'),
+    FamilyParameter('wind_mean', 'plant.wind_mean', (-0.01, 0.01), False, False,
+                    'mean wind force over the weight of hook and payload'),
+    FamilyParameter('wind_gust_std', 'plant.wind_gust_std', (0.0, 0.01), False, False,
+                    'std of the gusts over the weight of hook and payload'),
+    FamilyParameter('wind_gust_time_constant', 'plant.wind_gust_time_constant', (1.0, 5.0),
+                    False, True, 'correlation time of the gusts [s]'),
+    FamilyParameter('trolley_speed', 'reference.rate_limit', (0.5, 3.5), False, True,
+                    'top speed of the moves [m/s]'),
+    FamilyParameter('acceleration_fraction', 'reference.acceleration_limit', (0.3, 0.7),
+                    False, True, "the moves' acceleration over what the drive's force leaves "
+                    'beyond the static friction, (F_max - F_s) / moving mass'),
+    FamilyParameter('move_length', 'reference.amplitude', (10.0, 30.0), False, True,
+                    'length of the moves [m] (the square wave of amplitude half of it)'),
+    FamilyParameter('hold_time', 'reference.period', (15.0, 40.0), False, True,
+                    'hold after each move [s]; the period is twice the move and the hold'),
+    FamilyParameter('initial_estimate_error', '', (-0.5, 0.5), False, False,
+                    'theta_hat(t0) = theta (1 + e), e drawn for M and m independently'),
+    FamilyParameter('datasheet_error', 'adaptation.datasheet_trolley_mass', (-0.05, 0.05),
+                    False, False, "the data sheet's trolley mass is M (1 + e)"),
+)
+INDUSTRIAL_NAMES = tuple(parameter.name for parameter in INDUSTRIAL_PARAMETERS)
+MODELS = {'paper': FAMILY_PARAMETERS, 'industrial': INDUSTRIAL_PARAMETERS}
+INDUSTRIAL_CABLE_LINKS = 19  # HoistingToolbox's heavy rope
+# Steel wire rope 6x36 class with a steel core (IWRC), EN 12385-4 / ISO 2408 factors:
+# the nominal length mass is W d^2 (W = 0.409 kg per 100 m and mm^2 of the nominal diameter d)
+# and the minimum breaking force F_min = K d^2 R_r (K = 0.356, R_r the wire grade).
+ROPE_MASS_FACTOR = 0.00409  # W [kg / (m mm^2)]
+ROPE_BREAKING_FACTOR = 0.356  # K
+ROPE_GRADE = 1960.0  # R_r [N / mm^2]
+# the Gaussian-copula correlation of the trolley mass with the rated load (a crane built for a
+# heavier load has a heavier trolley): the marginals stay the ranges' log-uniform ones
+TROLLEY_LOAD_CORRELATION = 0.6
 ASSUMPTION2_LIMIT = 0.05  # "<< 1": the paper's own crane stays near 1e-3
 MIN_HOLD = 10.0  # s of square-wave hold after the ramp, to measure the settled hold error
 REJECTION_DRAWS = 20  # at most this many draws per crane asked for
@@ -92,19 +170,27 @@ REJECTION_DRAWS = 20  # at most this many draws per crane asked for
 
 @dataclass(frozen=True)
 class CraneFamily:
-    """The ranges of the drawn quantities (name -> (low, high)) and the rejection limits."""
+    """
+    The ranges of the drawn quantities (name -> (low, high)) and the rejection limits.
 
-    ranges: Mapping[str, tuple] = field(default_factory=lambda: {
-        parameter.name: parameter.default for parameter in FAMILY_PARAMETERS})
+    ``model`` says which quantities (:data:`MODELS`): 'paper' (:data:`FAMILY_PARAMETERS`,
+    drawn independently) or 'industrial' (:data:`INDUSTRIAL_PARAMETERS`, drawn together).
+    """
+
+    ranges: Mapping[str, tuple] = field(default_factory=dict)  # missing: the defaults
     assumption2_limit: float = ASSUMPTION2_LIMIT
     min_hold: float = MIN_HOLD
+    model: str = 'paper'
 
     def __post_init__(self):
-        known = {parameter.name: parameter for parameter in FAMILY_PARAMETERS}
+        if self.model not in MODELS:
+            raise ConfigError(f'family.model = {self.model!r} is not allowed: use one of '
+                              f'{list(MODELS)}')
+        known = {parameter.name: parameter for parameter in MODELS[self.model]}
         unknown = set(self.ranges) - set(known)
         if unknown:
-            raise ConfigError(f'unknown family parameter(s) {sorted(unknown)}; known: '
-                              f'{", ".join(FAMILY_NAMES)}')
+            raise ConfigError(f'unknown family parameter(s) {sorted(unknown)} of model '
+                              f'{self.model}; known: {", ".join(known)}')
         ranges = {}
         for name, parameter in known.items():
             value = self.ranges.get(name, parameter.default)
@@ -125,9 +211,21 @@ class CraneFamily:
         if not (self.min_hold >= 0.0 and math.isfinite(self.min_hold)):
             raise ConfigError(f'family.min_hold = {self.min_hold!r} must be >= 0 and finite')
 
+    @property
+    def draws_rate(self) -> bool:
+        """Tell whether each crane has its own simulation.rate (the industrial family's)."""
+        return self.model == 'industrial'
+
+    @property
+    def parameters(self) -> tuple:
+        """Return the drawn quantities of the model (:data:`MODELS`)."""
+        return MODELS[self.model]
+
     def to_mapping(self) -> dict:
         """Return the family block: every range as [low, high] and the limits."""
-        return {**{name: list(self.ranges[name]) for name in FAMILY_NAMES},
+        model = {} if self.model == 'paper' else {'model': self.model}
+        return {**model, **{parameter.name: list(self.ranges[parameter.name])
+                            for parameter in self.parameters},
                 'assumption2_limit': self.assumption2_limit, 'min_hold': self.min_hold}
 
 
@@ -147,13 +245,14 @@ def load_family(path=None) -> CraneFamily:
     if not isinstance(block, Mapping):
         raise ConfigError(f'the family block must be a mapping, got {type(block).__name__}')
     values = dict(block)
+    model = values.pop('model', 'paper')
     limits = {}
     for name, default in (('assumption2_limit', ASSUMPTION2_LIMIT), ('min_hold', MIN_HOLD)):
         limit = values.pop(name, default)
         if isinstance(limit, bool) or not isinstance(limit, (int, float)):
             raise ConfigError(f'family.{name} must be a number, got {limit!r}')
         limits[name] = float(limit)
-    return CraneFamily(ranges=values, **limits)
+    return CraneFamily(ranges=values, model=model, **limits)
 
 
 @dataclass(frozen=True)
@@ -177,6 +276,8 @@ class FamilyMember:
 
 def draw_changes(family: CraneFamily, seed: int, index: int) -> dict:
     """Draw crane ``index`` of family seed ``seed``: dotted parameter names -> values."""
+    if family.model == 'industrial':
+        return draw_industrial(family, seed, index)
     generator = np.random.default_rng([int(seed), int(index)])
     drawn = {}
     for parameter in FAMILY_PARAMETERS:
@@ -199,6 +300,128 @@ def draw_changes(family: CraneFamily, seed: int, index: int) -> dict:
         changes['crane.trolley_mass'] * (1.0 + mass_error),
         changes['crane.payload_mass'] * (1.0 + payload_error)]
     return changes
+
+
+def rope_mass_per_metre(tension: float, falls: int, safety_factor: float) -> float:
+    """
+    Return the hoist rope's mass per metre of hoisting height [kg/m] (the ``falls`` together).
+
+    Each fall carries ``tension`` / ``falls`` [N]; the rope is the thinnest 6x36 IWRC rope that
+    breaks at ``safety_factor`` times that, d^2 = Z_p S / (K R_r) [mm^2], whose own mass is
+    W d^2 per metre (ROPE_MASS_FACTOR, ROPE_BREAKING_FACTOR, ROPE_GRADE; D24).
+    """
+    area = safety_factor * (tension / falls) / (ROPE_BREAKING_FACTOR * ROPE_GRADE)
+    return ROPE_MASS_FACTOR * area * falls
+
+
+def even_falls(bounds: tuple, unit: float) -> int:
+    """Return the even number of falls within ``bounds`` that ``unit`` in [0, 1) picks."""
+    evens = list(range(2 * math.ceil(bounds[0] / 2.0), int(bounds[1]) + 1, 2))
+    if not evens:
+        raise ConfigError(f'family.rope_falls = {list(bounds)} holds no even number')
+    return evens[min(len(evens) - 1, int(unit * len(evens)))]
+
+
+def _from_unit(parameter: FamilyParameter, low: float, high: float, unit: float) -> float:
+    """Map ``unit`` in [0, 1) to the range: uniformly, or log-uniformly."""
+    if parameter.log:
+        return math.exp(math.log(low) + unit * (math.log(high) - math.log(low)))
+    return low + unit * (high - low)
+
+
+def industrial_point(seed: int, index: int) -> np.ndarray:
+    """Return point ``index`` of family seed ``seed``'s scrambled Halton sequence in [0, 1)^d."""
+    from scipy.stats import qmc
+
+    sampler = qmc.Halton(len(INDUSTRIAL_PARAMETERS) + 1, scramble=True,
+                         rng=np.random.default_rng([int(seed), 29]))
+    if index:
+        sampler.fast_forward(int(index))
+    return sampler.random(1)[0]
+
+
+def draw_industrial(family: CraneFamily, seed: int, index: int) -> dict:
+    """
+    Draw industrial crane ``index`` of seed ``seed`` (D24): dotted parameter names -> values.
+
+    All quantities from one point of a scrambled Halton sequence (so the family covers their
+    joint range evenly), each mapped to its range; the rest follows from them: the payload
+    and the hook from the suspended load and the hook fraction; the trolley mass correlated
+    with the rated load through a Gaussian copula; the rope's mass from its diameter, sized
+    for the rated load and the hook with the safety factor, and the reeving; the drive's
+    force limit from the moving mass, its rate limit from the ramp time; the friction from the
+    weight; the moves within the drive's speed and acceleration, the period from the move's
+    time and the hold. The wind's seed comes from numpy.random.default_rng([seed, index]).
+    """
+    from scipy.special import ndtr, ndtri
+
+    ranges = family.ranges
+    point = iter(industrial_point(seed, index))
+    drawn: dict[str, Any] = {}
+    units: dict[str, list] = {}
+    for parameter in INDUSTRIAL_PARAMETERS:
+        count = 2 if parameter.name == 'initial_estimate_error' else 1
+        unit = [float(next(point)) for _ in range(count)]
+        if parameter.name == 'trolley_mass':  # the copula: correlated with the load's unit
+            rho = TROLLEY_LOAD_CORRELATION
+            unit = [float(ndtr(rho * ndtri(units['suspended_load'][0])
+                               + math.sqrt(1.0 - rho * rho) * ndtri(unit[0])))]
+        low, high = ranges[parameter.name]
+        values = [_from_unit(parameter, low, high, value) for value in unit]
+        drawn[parameter.name] = values if count == 2 else values[0]
+        units[parameter.name] = unit
+    gravity = 9.81
+    payload = drawn['suspended_load'] / (1.0 + drawn['hook_fraction'])
+    hook = drawn['suspended_load'] - payload
+    rated = payload * drawn['rated_load_factor']
+    falls = even_falls(ranges['rope_falls'], units['rope_falls'][0])
+    per_metre = rope_mass_per_metre((rated + hook) * gravity, falls,
+                                    drawn['rope_safety_factor'])
+    rope = drawn['rope_length']
+    cable_mass = per_metre * rope
+    trolley = drawn['trolley_mass']
+    moving = trolley + cable_mass + drawn['suspended_load']
+    force = drawn['drive_force_fraction'] * gravity * moving
+    period = round(drawn['sample_period'], 3)  # a whole ms, within the range
+    period = min(max(period, ranges['sample_period'][0]), ranges['sample_period'][1])
+    delay_high = ranges['loop_delay'][1]
+    periods = math.floor(drawn['loop_delay'] / period + 0.5)
+    while periods > 0 and periods * period > delay_high + 1e-12:
+        periods -= 1
+    coulomb = drawn['coulomb_friction']
+    static = min(coulomb * drawn['static_to_coulomb'], ranges['coulomb_friction'][1])
+    weight = moving * gravity
+    hanging = drawn['suspended_load'] * gravity
+    speed = drawn['trolley_speed']
+    acceleration = drawn['acceleration_fraction'] * (force - static * weight) / moving
+    move = drawn['move_length']
+    mass_error, payload_error = drawn['initial_estimate_error']
+    wind_seed = int(np.random.default_rng([int(seed), int(index)]).integers(2 ** 31))
+    return {
+        'crane.trolley_mass': trolley, 'crane.payload_mass': payload,
+        'crane.cable_length': rope + drawn['rigging_length'],
+        'plant.cable_length': rope, 'plant.cable_mass': cable_mass,
+        'plant.cable_links': float(INDUSTRIAL_CABLE_LINKS), 'plant.hook_mass': hook,
+        'plant.rigging_length': drawn['rigging_length'],
+        'plant.drive_time_constant': drawn['drive_time_constant'],
+        'plant.drive_rate_limit': force / drawn['drive_ramp_time'],
+        'faults.actuator_limit': force, 'safety.max_effort': force,
+        'simulation.rate': 1.0 / period, 'faults.input_delay': periods * period,
+        'plant.coulomb_friction': coulomb * weight, 'plant.static_friction': static * weight,
+        'plant.wind_mean': drawn['wind_mean'] * hanging,
+        'plant.wind_gust_std': drawn['wind_gust_std'] * hanging,
+        'plant.wind_gust_time_constant': drawn['wind_gust_time_constant'],
+        'plant.wind_seed': float(wind_seed),
+        'disturbance.amplitude': 0.0, 'disturbance.offset': 0.0,
+        'reference.rate_limit': speed, 'reference.acceleration_limit': acceleration,
+        'reference.amplitude': 0.5 * move,
+        'reference.period': 2.0 * (move_time(move, speed, acceleration)
+                                   + drawn['hold_time']),
+        'controller.initial_estimate': [trolley * (1.0 + mass_error),
+                                        payload * (1.0 + payload_error)],
+        'adaptation.datasheet_trolley_mass': trolley * (1.0 + drawn['datasheet_error']),
+        'adaptation.rated_load': rated,
+    }
 
 
 def reference_model_extremes(config: CraneConfig, periods: float = 2.0) -> tuple:
@@ -242,7 +465,9 @@ def assumption_violations(config: CraneConfig, assumption2_limit: float = ASSUMP
     reasons = []
     reference = config.reference
     if reference.profile == 'square_wave':
-        hold = 0.5 * reference.period - 2.0 * abs(reference.amplitude) / reference.rate_limit
+        hold = 0.5 * reference.period - move_time(2.0 * abs(reference.amplitude),
+                                                  reference.rate_limit,
+                                                  reference.acceleration_limit)
         if hold < min_hold:
             reasons.append(f'the square wave holds {hold:.1f} s after its ramp, less than '
                            f'family.min_hold = {min_hold:g} s')
@@ -314,10 +539,10 @@ def generate_family(family: CraneFamily, base: CraneConfig, seed: int, count: in
     return accepted, rejected
 
 
-def family_documentation() -> str:
+def family_documentation(model: str = 'paper') -> str:
     """Return a Markdown table of the family parameters and their default ranges."""
     rows = ['| parameter | sets | default range | meaning |', '|---|---|---|---|']
-    for parameter in FAMILY_PARAMETERS:
+    for parameter in MODELS[model]:
         low, high = parameter.default
         target = f'`{parameter.target}`' if parameter.target else \
             '`controller.initial_estimate`'
