@@ -11,9 +11,10 @@ from pathlib import Path
 from crane_adaptive.cli import main
 from crane_adaptive.core.config import ConfigError, CraneConfig, load_config
 from crane_adaptive.core.reference import move_time
-from crane_adaptive.study.margins import AXES
 from crane_adaptive.study.family import (
-    CraneFamily, draw_changes, family_documentation, generate_family, load_family, ROPE_BREAKING_FACTOR, ROPE_GRADE, ROPE_MASS_FACTOR, rope_mass_per_metre)
+    CraneFamily, draw_changes, family_documentation, generate_family, load_family,
+    ROPE_BREAKING_FACTOR, ROPE_GRADE, ROPE_MASS_FACTOR, rope_mass_per_metre)
+from crane_adaptive.study.margins import AXES
 import numpy as np
 import pytest
 

@@ -351,8 +351,8 @@ def evaluate(family: CraneFamily, base: CraneConfig, settings: Sequence[Setting]
     Beside every run are the oracle (the true theta) and the frozen law (theta_hat(t0), no
     adaptation) on the same crane: the hold error is compared with the oracle's, the swing
     with the frozen law's (:func:`swing_flag`); ``rate`` None runs each crane at its own
-    simulation.rate (a family that draws the sampling). ``oracle_cache`` (a dict kept by the caller,
-    e.g. across tuning trials) holds the baselines' results by configuration, the
+    simulation.rate (a family that draws the sampling). ``oracle_cache`` (a dict kept by the
+    caller, e.g. across tuning trials) holds the baselines' results by configuration, the
     estimator-only parameters aside.
     """
     started = time.perf_counter()
