@@ -24,6 +24,9 @@
       period: 40.0
       gain: 100.0
       rate_limit: 2.0
+      # the largest |d2x1d/dt2| [m/s^2]: x_1d moves to r in the least time within it and
+      # rate_limit (docs/derivation.md, D24); 0: off, the paper's (4.35)
+      acceleration_limit: 0.0
     controller:
       # (4.36); averaging_offset (F0) and initial_time (t0) are not given in the paper.
       gains: [-16.0, -32.0, -24.0, -8.0]
