@@ -27,6 +27,9 @@
       # the largest |d2x1d/dt2| [m/s^2]: x_1d moves to r in the least time within it and
       # rate_limit (docs/derivation.md, D24); 0: off, the paper's (4.35)
       acceleration_limit: 0.0
+      # the largest |d3x1d/dt3| [m/s^3], with acceleration_limit: x_1d is that move averaged
+      # over 2 acceleration_limit / jerk_limit s (D24); 0: off
+      jerk_limit: 0.0
     controller:
       # (4.36); averaging_offset (F0) and initial_time (t0) are not given in the paper.
       gains: [-16.0, -32.0, -24.0, -8.0]

@@ -2,7 +2,7 @@
 
 import math
 
-from crane_adaptive.core.config import closed_loop_matrix, ReferenceParameters
+from crane_adaptive.core.config import closed_loop_matrix, ConfigError, ReferenceParameters
 from crane_adaptive.core.reference import (
     augmented_exponential, move_time, ReferenceModel, SetpointGenerator, time_optimal_plan)
 import numpy as np
@@ -179,3 +179,52 @@ def test_the_plan_is_the_bang_bang_one():
         assert abs(velocity) <= 2.0 + 1e-12
     assert (position, velocity) == (pytest.approx(5.0, abs=1e-12), pytest.approx(0.0, abs=1e-12))
     assert time_optimal_plan(0.0, 0.0, 2.0, 0.5) == []
+
+
+@pytest.mark.parametrize('seed', [0, 1, 2])
+def test_the_jerk_limit_is_never_exceeded_and_the_set_point_is_reached(seed):
+    """x_1d averaged over 2 A / J: speed, acceleration and jerk within R, A, J (D24)."""
+    draw = np.random.default_rng(100 + seed)
+    rate, acceleration = draw.uniform(0.3, 3.0), draw.uniform(0.1, 2.0)
+    jerk, dt = draw.uniform(0.1, 4.0), draw.uniform(0.005, 0.05)
+    period = draw.uniform(6.0, 40.0)
+    where = (f'seed {100 + seed}: R {rate:.3f}, A {acceleration:.3f}, J {jerk:.3f}, '
+             f'dt {dt:.4f}, P {period:.2f}')
+    parameters = _limited(8.0, period, rate, acceleration, jerk_limit=jerk)
+    generator = SetpointGenerator(parameters, initial_value=1.0)
+    values = np.array([generator.value] + [generator.advance(dt)
+                                           for _ in range(int(3.0 * period / dt))])
+    scale = 1e-12 * np.abs(values).max()  # the rounding of the values, amplified below
+    assert np.abs(np.diff(values)).max() <= rate * dt * (1 + 1e-9) + 2 * scale, where
+    assert np.abs(np.diff(values, 2)).max() <= acceleration * dt ** 2 * (1 + 1e-9) + 4 * scale
+    assert np.abs(np.diff(values, 3)).max() <= jerk * dt ** 3 * (1 + 1e-6) + 8 * scale, where
+    # arrives on a constant set-point, exactly and at rest, a window after the planned move
+    constant = _limited(rate=rate, acceleration=acceleration, profile='constant',
+                        setpoint=-5.0, jerk_limit=jerk)
+    arrival = move_time(6.0, rate, acceleration, jerk)
+    assert arrival == pytest.approx(move_time(6.0, rate, acceleration)
+                                    + 2.0 * acceleration / jerk)
+    target = SetpointGenerator(constant, initial_value=1.0)
+    for _ in range(math.ceil(arrival / dt) + 1):
+        target.advance(dt)
+    assert (target.value, target.velocity) == (-5.0, 0.0), where
+    early = SetpointGenerator(constant, initial_value=1.0)
+    for _ in range(math.floor(arrival / dt) - 2):
+        early.advance(dt)
+    assert early.value > -5.0 + 1e-9, where  # not before its time
+    with pytest.raises(ConfigError, match='jerk_limit'):
+        ReferenceParameters(jerk_limit=1.0)  # smooths an acceleration limit: none given
+
+
+def test_the_jerk_limited_move_is_the_same_at_any_sampling():
+    parameters = _limited(10.0, 60.0, 2.0, 0.5, jerk_limit=0.8)
+    coarse, fine = SetpointGenerator(parameters), SetpointGenerator(parameters)
+    difference = 0.0
+    for _ in range(1200):  # 60 s
+        coarse.advance(0.05)
+        for _ in range(50):
+            fine.advance(0.001)
+        difference = max(difference, abs(coarse.value - fine.value),
+                         abs(coarse.velocity - fine.velocity))
+    assert difference < 1e-9
+    assert coarse.value == -10.0 and coarse.velocity == 0.0  # 30 + 14 + 1.25 s: arrived

@@ -170,6 +170,16 @@ class ReferenceParameters(_Section):
                                        doc='max |d2x1d/dt2| [m/s^2]: x_1d moves to r in the '
                                            'least time within it and rate_limit, gain unused '
                                            '(D24); 0: off, (4.35)')
+    jerk_limit: float = _param(0.0, NON_NEGATIVE,
+                               doc='max |d3x1d/dt3| [m/s^3], with acceleration_limit: x_1d is '
+                                   'its motion averaged over 2 acceleration_limit / jerk_limit '
+                                   's (D24); 0: off')
+
+    def _check_relations(self):
+        if self.jerk_limit > 0.0 and not self.acceleration_limit > 0.0:
+            raise ConfigError(f'reference.jerk_limit = {self.jerk_limit!r} needs '
+                              f'reference.acceleration_limit > 0 (the jerk limit smooths the '
+                              f'acceleration-limited move)')
 
 
 RESET_SOURCES = ('theta_hat', 'initial_estimate')

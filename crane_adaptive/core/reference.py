@@ -33,6 +33,11 @@ class SetpointGenerator:
     is the same plan whenever it is made again along it, so following it over each period is
     the exact solution of the feedback law. G is not used (its linear band, R/G wide, is
     where the braking curve is below G |r - x_1d|, within 2 A / G^2 of r: 0.2 mm at A = 1).
+    With ``jerk_limit`` J > 0 as well, x_1d is that motion averaged over the last
+    tau = 2 A / J s (a moving average, integrated exactly over the pieces of constant u):
+    its speed and acceleration are averages of the planned ones, so within R and A, and its
+    jerk is (u(t) - u(t - tau)) / tau, within 2 A / tau = J; it arrives tau later. The
+    planned motion starts with a window at rest at ``initial_value``.
     """
 
     def __init__(self, parameters: ReferenceParameters, initial_time: float = 0.0,
@@ -45,6 +50,17 @@ class SetpointGenerator:
         self.acceleration_limit: float = parameters.acceleration_limit
         # x_1d' with the acceleration limit (without it x_1d' is not kept)
         self.velocity: float = initial_velocity if self.acceleration_limit > 0.0 else 0.0
+        jerk: float = parameters.jerk_limit if self.acceleration_limit > 0.0 else 0.0
+        self.window: float = 2.0 * self.acceleration_limit / jerk if jerk > 0.0 else 0.0
+        # the planned (acceleration-limited) motion; x_1d itself without the jerk limit
+        self.planned: float = initial_value
+        self.planned_velocity: float = self.velocity
+        # its pieces over the last window: (start time, x, x', u, duration)
+        self.pieces: list[tuple[float, float, float, float, float]] = []
+        if self.window > 0.0:
+            self.velocity = 0.0  # the average over a window at rest
+            self.pieces.append((initial_time - self.window, initial_value, 0.0, 0.0,
+                                self.window))
 
     def target(self, t: float) -> float:
         """r(t): the square wave of (4.35), or the constant set-point."""
@@ -83,25 +99,63 @@ class SetpointGenerator:
     def _advance_limited(self, dt: float) -> float:
         """Follow the time-optimal plan to r over [t, t + dt] (D24); return x_1d(t + dt)."""
         target = self.target(self.time + 0.5 * dt)
-        value, velocity = self.value, self.velocity
+        value, velocity = self.planned, self.planned_velocity
         plan = time_optimal_plan(target - value, velocity, self.parameters.rate_limit,
                                  self.acceleration_limit)
         remaining = dt
         arrived = True  # the plan ends within the period (or is empty: at rest on r)
-        for acceleration, duration in plan:
-            if duration >= remaining:
-                value += (velocity + 0.5 * acceleration * remaining) * remaining
-                velocity += acceleration * remaining
-                arrived = duration == remaining and (acceleration, duration) == plan[-1]
+        for index, (acceleration, duration) in enumerate(plan):
+            step = min(duration, remaining)
+            self._record(self.time + dt - remaining, value, velocity, acceleration, step)
+            value += (velocity + 0.5 * acceleration * step) * step
+            velocity += acceleration * step
+            remaining -= step
+            if duration > step or (remaining == 0.0 and index < len(plan) - 1):
+                arrived = False
                 break
-            value += (velocity + 0.5 * acceleration * duration) * duration
-            velocity += acceleration * duration
-            remaining -= duration
         if arrived:  # at rest on r: exactly, not up to the rounding of the plan
             value, velocity = target, 0.0
-        self.value, self.velocity = value, velocity
+            if remaining > 0.0:
+                self._record(self.time + dt - remaining, value, 0.0, 0.0, remaining)
+        self.planned, self.planned_velocity = value, velocity
         self.time += dt
+        if self.window > 0.0:
+            self.value, self.velocity = self._average()
+        else:
+            self.value, self.velocity = value, velocity
         return self.value
+
+    def _record(self, start: float, value: float, velocity: float, acceleration: float,
+                duration: float) -> None:
+        """Keep a piece of the planned motion (with the jerk limit), merged with a like one."""
+        if self.window <= 0.0 or duration <= 0.0:
+            return
+        if self.pieces:  # the same u from the same speed on: one piece
+            first, x, v, u, length = self.pieces[-1]
+            if u == acceleration and abs(v + u * length - velocity) <= 1e-9 * (1.0 + abs(v)):
+                self.pieces[-1] = (first, x, v, u, length + duration)
+                return
+        self.pieces.append((start, value, velocity, acceleration, duration))
+
+    def _average(self) -> tuple[float, float]:
+        """Return the planned motion's mean over [t - tau, t] and its rate, the mean speed."""
+        begin = self.time - self.window
+        while len(self.pieces) > 1 and self.pieces[0][0] + self.pieces[0][4] <= begin:
+            self.pieces.pop(0)
+        start, x, v, u, _ = self.pieces[0]
+        if len(self.pieces) == 1 and u == 0.0 and v == 0.0:
+            return x, 0.0  # at rest over the whole window: exactly there
+        total = 0.0
+        for start, x, v, u, length in self.pieces:
+            low = max(0.0, begin - start)
+            high = min(length, self.time - start)
+            if high > low:
+                total += x * (high - low) + 0.5 * v * (high * high - low * low) + \
+                    u * (high * high * high - low * low * low) / 6.0
+        start, x, v, u, _ = self.pieces[0]
+        since = max(0.0, begin - start)
+        then = x + (v + 0.5 * u * since) * since
+        return total / self.window, (self.planned - then) / self.window
 
 
 def time_optimal_plan(error: float, velocity: float, rate: float,
@@ -134,20 +188,23 @@ def time_optimal_plan(error: float, velocity: float, rate: float,
     return plan
 
 
-def move_time(distance: float, rate: float, acceleration: float = 0.0) -> float:
+def move_time(distance: float, rate: float, acceleration: float = 0.0,
+              jerk: float = 0.0) -> float:
     """
     Return how long x_1d takes to move ``distance`` from rest to rest (D24).
 
     At the rate limit R alone (``acceleration`` 0: the ramp of (4.35), its exponential end
     aside) |distance| / R; with the acceleration limit A, |distance| / R + R / A if it reaches
-    R (|distance| >= R^2 / A), else 2 sqrt(|distance| / A).
+    R (|distance| >= R^2 / A), else 2 sqrt(|distance| / A); with the jerk limit J too, the
+    average's window 2 A / J more.
     """
     length = abs(distance)
     if acceleration <= 0.0:
         return length / rate
+    smoothing = 2.0 * acceleration / jerk if jerk > 0.0 else 0.0
     if length >= rate * rate / acceleration:
-        return length / rate + rate / acceleration
-    return 2.0 * math.sqrt(length / acceleration)
+        return length / rate + rate / acceleration + smoothing
+    return 2.0 * math.sqrt(length / acceleration) + smoothing
 
 
 TAYLOR_ORDER = 12  # with ||A h|| <= 1/2 after scaling: truncation error < 0.5^13 / 13! = 2e-14

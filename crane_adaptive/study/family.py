@@ -467,7 +467,8 @@ def assumption_violations(config: CraneConfig, assumption2_limit: float = ASSUMP
     if reference.profile == 'square_wave':
         hold = 0.5 * reference.period - move_time(2.0 * abs(reference.amplitude),
                                                   reference.rate_limit,
-                                                  reference.acceleration_limit)
+                                                  reference.acceleration_limit,
+                                                  reference.jerk_limit)
         if hold < min_hold:
             reasons.append(f'the square wave holds {hold:.1f} s after its ramp, less than '
                            f'family.min_hold = {min_hold:g} s')
