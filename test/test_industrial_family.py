@@ -184,7 +184,7 @@ def test_evaluate_runs_the_industrial_family_at_each_cranes_rate(tmp_path, capsy
         assert not crane['failed'] or 'diverged' in crane['failure']
 
 
-def test_margins_take_the_industrial_family(tmp_path):
+def test_margins_take_the_industrial_family(tmp_path, capsys):
     data = tmp_path / 'margins.json'
     assert main(['margins', '--family', str(FAMILY_FILE), '--config', 'config/crane.yaml',
                  '--cranes', '1', '--seed', '2', '--duration', '2', '--family-duration', '3',
@@ -199,3 +199,4 @@ def test_margins_take_the_industrial_family(tmp_path):
     assert len(family_crane['cells']) == len(lag.values)
     for cell in family_crane['cells']:  # the drawn crane, its lag replaced by the axis's
         assert cell['outcome'] in ('bounded', 'stopped', 'diverged'), cell
+    assert 'the worst of the 1 family cranes:' in capsys.readouterr().out

@@ -338,6 +338,9 @@ def run_margins(arguments, stream=None, out=None):
                        arguments.duration, arguments.family_duration, arguments.laws, axes,
                        runner, Progress(stream))
     out.write(margins_table(result, result.margins(0)) + '\n')
+    if len(result.cranes) > 1:
+        out.write(f'\nthe worst of the {len(result.cranes) - 1} family cranes:\n'
+                  + margins_table(result, result.family_margins()) + '\n')
     diverged = result.diverged_while_commanding()
     out.write(f'{sum(len(crane["cells"]) for crane in result.cranes)} runs in '
               f'{result.wall_time:.0f} s; {len(diverged)} diverged\n')
