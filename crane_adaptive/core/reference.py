@@ -26,15 +26,41 @@ class SetpointGenerator:
     limit applies, so a set-point far from x_1d(t0) is approached at most at R m/s).
     Integrated exactly over each period with r taken at the middle of the period (so a switch
     that falls on a sample instant is not decided by the rounding of sin at that instant).
+
+    With ``acceleration_limit`` A > 0, x_1d is instead the double integrator x_1d'' = u,
+    |u| <= A, driven to r in the least time with |x_1d'| <= R (docs/derivation.md, D24): the
+    bang-bang control of :func:`time_optimal_plan` from the state (x_1d, ``velocity``), which
+    is the same plan whenever it is made again along it, so following it over each period is
+    the exact solution of the feedback law. G is not used (its linear band, R/G wide, is
+    where the braking curve is below G |r - x_1d|, within 2 A / G^2 of r: 0.2 mm at A = 1).
+    With ``jerk_limit`` J > 0 as well, x_1d is that motion averaged over the last
+    tau = 2 A / J s (a moving average, integrated exactly over the pieces of constant u):
+    its speed and acceleration are averages of the planned ones, so within R and A, and its
+    jerk is (u(t) - u(t - tau)) / tau, within 2 A / tau = J; it arrives tau later. The
+    planned motion starts with a window at rest at ``initial_value``.
     """
 
     def __init__(self, parameters: ReferenceParameters, initial_time: float = 0.0,
-                 initial_value: float = 0.0) -> None:
+                 initial_value: float = 0.0, initial_velocity: float = 0.0) -> None:
         self.parameters = parameters
         self.constant: bool = parameters.profile == 'constant'
         self.setpoint: float = parameters.setpoint
         self.time: float = initial_time
         self.value: float = initial_value
+        self.acceleration_limit: float = parameters.acceleration_limit
+        # x_1d' with the acceleration limit (without it x_1d' is not kept)
+        self.velocity: float = initial_velocity if self.acceleration_limit > 0.0 else 0.0
+        jerk: float = parameters.jerk_limit if self.acceleration_limit > 0.0 else 0.0
+        self.window: float = 2.0 * self.acceleration_limit / jerk if jerk > 0.0 else 0.0
+        # the planned (acceleration-limited) motion; x_1d itself without the jerk limit
+        self.planned: float = initial_value
+        self.planned_velocity: float = self.velocity
+        # its pieces over the last window: (start time, x, x', u, duration)
+        self.pieces: list[tuple[float, float, float, float, float]] = []
+        if self.window > 0.0:
+            self.velocity = 0.0  # the average over a window at rest
+            self.pieces.append((initial_time - self.window, initial_value, 0.0, 0.0,
+                                self.window))
 
     def target(self, t: float) -> float:
         """r(t): the square wave of (4.35), or the constant set-point."""
@@ -53,6 +79,8 @@ class SetpointGenerator:
 
     def advance(self, dt: float) -> float:
         """Integrate x_1d over [t, t + dt]; return x_1d(t + dt)."""
+        if self.acceleration_limit > 0.0:
+            return self._advance_limited(dt)
         gain: float = self.parameters.gain
         rate: float = self.parameters.rate_limit
         target = self.target(self.time + 0.5 * dt)
@@ -67,6 +95,116 @@ class SetpointGenerator:
             self.value = target - error * math.exp(-gain * (dt - ramp_time))
         self.time += dt
         return self.value
+
+    def _advance_limited(self, dt: float) -> float:
+        """Follow the time-optimal plan to r over [t, t + dt] (D24); return x_1d(t + dt)."""
+        target = self.target(self.time + 0.5 * dt)
+        value, velocity = self.planned, self.planned_velocity
+        plan = time_optimal_plan(target - value, velocity, self.parameters.rate_limit,
+                                 self.acceleration_limit)
+        remaining = dt
+        arrived = True  # the plan ends within the period (or is empty: at rest on r)
+        for index, (acceleration, duration) in enumerate(plan):
+            step = min(duration, remaining)
+            self._record(self.time + dt - remaining, value, velocity, acceleration, step)
+            value += (velocity + 0.5 * acceleration * step) * step
+            velocity += acceleration * step
+            remaining -= step
+            if duration > step or (remaining == 0.0 and index < len(plan) - 1):
+                arrived = False
+                break
+        if arrived:  # at rest on r: exactly, not up to the rounding of the plan
+            value, velocity = target, 0.0
+            if remaining > 0.0:
+                self._record(self.time + dt - remaining, value, 0.0, 0.0, remaining)
+        self.planned, self.planned_velocity = value, velocity
+        self.time += dt
+        if self.window > 0.0:
+            self.value, self.velocity = self._average()
+        else:
+            self.value, self.velocity = value, velocity
+        return self.value
+
+    def _record(self, start: float, value: float, velocity: float, acceleration: float,
+                duration: float) -> None:
+        """Keep a piece of the planned motion (with the jerk limit), merged with a like one."""
+        if self.window <= 0.0 or duration <= 0.0:
+            return
+        if self.pieces:  # the same u from the same speed on: one piece
+            first, x, v, u, length = self.pieces[-1]
+            if u == acceleration and abs(v + u * length - velocity) <= 1e-9 * (1.0 + abs(v)):
+                self.pieces[-1] = (first, x, v, u, length + duration)
+                return
+        self.pieces.append((start, value, velocity, acceleration, duration))
+
+    def _average(self) -> tuple[float, float]:
+        """Return the planned motion's mean over [t - tau, t] and its rate, the mean speed."""
+        begin = self.time - self.window
+        while len(self.pieces) > 1 and self.pieces[0][0] + self.pieces[0][4] <= begin:
+            self.pieces.pop(0)
+        start, x, v, u, _ = self.pieces[0]
+        if len(self.pieces) == 1 and u == 0.0 and v == 0.0:
+            return x, 0.0  # at rest over the whole window: exactly there
+        total = 0.0
+        for start, x, v, u, length in self.pieces:
+            low = max(0.0, begin - start)
+            high = min(length, self.time - start)
+            if high > low:
+                total += x * (high - low) + 0.5 * v * (high * high - low * low) + \
+                    u * (high * high * high - low * low * low) / 6.0
+        start, x, v, u, _ = self.pieces[0]
+        since = max(0.0, begin - start)
+        then = x + (v + 0.5 * u * since) * since
+        return total / self.window, (self.planned - then) / self.window
+
+
+def time_optimal_plan(error: float, velocity: float, rate: float,
+                      acceleration: float) -> list[tuple[float, float]]:
+    """
+    Return the fastest way from (0, ``velocity``) to rest at ``error``: [(u, duration), ...].
+
+    The double integrator x'' = u, |u| <= ``acceleration`` A, |x'| <= ``rate`` R (once it is
+    within R) (D24): accelerate towards the side s of the switching function
+    error - v |v| / (2 A), to the peak speed sqrt(A s error + v^2 / 2) or R, cruise at R if
+    reached, brake at A to rest on ``error``. At most three segments; none at rest on it.
+    """
+    switching = error - velocity * abs(velocity) / (2.0 * acceleration)
+    if switching == 0.0 and velocity == 0.0:
+        return []
+    side = 1.0 if switching > 0.0 or (switching == 0.0 and velocity > 0.0) else -1.0
+    speed = side * velocity  # along the side the plan moves to
+    distance = side * error
+    peak = math.sqrt(max(0.0, acceleration * distance + 0.5 * speed * speed))
+    top = min(peak, rate)
+    first = abs(top - speed) / acceleration
+    braking = top / acceleration
+    cruise = distance - 0.5 * (speed + top) * first - 0.5 * top * braking
+    plan: list[tuple[float, float]] = []
+    if first > 0.0:
+        plan.append((math.copysign(acceleration, side * (top - speed)), first))
+    if top < peak and cruise > 0.0:
+        plan.append((0.0, cruise / top))
+    plan.append((-side * acceleration, braking))
+    return plan
+
+
+def move_time(distance: float, rate: float, acceleration: float = 0.0,
+              jerk: float = 0.0) -> float:
+    """
+    Return how long x_1d takes to move ``distance`` from rest to rest (D24).
+
+    At the rate limit R alone (``acceleration`` 0: the ramp of (4.35), its exponential end
+    aside) |distance| / R; with the acceleration limit A, |distance| / R + R / A if it reaches
+    R (|distance| >= R^2 / A), else 2 sqrt(|distance| / A); with the jerk limit J too, the
+    average's window 2 A / J more.
+    """
+    length = abs(distance)
+    if acceleration <= 0.0:
+        return length / rate
+    smoothing = 2.0 * acceleration / jerk if jerk > 0.0 else 0.0
+    if length >= rate * rate / acceleration:
+        return length / rate + rate / acceleration + smoothing
+    return 2.0 * math.sqrt(length / acceleration) + smoothing
 
 
 TAYLOR_ORDER = 12  # with ||A h|| <= 1/2 after scaling: truncation error < 0.5^13 / 13! = 2e-14
