@@ -14,9 +14,13 @@ stamped set-point carries the first. Set DDS to reach the driver's host, e.g.
 
 The nodes load ``config/paper.yaml`` and then ``params_file``, by default ``config/crane.yaml``:
 the safeguards of adaptation on, with the paper's crane as the data sheet
-(docs/hardware.md says how to fill in your crane's).
+(docs/hardware.md says how to fill in your crane's). A misspelt argument or a missing or
+refused params file is refused with one line before a node starts; a node that exits with a
+non-zero status ends the launch with status 1.
 """
 
+from crane_adaptive.nodes.launching import check_launch_parameters, end_on_failure
+from crane_adaptive.nodes.launching import refuse_launch_arguments
 from launch import LaunchDescription
 from launch.actions import DeclareLaunchArgument, OpaqueFunction
 from launch.substitutions import LaunchConfiguration, PathJoinSubstitution
@@ -35,17 +39,19 @@ def joint_names(text: str) -> list:
     return names
 
 
-def launch_nodes(context):
-    """Build the nodes from the argument values."""
+def launch_nodes(context, declared):
+    """Build the nodes from the argument values, refused with one line if they are wrong."""
     def argument(name):
         return LaunchConfiguration(name).perform(context).strip()
 
+    refuse_launch_arguments(context.argv, declared)
     joints = joint_names(argument('joints'))
     namespace = argument('namespace')
     paper = PathJoinSubstitution([FindPackageShare('crane_adaptive'), 'config', 'paper.yaml'])
     params_files = [paper.perform(context), argument('params_file')]
+    check_launch_parameters(params_files, {'joints': joints})
     wall_clock = {'use_sim_time': False}
-    return [
+    nodes = [
         Node(package='crane_adaptive', executable='reference', name='reference',
              namespace=namespace, output='screen',
              parameters=[*params_files, wall_clock, {'trolley_joint': joints[0]}]),
@@ -55,11 +61,12 @@ def launch_nodes(context):
              remappings=[('joint_states', argument('joint_states_topic')),
                          ('effort_controller/commands', argument('command_topic'))]),
     ]
+    return nodes + end_on_failure(nodes)
 
 
 def generate_launch_description():
     """Declare the arguments; the nodes are built once their values are known."""
-    return LaunchDescription([
+    arguments = [
         DeclareLaunchArgument(
             'params_file', description='ROS 2 params file on top of config/paper.yaml (the '
                                        'crane, its data sheet, the gains, the limits)',
@@ -75,5 +82,6 @@ def generate_launch_description():
         DeclareLaunchArgument(
             'command_topic', default_value='/effort_controller/commands',
             description="the driver's std_msgs/Float64MultiArray effort command topic"),
-        OpaqueFunction(function=launch_nodes),
-    ])
+    ]
+    return LaunchDescription(arguments + [OpaqueFunction(
+        function=launch_nodes, kwargs={'declared': [item.name for item in arguments]})])

@@ -17,9 +17,14 @@ recorded. ``visualizer:=true`` (the default) runs the ``visualizer``: the crane'
 ``crane/markers`` (recorded too), and with ``foxglove_port:=8765`` the scene live over the
 Foxglove WebSocket protocol. The launch ends when
 the plant does (at the end of the simulation): the other nodes get SIGINT and stop cleanly.
+A node that exits with a non-zero status (a refused parameter, a diverged simulation) ends the
+launch with status 1; a misspelt argument, a missing or refused ``params_file``, a wrong
+``duration`` or ``controller_kind`` are refused with one line before any node starts.
 Without launch, ``bringup`` runs the same composition in one process.
 """
 
+from crane_adaptive.nodes.launching import check_launch_parameters, end_on_failure
+from crane_adaptive.nodes.launching import launch_number, refuse_launch_arguments
 from launch import LaunchDescription
 from launch.actions import DeclareLaunchArgument, EmitEvent, OpaqueFunction
 from launch.actions import RegisterEventHandler, TimerAction
@@ -33,11 +38,12 @@ CLOCKS = ('lockstep', 'wall')
 RECORDER_HEAD_START = 2.0  # s from the recorder's start to the plant's: DDS discovery
 
 
-def launch_nodes(context):
-    """Build the nodes from the argument values."""
+def launch_nodes(context, declared):
+    """Build the nodes from the argument values, refused with one line if they are wrong."""
     def argument(name):
         return LaunchConfiguration(name).perform(context).strip()
 
+    refuse_launch_arguments(context.argv, declared)
     clock = argument('clock')
     if clock not in CLOCKS:
         raise RuntimeError(f'clock:={clock} is not one of {", ".join(CLOCKS)}')
@@ -46,13 +52,18 @@ def launch_nodes(context):
     namespace = argument('namespace')
     common = {'use_sim_time': lockstep}
     if argument('duration'):
-        common['simulation.duration'] = float(argument('duration'))
+        common['simulation.duration'] = launch_number('duration', argument('duration'))
     params_file = argument('params_file')
+    port = launch_number('foxglove_port', argument('foxglove_port'), int)
+    check_launch_parameters(params_file, {**common, 'foxglove_port': port,
+                                          'controller_kind': argument('controller_kind')})
+    nodes = []
 
     def node(executable, *overrides, **options):
-        return Node(package='crane_adaptive', executable=executable, name=executable,
-                    namespace=namespace, output='screen',
-                    parameters=[params_file, common, *overrides], **options)
+        nodes.append(Node(package='crane_adaptive', executable=executable, name=executable,
+                          namespace=namespace, output='screen',
+                          parameters=[params_file, common, *overrides], **options))
+        return nodes[-1]
 
     visualizer = argument('visualizer').lower() in ('true', '1', 'yes', 'on')
     plant_parameters = {'lockstep': lockstep}
@@ -69,9 +80,9 @@ def launch_nodes(context):
             on_exit=[EmitEvent(event=Shutdown(reason='simulation finished'))])),
     ]
     if visualizer:
-        actions.append(node('visualizer', {'foxglove_port': int(argument('foxglove_port'))}))
+        actions.append(node('visualizer', {'foxglove_port': port}))
     if not record:
-        return [plant] + actions
+        return [plant] + actions + end_on_failure(nodes)
     # The plant waits for the recorder's joint_states subscription, not for its others:
     # starting it once the recorder has discovered the other nodes records the first steps.
     recorder = Node(package='crane_adaptive', executable='recorder', name='recorder',
@@ -79,12 +90,13 @@ def launch_nodes(context):
                     parameters=[{'use_sim_time': lockstep, 'output': record}])
     return [recorder, RegisterEventHandler(OnProcessStart(
         target_action=recorder,
-        on_start=[TimerAction(period=RECORDER_HEAD_START, actions=[plant])]))] + actions
+        on_start=[TimerAction(period=RECORDER_HEAD_START, actions=[plant])]))] + actions \
+        + end_on_failure(nodes + [recorder])
 
 
 def generate_launch_description():
     """Declare the arguments; the nodes are built once their values are known."""
-    return LaunchDescription([
+    arguments = [
         DeclareLaunchArgument(
             'params_file', description='ROS 2 params file for every node',
             default_value=PathJoinSubstitution(
@@ -109,5 +121,6 @@ def generate_launch_description():
         DeclareLaunchArgument(
             'foxglove_port', default_value='0',
             description="the visualizer's live Foxglove WebSocket port (0: off; e.g. 8765)"),
-        OpaqueFunction(function=launch_nodes),
-    ])
+    ]
+    return LaunchDescription(arguments + [OpaqueFunction(
+        function=launch_nodes, kwargs={'declared': [item.name for item in arguments]})])

@@ -14,11 +14,11 @@ from pathlib import Path
 import sys
 import time
 
-from .arguments import positive_float
+from .arguments import input_file, output_file, Parser, positive_float
 from .progress import Progress
 from .study import add_commands, COMMANDS
 from ..core.config import ConfigError, load_config
-from ..core.controllers import CONTROLLER_KINDS
+from ..core.controllers import ADAPTIVE_KINDS, CONTROLLER_KINDS
 from ..core.metrics import summarize
 from ..core.plant import SimulationDiverged
 from ..core.scenarios import SCENARIOS
@@ -37,7 +37,7 @@ def _new_run_folder(root: Path) -> Path:
 
 
 def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(
+    parser = Parser(
         prog='crane-adaptive',
         description='Adaptive disturbance-rejection control of a 2D crane (DREM with IV).')
     commands = parser.add_subparsers(dest='command', required=True)
@@ -48,7 +48,7 @@ def build_parser() -> argparse.ArgumentParser:
                      help='simulated time in s (default: simulation.duration, 200 s)')
     run.add_argument('--rate', type=positive_float, default=None,
                      help='control rate in Hz (default: simulation.rate, 100 Hz)')
-    run.add_argument('--config', type=Path, default=None,
+    run.add_argument('--config', type=input_file, default=None,
                      help='ROS 2 params file (default: the paper scenario, config/paper.yaml)')
     run.add_argument('--out', type=Path, default=None,
                      help='output folder (default: a new folder under ./runs/)')
@@ -65,8 +65,9 @@ def build_parser() -> argparse.ArgumentParser:
         'animate', help='write a GIF of the crane moving from a recording (run.mcap)',
         description='Animate a recording: the crane (trolley, rope, payload, set-point) with '
                     'theta_hat and x1 beside it, time-compressed by --speed.')
-    animate.add_argument('recording', type=Path, help='a run.mcap (make demo, simulate)')
-    animate.add_argument('--out', type=Path, default=None,
+    animate.add_argument('recording', type=input_file,
+                         help='a run.mcap (make demo, simulate, bringup, a launch)')
+    animate.add_argument('--out', type=output_file, default=None,
                          help='the GIF (default: crane.gif beside the recording)')
     animate.add_argument('--speed', type=positive_float, default=ANIMATION_SPEED,
                          help=f'simulated seconds per second of the GIF (default '
@@ -78,23 +79,33 @@ def build_parser() -> argparse.ArgumentParser:
                               'joint state)')
     animate.add_argument('--end', type=float, default=None,
                          help='simulated time of the last frame [s] (default: the last)')
-    animate.add_argument('--config', type=Path, default=None,
+    animate.add_argument('--config', type=input_file, default=None,
                          help='params file of the run, for the cable length and the true '
                               'masses (default: the paper scenario)')
     return parser
 
 
 def run_animate(arguments, stream=None) -> Path:
-    from ..figures import animate
+    from ..figures import animate, ANIMATION_EXTRA_TOPICS, ANIMATION_TOPICS
+    from ..recording.read import read_topics, recorded_topics, root_namespace_topics
 
     stream = sys.stderr if stream is None else stream
     config = load_config(arguments.config)
     out = arguments.out or arguments.recording.with_name('crane.gif')
+    # the recording's topics, from the root namespace or a launch's namespace:=NS, before
+    # anything is drawn
+    namespace = root_namespace_topics(recorded_topics(arguments.recording), ANIMATION_TOPICS,
+                                      arguments.recording)
     stream.write(f'crane-adaptive animate: {arguments.recording} at {arguments.speed:g}x, '
                  f'{arguments.fps:g} fps -> {out}\n')
+    topics = read_topics(arguments.recording, [namespace.get(topic, topic) for topic in
+                                               ANIMATION_TOPICS + ANIMATION_EXTRA_TOPICS])
+    topics = {inverse: topics[recorded] for inverse, recorded in namespace.items()
+              if recorded in topics} if namespace else topics
     frames = animate(arguments.recording, out, config.crane.cable_length,
                      speed=arguments.speed, fps=arguments.fps, start=arguments.start,
-                     end=arguments.end, progress=Progress(stream, 'drew', 'frames'))
+                     end=arguments.end, progress=Progress(stream, 'drew', 'frames'),
+                     topics=topics)
     stream.write(f'  {frames} frames, {out.stat().st_size / 1e6:.2f} MB: {out}\n')
     return out
 
@@ -132,11 +143,12 @@ def run_simulate(arguments, stream=sys.stderr) -> Path:
     (out / 'summary.json').write_text(json.dumps(summary, indent=2) + '\n', encoding='utf-8')
     final = summary['theta_hat_final']
     error = summary['theta_final_relative_error']
-    stream.write(
-        f'  theta_hat = [{final["M_hat"]:.1f}, {final["m_hat"]:.1f}] kg '
-        f'(errors {100 * error["M"]:+.2f} %, {100 * error["m"]:+.2f} %), '
-        f'max |x3| = {summary["max_swing_deg"]:.2f} deg, '
-        f'max |tau| = {summary["max_force"]:.0f} N\n')
+    estimate = (f'theta_hat = [{final["M_hat"]:.1f}, {final["m_hat"]:.1f}] kg '
+                f'(errors {100 * error["M"]:+.2f} %, {100 * error["m"]:+.2f} %)'
+                if arguments.controller in ADAPTIVE_KINDS
+                else f'{arguments.controller} does not estimate theta')
+    stream.write(f'  {estimate}, max |x3| = {summary["max_swing_deg"]:.2f} deg, '
+                 f'max |tau| = {summary["max_force"]:.0f} N\n')
     stream.write('  outputs:\n' + ''.join(f'    {path}\n' for path in written))
     return out
 

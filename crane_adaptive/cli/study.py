@@ -10,7 +10,8 @@ from pathlib import Path
 import sys
 import time
 
-from .arguments import positive_float, positive_int
+from .arguments import count, input_file, output_file, OUTPUTS, positive_float, positive_int
+from .arguments import refuse
 from .progress import Progress
 from ..core.config import AdaptationParameters, load_config
 from ..core.controllers import CONTROLLER_KINDS
@@ -32,16 +33,16 @@ MARGIN_FAMILY_DURATION = 60.0
 
 
 def _common(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument('--family', type=Path, help='YAML file with a "family" block of '
+    parser.add_argument('--family', type=input_file, help='YAML file with a "family" block of '
                         'ranges (default: the built-in ranges, the same as config/family.yaml)')
-    parser.add_argument('--config', type=Path,
+    parser.add_argument('--config', type=input_file,
                         help='base ROS 2 params file (default: config/paper.yaml)')
     parser.add_argument('--set', action='append', default=[], metavar='NAME=VALUE',
                         dest='assignments', help='override a parameter for every setting, '
                         'e.g. controller.window=40 (repeatable)')
     parser.add_argument('--cranes', type=positive_int, default=DEFAULT_CRANES,
                         help=f'number of accepted cranes (default {DEFAULT_CRANES})')
-    parser.add_argument('--seed', type=int, default=1, help='family seed (default 1)')
+    parser.add_argument('--seed', type=count, default=1, help='family seed (default 1)')
     parser.add_argument('--duration', type=positive_float, default=DEFAULT_DURATION,
                         help=f'simulated time per run in s (default {DEFAULT_DURATION:g})')
     parser.add_argument('--rate', type=positive_float,
@@ -54,7 +55,7 @@ def _common(parser: argparse.ArgumentParser) -> None:
                         help='run on a Dask LocalCluster (of --workers processes)')
     engine.add_argument('--scheduler', metavar='ADDRESS', help='run on the Dask cluster of '
                         'this scheduler, e.g. tcp://10.0.0.5:8786')
-    parser.add_argument('--json', type=Path, help='write the results as JSON')
+    parser.add_argument('--json', type=output_file, help='write the results as JSON')
 
 
 def add_commands(commands) -> None:
@@ -65,13 +66,15 @@ def add_commands(commands) -> None:
                     'identification time, settled hold error against the oracle, max swing, '
                     'max |tau|, failures.')
     _common(run)
-    run.add_argument('--settings', type=Path, action='append', default=[], metavar='FILE',
+    run.add_argument('--settings', type=input_file, action='append', default=[], metavar='FILE',
                      help='a params file of settings to evaluate (repeatable; default: the '
                           'base configuration)')
     run.add_argument('--controller', choices=CONTROLLER_KINDS, default='adaptive',
                      help='control law of the evaluated runs (the oracle runs beside it)')
-    run.add_argument('--plot', type=Path, help='write the CDF of identification time (PNG)')
-    run.add_argument('--markdown', type=Path, help='write the tables as a Markdown report')
+    run.add_argument('--plot', type=output_file,
+                     help='write the CDF of identification time (PNG)')
+    run.add_argument('--markdown', type=output_file,
+                     help='write the tables as a Markdown report')
     tune = commands.add_parser(
         'tune', help='Optuna search of the estimator settings on a crane family',
         description='Search the estimator settings (crane_adaptive.study.tune.SEARCH_SPACE) '
@@ -85,11 +88,11 @@ def add_commands(commands) -> None:
                       help=f'Optuna storage URL (default {DEFAULT_STORAGE}); an existing '
                            f'study resumes')
     tune.add_argument('--study', default='crane-tune', help='study name (default crane-tune)')
-    tune.add_argument('--holdout-seed', type=int,
+    tune.add_argument('--holdout-seed', type=count,
                       help='family seed of the held-apart evaluation (default: --seed + 1000)')
-    tune.add_argument('--out', type=Path, default=Path('runs/tuned.yaml'),
+    tune.add_argument('--out', type=output_file, default=OUTPUTS / 'tuned.yaml',
                       help='params file of the tuned values (default runs/tuned.yaml)')
-    tune.add_argument('--sampler-seed', type=int, default=0, help='TPE sampler seed')
+    tune.add_argument('--sampler-seed', type=count, default=0, help='TPE sampler seed')
     tune.add_argument('--hold-ratio', type=positive_float, default=HOLD_RATIO,
                       help="constraint: settled hold error <= this x the oracle's on every "
                            f'crane (default {HOLD_RATIO:g})')
@@ -106,17 +109,17 @@ def add_commands(commands) -> None:
                                '(the second half of docs/identification.md)',
         description='The second half of docs/identification.md: targets, payload changes, '
                     'the cost of adaptation.')
-    report.add_argument('--family-json', type=Path,
+    report.add_argument('--family-json', type=input_file,
                         help="crane-adaptive evaluate's JSON of the paper and tuned settings")
-    report.add_argument('--paper', type=Path, default=Path('config/paper.yaml'))
-    report.add_argument('--tuned', type=Path, default=Path('config/tuned.yaml'))
-    report.add_argument('--family', type=Path, help='family ranges file')
-    report.add_argument('--seed', type=int, default=1001)
-    report.add_argument('--cranes', type=int, default=20,
+    report.add_argument('--paper', type=input_file, default='config/paper.yaml')
+    report.add_argument('--tuned', type=input_file, default='config/tuned.yaml')
+    report.add_argument('--family', type=input_file, help='family ranges file')
+    report.add_argument('--seed', type=count, default=1001)
+    report.add_argument('--cranes', type=count, default=20,
                         help='cranes of the family run with the payload changes (0: none)')
     report.add_argument('--workers', type=positive_int)
-    report.add_argument('--json', type=Path)
-    report.add_argument('--append', type=Path,
+    report.add_argument('--json', type=output_file)
+    report.add_argument('--append', type=output_file,
                         help='Markdown file to append the report to (else stdout)')
     margins = commands.add_parser(
         'margins', help='sweep each departure of the plant from (2.1) for every law; margins',
@@ -125,13 +128,13 @@ def add_commands(commands) -> None:
                     'friction, wind, initial sway) for every law, on the base crane and on '
                     "cranes of the family; report each law's margin per axis "
                     '(docs/margins.md).')
-    margins.add_argument('--config', type=Path, default=Path('config/crane.yaml'),
+    margins.add_argument('--config', type=input_file, default='config/crane.yaml',
                          help='params file of the crane and the adaptive law, on top of '
                               'config/paper.yaml (default config/crane.yaml)')
-    margins.add_argument('--family', type=Path, help='family ranges file')
-    margins.add_argument('--cranes', type=int, default=MARGIN_CRANES,
+    margins.add_argument('--family', type=input_file, help='family ranges file')
+    margins.add_argument('--cranes', type=count, default=MARGIN_CRANES,
                          help=f'family cranes (default {MARGIN_CRANES}; 0: the base only)')
-    margins.add_argument('--seed', type=int, default=1, help='family seed (default 1)')
+    margins.add_argument('--seed', type=count, default=1, help='family seed (default 1)')
     margins.add_argument('--duration', type=positive_float, default=MARGIN_DURATION,
                          help=f'simulated s on the base crane (default {MARGIN_DURATION:g})')
     margins.add_argument('--family-duration', type=positive_float,
@@ -141,9 +144,11 @@ def add_commands(commands) -> None:
     margins.add_argument('--laws', nargs='+', choices=CONTROLLER_KINDS, default=list(LAWS))
     margins.add_argument('--axes', nargs='+', choices=AXIS_NAMES, default=list(AXIS_NAMES))
     margins.add_argument('--workers', type=positive_int)
-    margins.add_argument('--json', type=Path, help='write every cell as JSON')
-    margins.add_argument('--markdown', type=Path, help='write the report (docs/margins.md)')
-    margins.add_argument('--plots', type=Path, help='directory of the per-axis plots')
+    margins.add_argument('--json', type=output_file, help='write every cell as JSON')
+    margins.add_argument('--markdown', type=output_file,
+                         help='write the report (docs/margins.md)')
+    margins.add_argument('--plots', type=Path,
+                         help='folder of the per-axis plots, linked from --markdown (created)')
 
 
 def _runner(arguments) -> Runner:
@@ -185,7 +190,6 @@ def run_evaluate(arguments, stream=None, out=None):
     if arguments.json is not None:
         write_json(arguments.json, evaluation.to_json())
     if arguments.plot is not None:
-        arguments.plot.parent.mkdir(parents=True, exist_ok=True)
         plot_cdf(evaluation, arguments.plot)
     if arguments.markdown is not None:
         write_markdown(arguments.markdown, evaluation, arguments)
@@ -230,6 +234,33 @@ def write_markdown(path: Path, evaluation, arguments) -> None:
     path.write_text('\n'.join(lines), encoding='utf-8')
 
 
+def check_storage(url: str) -> None:
+    """
+    Refuse (one line) an Optuna storage URL that cannot be opened, before any trial runs.
+
+    Not a database URL, a database without its driver, an SQLite file in a folder that does
+    not exist (only the default's runs/ is created).
+    """
+    from sqlalchemy.engine import make_url
+    from sqlalchemy.exc import ArgumentError, NoSuchModuleError
+
+    try:
+        parsed = make_url(url)
+        parsed.get_dialect().import_dbapi()
+    except ArgumentError:
+        refuse('crane-adaptive tune', f'--storage {url}: not a database URL '
+                                      f'(e.g. {DEFAULT_STORAGE})')
+    except (ImportError, NoSuchModuleError) as error:
+        refuse('crane-adaptive tune', f'--storage {url}: no driver for it ({error})')
+    if parsed.get_backend_name() == 'sqlite' and parsed.database not in (None, '', ':memory:'):
+        folder = Path(parsed.database).parent
+        if folder == OUTPUTS:
+            folder.mkdir(exist_ok=True)
+        elif not folder.is_dir():
+            refuse('crane-adaptive tune', f'--storage {url}: the folder {folder} does not '
+                                          f'exist (create it first)')
+
+
 def run_tune(arguments, stream=None, out=None):
     """Run ``crane-adaptive tune``; return (TuneResult, evaluations by seed)."""
     stream = sys.stderr if stream is None else stream
@@ -239,9 +270,10 @@ def run_tune(arguments, stream=None, out=None):
     rate = arguments.rate or config.simulation.rate
     holdout = arguments.seed + 1000 if arguments.holdout_seed is None else arguments.holdout_seed
     if holdout == arguments.seed:
-        raise SystemExit('crane-adaptive tune: --holdout-seed must differ from --seed')
-    if arguments.storage.startswith('sqlite:///'):
-        Path(arguments.storage[len('sqlite:///'):]).parent.mkdir(parents=True, exist_ok=True)
+        refuse('crane-adaptive tune', '--holdout-seed must differ from --seed')
+    if arguments.out == OUTPUTS / 'tuned.yaml':
+        OUTPUTS.mkdir(exist_ok=True)  # the default's folder
+    check_storage(arguments.storage)
     scope = (f'{arguments.cranes} cranes of family seed {arguments.seed}, '
              f'{arguments.duration:g} s at {rate:g} Hz')
     started = time.perf_counter()
@@ -320,6 +352,9 @@ def run_margins(arguments, stream=None, out=None):
     """Run ``crane-adaptive margins``; return the :class:`Sweep`."""
     stream = sys.stderr if stream is None else stream
     out = sys.stdout if out is None else out
+    if arguments.plots is not None and arguments.markdown is None:
+        refuse('crane-adaptive margins', '--plots draws the plots of the --markdown report: '
+                                         'give --markdown too')
     base = load_config(arguments.config)
     axes = [axis for axis in AXES if axis.name in arguments.axes]
     with Runner('pool', arguments.workers) as runner:

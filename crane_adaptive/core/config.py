@@ -26,6 +26,14 @@ class ConfigError(ValueError):
     """A configuration value is missing, of the wrong type, or out of its allowed range."""
 
 
+def unknown_name(name: str, known, what: str = 'parameter') -> str:
+    """Return "unknown <what> 'name'", with the nearest of ``known`` if one is close."""
+    import difflib
+
+    nearest = difflib.get_close_matches(name, list(known), n=1)
+    return f'unknown {what} {name!r}' + (f' (did you mean {nearest[0]!r}?)' if nearest else '')
+
+
 @dataclass(frozen=True)
 class Bound:
     """Allowed range of a scalar parameter, printed in error messages."""
@@ -529,8 +537,7 @@ class CraneConfig:
             section, _, key = name.partition('.')
             known = SECTIONS.get(section)
             if known is None or key not in {spec.name for spec in fields(known)}:
-                raise ConfigError(f'unknown parameter {name!r}; known parameters: '
-                                  f'{", ".join(parameter_names())}')
+                raise ConfigError(unknown_name(name, parameter_names()))
             grouped[section][key] = value
         return cls(**{section: SECTIONS[section](**values)
                       for section, values in grouped.items()})
@@ -641,8 +648,18 @@ def read_yaml(path, what: str = 'configuration'):
             return yaml.load(stream, Loader=params_loader())  # a SafeLoader subclass
     except OSError as error:
         raise ConfigError(f'cannot read {what} {path}: {error.strerror}') from error
+    except UnicodeDecodeError as error:
+        raise ConfigError(f'{path}: not a text file ({error.reason})') from error
     except yaml.YAMLError as error:
-        raise ConfigError(f'{path}: invalid YAML: {error}') from error
+        raise ConfigError(f'{path}: invalid YAML: {yaml_problem(error)}') from error
+
+
+def yaml_problem(error) -> str:
+    """One line for a YAML error: the problem and where (PyYAML's message spans lines)."""
+    mark = getattr(error, 'problem_mark', None)
+    problem = getattr(error, 'problem', None) or ' '.join(str(error).split())
+    where = f' at line {mark.line + 1}, column {mark.column + 1}' if mark is not None else ''
+    return f'{problem}{where}'
 
 
 def load_config(path=None) -> CraneConfig:

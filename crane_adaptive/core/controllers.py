@@ -14,6 +14,8 @@ from .loop import ControlLoop
 
 CONTROLLER_KINDS = ('adaptive', 'oracle', 'frozen', 'lqr', 'energy', 'zv', 'zvd', 'smc')
 CONTROLLER_ALIASES = {'ideal': 'oracle'}  # the name before the baselines came
+# the laws that estimate theta (the others' theta_hat is a constant: the truth, theta_hat(t0))
+ADAPTIVE_KINDS = ('adaptive',)
 
 
 def make_controller(kind: str, config: CraneConfig) -> CraneController:

@@ -33,6 +33,7 @@ from .plant import PlantNode
 from .recorder import PER_STEP_TOPICS, public_publishers, PublicationRecorder
 from .recorder import RECORDED_TOPICS, TappedPublisher
 from .reference import ReferenceNode
+from .ros_arguments import check_ros_arguments, refuse_unknown_overrides
 from .runtime import DEFAULT_EXECUTOR, EXECUTORS, init_rclpy, make_executor
 from .runtime import quiet_garbage_collector, spin_until_shutdown, until_done_or_stopped
 from .signals import StopSignals
@@ -136,6 +137,7 @@ class Bringup:
         """Put ``node`` on the executor; it is destroyed with the others at :meth:`close`."""
         self.nodes.append(node)
         self.executor.add_node(node)
+        refuse_unknown_overrides(node)  # a ConfigError: __init__ closes what it built
         return node
 
     @property
@@ -288,11 +290,22 @@ def main(args=None, signals=None) -> int:
 
     argv = sys.argv if args is None else args
     options = build_parser().parse_args(remove_ros_args(argv)[1:])
+    try:
+        if options.animate and options.no_record:
+            raise ConfigError('--animate draws the recording: it cannot go with --no-record')
+        check_ros_arguments(argv)
+    except ConfigError as error:
+        print(f'bringup: {error}', file=sys.stderr)
+        return 2
     out = options.out or Path('runs') / datetime.now().strftime('bringup-%Y%m%d-%H%M%S')
     record_path = None if options.no_record else out / 'run.mcap'
+    try:
+        stop = init_rclpy(argv, signals)
+    except ConfigError as error:
+        print(f'bringup: {error}', file=sys.stderr)
+        return 2
     if record_path is not None:
         out.mkdir(parents=True, exist_ok=True)
-    stop = init_rclpy(argv, signals)
     import rclpy
     bringup = None
     completed = False

@@ -29,11 +29,33 @@ def _run(module: str) -> int:
     from importlib import import_module
     status = 1  # what Python exits with after an exception out of main
     try:
-        status = import_module(module, __package__).main(signals=signals)
+        status = refuse_arguments(module.lstrip('.'))
+        if not status:
+            status = import_module(module, __package__).main(signals=signals)
         return status
     finally:
         ignore_stop_signals()
         end_process_after(FINALIZATION_LIMIT, status)  # not disarmed: the process is ending
+
+
+def refuse_arguments(program: str) -> int:
+    """
+    Check the process's ``--ros-args`` (:mod:`.ros_arguments`) before rclpy reads them.
+
+    Return 0 if they are accepted; else print one line naming the file or the parameter and
+    return 2, the status of invalid parameters.
+    """
+    import sys
+
+    from .ros_arguments import check_ros_arguments
+    from ..core.config import ConfigError
+
+    try:
+        check_ros_arguments(sys.argv)
+    except ConfigError as error:
+        print(f'{program}: {error}', file=sys.stderr)
+        return 2
+    return 0
 
 
 def plant() -> int:

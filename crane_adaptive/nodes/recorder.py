@@ -35,6 +35,7 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64, Float64MultiArray
 from visualization_msgs.msg import MarkerArray
 
+from .parameters import NodeParameter
 from .runtime import destroy_on_failure, follow_clock, QOS_DEPTH
 from .. import topics as topic_names
 from ..core.config import ConfigError
@@ -262,6 +263,16 @@ class PublicationRecorder(Recording):
                 setattr(node, name, TappedPublisher(publisher, self._writers[topic]))
 
 
+def recorder_parameters() -> list:
+    """Return the recorder's parameters."""
+    return [
+        NodeParameter('topics', list(known_topic_types()),
+                      'Topics to record (default: every topic the nodes publish).'),
+        NodeParameter('output', '', 'The MCAP file to write (default: '
+                      'runs/record-<date>-<time>/run.mcap); an existing file is refused.'),
+    ]
+
+
 class RecorderNode(Node):
     """
     The ``recorder`` node: record ``topics`` to the MCAP file ``output`` until destroyed.
@@ -274,8 +285,9 @@ class RecorderNode(Node):
     def __init__(self, node_name: str = 'recorder', **kwargs) -> None:
         super().__init__(node_name, **kwargs)
         known = known_topic_types()
-        requested = self.declare_parameter('topics', list(known)).value
-        output = self.declare_parameter('output', '').value
+        values = {parameter.name: self.declare_parameter(parameter.name, parameter.default).value
+                  for parameter in recorder_parameters()}
+        requested, output = values['topics'], values['output']
         self.path = Path(output) if output else default_output()
         self.recorder: Optional[TopicRecorder] = None
         self.statistics: Optional[dict] = None

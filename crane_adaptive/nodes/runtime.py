@@ -132,15 +132,28 @@ def init_rclpy(args: Optional[list] = None, signals: Optional[StopSignals] = Non
     """
     ``rclpy.init`` without rclpy's signal handlers; ours (:mod:`.signals`) record the stop.
 
-    Returns the installed :class:`StopSignals`.
+    Returns the installed :class:`StopSignals`. Arguments rcl refuses raise ConfigError.
     """
     apply_network_defaults()
     stop = signals if signals is not None else install_stop_signals()
     import rclpy
+    from rclpy.impl.implementation_singleton import rclpy_implementation
     from rclpy.signals import SignalHandlerOptions
 
-    rclpy.init(args=args, context=context, signal_handler_options=SignalHandlerOptions.NO)
+    from ..core.config import ConfigError
+
+    try:
+        rclpy.init(args=args, context=context, signal_handler_options=SignalHandlerOptions.NO)
+    except rclpy_implementation.RCLInvalidROSArgsError as error:
+        raise ConfigError(f'invalid --ros-args: {rcl_message(error)}') from error
     return stop
+
+
+def rcl_message(error) -> str:
+    """Return rcl's error message on one line, without the C source location it ends with."""
+    import re
+
+    return re.sub(r',? at \S+:\d+', '', ' '.join(str(error).split())).strip()
 
 
 def destroy_on_failure(init):
@@ -243,11 +256,15 @@ def run_nodes(factories: Sequence[Callable], args: Optional[list] = None,
     A configuration error while building a node is reported on stderr with exit status 2.
     Neither a signal nor a second one during the stop raises anywhere.
     """
-    stop = init_rclpy(args, signals)
+    from ..core.config import ConfigError
+
+    try:
+        stop = init_rclpy(args, signals)
+    except ConfigError as error:
+        print(f'{program_name(args)}: {error}', file=sys.stderr)
+        return 2
     import rclpy
     from rclpy.executors import ExternalShutdownException
-
-    from ..core.config import ConfigError
 
     context = rclpy.get_default_context()
     kind = executor_kind or os.environ.get('CRANE_ADAPTIVE_EXECUTOR', DEFAULT_EXECUTOR)
@@ -270,7 +287,7 @@ def run_nodes(factories: Sequence[Callable], args: Optional[list] = None,
         if done and done[0].done() and not stop.requested:
             status = 0 if done[0].result() else 1
     except ConfigError as error:
-        print(f'crane_adaptive: invalid parameters: {error}', file=sys.stderr)
+        print(f'{program_name(args)}: invalid parameters: {error}', file=sys.stderr)
         status = 2
     except ExternalShutdownException:
         pass
@@ -303,6 +320,12 @@ def run_nodes(factories: Sequence[Callable], args: Optional[list] = None,
         finally:
             disarm()
     return status
+
+
+def program_name(args: Optional[list] = None) -> str:
+    """Return the executable's name (``controller``), from ``args`` or sys.argv."""
+    argv = sys.argv if args is None else args
+    return Path(argv[0]).name if argv and argv[0] else 'crane_adaptive'
 
 
 class _TimeSpec(ctypes.Structure):

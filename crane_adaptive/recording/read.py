@@ -67,6 +67,52 @@ class TopicSeries:
         return array[:, self.names.index(name)]
 
 
+def recorded_topics(path) -> list:
+    """
+    Return the topics of the MCAP file ``path`` (from its summary); ValueError if it is none.
+
+    The error is one line: not an MCAP file, or one without a summary (a writer that did not
+    close it).
+    """
+    from mcap.exceptions import McapError
+
+    try:
+        with open(os.fspath(path), 'rb') as stream:
+            summary = make_reader(stream).get_summary()
+    except McapError as error:
+        raise ValueError(f'{path} is not an MCAP recording ({error})') from None
+    if summary is None:
+        raise ValueError(f'{path} has no MCAP summary (was its writer stopped before it '
+                         f'closed the file?)')
+    return sorted({channel.topic for channel in summary.channels.values()})
+
+
+def root_namespace_topics(recorded: Sequence, required: Sequence, path) -> dict:
+    """
+    Find the ``required`` root-namespace topics among ``recorded``, maybe under a namespace.
+
+    Return ``{}`` when they are recorded as they are; else, for the one namespace ``/NS``
+    that has them all (a launch with ``namespace:=NS``), ``{topic: /NS + topic}`` for every
+    topic recorded under it. ValueError naming what is missing, and the topics the file has.
+    """
+    if all(topic in recorded for topic in required):
+        return {}
+    first = required[0]
+    namespaces = [topic[:-len(first)] for topic in recorded
+                  if topic.endswith(first) and topic != first]
+    complete = [namespace for namespace in namespaces
+                if all(namespace + topic in recorded for topic in required)]
+    if len(complete) == 1:
+        namespace = complete[0]
+        return {topic[len(namespace):]: topic for topic in recorded
+                if topic.startswith(namespace + '/')}
+    missing = [topic for topic in required if topic not in recorded]
+    where = (f'it has them under several namespaces: {", ".join(complete)}' if complete
+             else f'it has {", ".join(recorded) or "no topics"}')
+    raise ValueError(f'{path} has no {", ".join(missing)}, in the root namespace or under '
+                     f'one other; {where}')
+
+
 def read_topics(path, topics=None):
     """
     Read a ROS 2 MCAP file and return ``{topic: TopicSeries}``, each in log-time order.

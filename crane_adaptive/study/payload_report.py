@@ -26,7 +26,7 @@ from .evaluate import (
     apply_overrides, distribution, evaluate, format_number, format_seconds, json_safe,
     load_setting, Runner, RunTask, Setting)
 from .family import load_family
-from ..core.config import CraneConfig, load_config
+from ..core.config import ConfigError, CraneConfig, load_config
 from ..core.scenarios import PAYLOAD_CHANGE_FACTORS, PAYLOAD_CHANGE_TIMES, scenario
 
 TARGET_IDENTIFICATION = 300.0  # s, the paper's scenario with the tuned settings
@@ -61,6 +61,17 @@ def _mark(ok: bool) -> str:
     return 'met' if ok else '**not met**'
 
 
+def _first(run: Mapping[str, Any]) -> float:
+    """Return a run's first re-identification time: inf (never) if it has none (diverged)."""
+    times = run['reidentification_times']
+    return times[0] if times else math.inf
+
+
+def _measured(run: Mapping[str, Any], text: str) -> str:
+    """``text``, or that the run diverged and why."""
+    return f'diverged ({run["failure"]})' if run['failed'] else text
+
+
 def single_crane_plan(base: CraneConfig, settings: Mapping[str, Mapping[str, Any]],
                       rate: float) -> list:
     """Return the runs on the paper's crane, each case with the oracle: (case, name, RunTask)."""
@@ -82,6 +93,31 @@ def single_crane_plan(base: CraneConfig, settings: Mapping[str, Mapping[str, Any
 def own_oracle(runs: Mapping[tuple, dict], case: str, name: str) -> dict:
     """Return the oracle run with the settings of ``name`` (the base's for the base)."""
     return runs.get((case, f'oracle ({name})'), runs[(case, 'oracle')])
+
+
+def read_family_json(path: Path, names: Sequence[str]) -> dict:
+    """
+    Read crane-adaptive evaluate's JSON; ConfigError (one line) unless it has the ``names``.
+
+    The settings are named after their params files (``--settings config/tuned.yaml``:
+    ``tuned``).
+    """
+    try:
+        document = json.loads(Path(path).read_text(encoding='utf-8'))
+        settings = {setting['name']: setting for setting in document['settings']}
+        if not {'seed', 'duration'} <= set(document):
+            raise KeyError('seed, duration')
+    except OSError as error:
+        raise ConfigError(f'cannot read {path}: {error.strerror}') from None
+    except (ValueError, KeyError, TypeError) as error:
+        raise ConfigError(f"{path} is not crane-adaptive evaluate's JSON "
+                          f'({type(error).__name__}: {error})') from None
+    missing = [name for name in names if name not in settings]
+    if missing:
+        raise ConfigError(f'{path} has no setting {", ".join(map(repr, missing))} (it has '
+                          f'{", ".join(map(repr, settings)) or "none"}): evaluate it with '
+                          f'--settings {" --settings ".join(f"<{name}>.yaml" for name in names)}')
+    return document
 
 
 def family_targets(family_json: Mapping[str, Any], paper: str, tuned: str) -> dict:
@@ -129,11 +165,12 @@ def report(runs: Mapping[tuple, dict], family: dict | None, changes_family, tune
     ratio = clean['settled_hold_error'] / oracle['settled_hold_error']
     versus_paper = clean['settled_hold_error'] / runs[('clean', 'oracle')]['settled_hold_error']
     lines.append(f'| paper’s scenario, tuned: identified in <= {TARGET_IDENTIFICATION:g} s | '
-                 f'{_with_unit(clean["identification_time"])} | '
+                 f'{_measured(clean, _with_unit(clean["identification_time"]))} | '
                  f'{_mark(clean["identification_time"] <= TARGET_IDENTIFICATION)} |')
     lines.append(f'| paper’s scenario, tuned: settled hold error <= '
                  f'{TARGET_HOLD_VS_ORACLE:g} x the oracle’s (with the tuned filter gain; '
-                 f'{format_number(versus_paper)} x the paper settings’ oracle) | {ratio:.4f} x | '
+                 f'{format_number(versus_paper)} x the paper settings’ oracle) | '
+                 f'{_measured(clean, f"{ratio:.4f} x")} | '
                  f'{_mark(ratio <= TARGET_HOLD_VS_ORACLE)} |')
     if family is not None:
         factor = family['tuned_median'] / family['paper_median'] \
@@ -163,14 +200,15 @@ def report(runs: Mapping[tuple, dict], family: dict | None, changes_family, tune
                     f'settings hold within {TARGET_HOLD_VS_PAPER:g} x their oracle: an '
                     f'estimator that identifies theta holds like the oracle and cannot meet '
                     f'this target on them.')
-    reset = runs[('step', f'{tuned} + reset')]['reidentification_times']
-    plain = runs[('step', tuned)]['reidentification_times']
+    reset, plain = runs[('step', f'{tuned} + reset')], runs[('step', tuned)]
     lines.append(f'| +50 % payload step at {STEP_TIME:g} s, tuned, with a reset: back within '
-                 f'2 % / 5 % in <= {TARGET_REIDENTIFY_RESET:g} s | {_with_unit(reset[0])} | '
-                 f'{_mark(reset[0] <= TARGET_REIDENTIFY_RESET)} |')
+                 f'2 % / 5 % in <= {TARGET_REIDENTIFY_RESET:g} s | '
+                 f'{_measured(reset, _with_unit(_first(reset)))} | '
+                 f'{_mark(_first(reset) <= TARGET_REIDENTIFY_RESET)} |')
     lines.append(f'| the same step, forgetting alone (no reset): <= '
-                 f'{TARGET_REIDENTIFY_FORGETTING:g} s | {_with_unit(plain[0])} | '
-                 f'{_mark(plain[0] <= TARGET_REIDENTIFY_FORGETTING)} |')
+                 f'{TARGET_REIDENTIFY_FORGETTING:g} s | '
+                 f'{_measured(plain, _with_unit(_first(plain)))} | '
+                 f'{_mark(_first(plain) <= TARGET_REIDENTIFY_FORGETTING)} |')
     lines += ['', note, ''] if note else ['']
 
     lines += ['## Re-identification after payload changes', '',
@@ -192,7 +230,8 @@ def report(runs: Mapping[tuple, dict], family: dict | None, changes_family, tune
         change_times = ', '.join(format_seconds(value)
                                  for value in changes['reidentification_times'])
         ratio = changes['settled_hold_error'] / changes_oracle['settled_hold_error']
-        lines.append(f'| {name} | {step_times} | {change_times} | {format_number(ratio)} | '
+        lines.append(f'| {name} | {_measured(step, step_times)} | '
+                     f'{_measured(changes, change_times)} | {format_number(ratio)} | '
                      f'{format_number(changes["max_swing_deg"])} |')
     lines += ['']
     if changes_family is not None:
@@ -263,6 +302,10 @@ def payload_report(paper_path: Path, tuned_path: Path, family_path: Path | None,
     base = load_config(paper_path)
     paper, tuned = paper_path.stem, tuned_path.stem
     tuned_values = dict(load_setting(tuned_path).overrides)
+    # every input read and checked before the first run
+    family_ranges = load_family(family_path) if cranes > 0 else None
+    family_document = None if family_json is None \
+        else read_family_json(family_json, (paper, tuned))
     settings = {paper: {}, f'{paper} + reset': dict(RESET), tuned: tuned_values,
                 f'{tuned} + reset': {**tuned_values, **RESET}}
     names = [paper, tuned, f'{paper} + reset', f'{tuned} + reset']
@@ -278,10 +321,10 @@ def payload_report(paper_path: Path, tuned_path: Path, family_path: Path | None,
                            if name in (paper, tuned, f'{tuned} + reset')]
         log(f'payload report: {cranes} cranes of family seed {seed} with the payload '
             f'changes\n')
-        changes_family = evaluate(load_family(family_path), base, family_settings, seed,
+        changes_family = evaluate(family_ranges, base, family_settings, seed,
                                   cranes, CHANGES_DURATION, rate, runner, progress)
-    family = None if family_json is None \
-        else family_targets(json.loads(family_json.read_text()), paper, tuned)
+    family = None if family_document is None \
+        else family_targets(family_document, paper, tuned)
     text = '\n'.join(report(runs, family, changes_family, tuned_values, names))
     document = json_safe({
         'runs': [{'case': case, 'setting': name, **result}
