@@ -636,6 +636,9 @@ def params_loader():
     ParamsLoader.add_implicit_resolver('tag:yaml.org,2002:float',
                                        re.compile(_FLOAT_PATTERN, re.X),
                                        list('-+0123456789.'))
+    # launch_ros writes a list parameter of a launch file as a tuple; rcl reads it as a list
+    ParamsLoader.add_constructor('tag:yaml.org,2002:python/tuple',
+                                 lambda loader, node: loader.construct_sequence(node))
     return ParamsLoader
 
 
@@ -665,7 +668,11 @@ def yaml_problem(error) -> str:
 def load_config(path=None) -> CraneConfig:
     """Load and validate a params file; ``None`` loads the paper's ``config/paper.yaml``."""
     path = Path(path) if path is not None else default_config_path()
-    return CraneConfig.from_parameters(parse_params_document(read_yaml(path), str(path)))
+    parameters = parse_params_document(read_yaml(path), str(path))
+    try:
+        return CraneConfig.from_parameters(parameters)
+    except ConfigError as error:
+        raise ConfigError(f'{path}: {error}') from None
 
 
 def default_config_path() -> Path:

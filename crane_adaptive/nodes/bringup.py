@@ -272,7 +272,12 @@ def build_parser() -> argparse.ArgumentParser:
                         help='run on the system clock in real time instead of lockstep')
     parser.add_argument('--animate', action='store_true',
                         help='also write crane.gif, the run animated (crane-adaptive animate)')
-    parser.add_argument('--executor', choices=EXECUTORS, default=DEFAULT_EXECUTOR)
+    parser.add_argument('--executor', choices=EXECUTORS, default=DEFAULT_EXECUTOR,
+                        help="rclpy's executor of the nodes: events (the default, the "
+                             'EventsExecutor, about 1000 lockstep steps/s), single '
+                             '(SingleThreadedExecutor) or multi (MultiThreadedExecutor), '
+                             'each about 10 times slower: for comparison only '
+                             '(docs/ros.md)')
     return parser
 
 
@@ -289,13 +294,15 @@ def main(args=None, signals=None) -> int:
     from ..core.config import ConfigError
 
     argv = sys.argv if args is None else args
-    options = build_parser().parse_args(remove_ros_args(argv)[1:])
     try:
-        if options.animate and options.no_record:
-            raise ConfigError('--animate draws the recording: it cannot go with --no-record')
         check_ros_arguments(argv)
     except ConfigError as error:
         print(f'bringup: {error}', file=sys.stderr)
+        return 2
+    options = build_parser().parse_args(remove_ros_args(argv)[1:])
+    if options.animate and options.no_record:
+        print('bringup: --animate draws the recording: it cannot go with --no-record',
+              file=sys.stderr)
         return 2
     out = options.out or Path('runs') / datetime.now().strftime('bringup-%Y%m%d-%H%M%S')
     record_path = None if options.no_record else out / 'run.mcap'

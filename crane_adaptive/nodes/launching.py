@@ -4,7 +4,7 @@ What the launch files (launch/*.launch.py) check before they start a node, and h
 A wrong argument is refused in the launch's OpaqueFunction with one line, before any node
 starts: an argument the launch file does not declare (with the nearest it does), a params file
 that is missing or that a node would refuse (:mod:`.ros_arguments`), a value the nodes would
-refuse (``duration:=-5``, ``controller_kind:=foo``). ``ros2 launch`` prints it as
+refuse (``duration:=-5``, ``controller_kind:=foo``, a params file's value of the wrong type). ``ros2 launch`` prints it as
 ``[ERROR] [launch]: Caught exception in launch ...: <the line>`` and exits with status 1. A node
 that exits with a non-zero status ends the launch the same way (:func:`end_on_failure`),
 instead of leaving the others waiting for it.
@@ -14,8 +14,8 @@ Only the functions that build launch actions import ``launch``.
 
 from typing import Callable, Sequence
 
-from .ros_arguments import check_parameter_values, check_ros_arguments
-from ..core.config import ConfigError, unknown_name
+from .ros_arguments import check_parameter_values, check_ros_arguments, params_file_values
+from ..core.config import ConfigError, read_yaml, unknown_name
 
 
 class LaunchArgumentError(RuntimeError):
@@ -42,10 +42,12 @@ def launch_number(name: str, text: str, kind: Callable = float):
 def check_launch_parameters(params_files, values: dict) -> None:
     """Refuse a params file or a parameter value the nodes would refuse, with one line."""
     files = [params_files] if isinstance(params_files, str) else list(params_files)
+    given: dict = {}
     try:
         for path in files:
             check_ros_arguments(['--ros-args', '--params-file', path])
-        check_parameter_values(values)
+            given.update(params_file_values(read_yaml(path, 'params file'), path))
+        check_parameter_values({**given, **values})
     except ConfigError as error:
         raise LaunchArgumentError(str(error)) from None
 

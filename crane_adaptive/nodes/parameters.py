@@ -91,17 +91,20 @@ class NodeParameters:
         self._double_names = {spec.name for spec in specs if _is_double(spec.default)}
         self._double_names |= {p.name for p in own if _is_double(p.default)}
         self._coerce_overrides()
+        declaring = None
         try:
             for spec in specs:
+                declaring = spec
                 node.declare_parameter(spec.name, spec.default, _descriptor(
                     spec.doc, spec.bound, spec.length == 0 and spec.bound is not None,
                     spec.choices))
             for parameter in own:
+                declaring = parameter
                 node.declare_parameter(parameter.name, parameter.default, _descriptor(
                     parameter.description, parameter.bound,
                     isinstance(parameter.default, float)))
         except (InvalidParameterTypeException, InvalidParameterValueException) as error:
-            raise ConfigError(str(error)) from error
+            raise ConfigError(refused_override(node, declaring, error)) from error
         self.config = CraneConfig.from_parameters(self._config_values({}))
         self.values = {name: node.get_parameter(name).value for name in self._own}
         reason = self._check_own(self.values)
@@ -155,6 +158,21 @@ class NodeParameters:
             self.config = CraneConfig.from_parameters(self._config_values({}))
         if self._on_change is not None and names & (set(self._config_names) | set(self._own)):
             self._on_change(self.config, names)
+
+
+def refused_override(node, declared, error: Exception) -> str:
+    """Say in one line why rclpy refused the override of ``declared`` (a spec or NodeParameter)."""
+    override = getattr(node, '_parameter_overrides', {}).get(declared.name)
+    value = override.value if override is not None else None
+    if isinstance(error, InvalidParameterTypeException):
+        expected = type(declared.default).__name__
+        if isinstance(declared.default, list):
+            expected = f'list of {type(declared.default[0]).__name__}' if declared.default \
+                else 'list'
+        return f'{declared.name} = {value!r}: expected a {expected}'
+    if declared.bound is not None:
+        return f'{declared.name} = {value!r}: allowed {declared.bound.describe()}'
+    return f'{declared.name} = {value!r}: {error}'
 
 
 def joint_names_check(value: Any) -> Optional[str]:

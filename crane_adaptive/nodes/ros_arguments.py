@@ -24,6 +24,7 @@ from .controller import controller_parameters
 from .plant import plant_parameters
 from .recorder import recorder_parameters
 from .reference import reference_parameters
+from .runtime import rcl_message
 from .visualizer import visualizer_parameters
 from ..core.config import ConfigError, CraneConfig, parameter_names, read_yaml, unknown_name
 
@@ -79,16 +80,17 @@ def unknown_parameter(name: str) -> Optional[str]:
     return unknown_name(name, sorted(known))
 
 
-def params_file_names(document: Any, source: str) -> list:
+def params_file_values(document: Any, source: str) -> dict:
     """
-    Return the dotted parameter names of a params-file document; ConfigError if it is none.
+    Return the dotted parameters of a params-file document; ConfigError if it is none.
 
-    Node sections may nest under namespaces (``/ns: controller: ros__parameters: ...``).
+    Node sections may nest under namespaces (``/ns: controller: ros__parameters: ...``); they
+    are merged in file order.
     """
     if not isinstance(document, Mapping) or not document:
         raise ConfigError(f'{source}: not a ROS 2 params file (expected '
                           f'"/**: ros__parameters: ...", got {type(document).__name__})')
-    names: list = []
+    values: dict = {}
 
     def parameters(prefix: str, tree: Mapping) -> None:
         for key, value in tree.items():
@@ -96,7 +98,7 @@ def params_file_names(document: Any, source: str) -> list:
             if isinstance(value, Mapping):
                 parameters(name, value)
             else:
-                names.append(name)
+                values[name] = value
 
     def section(path: str, tree: Mapping) -> None:
         for key, value in tree.items():
@@ -112,7 +114,7 @@ def params_file_names(document: Any, source: str) -> list:
                                   f'"ros__parameters"')
 
     section('', document)
-    return names
+    return values
 
 
 def split_ros_arguments(argv: Sequence[str]) -> tuple:
@@ -145,7 +147,7 @@ def check_ros_arguments(argv: Sequence[str]) -> None:
     """Raise ConfigError (one line) for a params file or ``-p`` of ``argv`` that is refused."""
     files, assignments = split_ros_arguments(argv)
     for path in files:
-        for name in params_file_names(read_yaml(path, 'params file'), path):
+        for name in params_file_values(read_yaml(path, 'params file'), path):
             reason = unknown_parameter(name)
             if reason:
                 raise ConfigError(f'{path}: {reason}')
@@ -156,6 +158,18 @@ def check_ros_arguments(argv: Sequence[str]) -> None:
         reason = unknown_parameter(name.rpartition(':')[2])  # node:name:=value names a node
         if reason:
             raise ConfigError(reason)
+    rcl_check(argv)
+
+
+def rcl_check(argv: Sequence[str]) -> None:
+    """Raise ConfigError (one line) for whatever else rcl refuses in ``argv``'s --ros-args."""
+    from rclpy.impl.implementation_singleton import rclpy_implementation
+    from rclpy.utilities import remove_ros_args
+
+    try:
+        remove_ros_args(list(argv))  # rcl parses every --ros-args, params files included
+    except rclpy_implementation.RCLInvalidROSArgsError as error:
+        raise ConfigError(f'invalid --ros-args: {rcl_message(error)}') from None
 
 
 def refuse_unknown_overrides(node) -> None:

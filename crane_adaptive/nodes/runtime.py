@@ -144,8 +144,8 @@ def init_rclpy(args: Optional[list] = None, signals: Optional[StopSignals] = Non
 
     try:
         rclpy.init(args=args, context=context, signal_handler_options=SignalHandlerOptions.NO)
-    except rclpy_implementation.RCLInvalidROSArgsError as error:
-        raise ConfigError(f'invalid --ros-args: {rcl_message(error)}') from error
+    except (rclpy_implementation.RCLInvalidROSArgsError, rclpy_implementation.RCLError) as error:
+        raise ConfigError(f'cannot start rclpy: {rcl_message(error)}') from error
     return stop
 
 
