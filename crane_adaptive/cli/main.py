@@ -110,7 +110,8 @@ def run_animate(arguments, stream=None) -> Path:
     return out
 
 
-def run_simulate(arguments, stream=sys.stderr) -> Path:
+def run_simulate(arguments, stream=None) -> Path:
+    stream = sys.stderr if stream is None else stream
     config = load_config(arguments.config)
     if arguments.scenario is not None:
         config = SCENARIOS[arguments.scenario].config(config)

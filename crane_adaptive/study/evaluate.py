@@ -119,7 +119,8 @@ def run_task(task: RunTask) -> dict:
     except SimulationDiverged as error:
         return {'failed': True, 'failure': str(error), 'identification_time': math.inf,
                 'settled_hold_error': math.nan, 'max_swing_deg': math.nan,
-                'max_force': math.nan, 'rms_force': math.nan, 'reidentification_times': [],
+                'max_force': math.nan, 'rms_force': math.nan, 'settled_force_variation': math.nan,
+                'reidentification_times': [],
                 'payload_change_times': [], 'safe_command_seconds': math.nan,
                 'swing_fault_seconds': math.nan, 'wall_time': time.perf_counter() - started}
     t = result['t']
