@@ -1,7 +1,8 @@
 """
 The launch files compile; with ``launch_ros`` installed, they declare the documented arguments.
 
-The tests do not run ``ros2 launch`` (not installed in CI); docs/ros.md shows the measured runs.
+With ``ros2launch`` installed (ros2-tools), they run ``ros2 launch``: a wrong argument or params
+file is refused with one line before a node starts, a node that fails ends the launch with status 1.
 """
 
 import importlib.util
@@ -55,3 +56,78 @@ def test_crane_hw_reads_the_joints_comma_separated_or_as_a_yaml_list():
     assert module.joint_names("['trolley', 'pendulum']") == ['trolley', 'pendulum']
     with pytest.raises(RuntimeError, match='two joints'):
         module.joint_names('trolley')
+
+
+def ros2_launch(name: str, *arguments: str, timeout: float = 60.0):
+    """Run ``ros2 launch crane_adaptive NAME ARGUMENTS`` to its end; (status, output)."""
+    pytest.importorskip('launch_ros', reason='launch_ros is not installed (full ROS only)')
+    import os
+    import subprocess
+    import sys
+
+    ros2 = Path(sys.executable).with_name('ros2')
+    if not ros2.exists():
+        pytest.skip('ros2 (ros2launch) is not installed in the venv')
+    assert os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] == 'LOCALHOST'  # conftest
+    environment = {**os.environ, 'AMENT_PREFIX_PATH': sys.prefix}
+    completed = subprocess.run([str(ros2), 'launch', 'crane_adaptive', name, *arguments],
+                               capture_output=True, text=True, timeout=timeout,
+                               stdin=subprocess.DEVNULL, env=environment)
+    return completed.returncode, completed.stdout + completed.stderr
+
+
+def refused(output: str) -> str:
+    """Return the launch's one error line; assert no node started and no traceback."""
+    errors = [line for line in output.splitlines() if line.startswith('[ERROR]')]
+    assert len(errors) == 1, output
+    assert 'Traceback' not in output and 'process started' not in output, output
+    return errors[0]
+
+
+@pytest.mark.parametrize('name, argument, expected', [
+    ('crane_sim.launch.py', 'durration:=3.0',
+     "unknown launch argument 'durration' (did you mean 'duration'?)"),
+    ('crane_hw.launch.py', 'jionts:=a,b',
+     "unknown launch argument 'jionts' (did you mean 'joints'?)")])
+def test_a_misspelt_launch_argument_is_refused_with_the_nearest_name(name, argument, expected):
+    status, output = ros2_launch(name, argument)
+    assert status != 0
+    assert expected in refused(output)
+
+
+@pytest.mark.parametrize('arguments, expected', [
+    (['controller_kind:=foo', 'duration:=3.0'], 'controller_kind: must be one of'),
+    (['duration:=-5.0'], 'simulation.duration = -5.0 is out of range'),
+    (['duration:=abc'], 'duration:=abc is not a number'),
+    (['params_file:={missing}'], 'cannot read params file {missing}'),
+    (['params_file:={broken}'], '{broken}: invalid YAML'),
+    (['params_file:={misspelt}'], "{misspelt}: unknown parameter 'controller.windw'"),
+    (['params_file:={string}'], "controller.window must be a number")])
+def test_a_wrong_argument_or_params_file_ends_the_launch_before_a_node_starts(
+        arguments, expected, tmp_path):
+    files = {'missing': tmp_path / 'missing.yaml', 'broken': tmp_path / 'broken.yaml',
+             'misspelt': tmp_path / 'misspelt.yaml', 'string': tmp_path / 'string.yaml'}
+    files['broken'].write_text('/**:\n  ros__parameters:\n    controller: [window\n')
+    files['misspelt'].write_text('/**:\n  ros__parameters:\n    controller: {windw: 5.0}\n')
+    files['string'].write_text('/**:\n  ros__parameters:\n    controller: {window: abc}\n')
+    status, output = ros2_launch('crane_sim.launch.py',
+                                 *[argument.format(**files) for argument in arguments])
+    assert status != 0
+    assert expected.format(**files) in refused(output)
+
+
+def test_a_node_that_fails_to_start_ends_the_launch_with_a_non_zero_status(tmp_path):
+    # the recorder refuses an output that exists: the plant and the others must not wait
+    existing = tmp_path / 'run.mcap'
+    existing.write_bytes(b'')
+    status, output = ros2_launch('crane_sim.launch.py', 'duration:=3.0', 'visualizer:=false',
+                                 f'record:={existing}')
+    assert status == 1, output
+    assert 'recorder-1 exited with status 2' in output, output
+    assert 'Traceback' not in output, output
+
+
+def test_a_launch_that_runs_to_its_end_exits_zero():
+    status, output = ros2_launch('crane_sim.launch.py', 'duration:=2.0', 'visualizer:=false')
+    assert status == 0, output
+    assert 'simulation finished' in output and '[ERROR]' not in output, output

@@ -273,11 +273,11 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument('--animate', action='store_true',
                         help='also write crane.gif, the run animated (crane-adaptive animate)')
     parser.add_argument('--executor', choices=EXECUTORS, default=DEFAULT_EXECUTOR,
-                        help="rclpy's executor of the nodes: events (the default, the "
-                             'EventsExecutor, about 1000 lockstep steps/s), single '
-                             '(SingleThreadedExecutor) or multi (MultiThreadedExecutor), '
-                             'each about 10 times slower: for comparison only '
-                             '(docs/ros.md)')
+                        help="rclpy's executor of the nodes: events (the default: the "
+                             'EventsExecutor, 5 to 10 times as fast as the others in the '
+                             'lockstep), single (SingleThreadedExecutor) or multi '
+                             '(MultiThreadedExecutor, the slowest), for comparison; measured '
+                             'in docs/ros.md, Executors')
     return parser
 
 
