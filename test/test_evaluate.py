@@ -141,6 +141,7 @@ def test_the_command_writes_json_a_plot_and_a_report(tmp_path, capsys):
     tuned = tmp_path / 'fast.yaml'
     tuned.write_text('/**:\n  ros__parameters:\n    controller:\n      window: 40.0\n')
     out = tmp_path / 'out'
+    out.mkdir()  # the commands create no folder for a file they write
     code = main(['evaluate', '--cranes', '2', '--duration', '40', '--rate', '50',
                  '--workers', '1', '--seed', '4', '--settings', str(ROOT / 'config/paper.yaml'),
                  '--settings', str(tuned), '--set', 'controller.adaptation_gain=2e4',
