@@ -2,7 +2,7 @@
 The launch files compile; with ``launch_ros`` installed, they declare the documented arguments.
 
 With ``ros2launch`` installed (ros2-tools), they run ``ros2 launch``: a wrong argument or params
-file is refused with one line before a node starts, a node that fails ends the launch with status 1.
+file is refused with one line before a node starts; a node that fails ends the launch, status 1.
 """
 
 import importlib.util
@@ -102,7 +102,7 @@ def test_a_misspelt_launch_argument_is_refused_with_the_nearest_name(name, argum
     (['params_file:={missing}'], 'cannot read params file {missing}'),
     (['params_file:={broken}'], '{broken}: invalid YAML'),
     (['params_file:={misspelt}'], "{misspelt}: unknown parameter 'controller.windw'"),
-    (['params_file:={string}'], "controller.window must be a number")])
+    (['params_file:={string}'], 'controller.window must be a number')])
 def test_a_wrong_argument_or_params_file_ends_the_launch_before_a_node_starts(
         arguments, expected, tmp_path):
     files = {'missing': tmp_path / 'missing.yaml', 'broken': tmp_path / 'broken.yaml',

@@ -18,11 +18,10 @@ from crane_adaptive.core.simulator import simulate
 from crane_adaptive.nodes.ros_arguments import check_ros_arguments, package_parameter_names
 from crane_adaptive.recording.mcap_writer import write_ros2_mcap
 from crane_adaptive.recording.simulation import simulation_channels
-from crane_adaptive.study.evaluate import RunTask, run_task
+from crane_adaptive.study.evaluate import run_task, RunTask
 from crane_adaptive.study.payload_report import report, RESET, single_crane_plan
-import pytest
-
 from process_helpers import executable
+import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
 NODES = ('plant', 'reference', 'controller', 'recorder', 'visualizer', 'bringup')
@@ -49,7 +48,7 @@ def one_line(completed: subprocess.CompletedProcess, *expected: str) -> str:
 
 @pytest.fixture(scope='module')
 def params(tmp_path_factory) -> dict:
-    """The params files of the mistakes: a misspelt name, not YAML, not a params file."""
+    """Write the params files of the mistakes: a misspelt name, not YAML, not a params file."""
     folder = tmp_path_factory.mktemp('params')
     files = {'misspelt': '/**:\n  ros__parameters:\n    controller: {windw: 5.0}\n',
              'broken': '/**:\n  ros__parameters:\n    controller: [window: 5.0\n',

@@ -4,8 +4,9 @@ What the launch files (launch/*.launch.py) check before they start a node, and h
 A wrong argument is refused in the launch's OpaqueFunction with one line, before any node
 starts: an argument the launch file does not declare (with the nearest it does), a params file
 that is missing or that a node would refuse (:mod:`.ros_arguments`), a value the nodes would
-refuse (``duration:=-5``, ``controller_kind:=foo``, a params file's value of the wrong type). ``ros2 launch`` prints it as
-``[ERROR] [launch]: Caught exception in launch ...: <the line>`` and exits with status 1. A node
+refuse (``duration:=-5``, ``controller_kind:=foo``, a params file's value of the wrong type).
+``ros2 launch`` prints it as ``[ERROR] [launch]: Caught exception in launch ...: <the line>``
+and exits with status 1. A node
 that exits with a non-zero status ends the launch the same way (:func:`end_on_failure`),
 instead of leaving the others waiting for it.
 
