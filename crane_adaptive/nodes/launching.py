@@ -10,6 +10,8 @@ and exits with status 1. A node
 that exits with a non-zero status ends the launch the same way (:func:`end_on_failure`),
 instead of leaving the others waiting for it.
 
+The launch arguments checked are those of ``ros2 launch`` (the context's ``argv``): a launch
+file that includes one of these passes its own arguments there too, and would have them refused.
 Only the functions that build launch actions import ``launch``.
 """
 

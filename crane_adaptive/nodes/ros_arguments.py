@@ -20,12 +20,7 @@ overrides however they were given (the bringup's nodes in-process).
 import functools
 from typing import Any, Mapping, Optional, Sequence
 
-from .controller import controller_parameters
-from .plant import plant_parameters
-from .recorder import recorder_parameters
-from .reference import reference_parameters
 from .runtime import rcl_message
-from .visualizer import visualizer_parameters
 from ..core.config import ConfigError, CraneConfig, parameter_names, read_yaml, unknown_name
 
 # rclpy's own parameters, which every node declares (or reads) itself
@@ -38,16 +33,34 @@ PARAM_FLAGS = frozenset({'-p', '--param'})
 PARAMS_FILE_FLAG = '--params-file'
 
 
-# each node's own parameters, besides the configuration that every node but the recorder declares
-NODE_PARAMETERS = (plant_parameters, reference_parameters, controller_parameters,
-                   visualizer_parameters, recorder_parameters)
+def node_parameters() -> list:
+    """
+    Return each node's own parameters, besides the configuration every node but the recorder has.
+
+    Imported here, when a name is not the configuration's: importing every node (the
+    controller's laws, scipy) would add seconds to the start of each executable.
+    """
+    from .controller import controller_parameters
+    from .plant import plant_parameters
+    from .recorder import recorder_parameters
+    from .reference import reference_parameters
+    from .visualizer import visualizer_parameters
+
+    return [parameter for parameters in (plant_parameters, reference_parameters,
+                                         controller_parameters, visualizer_parameters,
+                                         recorder_parameters) for parameter in parameters()]
+
+
+@functools.lru_cache(maxsize=1)
+def configuration_names() -> frozenset:
+    """Return the configuration's parameter names and rclpy's own."""
+    return frozenset(parameter_names()) | frozenset(ROS_PARAMETERS)
 
 
 @functools.lru_cache(maxsize=1)
 def package_parameter_names() -> frozenset:
     """Every parameter name some node of the package declares, rclpy's own included."""
-    return frozenset(parameter_names()) | frozenset(ROS_PARAMETERS) | frozenset(
-        parameter.name for parameters in NODE_PARAMETERS for parameter in parameters())
+    return configuration_names() | frozenset(parameter.name for parameter in node_parameters())
 
 
 def check_parameter_values(values: Mapping[str, Any]) -> None:
@@ -64,20 +77,19 @@ def check_parameter_values(values: Mapping[str, Any]) -> None:
             raise ConfigError(reason)
     CraneConfig.from_parameters({name: value for name, value in values.items()
                                  if name in configuration})
-    for parameters in NODE_PARAMETERS:
-        for parameter in parameters():
-            if parameter.name in values and parameter.check is not None:
-                reason = parameter.check(values[parameter.name])
-                if reason:
-                    raise ConfigError(f'{parameter.name}: {reason}')
+    for parameter in node_parameters():
+        if parameter.name in values and parameter.check is not None:
+            reason = parameter.check(values[parameter.name])
+            if reason:
+                raise ConfigError(f'{parameter.name}: {reason}')
 
 
 def unknown_parameter(name: str) -> Optional[str]:
     """Return why ``name`` is refused (unknown to every node, with the nearest), else None."""
-    known = package_parameter_names()
-    if name in known or name.startswith(ROS_PARAMETER_PREFIXES):
+    if name in configuration_names() or name.startswith(ROS_PARAMETER_PREFIXES) or \
+            name in package_parameter_names():
         return None
-    return unknown_name(name, sorted(known))
+    return unknown_name(name, sorted(package_parameter_names()))
 
 
 def params_file_values(document: Any, source: str) -> dict:
