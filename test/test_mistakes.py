@@ -245,10 +245,12 @@ def test_payload_report_refuses_an_evaluation_without_the_tuned_setting(tmp_path
     assert 'runs on the paper' not in completed.stderr  # refused before the first run
 
 
-def test_animate_refuses_a_file_that_is_not_mcap(tmp_path, crane_adaptive):
-    text = tmp_path / 'run.mcap'
-    text.write_text('not a recording\n')
-    one_line(crane_adaptive('animate', str(text)), str(text), 'is not an MCAP recording')
+@pytest.mark.parametrize('content', [b'not a recording\n', b'', b'\x89MCAP0\r\n'])
+def test_animate_refuses_a_file_that_is_not_mcap(content, tmp_path, crane_adaptive):
+    recording = tmp_path / 'run.mcap'
+    recording.write_bytes(content)  # text, empty, the magic alone
+    one_line(crane_adaptive('animate', str(recording)), str(recording),
+             'is not an MCAP recording')
     assert not (tmp_path / 'crane.gif').exists()
 
 

@@ -74,13 +74,16 @@ def recorded_topics(path) -> list:
     The error is one line: not an MCAP file, or one without a summary (a writer that did not
     close it).
     """
+    import struct
+
     from mcap.exceptions import McapError
 
-    try:
-        with open(os.fspath(path), 'rb') as stream:
+    with open(os.fspath(path), 'rb') as stream:
+        try:
             summary = make_reader(stream).get_summary()
-    except McapError as error:
-        raise ValueError(f'{path} is not an MCAP recording ({error})') from None
+        except (McapError, OSError, struct.error, ValueError) as error:  # OSError: a seek
+            reason = str(error) or type(error).__name__
+            raise ValueError(f'{path} is not an MCAP recording ({reason})') from None
     if summary is None:
         raise ValueError(f'{path} has no MCAP summary (was its writer stopped before it '
                          f'closed the file?)')
