@@ -33,6 +33,7 @@ from .plant import PlantNode
 from .recorder import PER_STEP_TOPICS, public_publishers, PublicationRecorder
 from .recorder import RECORDED_TOPICS, TappedPublisher
 from .reference import ReferenceNode
+from .ros_arguments import check_ros_arguments, refuse_unknown_overrides
 from .runtime import DEFAULT_EXECUTOR, EXECUTORS, init_rclpy, make_executor
 from .runtime import quiet_garbage_collector, spin_until_shutdown, until_done_or_stopped
 from .signals import StopSignals
@@ -136,6 +137,7 @@ class Bringup:
         """Put ``node`` on the executor; it is destroyed with the others at :meth:`close`."""
         self.nodes.append(node)
         self.executor.add_node(node)
+        refuse_unknown_overrides(node)  # a ConfigError: __init__ closes what it built
         return node
 
     @property
@@ -270,7 +272,12 @@ def build_parser() -> argparse.ArgumentParser:
                         help='run on the system clock in real time instead of lockstep')
     parser.add_argument('--animate', action='store_true',
                         help='also write crane.gif, the run animated (crane-adaptive animate)')
-    parser.add_argument('--executor', choices=EXECUTORS, default=DEFAULT_EXECUTOR)
+    parser.add_argument('--executor', choices=EXECUTORS, default=DEFAULT_EXECUTOR,
+                        help="rclpy's executor of the nodes: events (the default: the "
+                             'EventsExecutor, 5 to 10 times as fast as the others in the '
+                             'lockstep), single (SingleThreadedExecutor) or multi '
+                             '(MultiThreadedExecutor, the slowest), for comparison; measured '
+                             'in docs/ros.md, Executors')
     return parser
 
 
@@ -287,12 +294,25 @@ def main(args=None, signals=None) -> int:
     from ..core.config import ConfigError
 
     argv = sys.argv if args is None else args
+    try:
+        check_ros_arguments(argv)
+    except ConfigError as error:
+        print(f'bringup: {error}', file=sys.stderr)
+        return 2
     options = build_parser().parse_args(remove_ros_args(argv)[1:])
+    if options.animate and options.no_record:
+        print('bringup: --animate draws the recording: it cannot go with --no-record',
+              file=sys.stderr)
+        return 2
     out = options.out or Path('runs') / datetime.now().strftime('bringup-%Y%m%d-%H%M%S')
     record_path = None if options.no_record else out / 'run.mcap'
+    try:
+        stop = init_rclpy(argv, signals)
+    except ConfigError as error:
+        print(f'bringup: {error}', file=sys.stderr)
+        return 2
     if record_path is not None:
         out.mkdir(parents=True, exist_ok=True)
-    stop = init_rclpy(argv, signals)
     import rclpy
     bringup = None
     completed = False
