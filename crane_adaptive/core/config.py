@@ -13,7 +13,7 @@ import functools
 import math
 from pathlib import Path
 import sys
-from typing import Any, Mapping
+from typing import Any, ClassVar, Mapping
 
 import numpy as np
 
@@ -56,6 +56,28 @@ MAX_CABLE_LINKS = 100.0
 ANY_LENGTH = -1  # a list of one number or more (ROS 2 params files cannot type an empty one)
 
 
+# What a change of a parameter at run time does: each parameter declares one or more of these
+# (ParameterSpec.at_run_time; a section gives its fields' default). The nodes act on them; a
+# parameter that restarts the law is set only while the controller is inactive.
+RESTART_LAW = 'restart_law'
+ESTIMATOR = 'estimator'
+RETUNE_PLANT = 'retune_plant'
+NEW_REFERENCE = 'new_reference'
+LIVE = 'live'
+AT_START = 'at_start'
+READ_ONLY = 'read_only'
+RUN_TIME_EFFECTS = {
+    RESTART_LAW: 'the controller restarts its law from theta_hat(t0): set only while the '
+                 'controller is inactive (refused while it is active), applied at activation',
+    ESTIMATOR: 'it matters to the estimator only, not to a law that does not adapt',
+    RETUNE_PLANT: "the plant node's simulated crane is retuned from its next step",
+    NEW_REFERENCE: "the reference node's generator restarts from the current set-point",
+    LIVE: 'read where it is used: it takes effect at once, nothing restarts',
+    AT_START: 'read when a node starts or a run begins: a change applies to the next one',
+    READ_ONLY: 'set at start only: refused at run time',
+}
+
+
 @dataclass(frozen=True)
 class ParameterSpec:
     """One configuration field as a ROS parameter: name, default and what it may take."""
@@ -66,6 +88,12 @@ class ParameterSpec:
     bound: Bound | None = None  # numbers; None for a choice
     length: int = 0  # 0: a scalar; n: a list of n numbers; ANY_LENGTH: one or more
     choices: tuple = ()  # strings: the allowed values
+    at_run_time: tuple = ()  # what a change at run time does: RUN_TIME_EFFECTS keys
+
+    @property
+    def locked_while_active(self) -> bool:
+        """Tell whether a change is refused while the controller is active (RESTART_LAW)."""
+        return RESTART_LAW in self.at_run_time
 
     def coerce(self, name: str, value: Any):
         """Check ``value`` against the choices, or convert it to float(s) within the bound."""
@@ -97,21 +125,32 @@ class ParameterSpec:
         return tuple(scalar(item, f'{name}[{index}]') for index, item in enumerate(value))
 
 
-def _param(default, bound: Bound = FINITE, length: int = 0, doc: str = ''):
-    """Declare a number field (``length`` > 0 or ANY_LENGTH: a list) with its allowed range."""
+def _param(default, bound: Bound = FINITE, length: int = 0, doc: str = '',
+           at_run_time: tuple = ()):
+    """
+    Declare a number field (``length`` > 0 or ANY_LENGTH: a list) with its allowed range.
+
+    ``at_run_time``: what a change at run time does (RUN_TIME_EFFECTS); () is the section's
+    ``AT_RUN_TIME``.
+    """
     # parameter_specs() gives the spec its dotted name and default
     return field(default=tuple(default) if length else default,
-                 metadata={'spec': ParameterSpec('', None, doc, bound, length)})
+                 metadata={'spec': ParameterSpec('', None, doc, bound, length,
+                                                 at_run_time=at_run_time)})
 
 
-def _choice(default: str, choices: tuple, doc: str = ''):
-    """Declare a string field that takes one of ``choices``."""
+def _choice(default: str, choices: tuple, doc: str = '', at_run_time: tuple = ()):
+    """Declare a string field that takes one of ``choices`` (``at_run_time`` as _param's)."""
     return field(default=default,
-                 metadata={'spec': ParameterSpec('', None, doc, None, choices=choices)})
+                 metadata={'spec': ParameterSpec('', None, doc, None, choices=choices,
+                                                 at_run_time=at_run_time)})
 
 
 class _Section:
     """Mixin: validate and coerce every field on construction."""
+
+    # what a change of a field at run time does, unless the field declares its own
+    AT_RUN_TIME: ClassVar[tuple] = (RESTART_LAW,)
 
     def __post_init__(self):
         section = _SECTION_NAMES[type(self)]
@@ -128,6 +167,8 @@ class _Section:
 @dataclass(frozen=True)
 class CraneParameters(_Section):
     """Crane model (2.1) and (4.33): cable length and gravity are known, masses are not."""
+
+    AT_RUN_TIME: ClassVar[tuple] = (RESTART_LAW, RETUNE_PLANT)
 
     cable_length: float = _param(1.0, POSITIVE, doc='l [m]')
     gravity: float = _param(9.81, POSITIVE, doc='g [m/s^2]')
@@ -149,6 +190,8 @@ class CraneParameters(_Section):
 class DisturbanceParameters(_Section):
     """Disturbance (4.34): A exp(-a (t - t0)) sin(2 pi f t) + offset."""
 
+    AT_RUN_TIME: ClassVar[tuple] = (RETUNE_PLANT,)
+
     amplitude: float = _param(1000.0, doc='[N]')
     decay_rate: float = _param(0.001, NON_NEGATIVE, doc='[1/s]')
     frequency: float = _param(0.1, NON_NEGATIVE, doc='[Hz]')
@@ -158,6 +201,8 @@ class DisturbanceParameters(_Section):
 @dataclass(frozen=True)
 class ReferenceParameters(_Section):
     """Reference generator (4.35): rate-limited tracking of a square wave, or of a constant."""
+
+    AT_RUN_TIME: ClassVar[tuple] = (NEW_REFERENCE,)
 
     profile: str = _choice('square_wave', ('square_wave', 'constant'),
                            doc='square_wave: r of (4.35); constant: r = reference.setpoint')
@@ -169,6 +214,7 @@ class ReferenceParameters(_Section):
 
 
 RESET_SOURCES = ('theta_hat', 'initial_estimate')
+_ESTIMATOR_LAW = (RESTART_LAW, ESTIMATOR)  # the estimator's settings: a restart of the law
 
 
 @dataclass(frozen=True)
@@ -178,22 +224,28 @@ class ControllerParameters(_Section):
     gains: tuple = _param((-16.0, -32.0, -24.0, -8.0), length=4,
                           doc='K of A_K = A0 + b0 K^T (3.18)')
     filter_gain: float = _param(1.0, POSITIVE, doc='k of k/(s+k) (3.21)')
-    window: float = _param(10.0, POSITIVE, doc='sliding window width T [s] (3.25)')
-    averaging_power: float = _param(1.0, Bound(low=1.0), doc='p of F(t) (3.26)')
-    averaging_offset: float = _param(1.0, POSITIVE, doc='F0 = F(t0) (3.26)')
+    window: float = _param(10.0, POSITIVE, doc='sliding window width T [s] (3.25)',
+                           at_run_time=_ESTIMATOR_LAW)
+    averaging_power: float = _param(1.0, Bound(low=1.0), doc='p of F(t) (3.26)',
+                                    at_run_time=_ESTIMATOR_LAW)
+    averaging_offset: float = _param(1.0, POSITIVE, doc='F0 = F(t0) (3.26)',
+                                     at_run_time=_ESTIMATOR_LAW)
     initial_time: float = _param(0.0, NON_NEGATIVE, doc='t0 [s] (3.25)-(3.26)')
-    adaptation_gain: float = _param(1.0e4, POSITIVE, doc='gamma (3.32)')
+    adaptation_gain: float = _param(1.0e4, POSITIVE, doc='gamma (3.32)',
+                                    at_run_time=_ESTIMATOR_LAW)
     initial_estimate: tuple = _param((2330.0, 80.0), NON_NEGATIVE, length=2,
                                      doc='theta_hat(t0) = [M_hat, m_hat] [kg], M_hat > 0 (a '
                                          'resume starts from the estimate, which may be '
-                                         'm_hat = 0 on the box floor)')
+                                         'm_hat = 0 on the box floor)',
+                                     at_run_time=_ESTIMATOR_LAW)
     forgetting: float = _param(0.0, NON_NEGATIVE,
                                doc='lambda [1/s] of F = (F0 + t^p - t0^p) e^{lambda (t - t0)}: '
                                    'bounded-memory averaging (docs/derivation.md, D14); '
-                                   "0: the paper's (3.26)")
+                                   "0: the paper's (3.26)", at_run_time=_ESTIMATOR_LAW)
     reset_from: str = _choice('theta_hat', RESET_SOURCES,
                               doc='~/reset_estimate restarts the filters from theta_hat: the '
-                                  'current estimate, or initial_estimate (D15)')
+                                  'current estimate, or initial_estimate (D15); read at each '
+                                  'call', at_run_time=(LIVE, ESTIMATOR))
 
     def _check_relations(self):
         if not self.initial_estimate[0] > 0.0:
@@ -219,7 +271,10 @@ class ControllerParameters(_Section):
 class SimulationParameters(_Section):
     """Closed-loop simulation: control rate, length, plant integrator step, x(t0)."""
 
-    rate: float = _param(100.0, POSITIVE, doc='control rate [Hz]')
+    AT_RUN_TIME: ClassVar[tuple] = (AT_START,)
+
+    rate: float = _param(100.0, POSITIVE, doc='control rate [Hz]',
+                         at_run_time=(RESTART_LAW, AT_START))
     duration: float = _param(200.0, POSITIVE, doc='[s]')
     plant_max_step: float = _param(0.002, Bound(low=0.0, high=0.1, low_inclusive=False),
                                    doc='largest RK4 substep of the plant [s]')
@@ -228,7 +283,8 @@ class SimulationParameters(_Section):
     estimate_reset: str = _choice(
         'none', ('none', 'payload_steps'),
         doc='payload_steps: the estimator is reset (as by ~/reset_estimate) at every payload '
-            'step of faults.*, an operator who knows when the payload changes; none: never')
+            'step of faults.*, an operator who knows when the payload changes; none: never',
+        at_run_time=(AT_START, ESTIMATOR))
 
     def _check_relations(self):
         if not satisfies_assumption_1(self.initial_state[2]):
@@ -322,6 +378,8 @@ class AdaptationParameters(_Section):
       hard limit (the safe command).
     """
 
+    AT_RUN_TIME: ClassVar[tuple] = (RESTART_LAW, ESTIMATOR)
+
     projection: str = _choice('box', PROJECTIONS,
                               doc='box: safety.theta_min/theta_max (D10); datasheet: the data '
                                   "sheet's trolley mass and rated load (D16)")
@@ -379,6 +437,8 @@ class FaultParameters(_Section):
     The library simulator and the plant node apply them the same way; all are off by default.
     """
 
+    AT_RUN_TIME: ClassVar[tuple] = (RETUNE_PLANT,)
+
     noise_std: tuple = _param((0.0, 0.0), NON_NEGATIVE, length=2,
                               doc='white measurement noise on [q1 [m], q2 [rad]] (std)')
     noise_seed: float = _param(0.0, NON_NEGATIVE, doc='noise generator seed (an integer)')
@@ -433,6 +493,8 @@ class PlantParameters(_Section):
     a hook and rigging, a lagging and rate-limited drive, trolley friction with stick-slip and
     wind on the payload. With every part off the plant is :class:`CranePlant`, unchanged.
     """
+
+    AT_RUN_TIME: ClassVar[tuple] = (RETUNE_PLANT,)
 
     cable_length: float = _param(0.0, Bound(low=0.0, high=1.0e3),
                                  doc='rope from trolley to hook (or payload) [m]; 0: '
@@ -562,7 +624,8 @@ def parameter_names() -> list:
 def parameter_specs() -> list:
     """Every configuration field as a :class:`ParameterSpec`, in declaration order."""
     return [replace(spec.metadata['spec'], name=f'{section}.{spec.name}',
-                    default=_ros_value(spec.default))
+                    default=_ros_value(spec.default),
+                    at_run_time=spec.metadata['spec'].at_run_time or kind.AT_RUN_TIME)
             for section, kind in SECTIONS.items() for spec in fields(kind)]
 
 

@@ -37,6 +37,9 @@ brake that decelerates the trolley to rest) and reports why in :attr:`mode`:
   the swing limit (a whip of its high modes) on 3 samples of a period
   (:class:`RunawayDetector`, docs/derivation.md D23). The safe command is latched: only
   :meth:`resume` (a lifecycle deactivate and activate: the operator) commands again;
+- ``second_source``: an input has more publishers than it should, or its stamps interleave
+  (:meth:`reject_source`, from the :class:`Supervisor`; :mod:`.sources`): latched like a
+  runaway, until :meth:`resume`;
 - ``stopping``: the controller was told to stop (:meth:`begin_stop`: a signal, a lifecycle
   deactivate); every sample gets the safe command until :meth:`stopped`, and :meth:`resume`
   starts commanding again with fresh filters and the theta_hat it had.
@@ -64,6 +67,8 @@ class InvalidMeasurement(ValueError):
 FAULT_CLEAR_FRACTION = 0.9  # hysteresis: a swing fault clears below 0.9 swing_limit
 RUNNING, FAULT, STALE, IDLE, STOPPING = 'running', 'fault', 'stale', 'idle', 'stopping'
 RUNAWAY = 'runaway'
+SECOND_SOURCE = 'second_source'
+LATCHED = (RUNAWAY, SECOND_SOURCE)  # the safe command stays until resume()
 # A growing window counts only from a swing of this fraction of safety.runaway_swing on:
 # a move from rest (0.1 deg, 0.2 deg, then 10 deg) is not a runaway (D23)
 RUNAWAY_ONSET = 0.25
@@ -255,7 +260,7 @@ class ControlLoop:
         """Start afresh: a new controller from theta_hat(t0), no history."""
         self.controller = self.factory(None)
         self.restarts += 1
-        if self.mode != STOPPING and self.mode != RUNAWAY:  # both go on through a restart
+        if self.mode != STOPPING and self.mode not in LATCHED:  # these go on through it
             self.mode = IDLE
             self.reason = reason
         self._clear()
@@ -272,9 +277,22 @@ class ControlLoop:
         if self.mode == STOPPING:  # the stop ends here: nothing to brake on any more
             self._stop_done = True
             return self._send_stop(0.0)
-        if self.mode != RUNAWAY:
+        if self.mode not in LATCHED:
             self.mode = FAULT
         return self._send_safe(velocity)
+
+    def reject_source(self, reason: str) -> ControllerOutput:
+        """
+        Latch the safe command: an input comes from a second source (mode ``second_source``).
+
+        Every sample gets the safe command until :meth:`resume`; during a stop the stop goes on.
+        """
+        if self.mode == STOPPING:
+            return self._send_stop(self.last_velocity)
+        if self.mode != SECOND_SOURCE:
+            self.mode = SECOND_SOURCE
+            self.reason = reason
+        return self._send_safe(self.last_velocity)
 
     # -- stopping ----------------------------------------------------------------------
     def begin_stop(self, reason: str) -> ControllerOutput:
@@ -422,7 +440,7 @@ class ControlLoop:
             self._stop_done = True
             return self._send_stop(0.0)
         elapsed = (now - last) / NANOSECONDS
-        if self.mode != STALE and self.mode != RUNAWAY:  # a runaway stays latched
+        if self.mode != STALE and self.mode not in LATCHED:  # a latch stays
             self.mode = STALE
             self.reason = f'no valid measurement for {elapsed:.3f} s'
         # Until the timeout the actuator held the last command; the brake starts now.
@@ -484,7 +502,7 @@ class ControlLoop:
             self.setpoint = setpoint
         if self.mode == STOPPING:
             return self._send_stop(dq1)
-        if self.mode == RUNAWAY:
+        if self.mode in LATCHED:
             return self._send_safe(dq1)
         threshold = self.swing_fault_threshold
         if abs(q2) > threshold or \

@@ -6,7 +6,8 @@ controller, whose force is held on the plant over [t_k, t_k + h). The log holds 
 sample (:data:`LOG_COLUMNS`) in a float64 array, from which the summary, the recording and the
 figures are made. q1..dq2 are the true state; 'force' is the command sent, 'applied_force' what
 the drive applied over the step that follows (delay, saturation), 'mode' the loop's mode
-(:data:`MODE_CODES`: 0 running, 1 swing fault, 2 stale input, 3 idle, 4 stopping, 5 runaway),
+(:data:`MODE_CODES`: 0 running, 1 swing fault, 2 stale input, 3 idle, 4 stopping, 5 runaway,
+6 a second source of input, which only a node sees),
 'safeguard' what the adaptive law's safeguards did (:data:`SAFEGUARD_CODES`: 0 adapting,
 1 gated, 2 untrusted, 3 fallback). Beside the log, ``payload_swing`` holds the payload's
 swing per sample (the angle of the trolley-payload line, :attr:`PlantSimulator.payload_angle`):
@@ -25,7 +26,8 @@ import numpy as np
 from .config import CraneConfig
 from .control import ControllerOutput, DIAGNOSTIC_LABELS, diagnostic_vector, SAFEGUARD_CODES
 from .controllers import make_loop
-from .loop import FAULT, IDLE, InvalidMeasurement, RUNAWAY, RUNNING, STALE, STOPPING
+from .loop import (
+    FAULT, IDLE, InvalidMeasurement, RUNAWAY, RUNNING, SECOND_SOURCE, STALE, STOPPING)
 from .plant import PlantSimulator
 from .reference import SetpointGenerator
 from .units import NANOSECONDS
@@ -60,7 +62,8 @@ class SimulationResult:
         return self.log[:, [LOG_COLUMNS.index('M_hat'), LOG_COLUMNS.index('m_hat')]]
 
 
-MODE_CODES = {RUNNING: 0.0, FAULT: 1.0, STALE: 2.0, IDLE: 3.0, STOPPING: 4.0, RUNAWAY: 5.0}
+MODE_CODES = {RUNNING: 0.0, FAULT: 1.0, STALE: 2.0, IDLE: 3.0, STOPPING: 4.0, RUNAWAY: 5.0,
+              SECOND_SOURCE: 6.0}
 NO_ESTIMATE = (math.nan, math.nan)  # the log's theta_hat before anything was sent
 NO_DIAGNOSTICS: tuple[float, ...] = (0.0,) * len(DIAGNOSTIC_LABELS)
 

@@ -20,6 +20,10 @@ is here, where it is unit-tested without DDS (docs/robustness.md):
   when the last command, zero force, has been given.
 - **a failure** inside the loop that is not a refusal (:meth:`handle` catches it): the safe
   command, an error event, and a restart of the controller from theta_hat(t0).
+- **a second source** of an input (:mod:`.sources`): the node reports each input topic's
+  publishers (:meth:`on_publishers`, from the graph) and the joint states' and stamped
+  set-points' stamps are watched for interleaving; either latches the safe command (the loop's
+  mode ``second_source``) until :meth:`resume`, with the reason on the status as ERROR.
 
 Events worth a log line go to ``log(event, text)``, ``event`` one of :data:`EVENTS`.
 """
@@ -28,11 +32,13 @@ import math
 from typing import Callable, Optional, Sequence
 
 from .control import AdaptiveController, ControllerOutput, FALLBACK, UNTRUSTED
-from .loop import ControlLoop, FAULT, InvalidMeasurement, RUNAWAY, RUNNING, STALE, STOPPING
+from .loop import (
+    ControlLoop, FAULT, InvalidMeasurement, RUNAWAY, RUNNING, SECOND_SOURCE, STALE, STOPPING)
+from .sources import publisher_excess, StampOrder
 from .units import NANOSECONDS
 
 OK, WARN, ERROR = 0, 1, 2  # the levels of diagnostic_msgs/DiagnosticStatus
-EVENTS = ('refused', 'restarted', 'safe_command', 'failed', 'safeguard')
+EVENTS = ('refused', 'restarted', 'safe_command', 'failed', 'safeguard', 'second_source')
 WATCHES_PER_TIMEOUT = 4  # the watchdog looks every input_timeout / 4
 
 
@@ -55,6 +61,9 @@ class Supervisor:
         self._names_seen: Optional[tuple] = None
         self._columns: Optional[tuple] = None
         self._safeguard_seen = ''
+        self.joint_state_stamps = StampOrder('joint_states')
+        self.reference_stamps = StampOrder('reference_stamped')
+        self.excess: dict[str, str] = {}  # input topic -> why it has too many publishers
 
     # -- inputs ------------------------------------------------------------------------
     def on_joint_state(self, stamp: int, names: Sequence[str], position: Sequence[float],
@@ -68,6 +77,9 @@ class Supervisor:
             return self.refuse(f'joint_states needs a position per name; got {len(names)} '
                                f'names, {len(position)} positions')
         trolley, swing = columns
+        interleaved = self.joint_state_stamps.update(stamp)
+        if interleaved:
+            return self.reject_source(interleaved)
         if len(velocity) == len(names):
             x = (position[trolley], velocity[trolley], position[swing], velocity[swing])
         elif self.loop.estimate_velocity:
@@ -89,7 +101,41 @@ class Supervisor:
         """Take a reference_stamped message's stamp and positions (position[0] = x_1d)."""
         if len(position) < 1:
             return self.refuse('reference_stamped needs position[0] = x1d')
+        interleaved = self.reference_stamps.update(stamp)
+        if interleaved:
+            return self.reject_source(interleaved)
         return self.on_reference(position[0], stamp)
+
+    def on_publishers(self, topic: str, count: int, expected: int,
+                      names: Sequence[str] = ()) -> Optional[ControllerOutput]:
+        """
+        Take an input topic's publisher count (the graph's); return the safe command if latched.
+
+        More than ``expected`` latches the safe command; the count falling back clears the
+        excess, not the latch (:meth:`resume` does, the operator's).
+        """
+        excess = publisher_excess(topic, count, expected, names)
+        if not excess:
+            self.excess.pop(topic, None)
+            return None
+        known = self.excess.get(topic) == excess
+        self.excess[topic] = excess
+        if known and self.loop.mode in (SECOND_SOURCE, STOPPING):
+            return None
+        return self.reject_source(excess)
+
+    def reject_source(self, reason: str) -> Optional[ControllerOutput]:
+        """Latch the safe command for a second source of input; return it (logged)."""
+        loop = self.loop
+        if loop.mode == STOPPING:
+            self.log('second_source', f'second source of input: {reason} (not commanding)')
+            return None
+        latched = loop.mode == SECOND_SOURCE
+        output = loop.reject_source(reason)
+        self.log('second_source', f'second source of input: {reason}; safe command '
+                                  f'{output.force:g} N' + (' (latched already)' if latched
+                                                           else ''))
+        return output
 
     def refuse(self, reason: str) -> None:
         """Count a refused message with its reason (it changes nothing else)."""
@@ -200,6 +246,8 @@ class Supervisor:
         self._restarts_seen = self.loop.restarts
         self.sending_safe = False
         self.last_valid_time = None
+        self.joint_state_stamps.clear()
+        self.reference_stamps.clear()
 
     # -- a new payload -----------------------------------------------------------------
     def reset_estimate(self, source: str) -> tuple[bool, str]:
@@ -234,6 +282,11 @@ class Supervisor:
         if mode == RUNAWAY:
             return ERROR, (f'safe command until the controller is deactivated and activated '
                            f'again: {loop.reason}')
+        if mode == SECOND_SOURCE:
+            now_too = '; '.join(reason for reason in self.excess.values() if reason != loop.reason)
+            return ERROR, (f'second source of input, safe command until one source is left and '
+                           f'the controller is deactivated and activated again: {loop.reason}'
+                           + (f'; now {now_too}' if now_too else ''))
         if mode == STALE or (mode != RUNNING and self.input_stale(now)):
             return ERROR, f'no valid joint state for more than {timeout:g} s, safe command'
         if self.refused:

@@ -31,6 +31,22 @@ payload: fresh filters from the current theta_hat (or ``controller.initial_estim
 ``controller.reset_from``), answered with success and the theta_hat it starts from; refused
 (success false, the reason) unless the node is active (docs/derivation.md, D15).
 
+Inputs from a second source: more publishers on ``joint_states`` than
+``joint_state_publishers`` (default 1), or more than one on a set-point topic (the graph's
+count, looked at on every message and every watch), or joint-state or stamped set-point stamps
+that interleave (:mod:`..core.sources`), latch the safe command with ERROR on /diagnostics
+naming the publishers, until the topic has its publishers again and the node is deactivated
+and activated (the resume; an activate while the second source is still there latches again).
+
+Parameters that change the safety function or restart the law (their declaration says
+``restart_law``: ``safety.*``, ``adaptation.*``, ``crane.*``, the ``controller.*`` gains and
+settings, ``controller_kind``, ``joints``, ``reference_sync``, ``joint_state_publishers``,
+``simulation.rate``) are set only while the node is inactive: while it commands, a
+SetParameters request for one is refused with the reason (deactivate, set, activate). Set while
+inactive, they are validated as always and take effect at activation. The rest
+(``diagnostics_period``, ``controller.reset_from``, ...) may change while active. Every
+accepted change and every refusal is logged with the old and the new values (/rosout).
+
 It is a managed node (REP-2002, ``rclpy.lifecycle``): *configure* validates the parameters,
 builds the loop and the subscriptions; *activate* starts commanding; *deactivate* sends the
 safe command (with the brake: brakes the trolley to rest on the measured velocity, then zero),
@@ -58,7 +74,7 @@ from .messages import decode_float64, float64_encoder, JointStateDecoder, labell
 from .parameters import joint_names_check, NodeParameter, NodeParameters, positive_check
 from .runtime import destroy_on_failure, follow_clock, QOS_DEPTH, quiet_after_shutdown
 from .. import topics
-from ..core.config import Bound, ConfigError, CraneConfig
+from ..core.config import AT_START, Bound, ConfigError, CraneConfig, RESTART_LAW
 from ..core.control import ControllerOutput, DIAGNOSTIC_LABELS, diagnostic_vector
 from ..core.controllers import CONTROLLER_KINDS, make_loop
 from ..core.loop import BRAKE_STOP_LIMIT, RUNNING
@@ -78,23 +94,30 @@ def controller_parameters() -> list:
     return [
         NodeParameter('joints', list(topics.JOINT_NAMES),
                       'Joint names to read from joint_states: [trolley, payload swing].',
-                      joint_names_check),
+                      joint_names_check, at_run_time=(RESTART_LAW,)),
         NodeParameter('controller_kind', 'adaptive',
                       f'Control law: one of {", ".join(CONTROLLER_KINDS)} (oracle: (3.23) '
                       f'with the true masses of crane.*; frozen: (3.23) with theta_hat(t0); '
                       f'lqr, energy: the baselines; zv, zvd: input shaping around a PID; '
                       f'smc: sliding mode).',
                       lambda kind: None if kind in CONTROLLER_KINDS
-                      else f'must be one of {list(CONTROLLER_KINDS)}'),
+                      else f'must be one of {list(CONTROLLER_KINDS)}', at_run_time=(RESTART_LAW,)),
         NodeParameter('reference_sync', False,
                       'Pair each joint state with the reference_stamped set-point of the same '
                       'stamp, waiting for it (deterministic lockstep runs). Off: use the '
-                      'latest set-point of either topic.'),
+                      'latest set-point of either topic.', at_run_time=(RESTART_LAW,)),
+        NodeParameter('joint_state_publishers', 1,
+                      'Publishers joint_states has (a driver that publishes from more than one '
+                      'process: more); more than this, or stamps that interleave, latch the '
+                      'safe command (a second source). A set-point topic has one.',
+                      lambda count: None if isinstance(count, int) and count >= 1
+                      else 'must be an integer >= 1', at_run_time=(RESTART_LAW,)),
         NodeParameter('diagnostics_period', 1.0, 'Seconds between /diagnostics messages.',
                       positive_check, Bound(low=0.0, low_inclusive=False)),
         NodeParameter('autostart', True,
                       'Configure and activate at start (false: wait for the lifecycle '
-                      'transitions, e.g. ros2 lifecycle set /controller configure).'),
+                      'transitions, e.g. ros2 lifecycle set /controller configure).',
+                      at_run_time=(AT_START,)),
     ]
 
 
@@ -104,7 +127,9 @@ class ControllerNode(LifecycleNode):
     @destroy_on_failure
     def __init__(self, **kwargs) -> None:
         super().__init__('controller', **kwargs)
-        self.parameters = NodeParameters(self, controller_parameters(), self._reconfigure)
+        self.parameters = NodeParameters(self, controller_parameters(), self._reconfigure,
+                                         self._locked)
+        self._publisher_counts: dict = {}  # input topic -> the count last looked at
         follow_clock(self)
         self.supervisor: Supervisor | None = None
         self.commanding = False  # active, or finishing a stop
@@ -180,6 +205,7 @@ class ControllerNode(LifecycleNode):
             self.get_logger().info('activated: commanding again from theta_hat = '
                                    f'{list(self.supervisor.loop.controller.theta_hat)}')
         self.commanding = True
+        self._check_publishers()
         self._update_status()
         return super().on_activate(state)
 
@@ -330,17 +356,20 @@ class ControllerNode(LifecycleNode):
             self.joint_state_hook()
         if not self.commanding:
             return
+        self._check_publishers()
         decoded = self._decode(self.joint_state_decoder.decode, data, 'joint_states')
         if decoded is not None:
             stamp, names, position, velocity, _ = decoded
             self._publish(self.supervisor.on_joint_state(stamp, names, position, velocity))
 
     def _on_reference(self, data: bytes) -> None:
+        self._check_publishers()
         value = self._decode(decode_float64, data, 'reference')
         if value is not None:
             self._publish(self.supervisor.on_reference(value))
 
     def _on_stamped_reference(self, data: bytes) -> None:
+        self._check_publishers()
         decoded = self._decode(self.reference_decoder.decode, data, 'reference_stamped')
         if decoded is not None:
             self._publish(self.supervisor.on_stamped_reference(decoded[0], decoded[2]))
@@ -393,6 +422,7 @@ class ControllerNode(LifecycleNode):
         if supervisor is None or not self.commanding:
             return
         period = supervisor.watch_period
+        self._check_publishers()
         self._publish(supervisor.watch(self._now()))
         if self.supervisor is supervisor and supervisor.watch_period != period:
             self.watch_timer.timer_period_ns = int(supervisor.watch_period * NANOSECONDS)
@@ -434,22 +464,54 @@ class ControllerNode(LifecycleNode):
         array.header.stamp = self.get_clock().now().to_msg()
         self.diagnostics_publisher.publish(array)
 
+    def _locked(self) -> str:
+        """Why a restart_law parameter may not change now ('' while inactive)."""
+        if not self.commanding:
+            return ''
+        name = self.get_fully_qualified_name()
+        return (f'refused while the controller is active (it is part of the safety function, '
+                f'and a change restarts the law from theta_hat(t0)): deactivate the controller, '
+                f'set it, activate it (ros2 lifecycle set {name} deactivate; ros2 param set '
+                f'{name} ...; ros2 lifecycle set {name} activate)')
+
+    def _check_publishers(self) -> None:
+        """Give the supervisor each input topic's publisher count (names when it changes)."""
+        supervisor = self.supervisor
+        if supervisor is None:
+            return
+        expected = self.parameters.values['joint_state_publishers']
+        for subscription in self._inputs:
+            topic = subscription.topic_name
+            count = subscription.get_publisher_count()
+            allowed = expected if subscription is self._inputs[0] else 1  # [0]: joint_states
+            if count <= allowed and topic not in supervisor.excess:
+                continue
+            seen = self._publisher_counts.get(topic)
+            names = seen[1] if seen is not None and seen[0] == count else \
+                self._publisher_names(topic)
+            self._publisher_counts[topic] = (count, names)
+            self._publish(supervisor.on_publishers(topic, count, allowed, names))
+
+    def _publisher_names(self, topic: str) -> tuple:
+        return tuple(sorted(
+            f'{info.node_namespace.rstrip("/")}/{info.node_name}'
+            for info in self.get_publishers_info_by_topic(topic)))
+
     def _reconfigure(self, config: CraneConfig, names: set) -> None:
         """Restart the controller from theta_0 on a change of the law, model or gains."""
         if 'joints' in names:
             self._make_codecs()
-        # controller.reset_from is read by ~/reset_estimate when called: no restart for it.
-        if self.supervisor is not None and (
-                names & {'controller_kind', 'reference_sync', 'joints'} or
-                any(name.startswith(('crane.', 'controller.', 'safety.', 'adaptation.',
-                                     'simulation.rate'))
-                    and name != 'controller.reset_from' for name in names)):
+        # Which changes restart the law is each parameter's declaration (at_run_time); they
+        # are refused while commanding (_locked), so this happens while inactive.
+        at_run_time = self.parameters.at_run_time
+        if self.supervisor is not None and any(
+                RESTART_LAW in at_run_time.get(name, ()) for name in names):
             stopping = self.supervisor.stopping
             self.supervisor = self._new_supervisor(config)
             if stopping:
                 self.supervisor.begin_stop('parameters changed while stopped')
             self.get_logger().warning('controller parameters changed: the controller restarts '
-                                      'from theta_hat(t0) at the next joint state')
+                                      'from theta_hat(t0) at activation')
         if self.watch_timer is not None and 'safety.input_timeout' in names:
             self.watch_timer.timer_period_ns = int(self.supervisor.watch_period * NANOSECONDS)
         if 'diagnostics_period' in names:

@@ -9,6 +9,11 @@ exactly the library's). A value is checked twice: by rclpy against the descripto
 library for the relations between fields (A_K Hurwitz, F0 >= t0^p, |q2(t0)| < pi/2). A value
 that fails is refused with the reason, at start-up (:class:`ConfigError`) and at run time (a
 failed SetParametersResult). Integers are accepted where a double is declared (``rate:=100``).
+
+What a change at run time does is each parameter's own declaration (``at_run_time``, the
+RUN_TIME_EFFECTS of core/config.py). A node that passes ``locked`` (the controller: a reason
+while it is active) has every change of a RESTART_LAW parameter refused with that reason.
+Every accepted change and every refusal is logged with the old and the new value.
 """
 
 from dataclasses import dataclass
@@ -20,7 +25,8 @@ from rcl_interfaces.msg import FloatingPointRange, ParameterDescriptor, SetParam
 from rclpy.exceptions import InvalidParameterTypeException, InvalidParameterValueException
 from rclpy.parameter import Parameter
 
-from ..core.config import Bound, ConfigError, CraneConfig, parameter_specs
+from ..core.config import (
+    Bound, ConfigError, CraneConfig, LIVE, parameter_specs, READ_ONLY, RESTART_LAW)
 
 LARGEST = sys.float_info.max
 
@@ -34,6 +40,7 @@ class NodeParameter:
     description: str
     check: Optional[Callable[[Any], Optional[str]]] = None
     bound: Optional[Bound] = None
+    at_run_time: tuple = (LIVE,)  # what a change at run time does (core/config.py)
 
 
 def floating_point_range(bound: Bound) -> FloatingPointRange:
@@ -45,13 +52,15 @@ def floating_point_range(bound: Bound) -> FloatingPointRange:
 
 
 def _descriptor(description: str, bound: Optional[Bound], scalar_double: bool,
-                choices: Sequence[str] = ()) -> ParameterDescriptor:
+                choices: Sequence[str] = (), at_run_time: tuple = ()) -> ParameterDescriptor:
     text = description
     if bound is not None:
         text += f' Allowed: {bound.describe()}.'
     if choices:
         text += f' One of: {", ".join(choices)}.'
-    descriptor = ParameterDescriptor(description=text)
+    if RESTART_LAW in at_run_time:
+        text += ' Set only while the controller is inactive.'
+    descriptor = ParameterDescriptor(description=text, read_only=READ_ONLY in at_run_time)
     if bound is not None and scalar_double:
         descriptor.floating_point_range = [floating_point_range(bound)]
     return descriptor
@@ -77,16 +86,23 @@ class NodeParameters:
     """
     Declares, validates and applies a node's parameters (see the module docstring).
 
-    ``config`` is the current :class:`CraneConfig`; ``values`` the node's own parameters.
-    ``on_change(config, names)`` is called after an accepted run-time change.
+    ``config`` is the current :class:`CraneConfig`; ``values`` the node's own parameters;
+    ``at_run_time`` what a change of each does. ``on_change(config, names)`` is called after
+    an accepted run-time change. ``locked()``, if given, returns why RESTART_LAW parameters
+    may not change now ('' when they may).
     """
 
     def __init__(self, node, own: Sequence[NodeParameter] = (),
-                 on_change: Optional[Callable[[CraneConfig, set], None]] = None) -> None:
+                 on_change: Optional[Callable[[CraneConfig, set], None]] = None,
+                 locked: Optional[Callable[[], str]] = None) -> None:
         self._node = node
         self._own = {parameter.name: parameter for parameter in own}
         self._on_change = on_change
+        self._locked = locked
+        self._previous: dict = {}  # the values an accepted change replaces, for its log line
         specs = parameter_specs()
+        self.at_run_time = {spec.name: spec.at_run_time for spec in specs}
+        self.at_run_time.update({p.name: p.at_run_time for p in own})
         self._config_names = [spec.name for spec in specs]
         self._double_names = {spec.name for spec in specs if _is_double(spec.default)}
         self._double_names |= {p.name for p in own if _is_double(p.default)}
@@ -95,11 +111,11 @@ class NodeParameters:
             for spec in specs:
                 node.declare_parameter(spec.name, spec.default, _descriptor(
                     spec.doc, spec.bound, spec.length == 0 and spec.bound is not None,
-                    spec.choices))
+                    spec.choices, spec.at_run_time))
             for parameter in own:
                 node.declare_parameter(parameter.name, parameter.default, _descriptor(
                     parameter.description, parameter.bound,
-                    isinstance(parameter.default, float)))
+                    isinstance(parameter.default, float), at_run_time=parameter.at_run_time))
         except (InvalidParameterTypeException, InvalidParameterValueException) as error:
             raise ConfigError(str(error)) from error
         self.config = CraneConfig.from_parameters(self._config_values({}))
@@ -139,15 +155,35 @@ class NodeParameters:
 
     def _validate(self, parameters: list) -> SetParametersResult:
         changes = {p.name: p.value for p in parameters}
-        try:
-            CraneConfig.from_parameters(self._config_values(changes))
-        except ConfigError as error:
-            return SetParametersResult(successful=False, reason=str(error))
-        reason = self._check_own(changes)
+        previous = {name: self._value(name) for name in changes}
+        reason = self._locked_reason(changes)
+        if not reason:
+            try:
+                CraneConfig.from_parameters(self._config_values(changes))
+            except ConfigError as error:
+                reason = str(error)
+        reason = reason or self._check_own(changes)
+        if reason:
+            self._node.get_logger().warning(
+                f'parameter change refused: {_changes(previous, changes)}: {reason}')
+        else:
+            self._previous = previous
         return SetParametersResult(successful=not reason, reason=reason)
+
+    def _value(self, name: str) -> Any:
+        node = self._node
+        return node.get_parameter(name).value if node.has_parameter(name) else None
+
+    def _locked_reason(self, changes: dict) -> str:
+        locked = [name for name in changes if RESTART_LAW in self.at_run_time.get(name, ())]
+        reason = self._locked() if locked and self._locked is not None else ''
+        return f'{", ".join(locked)}: {reason}' if reason else ''
 
     def _apply(self, parameters: list) -> None:
         names = {p.name for p in parameters}
+        changes = {p.name: p.value for p in parameters}
+        self._node.get_logger().info(f'parameter changed: {_changes(self._previous, changes)}')
+        self._previous = {}
         for parameter in parameters:
             if parameter.name in self._own:
                 self.values[parameter.name] = parameter.value
@@ -155,6 +191,16 @@ class NodeParameters:
             self.config = CraneConfig.from_parameters(self._config_values({}))
         if self._on_change is not None and names & (set(self._config_names) | set(self._own)):
             self._on_change(self.config, names)
+
+
+def _changes(previous: dict, changes: dict) -> str:
+    """Return 'name: old -> new, ...' for a log line."""
+    def shown(value):
+        return value if isinstance(value, (str, bool, int, float)) or value is None \
+            else list(value)
+
+    return ', '.join(f'{name}: {shown(previous.get(name))!r} -> {shown(value)!r}'
+                     for name, value in changes.items())
 
 
 def joint_names_check(value: Any) -> Optional[str]:

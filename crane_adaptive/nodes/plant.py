@@ -61,7 +61,7 @@ from .messages import (
 from .parameters import joint_names_check, NodeParameter, NodeParameters, positive_check
 from .runtime import destroy_on_failure, QOS_DEPTH, quiet_after_shutdown, take_over_clock
 from .. import topics
-from ..core.config import Bound, CraneConfig
+from ..core.config import Bound, CraneConfig, RETUNE_PLANT
 from ..core.plant import PlantSimulator, SimulationDiverged
 from ..core.units import NANOSECONDS
 
@@ -292,13 +292,16 @@ class PlantNode(Node):
         """
         Apply crane, disturbance, fault and plant changes from the next step.
 
+        A simulator: its crane changes at run time (the parameters that declare retune_plant),
+        whatever the controller's state; the controller refuses its own while active.
+
         From the current state (:meth:`PlantSimulator.retune`: new links start as a rigid
         sway at the rope's angle at the trolley).
         """
         if 'joints' in names:
             self.joint_state_encoder = joint_state_encoder(self.parameters.values['joints'])
-        if any(name.startswith(('crane.', 'disturbance.', 'faults.', 'plant.'))
-               for name in names):
+        at_run_time = self.parameters.at_run_time
+        if any(RETUNE_PLANT in at_run_time.get(name, ()) for name in names):
             self.simulator.retune(config)
             self.get_logger().info('plant parameters changed; applied from the next step')
 

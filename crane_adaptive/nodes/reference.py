@@ -22,7 +22,7 @@ from .messages import float64_encoder, joint_state_encoder, split_stamp
 from .parameters import NodeParameter, NodeParameters, positive_check
 from .runtime import destroy_on_failure, follow_clock, QOS_DEPTH, quiet_after_shutdown
 from .. import topics
-from ..core.config import Bound, CraneConfig
+from ..core.config import Bound, CraneConfig, NEW_REFERENCE
 from ..core.reference import SetpointGenerator
 from ..core.units import NANOSECONDS
 
@@ -99,7 +99,8 @@ class ReferenceNode(Node):
                 [self.parameters.values['trolley_joint']], position_only=True)
         if 'rate' in names and self.timer is not None:
             self.timer.timer_period_ns = int(NANOSECONDS / self.parameters.values['rate'])
-        if any(name.startswith('reference.') for name in names):
+        at_run_time = self.parameters.at_run_time
+        if any(NEW_REFERENCE in at_run_time.get(name, ()) for name in names):
             value, time = self.generator.value, self.generator.time
             self.generator = SetpointGenerator(config.reference, time, value)
 

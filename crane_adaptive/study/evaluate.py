@@ -19,7 +19,7 @@ Results are put back in crane order.
 """
 
 from concurrent.futures import as_completed, ProcessPoolExecutor
-from dataclasses import dataclass, field, fields
+from dataclasses import dataclass, field
 import json
 import math
 import multiprocessing
@@ -35,7 +35,7 @@ from .identification import (
     IDENTIFICATION_TOLERANCE, payload_change_times, result_identification_time,
     result_reidentification_times)
 from ..core.config import (
-    AdaptationParameters, ConfigError, CraneConfig, params_loader, parse_params_document,
+    ConfigError, CraneConfig, ESTIMATOR, parameter_specs, params_loader, parse_params_document,
     read_yaml)
 from ..core.loop import FAULT, RUNAWAY, STALE, STOPPING
 from ..core.metrics import settled_hold_error, theta_final_relative_error
@@ -43,12 +43,9 @@ from ..core.plant import SimulationDiverged
 from ..core.simulator import MODE_CODES, simulate
 
 # Estimator-only parameters: they change nothing in the oracle's run (cached across them),
-# the adaptive law's safeguards among them (the oracle and the frozen law do not adapt).
-ESTIMATOR_ONLY = ('controller.window', 'controller.adaptation_gain', 'controller.averaging_power',
-                  'controller.averaging_offset', 'controller.initial_estimate',
-                  'controller.forgetting', 'controller.reset_from',
-                  'simulation.estimate_reset',
-                  *(f'adaptation.{spec.name}' for spec in fields(AdaptationParameters)))
+# the adaptive law's safeguards among them (the oracle and the frozen law do not adapt): those
+# whose declaration (core/config.py) says a change at run time matters to the estimator only.
+ESTIMATOR_ONLY = tuple(spec.name for spec in parameter_specs() if ESTIMATOR in spec.at_run_time)
 SETTLED_FRACTION = 0.8  # the settled hold error is taken over t >= 80 % of the run
 HOLD_SETTLE = 5.0  # s into each hold phase
 QUANTILE_METHOD = 'inverted_cdf'
