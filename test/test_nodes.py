@@ -194,7 +194,9 @@ def test_every_configuration_field_is_declared_with_a_description_and_range(ros_
 ])
 def test_an_out_of_range_value_is_refused_at_run_time_with_its_reason(
         ros_context, name, value, reason):
-    node = ControllerNode(context=ros_context)
+    # inactive (unconfigured): a parameter that restarts the law is validated, not locked
+    node = ControllerNode(context=ros_context,
+                          parameter_overrides=[Parameter('autostart', value=False)])
     try:
         before = node.get_parameter(name).value
         (result,) = node.set_parameters([Parameter(name, value=value)])

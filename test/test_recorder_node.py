@@ -122,7 +122,7 @@ def test_by_default_it_records_the_nodes_topics_in_its_namespace_and_clock_at_th
     recorder = _recorder(ros_context, path, namespace='crane1')
     recorder.destroy_node()
     assert set(_read_with_rosbags(path)) == {
-        '/clock', '/diagnostics', '/crane1/joint_states', '/crane1/plant/disturbance',
+        '/clock', '/diagnostics', '/rosout', '/crane1/joint_states', '/crane1/plant/disturbance',
         '/crane1/reference', '/crane1/reference_stamped', '/crane1/effort_controller/commands',
         '/crane1/controller/theta_hat', '/crane1/controller/disturbance_estimate',
         '/crane1/controller/state', '/crane1/crane/markers', '/crane1/crane/theta'}

@@ -27,6 +27,7 @@ import threading
 from typing import Callable, Mapping, Optional
 
 from diagnostic_msgs.msg import DiagnosticArray
+from rcl_interfaces.msg import Log
 from rclpy.node import Node
 from rclpy.publisher import Publisher
 from rclpy.serialization import serialize_message
@@ -40,7 +41,8 @@ from .. import topics as topic_names
 from ..core.config import ConfigError
 from ..recording.mcap_writer import McapWriter
 
-ABSOLUTE_TOPICS = (topic_names.CLOCK, topic_names.DIAGNOSTICS)  # never namespaced
+# never namespaced
+ABSOLUTE_TOPICS = (topic_names.CLOCK, topic_names.DIAGNOSTICS, topic_names.ROSOUT)
 BATCH = 4096  # messages per write into the MCAP writer (Recording)
 GRAPH_POLL_PERIOD = 0.2  # s between looks at the graph for a topic's type
 
@@ -57,11 +59,12 @@ RECORDED_TOPICS = {
     topic_names.DIAGNOSTICS: DiagnosticArray,
     topic_names.MARKERS: MarkerArray,  # the visualizer, at its rate
     topic_names.TRUE_THETA: Float64MultiArray,
+    topic_names.ROSOUT: Log,  # the nodes' log: each parameter change and refusal, old and new
 }
 
 # published once per step (the drain at the end of a run waits for them)
 PER_STEP_TOPICS = tuple(topic for topic in RECORDED_TOPICS if topic not in (
-    topic_names.DIAGNOSTICS, topic_names.MARKERS, topic_names.TRUE_THETA))
+    topic_names.DIAGNOSTICS, topic_names.MARKERS, topic_names.TRUE_THETA, topic_names.ROSOUT))
 
 
 def type_name(message_type) -> str:
