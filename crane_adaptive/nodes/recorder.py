@@ -59,12 +59,14 @@ RECORDED_TOPICS = {
     topic_names.DIAGNOSTICS: DiagnosticArray,
     topic_names.MARKERS: MarkerArray,  # the visualizer, at its rate
     topic_names.TRUE_THETA: Float64MultiArray,
-    topic_names.ROSOUT: Log,  # the nodes' log: each parameter change and refusal, old and new
 }
+# The recorder node records these too: the nodes' log (each parameter change and refusal, with
+# the old and new values). rcl publishes it, so bringup cannot record it at the source.
+LOG_TOPICS = {topic_names.ROSOUT: Log}
 
 # published once per step (the drain at the end of a run waits for them)
 PER_STEP_TOPICS = tuple(topic for topic in RECORDED_TOPICS if topic not in (
-    topic_names.DIAGNOSTICS, topic_names.MARKERS, topic_names.TRUE_THETA, topic_names.ROSOUT))
+    topic_names.DIAGNOSTICS, topic_names.MARKERS, topic_names.TRUE_THETA))
 
 
 def type_name(message_type) -> str:
@@ -84,7 +86,7 @@ def message_class(name: str) -> type:
 def known_topic_types() -> dict:
     """Map the nodes' topics, relative ('joint_states'; '/clock' stays absolute), to classes."""
     return {default_topic_name(topic): message_type
-            for topic, message_type in RECORDED_TOPICS.items()}
+            for topic, message_type in {**RECORDED_TOPICS, **LOG_TOPICS}.items()}
 
 
 def default_topic_name(topic: str) -> str:
