@@ -22,7 +22,7 @@ import struct
 
 from crane_adaptive import topics
 from crane_adaptive.core.config import CraneConfig
-from crane_adaptive.core.loop import RUNNING
+from crane_adaptive.core.loop import RUNNING, SECOND_SOURCE
 from crane_adaptive.core.units import NANOSECONDS
 from crane_adaptive.nodes.controller import ControllerNode
 from crane_adaptive.nodes.messages import (
@@ -33,6 +33,7 @@ from node_helpers import (
     command_bytes, count_callbacks, ERROR, float64_bytes, joint_state_bytes, Listener, NodeRig,
     overrides, RecordingPublisher)
 import pytest
+from rclpy.lifecycle import TransitionCallbackReturn
 from rclpy.serialization import deserialize_message, serialize_message
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64, Float64MultiArray
@@ -285,6 +286,26 @@ def check_commands(node: ControllerNode, start: int = 0) -> None:
         assert THETA_MIN[1] <= theta[1] <= THETA_MAX[1], theta
 
 
+def forget_stamps(node: ControllerNode) -> None:
+    """Forget the stamps seen, as a resume does (the next ones are not interleaved with them)."""
+    node.supervisor.joint_state_stamps.clear()
+    node.supervisor.reference_stamps.clear()
+
+
+def resume_if_latched(node: ControllerNode, counts: dict) -> None:
+    """
+    Resume (deactivate, activate) if random stamps latched the second-source safe command.
+
+    It stays until the operator's resume, by design (test_input_sources.py); then the valid
+    sequence of :func:`recover` is a source of its own.
+    """
+    if node.loop.mode == SECOND_SOURCE:
+        counts['second_source'] = counts.get('second_source', 0) + 1
+        assert node.trigger_deactivate() == TransitionCallbackReturn.SUCCESS
+        assert node.trigger_activate() == TransitionCallbackReturn.SUCCESS
+    forget_stamps(node)
+
+
 def recover(node: ControllerNode, feed, base: int, steps: int = 3) -> None:
     """
     Feed ``steps`` valid samples from ``base``; each must give one finite command.
@@ -320,7 +341,7 @@ CONTROLLER_CASES = 1000
 @pytest.mark.trials
 def test_random_messages_into_the_controller_callbacks(controller, record_property):
     """No exception escapes; commands stay finite and limited; valid input is then obeyed."""
-    counts = {'cases': 0, 'messages': 0, 'commands': 0}
+    counts = {'cases': 0, 'messages': 0, 'commands': 0, 'second_source': 0}
     handlers = callbacks(controller)
 
     def feed(target, data):
@@ -335,6 +356,7 @@ def test_random_messages_into_the_controller_callbacks(controller, record_proper
         note(f'events = {events!r}')
         feeder = Feeder()
         controller.loop.restart('next case')  # start each case afresh
+        forget_stamps(controller)
         published = len(controller.command_publisher.messages)
         for event in events:
             target, message = feeder.encode(event)
@@ -345,6 +367,7 @@ def test_random_messages_into_the_controller_callbacks(controller, record_proper
         if base is None:
             base = feeder.recovery_base(not restart)
         assume(base is not None)  # both ends of builtin_interfaces/Time were sent
+        resume_if_latched(controller, counts)
         recover(controller, feed, base)
         counts['cases'] += 1
         counts['messages'] += len(events)
@@ -508,12 +531,14 @@ def test_random_messages_over_dds_to_a_running_controller(ros_context, record_pr
             note(f'events = {events!r}')
             feeder = Feeder()
             controller.loop.restart('next case')
+            forget_stamps(controller)
             for event in events:
                 feed(*feeder.encode(event))
             base = feeder.recovery_base(False)
             if base is None:
                 base = feeder.recovery_base(True)
             assume(base is not None)
+            resume_if_latched(controller, counts)
             recover(controller, feed, base)
             counts['cases'] += 1
             counts['messages'] += len(events)
