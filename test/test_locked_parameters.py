@@ -145,8 +145,8 @@ def test_limits_are_set_only_while_the_controller_is_inactive(ros_context, tmp_p
                            timeout=60.0, what='the controller commanding, theta_hat moving')
 
             # -- active: every request is refused, and nothing changes ---------------------
-            for name, value in [*REQUESTS.items(), *((name, changed(name, values))
-                                                    for name in names)]:
+            requests = [*REQUESTS.items(), *((name, changed(name, values)) for name in names)]
+            for name, value in requests:
                 answer = operator.set_parameter(name, value)
                 assert not answer.successful, f'{name} = {value!r} was accepted while active'
                 assert 'deactivate' in answer.reason and 'activate' in answer.reason, name
@@ -196,8 +196,8 @@ def test_limits_are_set_only_while_the_controller_is_inactive(ros_context, tmp_p
         result = stop(process, signal.SIGINT)
     assert not problems('controller', *result)
     output = result[1]
-    assert "parameter change refused: safety.max_effort: 20000.0 -> 5000000.0" in output
-    assert "parameter changed: safety.max_effort: 20000.0 -> 5000000.0" in output
+    assert 'parameter change refused: safety.max_effort: 20000.0 -> 5000000.0' in output
+    assert 'parameter changed: safety.max_effort: 20000.0 -> 5000000.0' in output
     assert "parameter change refused: controller_kind: 'adaptive' -> 'lqr'" in output
     with open(record, 'rb') as stream:
         logged = [message.ros_msg.msg for message in read_ros2_messages(stream)

@@ -14,7 +14,7 @@ from crane_adaptive.nodes.controller import ControllerNode
 from crane_adaptive.nodes.plant import PlantNode
 from crane_adaptive.nodes.recorder import RecorderNode
 from crane_adaptive.nodes.reference import ReferenceNode
-from crane_adaptive.nodes.security import main, policy_xml, POLICY_PATH, profiles
+from crane_adaptive.nodes.security import main, POLICY_PATH, policy_xml, profiles
 from crane_adaptive.nodes.visualizer import VisualizerNode
 from node_helpers import NodeRig
 from rclpy.node import Node
