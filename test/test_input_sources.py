@@ -218,17 +218,6 @@ def test_one_publisher_interleaving_two_clocks_is_caught_by_the_stamps(rig):
 
 # -- fuzz: two random sources interleaved -----------------------------------------------------
 
-@pytest.fixture(scope='module')
-def fuzz_context():
-    import rclpy
-    from rclpy.context import Context
-
-    context = Context()
-    rclpy.init(context=context)
-    yield context
-    rclpy.try_shutdown(context=context)
-
-
 def two_sources(seed: int) -> tuple:
     """Return the merged (stamp, position, velocity) messages of two sources, and their offset."""
     rng = np.random.default_rng(seed)
@@ -253,8 +242,8 @@ def two_sources(seed: int) -> tuple:
 
 @pytest.mark.trials
 def test_random_interleavings_of_two_sources_keep_the_command_finite_and_limited(
-        fuzz_context, record_property):
-    node = ControllerNode(context=fuzz_context, parameter_overrides=overrides(
+        ros_context, record_property):
+    node = ControllerNode(context=ros_context, parameter_overrides=overrides(
         {'safety.max_effort': MAX_EFFORT, 'safety.runaway_periods': 0.0}))
     node.command_publisher = RecordingPublisher(node.command_publisher)
     counts = {'cases': 0, 'messages': 0, 'commands': 0, 'second_source': 0}
