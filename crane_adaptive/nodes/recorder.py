@@ -27,6 +27,7 @@ import threading
 from typing import Callable, Mapping, Optional
 
 from diagnostic_msgs.msg import DiagnosticArray
+from rcl_interfaces.msg import Log
 from rclpy.node import Node
 from rclpy.publisher import Publisher
 from rclpy.serialization import serialize_message
@@ -41,7 +42,8 @@ from .. import topics as topic_names
 from ..core.config import ConfigError
 from ..recording.mcap_writer import McapWriter
 
-ABSOLUTE_TOPICS = (topic_names.CLOCK, topic_names.DIAGNOSTICS)  # never namespaced
+# never namespaced
+ABSOLUTE_TOPICS = (topic_names.CLOCK, topic_names.DIAGNOSTICS, topic_names.ROSOUT)
 BATCH = 4096  # messages per write into the MCAP writer (Recording)
 GRAPH_POLL_PERIOD = 0.2  # s between looks at the graph for a topic's type
 
@@ -59,6 +61,9 @@ RECORDED_TOPICS = {
     topic_names.MARKERS: MarkerArray,  # the visualizer, at its rate
     topic_names.TRUE_THETA: Float64MultiArray,
 }
+# The recorder node records these too: the nodes' log (each parameter change and refusal, with
+# the old and new values). rcl publishes it, so bringup cannot record it at the source.
+LOG_TOPICS = {topic_names.ROSOUT: Log}
 
 # published once per step (the drain at the end of a run waits for them)
 PER_STEP_TOPICS = tuple(topic for topic in RECORDED_TOPICS if topic not in (
@@ -82,7 +87,7 @@ def message_class(name: str) -> type:
 def known_topic_types() -> dict:
     """Map the nodes' topics, relative ('joint_states'; '/clock' stays absolute), to classes."""
     return {default_topic_name(topic): message_type
-            for topic, message_type in RECORDED_TOPICS.items()}
+            for topic, message_type in {**RECORDED_TOPICS, **LOG_TOPICS}.items()}
 
 
 def default_topic_name(topic: str) -> str:
