@@ -38,6 +38,12 @@
       # ~/reset_estimate restarts the filters from the current theta_hat or initial_estimate.
       forgetting: 0.0
       reset_from: theta_hat
+      # Not in the paper (D25, D26): the predictor over a known loop delay and drive lag,
+      # integral action on the trolley error, the observer of a force on the payload; 0: off.
+      known_delay: 0.0
+      known_drive_lag: 0.0
+      integral_pole: 0.0
+      payload_force_filter: 0.0
     simulation:
       rate: 100.0
       duration: 200.0

@@ -194,6 +194,24 @@ class ControllerParameters(_Section):
     reset_from: str = _choice('theta_hat', RESET_SOURCES,
                               doc='~/reset_estimate restarts the filters from theta_hat: the '
                                   'current estimate, or initial_estimate (D15)')
+    known_delay: float = _param(0.0, Bound(low=0.0, high=10.0),
+                                doc='the dead time [s] from a command to the drive that the '
+                                    'law predicts over (docs/derivation.md, D25: the state '
+                                    'propagated by (2.1) with theta_hat under the commands in '
+                                    'flight), a whole number of sample periods; 0: none')
+    known_drive_lag: float = _param(0.0, Bound(low=0.0, high=10.0),
+                                    doc="the drive's time constant T [s] of F' = (u - F)/T "
+                                        'that the law models and predicts over (D25); 0: none')
+    integral_pole: float = _param(0.0, Bound(low=0.0, high=100.0),
+                                  doc='a [rad/s]: integral action on the trolley error '
+                                      'x1 - x1_ref, the error dynamics (3.18) with the pole '
+                                      '-a added (docs/derivation.md, D26: stick-slip friction, '
+                                      'a force on the payload); 0: none')
+    payload_force_filter: float = _param(0.0, Bound(low=0.0, high=100.0),
+                                         doc='k_w [rad/s] of the observer of the force on the '
+                                             'payload (wind, D26): the law regulates about the '
+                                             "payload's tilt under it, so the trolley holds "
+                                             'its set-point; 0: none')
 
     def _check_relations(self):
         if not self.initial_estimate[0] > 0.0:

@@ -11,8 +11,8 @@ import math
 
 from .config import AdaptationParameters, ControllerParameters, CraneParameters, SafetyParameters
 from .estimator import IvDremEstimator
-from .filters import FilteredRegressor, HeldInputLowPassFilter
-from .model import force_regressor, inertia_regressor
+from .filters import FilteredRegressor, HeldInputLowPassFilter, HighPassFilter, LowPassFilter
+from .model import accelerations, force_regressor, inertia_regressor
 from .reference import ReferenceModel
 from .transforms import as_state, assumption2_term, drift, input_gain, State, state_to_xi
 
@@ -21,6 +21,7 @@ NO_STATE: State = (0.0, 0.0, 0.0, 0.0)
 # What the adaptive law's safeguards (D17-D19) did at a sample, as logged and reported.
 ADAPTING, GATED, UNTRUSTED, FALLBACK = 'adapting', 'gated', 'untrusted', 'fallback'
 SAFEGUARD_CODES = {ADAPTING: 0.0, GATED: 1.0, UNTRUSTED: 2.0, FALLBACK: 3.0}
+PREDICTION_STEP = 0.01  # s: the largest RK4 step of the predictor (D25)
 
 
 def baseline_input(xi: State, setpoint: float, gains: State, gravity: float) -> float:
@@ -33,6 +34,83 @@ def baseline_input(xi: State, setpoint: float, gains: State, gravity: float) -> 
     k1, k2, k3, k4 = gains
     virtual = k1 * (xi1 - setpoint) + k2 * xi2 + k3 * xi3 + k4 * xi4
     return virtual / input_gain(xi3, gravity) - drift(xi3, xi4, gravity)
+
+
+def integral_gains(gains: State, pole: float, cable_length: float,
+                   gravity: float) -> tuple[State, float]:
+    """
+    Return (K', k_i): the error gains and the integral gain of D26 for the added pole -a.
+
+    With eta' = x1 - x1_ref ~ xi_tilde1 + (l/g) xi_tilde3 and V = K^T (xi_ref - e1 x_1d) +
+    K'^T (xi - xi_ref) + k_i eta, the linearised error dynamics have the characteristic
+    polynomial det(sI - A_K) (s + a): the four poles of K kept, -a added.
+    """
+    k1, k2, k3, k4 = gains
+    integral = pole * k1
+    return ((k1 + pole * k2, k2 + pole * k3 - integral * cable_length / gravity,
+             k3 + pole * k4, k4 - pole), integral)
+
+
+def tracking_input(xi: State, xi_ref: State, setpoint: float, gains: State,
+                   error_gains: State, integral_term: float, gravity: float) -> float:
+    """
+    tau_b of D26: V = K^T (xi_ref - e1 x_1d) + K'^T (xi - xi_ref) + k_i eta, U = tau_b.
+
+    ``integral_term`` is k_i eta. With K' = K and k_i eta = 0 it is :func:`baseline_input`.
+    """
+    r1, r2, r3, r4 = xi_ref
+    k1, k2, k3, k4 = gains
+    e1, e2, e3, e4 = error_gains
+    xi1, xi2, xi3, xi4 = xi
+    virtual = k1 * (r1 - setpoint) + k2 * r2 + k3 * r3 + k4 * r4 \
+        + e1 * (xi1 - r1) + e2 * (xi2 - r2) + e3 * (xi3 - r3) + e4 * (xi4 - r4) \
+        + integral_term
+    return virtual / input_gain(xi3, gravity) - drift(xi3, xi4, gravity)
+
+
+def predict_state(x: State, theta: tuple[float, float], drive_force: float,
+                  commands: list[float], period: float, lag: float, lag_horizon: float,
+                  disturbance: float, cable_length: float, gravity: float) -> State:
+    """
+    Propagate x by (2.1) with theta over the commands in flight and the drive lag (D25).
+
+    The drive's force starts at ``drive_force`` and follows F' = (u - F)/T (``lag``; 0: F = u)
+    with u each of ``commands`` for one ``period``, then the last of them (or F itself if
+    none is in flight) for ``lag_horizon`` more; the trolley feels F + ``disturbance`` (the
+    law's disturbance estimate, held). RK4 with substeps of at most 10 ms.
+    """
+    mass, payload = theta
+    segments: list[tuple[float, float]] = [(command, period) for command in commands]
+    if lag_horizon > 0.0:
+        segments.append((commands[-1] if commands else drive_force, lag_horizon))
+    q1, dq1, q2, dq2 = x
+    force = drive_force
+    for command, length in segments:
+        substeps = max(1, math.ceil(length / PREDICTION_STEP - 1e-9))
+        h = length / substeps
+        decay = math.exp(-0.5 * h / lag) if lag > 0.0 else 0.0
+        if not lag > 0.0:
+            force = command
+        for _ in range(substeps):
+            middle = command + (force - command) * decay
+            end = command + (middle - command) * decay
+            a1, a3 = accelerations((q1, dq1, q2, dq2), force + disturbance, mass, payload,
+                                   cable_length, gravity)
+            b1, b3 = accelerations((q1, dq1 + 0.5 * h * a1, q2 + 0.5 * h * dq2,
+                                    dq2 + 0.5 * h * a3), middle + disturbance, mass, payload,
+                                   cable_length, gravity)
+            c1, c3 = accelerations((q1, dq1 + 0.5 * h * b1, q2 + 0.5 * h * (dq2 + 0.5 * h * a3),
+                                    dq2 + 0.5 * h * b3), middle + disturbance, mass, payload,
+                                   cable_length, gravity)
+            d1, d3 = accelerations((q1, dq1 + h * c1, q2 + h * (dq2 + 0.5 * h * b3),
+                                    dq2 + h * c3), end + disturbance, mass, payload,
+                                   cable_length, gravity)
+            q1 += h * (dq1 + h * (a1 + b1 + c1) / 6.0)
+            q2 += h * (dq2 + h * (a3 + b3 + c3) / 6.0)
+            dq1 += h * (a1 + 2.0 * (b1 + c1) + d1) / 6.0
+            dq2 += h * (a3 + 2.0 * (b3 + c3) + d3) / 6.0
+            force = end
+    return (q1, dq1, q2, dq2)
 
 
 def control_force(theta: tuple[float, float], x3: float, x4: float, tau_b: float,
@@ -122,6 +200,28 @@ class CraneController:
         mass, payload = controller.initial_estimate
         # The theta of a law without adaptation (theta_hat(t0) unless a subclass sets another).
         self.theta: tuple[float, float] = (float(mass), float(payload))
+        # D26: integral action on x1 - x1_ref (off: integral_pole 0, the paper's law).
+        self.integrating: bool = controller.integral_pole > 0.0
+        self.error_gains, self.integral_gain = integral_gains(
+            self.gains, controller.integral_pole, crane.cable_length, crane.gravity)
+        self.integral: float = 0.0  # eta = int (x1 - x1_ref) dt
+        self.saturated: bool = False  # the last command was clipped (anti-windup)
+        # D26: the observer of the force per payload mass w = F_w/m on the payload.
+        observer = controller.payload_force_filter
+        self.observing: bool = observer > 0.0
+        gain = observer if self.observing else 1.0
+        self.wind_trolley = HighPassFilter(gain, 1.0)
+        self.wind_swing = HighPassFilter(gain, 1.0)
+        self.wind_coupling = LowPassFilter(gain, 1.0)
+        self.wind_tilt = LowPassFilter(gain, 1.0)
+        self.payload_force: float = 0.0  # w_hat [N/kg = m/s^2]
+        # D25: the predictor over the known delay and drive lag (off: both 0).
+        self.delay: float = controller.known_delay
+        self.drive_lag: float = controller.known_drive_lag
+        self.predicting: bool = self.delay > 0.0 or self.drive_lag > 0.0
+        self.drive_force: float = 0.0  # the drive's force F as the model has it
+        self.in_flight: deque[float] = deque()  # sent, not yet at the drive, oldest first
+        self.delay_steps: int = -1  # commands in flight; set at the first update
 
     @property
     def theta_hat(self) -> tuple[float, float]:
@@ -160,6 +260,12 @@ class CraneController:
         self.command_filter = other.command_filter
         self.last_force = other.last_force
         self.continuing = True
+        # The law's own states (D25, D26) go on too, so that the command does not jump.
+        self.integral = other.integral
+        self.saturated = other.saturated
+        self.drive_force = other.drive_force
+        self.in_flight = other.in_flight
+        self.delay_steps = other.delay_steps
 
     def saturate(self, force: float) -> float:
         """Clip ``force`` to [-max_effort, max_effort]."""
@@ -173,20 +279,103 @@ class CraneController:
     def _finish(self, x: State, xi: State, varphi: tuple[float, float], z: float,
                 setpoint: float, dt: float, theta: tuple[float, float], delta: float,
                 mixed: tuple[float, float], x_ref: State) -> ControllerOutput:
-        tau_b = baseline_input(xi, setpoint, self.gains, self.gravity)
-        demanded = control_force(theta, x[2], x[3], tau_b, varphi, z, self.cable_length,
-                                 self.gravity)
-        force = self.saturate(demanded)
         xi_ref = self.reference_model.state
+        estimate = varphi[0] * theta[0] + varphi[1] * theta[1] - z
+        if self.predicting or self.integrating or self.observing:
+            demanded = self._extended_command(x, xi, xi_ref, varphi, z, setpoint, dt, theta,
+                                              estimate, x_ref)
+        else:
+            tau_b = baseline_input(xi, setpoint, self.gains, self.gravity)
+            demanded = control_force(theta, x[2], x[3], tau_b, varphi, z, self.cable_length,
+                                     self.gravity)
+        force = self.saturate(demanded)
         self.reference_model.advance(setpoint, dt)
         self.last_force = force
         self.last_output = ControllerOutput(
             force, theta, demanded,
-            disturbance_estimate=varphi[0] * theta[0] + varphi[1] * theta[1] - z,
-            xi=xi, xi_ref=xi_ref, delta=delta, mixed=mixed,
+            disturbance_estimate=estimate, xi=xi, xi_ref=xi_ref, delta=delta, mixed=mixed,
             assumption2_term=assumption2_term(xi[2], xi[3], self.cable_length, self.gravity),
             varphi=varphi, z=z, x_ref=x_ref)
         return self.last_output
+
+    def _extended_command(self, x: State, xi: State, xi_ref: State,
+                          varphi: tuple[float, float], z: float, setpoint: float, dt: float,
+                          theta: tuple[float, float], estimate: float, x_ref: State) -> float:
+        """
+        Return the demanded tau of (3.31) with the predictor (D25) and the integral (D26).
+
+        The regression's filters (varphi, z) stay those of the measured state and the applied
+        force; the feedback (tau_b, phi, omega) is evaluated at the predicted state.
+        """
+        law_x, law_xi = x, xi
+        if self.predicting:
+            law_x = self._predict(x, theta, estimate, dt)
+            law_xi = state_to_xi(law_x, self.cable_length, self.gravity)
+        offset = (0.0, 0.0)
+        if self.observing:
+            offset = self._payload_offset(x, dt)
+        if self.integrating:
+            if not self.saturated:
+                self.integral += dt * (x[0] - x_ref[0])
+            e1, _, e3, _ = self.error_gains
+            tau_b = tracking_input(law_xi, xi_ref, setpoint, self.gains, self.error_gains,
+                                   self.integral_gain * self.integral
+                                   - offset[0] * e1 - offset[1] * e3, self.gravity)
+        else:
+            k1, _, k3, _ = self.gains
+            tau_b = baseline_input(law_xi, setpoint, self.gains, self.gravity) \
+                - (offset[0] * k1 + offset[1] * k3) / input_gain(law_xi[2], self.gravity)
+        demanded = control_force(theta, law_x[2], law_x[3], tau_b, varphi, z,
+                                 self.cable_length, self.gravity)
+        if self.observing:  # the force on the payload in (3.7): -M w, where d_hat has +m w
+            demanded += (theta[0] + theta[1]) * self.payload_force
+        self.saturated = abs(demanded) > self.max_effort
+        return demanded
+
+    def _payload_offset(self, x: State, dt: float) -> tuple[float, float]:
+        """
+        Update w_hat = LP[F_w/m]; return the shift (xi1, xi3) of the equilibrium under it (D26).
+
+        From the pendulum's line of (2.1) with F_w on the payload, F_w/m = x2' + l x4'/cos x3
+        + g tan x3, and x4'/cos x3 = (x4/cos x3)' - x4^2 tan x3/cos x3, so
+        LP[F_w/m] = HP[x2] + l HP[x4/cos x3] - l LP[x4^2 tan x3/cos x3] + g LP[tan x3]
+        (k_w/(s+k_w), exactly). Under a constant F_w the payload hangs at tan x3 = w/g: the
+        equilibrium is xi = [x_1d + l asinh(w/g), 0, -w, 0], the trolley at x_1d.
+        """
+        _, x2, x3, x4 = x
+        secant = 1.0 / math.cos(x3)
+        tangent = math.tan(x3)
+        length = self.cable_length
+        estimate = self.wind_trolley.update(x2, dt) \
+            + length * self.wind_swing.update(x4 * secant, dt) \
+            - length * self.wind_coupling.update(x4 * x4 * tangent * secant, dt) \
+            + self.gravity * self.wind_tilt.update(tangent, dt)
+        self.payload_force = estimate
+        return (length * math.asinh(estimate / self.gravity), -estimate)
+
+    def _predict(self, x: State, theta: tuple[float, float], estimate: float,
+                 dt: float) -> State:
+        """
+        Advance the drive model to now and return x predicted over the delay and the lag (D25).
+
+        The command sent at the last update (``last_force``: the applied one, see
+        :meth:`hold_applied`) joins the commands in flight; the one that reached the drive over
+        the last period (sent ``delay_steps`` periods before) moves the modelled drive force.
+        """
+        lag = self.drive_lag
+        in_flight = self.in_flight
+        if self.delay_steps < 0:  # the first update: nothing was sent before t0
+            self.delay_steps = int(round(self.delay / dt))
+            in_flight.extend([0.0] * self.delay_steps)
+        else:
+            in_flight.append(self.last_force)
+            arrived = in_flight.popleft()
+            if lag > 0.0:
+                self.drive_force = arrived + (self.drive_force - arrived) * math.exp(-dt / lag)
+            else:
+                self.drive_force = arrived
+        return predict_state(x, theta, self.drive_force, list(in_flight), dt, lag, lag,
+                             estimate, self.cable_length, self.gravity)
 
     def _finish_plain(self, setpoint: float, dt: float, demanded: float,
                       theta: tuple[float, float]) -> ControllerOutput:
