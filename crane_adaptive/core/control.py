@@ -222,6 +222,8 @@ class CraneController:
         self.drive_force: float = 0.0  # the drive's force F as the model has it
         self.in_flight: deque[float] = deque()  # sent, not yet at the drive, oldest first
         self.delay_steps: int = -1  # commands in flight; set at the first update
+        self.last_estimate: float = math.nan  # d_hat at the last update (none yet)
+        self.filter_gain: float = controller.filter_gain
 
     @property
     def theta_hat(self) -> tuple[float, float]:
@@ -233,14 +235,17 @@ class CraneController:
         """Advance the time, filter; return (xi, varphi, z)."""
         xi = state_to_xi(x, self.cable_length, self.gravity)
         time = self.time
+        if self.predicting and self.delay_steps < 0:  # nothing was sent before t0
+            self.delay_steps = int(round(self.delay / dt))
+            self.in_flight.extend([0.0] * self.delay_steps)
         if time is None:
             self.time = self.initial_time
             self.reference_model.reset(xi)
-            z = self.command_filter.update(self.last_force, dt) if self.continuing \
+            z = self.command_filter.update(self._applied_force(dt), dt) if self.continuing \
                 else self.command_filter.output
         else:
             self.time = time + dt
-            z = self.command_filter.update(self.last_force, dt)
+            z = self.command_filter.update(self._applied_force(dt), dt)
         varphi = self.regressor.update(x[1], x[2], x[3], dt)
         return xi, varphi, z
 
@@ -266,6 +271,7 @@ class CraneController:
         self.drive_force = other.drive_force
         self.in_flight = other.in_flight
         self.delay_steps = other.delay_steps
+        self.last_estimate = other.last_estimate
 
     def saturate(self, force: float) -> float:
         """Clip ``force`` to [-max_effort, max_effort]."""
@@ -356,26 +362,42 @@ class CraneController:
     def _predict(self, x: State, theta: tuple[float, float], estimate: float,
                  dt: float) -> State:
         """
-        Advance the drive model to now and return x predicted over the delay and the lag (D25).
+        Return x predicted over the commands in flight and the drive lag (D25).
 
-        The command sent at the last update (``last_force``: the applied one, see
-        :meth:`hold_applied`) joins the commands in flight; the one that reached the drive over
-        the last period (sent ``delay_steps`` periods before) moves the modelled drive force.
+        The trolley feels the modelled drive force and the disturbance now, d_hat + d_hat'/k
+        (d_hat = varphi^T theta - z = k/(s+k)[tau_d] inverted; d_hat' by the last difference).
         """
+        # d_hat = LP[tau_d], so tau_d = d_hat + d_hat'/k: the disturbance now, not its lag
+        previous = self.last_estimate
+        self.last_estimate = estimate
+        current = estimate if math.isnan(previous) \
+            else estimate + (estimate - previous) / (dt * self.filter_gain)
         lag = self.drive_lag
+        return predict_state(x, theta, self.drive_force, list(self.in_flight), dt, lag, lag,
+                             current, self.cable_length, self.gravity)
+
+    def _applied_force(self, dt: float) -> float:
+        """
+        Return the force applied over the last period, as z of (3.22) must take it (D12, D25).
+
+        Without the predictor the command held (``last_force``). With it, the command sent at
+        the last update (or the safe one, :meth:`hold_applied`) joins those in flight, and the
+        one sent ``delay_steps`` periods before reaches the drive, whose modelled force
+        F' = (u - F)/T is advanced exactly; its mean over the period is returned.
+        """
+        if not self.predicting:
+            return self.last_force
         in_flight = self.in_flight
-        if self.delay_steps < 0:  # the first update: nothing was sent before t0
-            self.delay_steps = int(round(self.delay / dt))
-            in_flight.extend([0.0] * self.delay_steps)
-        else:
-            in_flight.append(self.last_force)
-            arrived = in_flight.popleft()
-            if lag > 0.0:
-                self.drive_force = arrived + (self.drive_force - arrived) * math.exp(-dt / lag)
-            else:
-                self.drive_force = arrived
-        return predict_state(x, theta, self.drive_force, list(in_flight), dt, lag, lag,
-                             estimate, self.cable_length, self.gravity)
+        in_flight.append(self.last_force)
+        arrived = in_flight.popleft()
+        lag = self.drive_lag
+        if not lag > 0.0:
+            self.drive_force = arrived
+            return arrived
+        start = self.drive_force
+        decay = math.exp(-dt / lag)
+        self.drive_force = arrived + (start - arrived) * decay
+        return arrived + (start - arrived) * lag * (1.0 - decay) / dt
 
     def _finish_plain(self, setpoint: float, dt: float, demanded: float,
                       theta: tuple[float, float]) -> ControllerOutput:

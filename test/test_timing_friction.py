@@ -1,0 +1,91 @@
+"""The law's timing (D25: the predictor) and positioning against friction and wind (D26)."""
+
+import random
+
+from crane_adaptive.core.config import load_config
+from crane_adaptive.core.control import baseline_input, integral_gains, tracking_input
+from crane_adaptive.core.metrics import benchmark_metrics, hold_phase_cycles
+from crane_adaptive.core.simulator import simulate
+import numpy as np
+import pytest
+
+PAPER_GAINS = (-16.0, -32.0, -24.0, -8.0)
+# The issue's crane: the paper's with a 0.15 s drive lag, a 200 kg hook, stick-slip friction
+# (Coulomb 500 N, static 700 N) and gusts of 150 N on the payload.
+STICK_SLIP = {'drive_time_constant': 0.15, 'hook_mass': 200.0, 'coulomb_friction': 500.0,
+              'static_friction': 700.0, 'wind_gust_std': 150.0}
+HOLD_TOLERANCE = 0.05  # m: a crane is accepted at +-50 mm
+
+
+def test_the_integral_gains_add_the_pole_and_keep_the_four_of_k():
+    for pole, length in ((0.5, 1.0), (1.0, 1.0), (2.0, 7.5)):
+        (e1, e2, e3, e4), integral = integral_gains(PAPER_GAINS, pole, length, 9.81)
+        # s^5 - K4' s^4 - K3' s^3 - (K2' + k_i l/g) s^2 - K1' s - k_i (D26)
+        closed = [1.0, -e4, -e3, -(e2 + integral * length / 9.81), -e1, -integral]
+        k1, k2, k3, k4 = PAPER_GAINS
+        expected = np.polymul([1.0, -k4, -k3, -k2, -k1], [1.0, pole])
+        assert np.allclose(closed, expected, rtol=1e-12, atol=1e-9), (pole, length)
+
+
+def test_with_no_integral_the_tracking_form_is_the_papers_law():
+    seed = 29
+    generator = random.Random(seed)
+    error_gains, integral = integral_gains(PAPER_GAINS, 0.0, 1.0, 9.81)
+    assert error_gains == PAPER_GAINS and integral == 0.0
+    for _ in range(100):
+        xi = tuple(generator.uniform(-3.0, 3.0) for _ in range(4))
+        xi_ref = tuple(generator.uniform(-3.0, 3.0) for _ in range(4))
+        setpoint = generator.uniform(-10.0, 10.0)
+        assert tracking_input(xi, xi_ref, setpoint, PAPER_GAINS, error_gains, 0.0, 9.81) == \
+            pytest.approx(baseline_input(xi, setpoint, PAPER_GAINS, 9.81), rel=1e-9,
+                          abs=1e-9), f'seed {seed}'
+
+
+def _hold_ends(result):
+    """The trolley's distance to the set-point at the end of every hold, in time order."""
+    ends = []
+    for row in hold_phase_cycles(result, result.payload_swing):
+        for polarity in ('positive', 'negative'):
+            if row[polarity]:
+                ends.append(row[polarity]['residual_setpoint_error'])
+    return ends
+
+
+@pytest.mark.slow
+def test_the_observer_and_the_integral_hold_every_set_point_under_stick_slip():
+    config = load_config().with_parameters(
+        plant=STICK_SLIP, reference={'amplitude': 4.0, 'period': 24.0})
+    switched = {'payload_force_filter': 2.0, 'integral_pole': 0.5}
+    duration = 72.0
+    for kind in ('adaptive', 'oracle'):
+        on = _hold_ends(simulate(config.with_parameters(controller=switched), duration,
+                                 controller_kind=kind))
+        assert len(on) == 6
+        assert max(on) <= HOLD_TOLERANCE, (kind, on)
+    off = _hold_ends(simulate(config, duration, controller_kind='oracle'))
+    assert max(off) > HOLD_TOLERANCE, off  # the paper's law does not: the case is a real one
+
+
+def _delayed(controller=None):
+    """The paper's crane at 20 Hz behind a 100 ms dead time (sampling_50ms + delay_100ms)."""
+    return load_config().with_parameters(faults={'input_delay': 0.1},
+                                         simulation={'rate': 20.0},
+                                         controller=controller or {})
+
+
+def test_the_predictor_improves_the_delayed_loop():
+    off = benchmark_metrics(simulate(_delayed(), 120.0))
+    on = benchmark_metrics(simulate(_delayed({'known_delay': 0.1}), 120.0))
+    assert on['max_swing_deg'] < off['max_swing_deg'], (on, off)
+    assert on['residual_swing_deg'] < off['residual_swing_deg'], (on, off)
+
+
+def test_theta_hat_converges_with_the_integral_action_on():
+    # A known case that identifies within the run: no disturbance, gamma 1e5.
+    base = load_config().with_parameters(disturbance={'amplitude': 0.0, 'offset': 0.0},
+                                         controller={'adaptation_gain': 1.0e5})
+    theta = np.array(base.crane.theta)
+    for switched in ({}, {'integral_pole': 0.5}):
+        result = simulate(base.with_parameters(controller=switched), 400.0)
+        error = np.abs(result.theta_hat[-1] - theta) / theta
+        assert np.all(error < 0.02), (switched, result.theta_hat[-1])
