@@ -42,7 +42,7 @@ def test_with_no_integral_the_tracking_form_is_the_papers_law():
 
 
 def _hold_ends(result):
-    """The trolley's distance to the set-point at the end of every hold, in time order."""
+    """Return the trolley's distance to the set-point at the end of every hold, in order."""
     ends = []
     for row in hold_phase_cycles(result, result.payload_swing):
         for polarity in ('positive', 'negative'):
@@ -66,18 +66,24 @@ def test_the_observer_and_the_integral_hold_every_set_point_under_stick_slip():
     assert max(off) > HOLD_TOLERANCE, off  # the paper's law does not: the case is a real one
 
 
-def _delayed(controller=None):
-    """The paper's crane at 20 Hz behind a 100 ms dead time (sampling_50ms + delay_100ms)."""
-    return load_config().with_parameters(faults={'input_delay': 0.1},
+def _delayed(delay, controller=None):
+    """Return the paper's crane at 20 Hz behind a dead time of ``delay`` s."""
+    return load_config().with_parameters(faults={'input_delay': delay},
                                          simulation={'rate': 20.0},
                                          controller=controller or {})
 
 
-def test_the_predictor_improves_the_delayed_loop():
-    off = benchmark_metrics(simulate(_delayed(), 120.0))
-    on = benchmark_metrics(simulate(_delayed({'known_delay': 0.1}), 120.0))
-    assert on['max_swing_deg'] < off['max_swing_deg'], (on, off)
-    assert on['residual_swing_deg'] < off['residual_swing_deg'], (on, off)
+@pytest.mark.parametrize('kind', ['oracle', 'adaptive'])
+def test_the_predictor_keeps_the_crane_behind_a_delay_beyond_the_margin(kind):
+    # 200 ms at 20 Hz: without the predictor both laws swing past 25 deg (a limit cycle, or the
+    # runaway detector stops the law); with it they stay bounded and the swing decays.
+    off = simulate(_delayed(0.2), 120.0, controller_kind=kind)
+    on = simulate(_delayed(0.2, {'known_delay': 0.2}), 120.0, controller_kind=kind)
+    off_metrics, on_metrics = benchmark_metrics(off), benchmark_metrics(on)
+    assert off_metrics['max_swing_deg'] > 20.0, off_metrics
+    assert on_metrics['max_swing_deg'] < 0.5 * off_metrics['max_swing_deg'], on_metrics
+    assert on_metrics['residual_swing_deg'] < 0.5 * off_metrics['residual_swing_deg']
+    assert not np.any(on['mode'] == 5.0)  # never a runaway: the law keeps the crane
 
 
 def test_theta_hat_converges_with_the_integral_action_on():
