@@ -51,17 +51,21 @@ def _hold_ends(result):
     return ends
 
 
+# The settings of D26 measured on the crane: the payload-force observer and the integral.
+AGAINST_FRICTION = {'payload_force_filter': 8.0, 'integral_pole': 3.0}
+
+
 @pytest.mark.slow
 def test_the_observer_and_the_integral_hold_every_set_point_under_stick_slip():
-    config = load_config().with_parameters(
-        plant=STICK_SLIP, reference={'amplitude': 4.0, 'period': 24.0})
-    switched = {'payload_force_filter': 2.0, 'integral_pole': 0.5}
-    duration = 72.0
+    # The paper's square wave for its first three holds (each ends on a set-point, 20 m moves).
+    config = load_config().with_parameters(plant=STICK_SLIP)
+    duration = 60.0
     for kind in ('adaptive', 'oracle'):
-        on = _hold_ends(simulate(config.with_parameters(controller=switched), duration,
-                                 controller_kind=kind))
-        assert len(on) == 6
-        assert max(on) <= HOLD_TOLERANCE, (kind, on)
+        ends = _hold_ends(simulate(config.with_parameters(controller=AGAINST_FRICTION),
+                                   duration, controller_kind=kind))
+        assert len(ends) == 3, ends
+        for hold, error in enumerate(ends):
+            assert error <= HOLD_TOLERANCE, (kind, hold, ends)
     off = _hold_ends(simulate(config, duration, controller_kind='oracle'))
     assert max(off) > HOLD_TOLERANCE, off  # the paper's law does not: the case is a real one
 
