@@ -51,8 +51,9 @@ def _hold_ends(result):
     return ends
 
 
-# The settings of D26 measured on the crane: the payload-force observer and the integral.
-AGAINST_FRICTION = {'payload_force_filter': 8.0, 'integral_pole': 3.0}
+# The settings measured on the crane (D26): the payload-force observer, the integral and
+# the predictor over the drive's lag (D25).
+AGAINST_FRICTION = {'payload_force_filter': 8.0, 'integral_pole': 4.0, 'known_drive_lag': 0.15}
 
 
 @pytest.mark.slow
@@ -91,11 +92,16 @@ def test_the_predictor_keeps_the_crane_behind_a_delay_beyond_the_margin(kind):
 
 
 def test_theta_hat_converges_with_the_integral_action_on():
-    # A known case that identifies within the run: no disturbance, gamma 1e5.
+    # A known case that identifies within the run: no disturbance, gamma 1e5. The integral and
+    # the observer act through tau, which z filters as applied: the regression is unchanged.
     base = load_config().with_parameters(disturbance={'amplitude': 0.0, 'offset': 0.0},
                                          controller={'adaptation_gain': 1.0e5})
     theta = np.array(base.crane.theta)
-    for switched in ({}, {'integral_pole': 0.5}):
+    final = {}
+    for name, switched in (('off', {}), ('on', {'integral_pole': 4.0,
+                                                'payload_force_filter': 8.0})):
         result = simulate(base.with_parameters(controller=switched), 400.0)
-        error = np.abs(result.theta_hat[-1] - theta) / theta
-        assert np.all(error < 0.02), (switched, result.theta_hat[-1])
+        final[name] = result.theta_hat[-1]
+        error = np.abs(final[name] - theta) / theta
+        assert np.all(error < 0.02), (name, final[name])  # within 2 % of theta at 400 s
+    assert np.all(np.abs(final['on'] - final['off']) / theta < 0.01), final

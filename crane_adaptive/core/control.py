@@ -77,7 +77,7 @@ def predict_state(x: State, theta: tuple[float, float], drive_force: float,
     The drive's force starts at ``drive_force`` and follows F' = (u - F)/T (``lag``; 0: F = u)
     with u each of ``commands`` for one ``period``, then the last of them (or F itself if
     none is in flight) for ``lag_horizon`` more; the trolley feels F + ``disturbance`` (the
-    law's disturbance estimate, held). RK4 with substeps of at most 10 ms.
+    disturbance now, held over the horizon). RK4 with substeps of at most 10 ms.
     """
     mass, payload = theta
     segments: list[tuple[float, float]] = [(command, period) for command in commands]
