@@ -28,6 +28,7 @@ from typing import Sequence
 import numpy as np
 from scipy.linalg.lapack import dposv
 
+from . import chain_kernel
 from .config import CraneParameters, PlantParameters
 from .model import Disturbance
 from .transforms import State
@@ -36,6 +37,11 @@ from .transforms import State
 # chain hanging at rest (RK4 is stable up to h omega = 2.83; at 1 it loses (h omega)^6 / 144
 # of that mode's energy per substep). A light rope under a heavy payload is stiff.
 STABILITY = 1.0
+# ... and where the chain's fastest mode in its current state (its tensions: a whip, a snatch)
+# reaches REFINE / h, the rest of the period goes on at STABILITY / omega (D22). Between the
+# two the grid of the rest state is kept: a swinging chain's tensions, and so omega, change by
+# some tens of per cent without refinement, and its results are those of the fixed grid.
+REFINE = 2.0
 
 
 def is_paper_model(plant: PlantParameters) -> bool:
@@ -260,6 +266,7 @@ class StructuredPlant:
         self.applied_force: float = 0.0
         self.drive = Drive(plant.drive_time_constant, plant.drive_rate_limit)
         self.wind = wind_from(plant)
+        self.refinements: int = 0  # grids refined by the fastest mode of the state (step)
         self._built: tuple = ()
         self._prepare()
         q1, dq1, q2, dq2 = (float(value) for value in initial_state)
@@ -298,6 +305,9 @@ class StructuredPlant:
         self._unit = np.zeros(chain.links + 1)
         self._unit[0] = 1.0
         self.fastest_mode = self._fastest_mode()
+        self._kernel = (lengths, self._moments, self._inertia, masses, self._total_mass,
+                        self._gravity, self._friction, self._viscous, self._coulomb,
+                        self._static, self._stick_velocity, self._viscous / chain.trolley_mass)
 
     def mass_matrix(self, angles: np.ndarray) -> np.ndarray:
         """Return M(phi), (n + 1) x (n + 1), rows and columns [q1, phi_1..phi_n]."""
@@ -372,53 +382,57 @@ class StructuredPlant:
 
     # -- stepping --------------------------------------------------------------------------
     def step(self, force: float, dt: float) -> State:
-        """Advance by ``dt`` with the command ``force`` held on the drive; return the state."""
+        """
+        Advance by ``dt`` with the command ``force`` held on the drive; return the state.
+
+        On the grid of ``substeps`` (:meth:`substeps`) the compiled path
+        (:func:`~crane_adaptive.core.chain_kernel.advance`) runs RK4 and stops where a substep
+        h would exceed REFINE / omega, omega the fastest mode of the chain in its current
+        state; the rest of the period then goes on at STABILITY / omega, and so on.
+        """
         self._prepare()
-        largest = self.max_step
-        if self.fastest_mode > 0.0:
-            largest = min(largest, STABILITY / self.fastest_mode)
-        substeps = max(1, math.ceil(dt / largest - 1e-9))
-        h = dt / substeps
-        half = 0.5 * h
-        sixth = h / 6.0
+        substeps = self.substeps(dt)
         disturbance = self.disturbance
-        filter_gain = self.filter_gain
         drive = self.drive
         drive.command(force)
         wind = self.wind.force
-
         links = self.chain.links
         y = np.concatenate(([self.position], self.angles, [self.velocity], self.rates))
         t = self.time
         w = self.filtered_disturbance
-        start_push = disturbance(t)
-        tau = 0.0
-        # a rope that blows up is reported below, once, as a divergence
-        with np.errstate(over='ignore', invalid='ignore'):
+        begun = 0.0  # tau of the grid's start within the period
+        kernel = self._kernel
+        while True:
+            h = (dt - begun) / substeps if begun else dt / substeps
+            half = 0.5 * h
+            pushes = [disturbance(t)]
+            forces = []
+            tau = begun
+            now = t
             for index in range(substeps):
-                mid_push = disturbance(t + half)
-                end_push = disturbance(t + h)
-                start_drive = drive.force_at(tau)
-                mid_drive = drive.force_at(tau + half)
-                end_drive = drive.force_at(tau + h)
-                k1 = self._derivative(y, start_drive + start_push, wind)
-                aw = filter_gain * (start_push - w)
-                k2 = self._derivative(y + half * k1, mid_drive + mid_push, wind)
-                bw = filter_gain * (mid_push - w - half * aw)
-                k3 = self._derivative(y + half * k2, mid_drive + mid_push, wind)
-                cw = filter_gain * (mid_push - w - half * bw)
-                k4 = self._derivative(y + h * k3, end_drive + end_push, wind)
-                dw = filter_gain * (end_push - w - h * cw)
-                y = y + sixth * (k1 + 2.0 * (k2 + k3) + k4)
-                w += sixth * (aw + 2.0 * (bw + cw) + dw)
-                if self._friction and abs(y[links + 1]) < self._stick_velocity and self.holds(
-                        y[1:links + 1], y[links + 2:], end_drive + end_push, wind):
-                    y[links + 1] = 0.0  # it sticks (the stick event of Karnopp's model)
+                pushes.append(disturbance(now + half))
+                pushes.append(disturbance(now + h))
+                forces.append(drive.force_at(tau))
+                forces.append(drive.force_at(tau + half))
+                forces.append(drive.force_at(tau + h))
+                now += h
+                tau = begun + (index + 1) * h
+            done, w, omega = chain_kernel.advance(
+                y, w, h, substeps, np.array(forces), np.array(pushes), wind,
+                self.filter_gain, REFINE, *kernel)
+            if done == chain_kernel.NOT_POSITIVE_DEFINITE:
+                break
+            for _ in range(done):
                 t += h
-                tau = (index + 1) * h
-                start_push = end_push
+            if done == substeps:
+                break
+            self.refinements += 1
+            begun += done * h
+            substeps = max(1, math.ceil((dt - begun) * omega / STABILITY - 1e-9))
         if not np.all(np.isfinite(y)):
             raise OverflowError('the structured plant left the finite numbers')
+        if done == chain_kernel.NOT_POSITIVE_DEFINITE:
+            raise ValueError('the mass matrix is not positive definite')
         self.position = float(y[0])
         self.angles = y[1:links + 1]
         self.velocity = float(y[links + 1])
@@ -429,6 +443,18 @@ class StructuredPlant:
         drive.finish(dt)
         self.wind.advance(dt)
         return self.state
+
+    def substeps(self, dt: float) -> int:
+        """
+        Return the RK4 substeps of a period ``dt`` before any refinement: ceil(dt / h_max).
+
+        h_max is the smaller of ``max_step`` and STABILITY / omega_max, omega_max the fastest
+        mode of the chain at rest.
+        """
+        largest = self.max_step
+        if self.fastest_mode > 0.0:
+            largest = min(largest, STABILITY / self.fastest_mode)
+        return max(1, math.ceil(dt / largest - 1e-9))
 
     def retune(self, crane: CraneParameters, plant: PlantParameters) -> None:
         """

@@ -1,0 +1,246 @@
+"""
+The structured plant's hot path, compiled by numba: RK4 substeps of the chain (D22).
+
+:class:`~crane_adaptive.core.rigging.StructuredPlant` keeps the model (its arrays, the drive,
+the wind, the disturbance) and its numpy right-hand side (``accelerations``, the reference this
+path is tested against, test/test_plant_structure.py); :func:`advance` runs a uniform grid of
+RK4 substeps of a control period on the state vector y = [q1, phi_1..phi_n, q1', phi_1'..phi_n']
+with the forces at the stage times given, the same arithmetic as the reference but with scalar
+loops: the mass matrix M(phi), its Cholesky factor and the solves, the Karnopp friction, the
+stick event. Before each substep it estimates the chain's fastest mode in the current state
+(:func:`_fastest_mode`, from the links' tensions) and stops where the substep h would exceed
+``limit`` / omega, so that the caller can go on at a finer step (docs/derivation.md, D22).
+
+Compiled on first use and cached (``cache=True``: in __pycache__ beside this file, or numba's
+cache directory when that is not writable).
+"""
+
+import math
+
+from numba import njit
+import numpy as np
+
+NOT_POSITIVE_DEFINITE = -1  # advance's return when a mass matrix is not positive definite
+
+
+@njit(cache=True)
+def _factor(matrix, size):
+    """Overwrite the lower triangle of ``matrix`` with its Cholesky factor; False if not SPD."""
+    for j in range(size):
+        total = matrix[j, j]
+        for k in range(j):
+            total -= matrix[j, k] * matrix[j, k]
+        if not total > 0.0:
+            return False
+        pivot = math.sqrt(total)
+        matrix[j, j] = pivot
+        for i in range(j + 1, size):
+            value = matrix[i, j]
+            for k in range(j):
+                value -= matrix[i, k] * matrix[j, k]
+            matrix[i, j] = value / pivot
+    return True
+
+
+@njit(cache=True)
+def _solve(factor, vector, size):
+    """Solve L L^T x = vector in place, L the lower triangle of ``factor``."""
+    for i in range(size):
+        value = vector[i]
+        for k in range(i):
+            value -= factor[i, k] * vector[k]
+        vector[i] = value / factor[i, i]
+    for i in range(size - 1, -1, -1):
+        value = vector[i]
+        for k in range(i + 1, size):
+            value -= factor[k, i] * vector[k]
+        vector[i] = value / factor[i, i]
+
+
+@njit(cache=True)
+def _system(y, push, wind, links, lengths, moments, inertia, total_mass, gravity, sine,
+            cosine, matrix, right):
+    """Fill M(phi) (lower triangle) and Q - c - G of the state y, as StructuredPlant does."""
+    for j in range(links):
+        sine[j] = math.sin(y[1 + j])
+        cosine[j] = math.cos(y[1 + j])
+    rates = links + 2
+    matrix[0, 0] = total_mass
+    centrifugal = 0.0
+    for j in range(links):
+        matrix[j + 1, 0] = moments[j] * cosine[j]
+        squared = y[rates + j] * y[rates + j]
+        centrifugal += moments[j] * sine[j] * squared
+        coriolis = 0.0
+        for k in range(links):
+            if k <= j:
+                matrix[j + 1, k + 1] = inertia[j, k] * (cosine[j] * cosine[k]
+                                                        + sine[j] * sine[k])
+            coriolis += inertia[j, k] * (sine[j] * cosine[k] - cosine[j] * sine[k]) \
+                * y[rates + k] * y[rates + k]
+        right[j + 1] = -coriolis - gravity * moments[j] * sine[j] \
+            + wind * lengths[j] * cosine[j]
+    right[0] = push + wind + centrifugal
+
+
+@njit(cache=True)
+def _derivative(y, push, wind, links, lengths, moments, inertia, total_mass, gravity,
+                friction, viscous, coulomb, static, stick_velocity, sine, cosine, matrix,
+                right, unit, out):
+    """Write y' into ``out`` (Karnopp friction on the trolley); False if M is not SPD."""
+    size = links + 1
+    _system(y, push, wind, links, lengths, moments, inertia, total_mass, gravity, sine,
+            cosine, matrix, right)
+    if not _factor(matrix, size):
+        return False
+    _solve(matrix, right, size)
+    force = 0.0
+    if friction:
+        for i in range(size):
+            unit[i] = 0.0
+        unit[0] = 1.0
+        _solve(matrix, unit, size)
+        velocity = y[size]
+        if abs(velocity) < stick_velocity:
+            holding = -right[0] / unit[0]
+            force = max(-static, min(static, holding))
+        else:
+            force = -math.copysign(coulomb, velocity) - viscous * velocity
+    for i in range(size):
+        out[i] = y[size + i]
+        out[size + i] = right[i] + force * unit[i] if friction else right[i]
+    return True
+
+
+@njit(cache=True)
+def _holds(y, push, wind, links, lengths, moments, inertia, total_mass, gravity, static,
+           sine, cosine, matrix, right, unit):
+    """Tell whether static friction can hold the trolley still here (as StructuredPlant)."""
+    size = links + 1
+    _system(y, push, wind, links, lengths, moments, inertia, total_mass, gravity, sine,
+            cosine, matrix, right)
+    if not _factor(matrix, size):
+        return False
+    _solve(matrix, right, size)
+    for i in range(size):
+        unit[i] = 0.0
+    unit[0] = 1.0
+    _solve(matrix, unit, size)
+    return abs(right[0] / unit[0]) <= static
+
+
+@njit(cache=True)
+def _fastest_mode(y, derivative, wind, links, lengths, masses, gravity, trolley_rate, sine,
+                  cosine):
+    """
+    Estimate omega_max [rad/s] of the chain in the state y, its accelerations in derivative.
+
+    The tension of link j is T_j = -u_j . sum_{i >= j} (m_i a_i - F_i), u_j its unit vector
+    downwards, a_i the node's acceleration, F_i gravity and the wind on the payload; node j is
+    a bead on a string under |T_j| above and |T_{j+1}| below, so omega^2 <= max_j
+    2 (|T_j| / l_j + |T_{j+1}| / l_{j+1}) / m_j (Gershgorin). ``trolley_rate`` (viscous / the
+    trolley's mass) bounds the trolley's own rate.
+    """
+    size = links + 1
+    rates = links + 2
+    trolley = derivative[size]
+    node_x = trolley
+    node_y = 0.0
+    for j in range(links):
+        acceleration = derivative[rates + j]
+        rate = y[rates + j]
+        node_x += lengths[j] * (acceleration * cosine[j] - rate * rate * sine[j])
+        node_y += lengths[j] * (acceleration * sine[j] + rate * rate * cosine[j])
+        sine[j] = masses[j] * node_x  # reused: m_i a_x,i, then the suffix sums
+        cosine[j] = masses[j] * (node_y + gravity)
+    sine[links - 1] -= wind
+    largest = trolley_rate * trolley_rate
+    below = 0.0  # |T_{j+1}| / l_{j+1}
+    sum_x = 0.0
+    sum_y = 0.0
+    for j in range(links - 1, -1, -1):
+        sum_x += sine[j]
+        sum_y += cosine[j]
+        angle = y[1 + j]
+        tension = abs(-math.sin(angle) * sum_x + math.cos(angle) * sum_y) / lengths[j]
+        square = 2.0 * (tension + below) / masses[j]
+        if square > largest:
+            largest = square
+        below = tension
+    return math.sqrt(largest)
+
+
+@njit(cache=True)
+def advance(y, w, h, substeps, drive, disturbance, wind, filter_gain, limit, lengths,
+            moments, inertia, masses, total_mass, gravity, friction, viscous, coulomb, static,
+            stick_velocity, trolley_rate):
+    """
+    Take up to ``substeps`` RK4 substeps of h from y (in place) and w; return (done, w, omega).
+
+    ``drive`` holds the drive's force at the start, middle and end of each substep,
+    ``disturbance`` tau_d at the substep boundaries and middles (2 substeps + 1 values). Before
+    each substep omega is the chain's fastest mode (:func:`_fastest_mode`); where h omega >
+    ``limit`` it stops there (done < substeps). done is NOT_POSITIVE_DEFINITE if a mass matrix
+    is not positive definite (a state that left the finite numbers).
+    """
+    links = lengths.shape[0]
+    size = links + 1
+    count = 2 * size
+    sine = np.empty(links)
+    cosine = np.empty(links)
+    matrix = np.empty((size, size))
+    right = np.empty(size)
+    unit = np.zeros(size)
+    k1 = np.empty(count)
+    k2 = np.empty(count)
+    k3 = np.empty(count)
+    k4 = np.empty(count)
+    stage = np.empty(count)
+    half = 0.5 * h
+    sixth = h / 6.0
+    omega = 0.0
+    for index in range(substeps):
+        start_push = disturbance[2 * index]
+        mid_push = disturbance[2 * index + 1]
+        end_push = disturbance[2 * index + 2]
+        start_drive = drive[3 * index]
+        mid_drive = drive[3 * index + 1]
+        end_drive = drive[3 * index + 2]
+        if not _derivative(y, start_drive + start_push, wind, links, lengths, moments, inertia,
+                           total_mass, gravity, friction, viscous, coulomb, static,
+                           stick_velocity, sine, cosine, matrix, right, unit, k1):
+            return NOT_POSITIVE_DEFINITE, w, omega
+        omega = _fastest_mode(y, k1, wind, links, lengths, masses, gravity, trolley_rate, sine,
+                              cosine)
+        if h * omega > limit:
+            return index, w, omega
+        aw = filter_gain * (start_push - w)
+        for i in range(count):
+            stage[i] = y[i] + half * k1[i]
+        if not _derivative(stage, mid_drive + mid_push, wind, links, lengths, moments,
+                           inertia, total_mass, gravity, friction, viscous, coulomb, static,
+                           stick_velocity, sine, cosine, matrix, right, unit, k2):
+            return NOT_POSITIVE_DEFINITE, w, omega
+        bw = filter_gain * (mid_push - w - half * aw)
+        for i in range(count):
+            stage[i] = y[i] + half * k2[i]
+        if not _derivative(stage, mid_drive + mid_push, wind, links, lengths, moments,
+                           inertia, total_mass, gravity, friction, viscous, coulomb, static,
+                           stick_velocity, sine, cosine, matrix, right, unit, k3):
+            return NOT_POSITIVE_DEFINITE, w, omega
+        cw = filter_gain * (mid_push - w - half * bw)
+        for i in range(count):
+            stage[i] = y[i] + h * k3[i]
+        if not _derivative(stage, end_drive + end_push, wind, links, lengths, moments,
+                           inertia, total_mass, gravity, friction, viscous, coulomb, static,
+                           stick_velocity, sine, cosine, matrix, right, unit, k4):
+            return NOT_POSITIVE_DEFINITE, w, omega
+        dw = filter_gain * (end_push - w - h * cw)
+        for i in range(count):
+            y[i] = y[i] + sixth * (k1[i] + 2.0 * (k2[i] + k3[i]) + k4[i])
+        w += sixth * (aw + 2.0 * (bw + cw) + dw)
+        if friction and abs(y[size]) < stick_velocity and _holds(
+                y, end_drive + end_push, wind, links, lengths, moments, inertia, total_mass,
+                gravity, static, sine, cosine, matrix, right, unit):
+            y[size] = 0.0  # it sticks (the stick event of Karnopp's model)
+    return substeps, w, omega
