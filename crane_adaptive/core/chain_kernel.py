@@ -244,3 +244,23 @@ def advance(y, w, h, substeps, drive, disturbance, wind, filter_gain, limit, len
                 gravity, static, sine, cosine, matrix, right, unit):
             y[size] = 0.0  # it sticks (the stick event of Karnopp's model)
     return substeps, w, omega
+
+
+@njit(cache=True)
+def rates(y, push, wind, lengths, moments, inertia, masses, total_mass, gravity, friction,
+          viscous, coulomb, static, stick_velocity, trolley_rate):
+    """Return (y', omega) in the state y: the right-hand side of :func:`advance`, and its mode."""
+    links = lengths.shape[0]
+    size = links + 1
+    sine = np.empty(links)
+    cosine = np.empty(links)
+    matrix = np.empty((size, size))
+    right = np.empty(size)
+    unit = np.zeros(size)
+    out = np.full(2 * size, np.nan)
+    if not _derivative(y, push, wind, links, lengths, moments, inertia, total_mass, gravity,
+                       friction, viscous, coulomb, static, stick_velocity, sine, cosine, matrix,
+                       right, unit, out):
+        return out, np.nan
+    return out, _fastest_mode(y, out, wind, links, lengths, masses, gravity, trolley_rate, sine,
+                              cosine)

@@ -20,8 +20,21 @@ from .transforms import State
 from .units import satisfies_assumption_1
 
 
+PHYSICS = 'physics'  # SimulationDiverged.verdict: the finer step diverges too
+NUMERICS = 'numerics'  # ... the finer step stays finite: the plant's step blew up
+
+
 class SimulationDiverged(RuntimeError):
-    """The closed loop left the crane's domain (|q2| >= pi/2, or the state overflowed)."""
+    """
+    The closed loop left the crane's domain (|q2| >= pi/2, or the state overflowed).
+
+    ``verdict`` is '' as raised by the plant, PHYSICS or NUMERICS once ``simulate`` has re-run
+    the loop at a finer plant step (:func:`~crane_adaptive.core.simulator.divergence_verdict`).
+    """
+
+    def __init__(self, message: str, verdict: str = '') -> None:
+        super().__init__(message)
+        self.verdict = verdict
 
 
 class PlantSimulator:

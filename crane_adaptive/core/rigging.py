@@ -374,7 +374,19 @@ class StructuredPlant:
         solved = _solve(matrix, np.column_stack((right, self._unit)))
         return abs(float(solved[0, 0] / solved[0, 1])) <= self._static
 
-    def _derivative(self, y: np.ndarray, push: float, wind: float) -> np.ndarray:
+    def compiled_rates(self, push: float = 0.0) -> tuple[np.ndarray, float]:
+        """
+        Return the compiled path's y' and fastest mode omega [rad/s] in the current state.
+
+        y = [q1, phi, q1', phi'] under the trolley force ``push`` and the current wind: what
+        :meth:`step` integrates, beside :meth:`accelerations` (numpy, the reference).
+        """
+        self._prepare()
+        y = np.concatenate(([self.position], self.angles, [self.velocity], self.rates))
+        return chain_kernel.rates(y, push, self.wind.force, *self._kernel)
+
+    def reference_rates(self, y: np.ndarray, push: float, wind: float) -> np.ndarray:
+        """Return y' of y = [q1, phi, q1', phi'] by numpy (:meth:`accelerations`)."""
         links = self.chain.links
         accelerations = self.accelerations(y[1:links + 1], y[links + 2:], float(y[links + 1]),
                                            push, wind)

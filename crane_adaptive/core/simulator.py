@@ -26,7 +26,7 @@ from .config import CraneConfig
 from .control import ControllerOutput, DIAGNOSTIC_LABELS, diagnostic_vector, SAFEGUARD_CODES
 from .controllers import make_loop
 from .loop import FAULT, IDLE, InvalidMeasurement, RUNAWAY, RUNNING, STALE, STOPPING
-from .plant import PlantSimulator
+from .plant import NUMERICS, PHYSICS, PlantSimulator, SimulationDiverged
 from .reference import SetpointGenerator
 from .units import NANOSECONDS
 
@@ -67,19 +67,61 @@ NO_DIAGNOSTICS: tuple[float, ...] = (0.0,) * len(DIAGNOSTIC_LABELS)
 
 def simulate(config: CraneConfig, duration: float | None = None, rate: float | None = None,
              controller_kind: str = 'adaptive',
-             progress: Callable[[float], object] | None = None) -> SimulationResult:
+             progress: Callable[[float], object] | None = None,
+             verdict: bool = True) -> SimulationResult:
     """
     Run the closed loop; ``progress(fraction)`` is called about every 1 % of the run.
 
     The controller runs inside the same supervising :class:`ControlLoop` as the ROS node, so
     the faults of ``config.faults`` meet the same refusals, safe commands and restarts. A
     measurement the loop refuses (a trolley beyond ``safety.position_limit``) is dropped, as
-    the node drops it: the loop goes stale after ``input_timeout``.
+    the node drops it: the loop goes stale after ``input_timeout``. A run that diverges raises
+    :class:`SimulationDiverged` with the verdict of :func:`divergence_verdict` (``verdict``
+    False: as the plant raised it, without the re-run).
     """
     length: float = config.simulation.duration if duration is None else duration
     frequency: float = config.simulation.rate if rate is None else rate
     if not (length > 0.0 and frequency > 0.0):
         raise ValueError(f'duration {length!r} and rate {frequency!r} must be positive')
+    try:
+        return _run(config, length, frequency, controller_kind, progress)
+    except SimulationDiverged as error:
+        if not verdict:
+            raise
+        judged, finer = divergence_verdict(config, length, frequency, controller_kind)
+        step = config.simulation.plant_max_step / VERDICT_REFINEMENT
+        if judged == PHYSICS:
+            message = f'{error}: diverged (physics), at a plant step of {step:g} s too ({finer})'
+        else:
+            message = (f'{error}: numerical blow-up, finite over {length:g} s at a plant step '
+                       f'of {step:g} s (simulation.plant_max_step)')
+        raise SimulationDiverged(message, judged) from error
+
+
+# A run that diverged is run again at plant_max_step / VERDICT_REFINEMENT (divergence_verdict)
+VERDICT_REFINEMENT = 4.0
+
+
+def divergence_verdict(config: CraneConfig, duration: float, rate: float,
+                       controller_kind: str = 'adaptive') -> tuple[str, str]:
+    """
+    Tell whether a run that diverged did so by its physics or by the plant's numerics.
+
+    The same run at simulation.plant_max_step / VERDICT_REFINEMENT: PHYSICS if it diverges
+    too (the reason, second), NUMERICS if it stays finite to the end ('').
+    """
+    finer = config.with_parameters(simulation={
+        'plant_max_step': config.simulation.plant_max_step / VERDICT_REFINEMENT})
+    try:
+        _run(finer, duration, rate, controller_kind, None)
+    except SimulationDiverged as error:
+        return PHYSICS, str(error)
+    return NUMERICS, ''
+
+
+def _run(config: CraneConfig, length: float, frequency: float, controller_kind: str,
+         progress: Callable[[float], object] | None) -> SimulationResult:
+    """Run the closed loop of :func:`simulate` (its arguments checked)."""
     dt = 1.0 / frequency
     steps = int(round(length * frequency)) + 1
     loop = make_loop(config, controller_kind, frequency)

@@ -8,7 +8,8 @@ identification time (:mod:`.identification`), settled hold error
 (:func:`~crane_adaptive.core.metrics.settled_hold_error`, over the last 20 % of the run) and its
 ratio to the oracle's, max swing and its ratio to the frozen law's (a crane beyond
 :func:`swing_flag`'s bound is flagged), max |tau|, seconds of safe command, and a failure
-(:class:`SimulationDiverged`) with its reason. Distributions: median, 90th percentile
+(:class:`SimulationDiverged`) with its reason and the verdict of the re-run at a finer plant
+step: 'diverged (physics)' or 'numerical blow-up'. Distributions: median, 90th percentile
 and max, with the *inverted-CDF* quantile (an actual sample, so ``inf`` = never identified
 stays ``inf`` instead of turning into NaN).
 
@@ -39,7 +40,7 @@ from ..core.config import (
     read_yaml)
 from ..core.loop import FAULT, RUNAWAY, STALE, STOPPING
 from ..core.metrics import settled_hold_error, theta_final_relative_error
-from ..core.plant import SimulationDiverged
+from ..core.plant import NUMERICS, SimulationDiverged
 from ..core.simulator import MODE_CODES, simulate
 
 # Estimator-only parameters: they change nothing in the oracle's run (cached across them),
@@ -117,7 +118,8 @@ def run_task(task: RunTask) -> dict:
         result = simulate(config, duration=task.duration, rate=task.rate,
                           controller_kind=task.controller_kind)
     except SimulationDiverged as error:
-        return {'failed': True, 'failure': str(error), 'identification_time': math.inf,
+        return {'failed': True, 'failure': str(error), 'verdict': error.verdict,
+                'identification_time': math.inf,
                 'settled_hold_error': math.nan, 'max_swing_deg': math.nan,
                 'max_force': math.nan, 'rms_force': math.nan, 'reidentification_times': [],
                 'payload_change_times': [], 'safe_command_seconds': math.nan,
@@ -129,7 +131,7 @@ def run_task(task: RunTask) -> dict:
     force = result['force']
     settled = t >= after
     return {
-        'failed': False, 'failure': None,
+        'failed': False, 'failure': None, 'verdict': None,
         'identification_time': result_identification_time(result, task.tolerance),
         'settled_hold_error': settled_hold_error(result, HOLD_SETTLE, after),
         'max_swing_deg': float(np.degrees(np.abs(result['q2']).max())),
@@ -414,6 +416,8 @@ def summarize_cranes(cranes: Sequence[Mapping[str, Any]]) -> dict:
     failed = [row for row in cranes if row['failed']]
     return {**{name: distribution([row[name] for row in cranes]) for name in SUMMARIZED},
             'failures': len(failed),
+            # of them, the runs finite at a finer plant step (divergence_verdict)
+            'numerical_blow_ups': sum(row.get('verdict') == NUMERICS for row in failed),
             'failure_reasons': [f'crane {row["index"]}: {row["failure"]}' for row in failed],
             'swing_flags': [row['index'] for row in cranes if row['swing_flag']]}
 

@@ -10,7 +10,9 @@ it, so that the same sweep means the same on every crane of the family. Every la
 
 A run's *outcome* is ``bounded`` (it ran to the end), ``stopped`` (the supervisor's runaway
 detector latched the safe command, D23) or ``diverged`` (the plant left its domain: the
-payload past 90 deg). A law *holds* a cell when the
+payload past 90 deg, or the finite numbers), with the ``verdict`` of the re-run at a finer
+plant step (:func:`~crane_adaptive.core.simulator.divergence_verdict`): reported as
+'diverged (physics)' or 'numerical blow-up'. A law *holds* a cell when the
 run is bounded and the payload's max swing stays below :data:`SWING_MARGIN` (or at the
 initial sway, on that axis: the law must not swing the load more than it found it). Its
 *margin* on an axis is the largest departure up to which it holds every cell of the sweep, on
@@ -30,7 +32,7 @@ from ..core.config import CraneConfig, SafetyParameters
 from ..core.loop import FAULT, rigid_rope_rate, RUNAWAY
 from ..core.metrics import (
     hold_phase_cycles, last_residual_swing, settled_hold_error, theta_final_relative_error)
-from ..core.plant import SimulationDiverged
+from ..core.plant import NUMERICS, PHYSICS, SimulationDiverged
 from ..core.simulator import MODE_CODES, simulate
 
 LAWS = ('adaptive', 'oracle', 'frozen', 'lqr', 'energy', 'zv', 'zvd', 'smc')
@@ -48,6 +50,8 @@ WIND_SEED = 7
 # 10 ms is 4x faster than simulation.plant_max_step's 2 ms on a double pendulum, and
 # changes the max swing of the paper's run by less than 0.001 deg
 SWEEP_PLANT_STEP = 0.01
+# how a divergence is reported, by the verdict of the re-run at a finer step (simulate)
+DIVERGENCE_LABELS = {PHYSICS: 'diverged (physics)', NUMERICS: 'numerical blow-up'}
 
 
 def _gravity_load(config: CraneConfig) -> float:
@@ -135,7 +139,8 @@ def run_cell(task: CellTask) -> dict:
     try:
         result = simulate(config, duration=task.duration, controller_kind=task.law)
     except SimulationDiverged as error:
-        return {'outcome': 'diverged', 'failure': str(error), 'holds': False,
+        return {'outcome': 'diverged', 'failure': str(error), 'verdict': error.verdict,
+                'holds': False,
                 'max_swing_deg': math.nan, 'residual_swing_deg': math.nan,
                 'settled_hold_error': math.nan, 'max_force': math.nan,
                 'theta_bias': [math.nan, math.nan], 'swing_fault_seconds': math.nan,
@@ -149,7 +154,7 @@ def run_cell(task: CellTask) -> dict:
     max_swing = float(np.degrees(np.abs(payload).max()))
     outcome = 'stopped' if runaway.size else 'bounded'
     return {
-        'outcome': outcome, 'failure': None,
+        'outcome': outcome, 'failure': None, 'verdict': None,
         'holds': outcome == 'bounded' and (max_swing < SWING_MARGIN or
                                            max_swing <= task.margin_floor + FLOOR_TOLERANCE),
         'max_swing_deg': max_swing,
@@ -234,9 +239,10 @@ class Sweep:
         return found
 
     def diverged_while_commanding(self) -> list:
-        """Every cell that diverged (crane, axis, value, law): the target is none."""
-        return [(crane['name'], *key) for crane in self.cranes
-                for key, result in crane['cells'].items() if result['outcome'] == 'diverged']
+        """Every cell that diverged (crane, axis, value, law, verdict): the target is none."""
+        return [(crane['name'], *key, DIVERGENCE_LABELS.get(result['verdict'], 'diverged'))
+                for crane in self.cranes for key, result in crane['cells'].items()
+                if result['outcome'] == 'diverged']
 
     def to_json(self) -> dict:
         return {'duration': self.duration, 'family_duration': self.family_duration,
