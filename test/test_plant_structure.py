@@ -13,10 +13,12 @@ from pathlib import Path
 from crane_adaptive.core.config import (
     ConfigError, CraneConfig, CraneParameters, DisturbanceParameters, load_config,
     PlantParameters)
+from crane_adaptive.core import rigging
 from crane_adaptive.core.model import CranePlant, Disturbance
-from crane_adaptive.core.plant import PlantSimulator
-from crane_adaptive.core.rigging import build_chain, is_paper_model, StructuredPlant, Wind
-from crane_adaptive.core.simulator import LOG_COLUMNS, simulate
+from crane_adaptive.core.plant import NUMERICS, PHYSICS, PlantSimulator, SimulationDiverged
+from crane_adaptive.core.rigging import (
+    build_chain, is_paper_model, REFINE, STABILITY, StructuredPlant, Wind)
+from crane_adaptive.core.simulator import divergence_verdict, LOG_COLUMNS, simulate
 import numpy as np
 import pytest
 from scipy.special import jn_zeros
@@ -140,6 +142,7 @@ def test_energy_and_momentum_are_conserved_without_input_disturbance_or_friction
     assert drift < 1e-6
     assert plant.momentum() == pytest.approx(momentum, rel=1e-9)
     assert np.ptp(plant.angles) > 1e-3 or plant.chain.links == 1  # the links bent
+    assert plant.refinements == 0  # a swinging chain keeps the grid of its rest state
 
 
 def test_the_double_pendulum_swings_at_its_two_normal_mode_frequencies():
@@ -197,6 +200,141 @@ def test_a_uniform_heavy_chain_tends_to_the_hanging_chain_frequencies():
     # at 19 links (HoistingToolbox's): 0.08 %, 1.1 % and 4.1 % for the first three modes
     assert np.all(errors[-1] < [0.002, 0.015, 0.05])
     assert errors[-1][0] < errors[0][0] / 10.0
+
+
+# -- the step, the compiled path and the verdict on a divergence -----------------------------
+
+# The heavy container crane of config/container_crane.yaml with a lighter rope (100 kg): stiff
+CONTAINER = CraneParameters(trolley_mass=1.0e4, payload_mass=4.5e4, cable_length=12.0)
+LIGHT_ROPE = PlantParameters(cable_length=10.0, cable_mass=100.0, cable_links=19,
+                             hook_mass=7000.0, rigging_length=2.0)
+WHIRL_SEED = 1
+
+
+def whirled_chain() -> StructuredPlant:
+    """The light rope whirled from hanging at 3 rad/s, its links disturbed by 1e-6 rad."""
+    plant = structured(LIGHT_ROPE, CONTAINER, initial=(0.0, 0.0, 0.0, 3.0))
+    plant.angles = plant.angles + 1e-6 * np.random.default_rng(WHIRL_SEED).standard_normal(
+        plant.chain.links)
+    return plant
+
+
+def spectral_radius(plant: StructuredPlant) -> float:
+    """max |lambda| of the Jacobian of y' (numpy's reference) in the plant's state."""
+    y = np.concatenate(([plant.position], plant.angles, [plant.velocity], plant.rates))
+    jacobian = np.empty((y.size, y.size))
+    for column in range(y.size):
+        step = 1e-7 * max(1.0, abs(y[column]))
+        up, down = y.copy(), y.copy()
+        up[column] += step
+        down[column] -= step
+        jacobian[:, column] = (plant.reference_rates(up, 0.0, 0.0)
+                               - plant.reference_rates(down, 0.0, 0.0)) / (2 * step)
+    return float(np.max(np.abs(np.linalg.eigvals(jacobian))))
+
+
+def test_the_step_follows_the_stiffest_mode_of_a_whipping_chain(monkeypatch):
+    """The rest state's grid blows up on the whirled chain; the refined one conserves energy."""
+    plant = whirled_chain()
+    rest_step = 0.01 / plant.substeps(0.01)
+    _, omega = plant.compiled_rates()
+    assert rest_step * plant.fastest_mode <= STABILITY  # the grid of the rest state ...
+    assert rest_step * omega > 2.83  # ... is beyond RK4's stability in the whirl's tension
+    radius = spectral_radius(plant)  # omega, from the tensions, bounds the Jacobian's modes
+    assert radius <= omega < 1.02 * radius, (WHIRL_SEED, omega, radius)
+    energy, momentum = plant.energy(), plant.momentum()
+    drift = 0.0
+    for _ in range(100):  # 1 s, through the rope's whipping
+        plant.step(0.0, 0.01)
+        drift = max(drift, abs(plant.energy() - energy) / energy)
+    assert plant.refinements > 0
+    assert drift < 1e-9, (WHIRL_SEED, drift)  # 3.2e-13 measured
+    assert plant.momentum() == pytest.approx(momentum, rel=1e-9, abs=1e-6)
+    assert np.ptp(plant.angles) > 1e-3  # it did whip
+    monkeypatch.setattr(rigging, 'REFINE', math.inf)  # the rest state's grid only (as before)
+    fixed = whirled_chain()
+    with pytest.raises(OverflowError, match='left the finite numbers'):
+        for _ in range(100):
+            fixed.step(0.0, 0.01)
+    assert REFINE < 2.83  # the refinement comes while RK4 is still stable
+
+
+@pytest.mark.parametrize('parameters', [
+    {'coulomb_friction': 300.0, 'static_friction': 400.0, 'viscous_friction': 50.0},
+    {'hook_mass': 200.0, 'rigging_length': 2.0, 'coulomb_friction': 300.0, 'wind_mean': 80.0},
+    {'cable_mass': 100.0, 'cable_links': 19, 'hook_mass': 50.0, 'cable_length': 5.0,
+     'coulomb_friction': 500.0, 'static_friction': 700.0, 'wind_mean': -40.0},
+], ids=['single', 'double', '19 links'])
+def test_the_compiled_path_is_the_numpy_reference(parameters):
+    """y' of the compiled path against numpy's, stuck and sliding, at random states."""
+    seed = 5
+    rng = np.random.default_rng(seed)
+    plant = structured(PlantParameters(**parameters))
+    links = plant.chain.links
+    largest = 0.0
+    for trial in range(60):
+        plant.angles = rng.uniform(-1.5, 1.5, links)
+        plant.rates = rng.normal(0.0, 2.0, links)
+        plant.velocity = float(rng.choice([0.0, 0.5e-3, -0.3, 1.2]))  # stuck or sliding
+        push = float(rng.normal(0.0, 3000.0))
+        compiled, _ = plant.compiled_rates(push)
+        y = np.concatenate(([plant.position], plant.angles, [plant.velocity], plant.rates))
+        reference = plant.reference_rates(y, push, plant.wind.force)
+        error = np.max(np.abs(compiled - reference)) / np.max(np.abs(reference))
+        largest = max(largest, error)
+        assert error < 1e-11, (seed, trial, error)
+    print(f'largest relative difference {largest:.1e}')
+
+
+def test_the_compiled_steps_follow_rk4_on_the_numpy_reference():
+    """Without friction, lag or wind: plant.step against RK4 on reference_rates, to 1e-10."""
+    parameters = PlantParameters(cable_mass=100.0, cable_links=19, hook_mass=50.0,
+                                 cable_length=5.0)
+    plant = structured(parameters, initial=(0.0, 0.5, 0.4, 0.0), max_step=0.002)
+    y = np.concatenate(([plant.position], plant.angles, [plant.velocity], plant.rates))
+    h = 0.01 / plant.substeps(0.01)
+    for period in range(200):  # 2 s under a force that changes every period
+        force = 2000.0 * math.sin(0.05 * period)
+        plant.step(force, 0.01)
+        for _ in range(plant.substeps(0.01)):
+            k1 = plant.reference_rates(y, force, 0.0)
+            k2 = plant.reference_rates(y + 0.5 * h * k1, force, 0.0)
+            k3 = plant.reference_rates(y + 0.5 * h * k2, force, 0.0)
+            k4 = plant.reference_rates(y + h * k3, force, 0.0)
+            y = y + h / 6.0 * (k1 + 2.0 * (k2 + k3) + k4)
+    compiled = np.concatenate(([plant.position], plant.angles, [plant.velocity], plant.rates))
+    np.testing.assert_allclose(compiled, y, rtol=0.0, atol=1e-10)
+
+
+def test_a_coarse_step_that_blows_up_is_told_a_numerical_blow_up(paper_config):
+    """(2.1) with a 2 mm rope at one RK4 step per 0.1 s sample (h omega = 7.6): numerics."""
+    coarse = paper_config.with_parameters(
+        crane={'cable_length': 0.002}, disturbance={'amplitude': 0.0, 'offset': 0.0},
+        simulation={'plant_max_step': 0.1, 'initial_state': (0.0, 0.0, 0.1, 0.0)},
+        safety={'max_effort': 1.0, 'runaway_periods': 0.0})
+    with pytest.raises(SimulationDiverged) as caught:
+        simulate(coarse, duration=30.0, rate=10.0)
+    assert caught.value.verdict == NUMERICS
+    assert 'numerical blow-up' in str(caught.value) and '0.025 s' in str(caught.value)
+    with pytest.raises(SimulationDiverged) as plain:  # as the plant raised it
+        simulate(coarse, duration=30.0, rate=10.0, verdict=False)
+    assert plain.value.verdict == '' and 'numerical' not in str(plain.value)
+    finer = simulate(coarse.with_parameters(simulation={'plant_max_step': 0.025}),
+                     duration=30.0, rate=10.0)
+    assert np.all(np.isfinite(finer.log)) and np.abs(finer['q2']).max() <= 0.1 + 1e-12
+
+
+def test_a_closed_loop_that_is_lost_is_told_diverged_by_its_physics(paper_config):
+    """A dead time of 1 s loses the crane (test_evaluate); so it does at a quarter of the step."""
+    lost = paper_config.with_parameters(plant={'drive_time_constant': 0.01},  # structured
+                                        faults={'input_delay': 1.0},
+                                        safety={'runaway_periods': 0.0})
+    with pytest.raises(SimulationDiverged) as caught:
+        simulate(lost, duration=30.0)
+    assert caught.value.verdict == PHYSICS
+    assert 'diverged (physics)' in str(caught.value) and 'swung past' in str(caught.value)
+    verdict, finer = divergence_verdict(lost, 30.0, 100.0)
+    assert verdict == PHYSICS and 'swung past' in finer
 
 
 # -- the drive -------------------------------------------------------------------------------
