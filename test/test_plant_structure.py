@@ -10,10 +10,10 @@ sticks and slides; the wind is seeded, stationary and pushes the payload.
 import math
 from pathlib import Path
 
+from crane_adaptive.core import rigging
 from crane_adaptive.core.config import (
     ConfigError, CraneConfig, CraneParameters, DisturbanceParameters, load_config,
     PlantParameters)
-from crane_adaptive.core import rigging
 from crane_adaptive.core.model import CranePlant, Disturbance
 from crane_adaptive.core.plant import NUMERICS, PHYSICS, PlantSimulator, SimulationDiverged
 from crane_adaptive.core.rigging import (
@@ -212,7 +212,7 @@ WHIRL_SEED = 1
 
 
 def whirled_chain() -> StructuredPlant:
-    """The light rope whirled from hanging at 3 rad/s, its links disturbed by 1e-6 rad."""
+    """Return the light rope whirled from hanging at 3 rad/s, its links disturbed by 1e-6 rad."""
     plant = structured(LIGHT_ROPE, CONTAINER, initial=(0.0, 0.0, 0.0, 3.0))
     plant.angles = plant.angles + 1e-6 * np.random.default_rng(WHIRL_SEED).standard_normal(
         plant.chain.links)
@@ -220,7 +220,7 @@ def whirled_chain() -> StructuredPlant:
 
 
 def spectral_radius(plant: StructuredPlant) -> float:
-    """max |lambda| of the Jacobian of y' (numpy's reference) in the plant's state."""
+    """Return max |lambda| of the Jacobian of y' (numpy's reference) in the plant's state."""
     y = np.concatenate(([plant.position], plant.angles, [plant.velocity], plant.rates))
     jacobian = np.empty((y.size, y.size))
     for column in range(y.size):
@@ -266,7 +266,7 @@ def test_the_step_follows_the_stiffest_mode_of_a_whipping_chain(monkeypatch):
      'coulomb_friction': 500.0, 'static_friction': 700.0, 'wind_mean': -40.0},
 ], ids=['single', 'double', '19 links'])
 def test_the_compiled_path_is_the_numpy_reference(parameters):
-    """y' of the compiled path against numpy's, stuck and sliding, at random states."""
+    """The compiled path's y' against numpy's, stuck and sliding, at random states."""
     seed = 5
     rng = np.random.default_rng(seed)
     plant = structured(PlantParameters(**parameters))

@@ -24,6 +24,24 @@ NOT_POSITIVE_DEFINITE = -1  # advance's return when a mass matrix is not positiv
 
 
 @njit(cache=True)
+def drive_force(tau, start, command, sign, rate_limit, ramp_time, gap, time_constant):
+    """
+    Return the drive's force tau seconds after ``command`` (:class:`~.rigging.Drive`).
+
+    A ramp from ``start`` at ``sign`` ``rate_limit`` until ``ramp_time``, then the exponential
+    ``command`` - ``sign`` ``gap`` e^{-(tau - ramp_time) / time_constant} (without a lag: the
+    command; without lag and rate limit: the command from the start).
+    """
+    if time_constant == 0.0 and rate_limit == 0.0:
+        return command
+    if tau < ramp_time:
+        return start + sign * rate_limit * tau
+    if time_constant == 0.0:
+        return command
+    return command - sign * gap * math.exp(-(tau - ramp_time) / time_constant)
+
+
+@njit(cache=True)
 def _factor(matrix, size):
     """Overwrite the lower triangle of ``matrix`` with its Cholesky factor; False if not SPD."""
     for j in range(size):
@@ -171,18 +189,20 @@ def _fastest_mode(y, derivative, wind, links, lengths, masses, gravity, trolley_
 
 
 @njit(cache=True)
-def advance(y, w, h, substeps, drive, disturbance, wind, filter_gain, limit, lengths,
+def advance(y, w, h, substeps, begun, drive, disturbance, wind, filter_gain, limit, lengths,
             moments, inertia, masses, total_mass, gravity, friction, viscous, coulomb, static,
             stick_velocity, trolley_rate):
     """
     Take up to ``substeps`` RK4 substeps of h from y (in place) and w; return (done, w, omega).
 
-    ``drive`` holds the drive's force at the start, middle and end of each substep,
-    ``disturbance`` tau_d at the substep boundaries and middles (2 substeps + 1 values). Before
-    each substep omega is the chain's fastest mode (:func:`_fastest_mode`); where h omega >
-    ``limit`` it stops there (done < substeps). done is NOT_POSITIVE_DEFINITE if a mass matrix
-    is not positive definite (a state that left the finite numbers).
+    The grid starts ``begun`` seconds into the drive's period; ``drive`` is its state
+    (:func:`drive_force`'s arguments after tau), ``disturbance`` tau_d at the substep
+    boundaries and middles (2 substeps + 1 values). Before each substep omega is the chain's
+    fastest mode (:func:`_fastest_mode`); where h omega > ``limit`` it stops there
+    (done < substeps). done is NOT_POSITIVE_DEFINITE if a mass matrix is not positive definite
+    (a state that left the finite numbers).
     """
+    start, command, sign, rate_limit, ramp_time, gap, time_constant = drive
     links = lengths.shape[0]
     size = links + 1
     count = 2 * size
@@ -203,9 +223,13 @@ def advance(y, w, h, substeps, drive, disturbance, wind, filter_gain, limit, len
         start_push = disturbance[2 * index]
         mid_push = disturbance[2 * index + 1]
         end_push = disturbance[2 * index + 2]
-        start_drive = drive[3 * index]
-        mid_drive = drive[3 * index + 1]
-        end_drive = drive[3 * index + 2]
+        tau = begun + index * h
+        start_drive = drive_force(tau, start, command, sign, rate_limit, ramp_time, gap,
+                                  time_constant)
+        mid_drive = drive_force(tau + half, start, command, sign, rate_limit, ramp_time, gap,
+                                time_constant)
+        end_drive = drive_force(tau + h, start, command, sign, rate_limit, ramp_time, gap,
+                                time_constant)
         if not _derivative(y, start_drive + start_push, wind, links, lengths, moments, inertia,
                            total_mass, gravity, friction, viscous, coulomb, static,
                            stick_velocity, sine, cosine, matrix, right, unit, k1):

@@ -159,16 +159,15 @@ class Drive:
             self._ramp_time = 0.0
             self._gap = distance
 
+    @property
+    def held(self) -> tuple:
+        """Return the period's drive as :func:`~.chain_kernel.drive_force` takes it."""
+        return (self.force, self._command, self._sign, self.rate_limit, self._ramp_time,
+                self._gap, self.time_constant)
+
     def force_at(self, tau: float) -> float:
         """Return F(tau), tau seconds after :meth:`command`."""
-        if self.ideal:
-            return self._command
-        if tau < self._ramp_time:
-            return self.force + self._sign * self.rate_limit * tau
-        if self.time_constant == 0.0:
-            return self._command
-        return self._command - self._sign * self._gap * math.exp(
-            -(tau - self._ramp_time) / self.time_constant)
+        return chain_kernel.drive_force(tau, *self.held)
 
     def impulse(self, tau: float) -> float:
         """Return the integral of F over [0, tau]."""
@@ -272,11 +271,51 @@ class StructuredPlant:
         q1, dq1, q2, dq2 = (float(value) for value in initial_state)
         if not abs(q2) < 0.5 * math.pi:
             raise ValueError(f'initial swing angle {q2!r} outside (-pi/2, pi/2)')
+        self._y = self._state_vector(q1, dq1, q2, dq2)
+
+    def _state_vector(self, q1: float, dq1: float, angle: float, rate: float) -> np.ndarray:
+        """Return y = [q1, phi_1..phi_n, q1', phi_1'..phi_n'] with every link at angle, rate."""
         links = self.chain.links
-        self.position = q1
-        self.velocity = dq1
-        self.angles = np.full(links, q2)
-        self.rates = np.full(links, dq2)
+        y = np.empty(2 * links + 2)
+        y[0], y[1:links + 1], y[links + 1], y[links + 2:] = q1, angle, dq1, rate
+        return y
+
+    # -- the state: y = [q1, phi_1..phi_n, q1', phi_1'..phi_n'] ------------------------------
+    @property
+    def position(self) -> float:
+        """Return the trolley's position q1 [m]."""
+        return float(self._y[0])
+
+    @position.setter
+    def position(self, value: float) -> None:
+        self._y[0] = value
+
+    @property
+    def velocity(self) -> float:
+        """Return the trolley's velocity q1' [m/s]."""
+        return float(self._y[self.chain.links + 1])
+
+    @velocity.setter
+    def velocity(self, value: float) -> None:
+        self._y[self.chain.links + 1] = value
+
+    @property
+    def angles(self) -> np.ndarray:
+        """Return every link's angle from the vertical phi_1..phi_n [rad] (a copy)."""
+        return self._y[1:self.chain.links + 1].copy()
+
+    @angles.setter
+    def angles(self, values) -> None:
+        self._y[1:self.chain.links + 1] = values
+
+    @property
+    def rates(self) -> np.ndarray:
+        """Return every link's rate phi_1'..phi_n' [rad/s] (a copy)."""
+        return self._y[self.chain.links + 2:].copy()
+
+    @rates.setter
+    def rates(self, values) -> None:
+        self._y[self.chain.links + 2:] = values
 
     # -- the model -------------------------------------------------------------------------
     def _prepare(self) -> None:
@@ -382,8 +421,7 @@ class StructuredPlant:
         :meth:`step` integrates, beside :meth:`accelerations` (numpy, the reference).
         """
         self._prepare()
-        y = np.concatenate(([self.position], self.angles, [self.velocity], self.rates))
-        return chain_kernel.rates(y, push, self.wind.force, *self._kernel)
+        return chain_kernel.rates(self._y, push, self.wind.force, *self._kernel)
 
     def reference_rates(self, y: np.ndarray, push: float, wind: float) -> np.ndarray:
         """Return y' of y = [q1, phi, q1', phi'] by numpy (:meth:`accelerations`)."""
@@ -397,7 +435,7 @@ class StructuredPlant:
         """
         Advance by ``dt`` with the command ``force`` held on the drive; return the state.
 
-        On the grid of ``substeps`` (:meth:`substeps`) the compiled path
+        On the grid of :meth:`substeps` the compiled path
         (:func:`~crane_adaptive.core.chain_kernel.advance`) runs RK4 and stops where a substep
         h would exceed REFINE / omega, omega the fastest mode of the chain in its current
         state; the rest of the period then goes on at STABILITY / omega, and so on.
@@ -407,31 +445,25 @@ class StructuredPlant:
         disturbance = self.disturbance
         drive = self.drive
         drive.command(force)
+        held = drive.held
         wind = self.wind.force
-        links = self.chain.links
-        y = np.concatenate(([self.position], self.angles, [self.velocity], self.rates))
+        y = self._y.copy()
         t = self.time
         w = self.filtered_disturbance
-        begun = 0.0  # tau of the grid's start within the period
-        kernel = self._kernel
+        begun = 0.0  # where the grid starts within the period [s]
         while True:
             h = (dt - begun) / substeps if begun else dt / substeps
             half = 0.5 * h
-            pushes = [disturbance(t)]
-            forces = []
-            tau = begun
+            pushes = np.empty(2 * substeps + 1)
+            pushes[0] = disturbance(t)
             now = t
-            for index in range(substeps):
-                pushes.append(disturbance(now + half))
-                pushes.append(disturbance(now + h))
-                forces.append(drive.force_at(tau))
-                forces.append(drive.force_at(tau + half))
-                forces.append(drive.force_at(tau + h))
+            for index in range(1, 2 * substeps, 2):
+                pushes[index] = disturbance(now + half)
+                pushes[index + 1] = disturbance(now + h)
                 now += h
-                tau = begun + (index + 1) * h
             done, w, omega = chain_kernel.advance(
-                y, w, h, substeps, np.array(forces), np.array(pushes), wind,
-                self.filter_gain, REFINE, *kernel)
+                y, w, h, substeps, begun, held, pushes, wind, self.filter_gain, REFINE,
+                *self._kernel)
             if done == chain_kernel.NOT_POSITIVE_DEFINITE:
                 break
             for _ in range(done):
@@ -445,10 +477,7 @@ class StructuredPlant:
             raise OverflowError('the structured plant left the finite numbers')
         if done == chain_kernel.NOT_POSITIVE_DEFINITE:
             raise ValueError('the mass matrix is not positive definite')
-        self.position = float(y[0])
-        self.angles = y[1:links + 1]
-        self.velocity = float(y[links + 1])
-        self.rates = y[links + 2:]
+        self._y = y
         self.time = t
         self.filtered_disturbance = w
         self.applied_force = drive.impulse(dt) / dt
@@ -485,14 +514,16 @@ class StructuredPlant:
         self.parameters = plant
         self._prepare()
         if self.chain.lengths != old_lengths:
-            self.angles = np.full(self.chain.links, float(self.angles[0]))
-            self.rates = np.full(self.chain.links, float(self.rates[0]))
+            y, links = self._y, len(old_lengths)
+            self._y = self._state_vector(float(y[0]), float(y[links + 1]), float(y[1]),
+                                         float(y[links + 2]))
 
     # -- what is observed ------------------------------------------------------------------
     @property
     def state(self) -> State:
         """(q1, q1', phi_1, phi_1'): the trolley and the rope's angle at the trolley."""
-        return (self.position, self.velocity, float(self.angles[0]), float(self.rates[0]))
+        y, links = self._y, self.chain.links
+        return (float(y[0]), float(y[links + 1]), float(y[1]), float(y[links + 2]))
 
     @property
     def payload_angle(self) -> float:
