@@ -2,19 +2,34 @@
 """
 Benchmark the structured plant (core/rigging.py): wall seconds per simulated second.
 
-The closed loop of the paper scenario (``simulate``, adaptive law, 100 Hz, plant substep
-``simulation.plant_max_step`` = 2 ms) on the crane (2.1) and on structured plants: a double
-pendulum (hook and rigging), the same with drive lag, friction and gusts, and a heavy rope of
-19 lumped links (HoistingToolbox's count) with and without a hook. Each figure is the best of
-``--repeat`` runs of ``--duration`` simulated seconds.
+Two figures per plant, side by side in one run, with the ratio to the crane (2.1)
+(``CranePlant``) of the same run: the closed loop of the paper scenario (``simulate``: the
+adaptive law and its supervisor at 100 Hz included, plant substep
+``simulation.plant_max_step`` = 2 ms), and the plant alone (``PlantSimulator.advance`` under
+the same 100 Hz forces, no controller). The plants: (2.1); one link with a drive lag, a rate
+limit and friction; a double pendulum (hook and rigging), the same with lag, friction and
+gusts; a heavy rope of 19 lumped links (HoistingToolbox's count) with and without a hook; and
+the heavy container crane of config/container_crane.yaml (20 Hz, its rope's fastest mode at
+605 rad/s: 31 substeps a sample, some refined). The runs are interleaved (every plant once,
+``--repeat`` times) and each figure is the best of its repeats, so that a load on the machine
+weighs on every plant alike. The compiled path (numba, core/chain_kernel.py) is warmed up
+first: loading it from numba's cache takes about 0.6 s in a new process, compiling it once
+about 10 s.
 
-Measured on the 2-core development machine (numpy 2.4, shared with other jobs, load about
-2.5; best of 3 runs of 20 s): (2.1) 0.0024 s per simulated second (CranePlant, compiled);
-double pendulum 0.080; double pendulum with lag, friction and gusts 0.14; 19-link rope 0.11;
-19-link rope with a hook 0.10. The cost is that of numpy's per-call overhead (a dense Cholesky
-solve of the (n + 1)-square mass matrix and a dozen array operations, about 20-30 us per RK4
-stage for any n up to 20), so a heavy rope costs little more than a hook: a 2000 s run with a
-19-link rope takes about 3.5 minutes.
+Measured on the 2-core development machine (numpy 2.4, numba 0.68, the core compiled by mypyc:
+``make install``; shared with other jobs, load about 2-4; best of 3 interleaved runs of 20 s):
+
+    plant                                   links  closed loop  ratio   plant   ratio
+    (2.1)                                       1     0.0028      1.0  0.0007     1.0
+    one link, lag, rate limit, friction         1     0.0066      2.3  0.0040     5.6
+    double pendulum                             2     0.0062      2.2  0.0037     5.3
+    double pendulum, lag, friction, gusts       2     0.0070      2.5  0.0045     6.4
+    19-link rope                               19     0.0150      5.3  0.0117    16.6
+    19-link rope and hook                      20     0.0166      5.9  0.0129    18.3
+    container crane (20 Hz)                    20     0.0470        -  0.0416       -
+
+Before the compiled path (numpy per RK4 stage, 20-30 us each for any n up to 20) the closed
+loop took 0.080 (double pendulum) to 0.19 s per simulated second.
 
 Usage: ``python benchmarks/bench_plant_structure.py [--duration S] [--repeat N]``
 """
@@ -23,52 +38,96 @@ import argparse
 import math
 from pathlib import Path
 import sys
+import time
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from crane_adaptive.core.config import CraneConfig  # noqa: E402
+from crane_adaptive.core.config import (  # noqa: E402
+    CraneConfig, load_config, parse_params_document, read_yaml)
 from crane_adaptive.core.plant import PlantSimulator  # noqa: E402
-from crane_adaptive.core.rigging import STABILITY  # noqa: E402
 from crane_adaptive.core.simulator import simulate  # noqa: E402
 
+ROOT = Path(__file__).resolve().parents[1]
 HOOK = {'hook_mass': 100.0, 'rigging_length': 2.0}
-REALISM = {'drive_time_constant': 0.1, 'drive_rate_limit': 2.0e4, 'viscous_friction': 100.0,
-           'coulomb_friction': 200.0, 'wind_gust_std': 200.0, 'wind_seed': 1}
+LAG_FRICTION = {'drive_time_constant': 0.1, 'drive_rate_limit': 2.0e4,
+                'viscous_friction': 100.0, 'coulomb_friction': 200.0,
+                'static_friction': 250.0}
+REALISM = {**LAG_FRICTION, 'wind_gust_std': 200.0, 'wind_seed': 1}
 ROPE = {'cable_mass': 50.0, 'cable_links': 19, 'cable_length': 5.0}
 CASES = {
     '(2.1)': {},
+    'one link, lag, rate limit, friction': LAG_FRICTION,
     'double pendulum': HOOK,
     'double pendulum, lag, friction, gusts': {**HOOK, **REALISM},
     '19-link rope': ROPE,
     '19-link rope and hook': {**ROPE, **HOOK},
 }
+CONTAINER_CRANE = 'container crane (20 Hz)'
+CONTAINER_DURATION = 20.0  # s at most: the adaptive law loses this crane at 24.6 s
 
 
-def seconds_per_simulated_second(config: CraneConfig, duration: float, repeat: int) -> float:
-    """Return the best wall time of ``simulate`` over ``repeat`` runs, per simulated second."""
-    return min(simulate(config, duration=duration).wall_time for _ in range(repeat)) / duration
+def container_crane() -> CraneConfig:
+    """Return config/container_crane.yaml on top of config/crane.yaml."""
+    parameters = load_config(ROOT / 'config' / 'crane.yaml').to_parameters()
+    path = ROOT / 'config' / 'container_crane.yaml'
+    parameters.update(parse_params_document(read_yaml(path), str(path)))
+    return CraneConfig.from_parameters(parameters)
+
+
+def closed_loop(config: CraneConfig, duration: float) -> float:
+    """Return the wall time of ``simulate`` per simulated second."""
+    return simulate(config, duration=duration).wall_time / duration
+
+
+def plant_alone(config: CraneConfig, duration: float) -> float:
+    """Return the wall time of the plant under a swinging force per simulated second."""
+    rate = config.simulation.rate
+    simulator = PlantSimulator(config, rate)
+    steps = int(round(duration * rate))
+    amplitude = 0.2 * config.safety.max_effort
+    started = time.perf_counter()
+    for step in range(steps):
+        simulator.advance(amplitude * math.sin(0.5 * step / rate))
+    return (time.perf_counter() - started) / duration
 
 
 def main() -> None:
-    """Print one line per case: links, fastest mode, substep, wall s per simulated s."""
+    """Print one line per plant: links, fastest mode, substep, the two figures and ratios."""
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[1])
     parser.add_argument('--duration', type=float, default=20.0)
     parser.add_argument('--repeat', type=int, default=3, help='take the best of N runs')
     arguments = parser.parse_args()
     base = CraneConfig()
-    print(f'{"plant":40s} {"links":>5s} {"omega_max":>10s} {"substep":>9s} {"s/sim s":>8s}')
-    for name, changes in CASES.items():
-        config = base.with_parameters(plant=changes)
+    configs = {name: base.with_parameters(plant=changes) for name, changes in CASES.items()}
+    configs[CONTAINER_CRANE] = container_crane()
+    for config in configs.values():  # warm up: numba's cache, the first calls
+        closed_loop(config, 0.2)
+    best: dict = {name: [math.inf, math.inf] for name in configs}
+    for _ in range(arguments.repeat):
+        for name, config in configs.items():
+            duration = arguments.duration if name != CONTAINER_CRANE \
+                else min(arguments.duration, CONTAINER_DURATION)
+            figures = best[name]
+            figures[0] = min(figures[0], closed_loop(config, duration))
+            figures[1] = min(figures[1], plant_alone(config, duration))
+    reference = best['(2.1)']
+    print(f'{"plant":40s} {"links":>5s} {"omega_max":>10s} {"substep":>9s} '
+          f'{"closed loop":>11s} {"ratio":>6s} {"plant":>8s} {"ratio":>6s}  [wall s per sim s]')
+    for name, config in configs.items():
         plant = PlantSimulator(config, config.simulation.rate).plant
         chain = getattr(plant, 'chain', None)
         links = chain.links if chain is not None else 1
         fastest = getattr(plant, 'fastest_mode', math.nan)
-        substep = config.simulation.plant_max_step
-        if fastest > 0.0:
-            substep = min(substep, STABILITY / fastest)
-        cost = seconds_per_simulated_second(config, arguments.duration, arguments.repeat)
+        period = 1.0 / config.simulation.rate
+        substep = period / plant.substeps(period) if chain is not None \
+            else config.simulation.plant_max_step
         omega = f'{fastest:10.1f}' if math.isfinite(fastest) else f'{"-":>10s}'
-        print(f'{name:40s} {links:5d} {omega} {substep * 1e3:7.3f}ms {cost:8.4f}')
+        loop, alone = best[name]
+        same_loop = config.simulation.rate == base.simulation.rate
+        ratios = (f'{loop / reference[0]:6.1f}', f'{alone / reference[1]:6.1f}') if same_loop \
+            else (f'{"-":>6s}', f'{"-":>6s}')
+        print(f'{name:40s} {links:5d} {omega} {substep * 1e3:7.3f}ms {loop:11.4f} '
+              f'{ratios[0]} {alone:8.4f} {ratios[1]}')
 
 
 if __name__ == '__main__':

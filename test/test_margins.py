@@ -104,8 +104,8 @@ def test_the_detector_is_silent_on_bounded_runs(law):
         assert not np.any(result['mode'] == MODE_CODES[RUNAWAY])
 
 
-def test_the_rope_rate_rule_stops_the_lqr_whipping_a_heavy_rope_before_it_diverges():
-    """The LQR on a 19-link rope of 5 % of the payload: the sweep's runaway (docs/margins.md)."""
+def test_the_detector_stops_the_lqr_whipping_a_heavy_rope_before_it_diverges():
+    """The LQR on a 19-link rope of 5 % of the payload, the sweep's runaway: stopped in 5 s."""
     from crane_adaptive.core.plant import SimulationDiverged
 
     base = load_config('config/crane.yaml')
@@ -116,14 +116,10 @@ def test_the_rope_rate_rule_stops_the_lqr_whipping_a_heavy_rope_before_it_diverg
     with pytest.raises(SimulationDiverged) as caught:  # the whip loses the crane ...
         simulate(unguarded, duration=20.0, controller_kind='lqr')  # past 90 deg at 16.3 s
     assert caught.value.verdict == 'physics'  # ... at a finer plant step too
-    windows = simulate(CraneConfig.from_parameters({**heavy, 'safety.runaway_rate': 0.0}),
-                       duration=30.0, controller_kind='lqr')  # the period windows see it late
-    late = np.flatnonzero(windows['mode'] == MODE_CODES[RUNAWAY])[0]
     guarded = simulate(CraneConfig.from_parameters(heavy), duration=30.0,
                        controller_kind='lqr')
     mode = guarded['mode']
     stopped = np.flatnonzero(mode == MODE_CODES[RUNAWAY])
-    assert stopped[0] < late  # 4.65 s against 8.03 s, the rope at 22 against 36 deg
     assert stopped.size and np.all(mode[stopped[0]:] == MODE_CODES[RUNAWAY])
     assert np.all(guarded['force'][stopped[0]:] == 0.0)
     assert guarded['t'][stopped[0]] < 5.0

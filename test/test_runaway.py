@@ -8,15 +8,21 @@ measured runaways of the plant's drive lag and on the bounded runs is in test_ma
 
 from dataclasses import replace
 import math
+from pathlib import Path
 
-from crane_adaptive.core.config import CraneConfig, SafetyParameters
+from crane_adaptive.core.config import (
+    CraneConfig, load_config, parse_params_document, read_yaml, SafetyParameters)
 from crane_adaptive.core.controllers import make_loop
 from crane_adaptive.core.loop import (
-    rigid_rope_rate, RUNAWAY, RUNAWAY_RATE_SAMPLES, RunawayDetector, RUNNING, STALE)
+    rigid_rope_rate, RUNAWAY, RUNAWAY_CHATTER_FRACTION, RUNAWAY_CHATTER_REVERSALS,
+    RUNAWAY_RATE_SAMPLES, RunawayDetector, RUNNING, STALE)
+from crane_adaptive.core.plant import SimulationDiverged
+from crane_adaptive.core.simulator import MODE_CODES, simulate
 from crane_adaptive.core.units import NANOSECONDS
 import numpy as np
 import pytest
 
+ROOT = Path(__file__).resolve().parents[1]
 PERIOD = 2.0  # s, the window: one pendulum period
 RATE = 100.0
 
@@ -191,3 +197,65 @@ def test_a_rope_turning_faster_than_a_rigid_one_can_is_a_runaway_on_the_third_sa
     assert why.startswith('runaway: the rope turned at') and 'high modes' in why
     off = RunawayDetector(replace(safety, runaway_rate=0.0), PERIOD)
     assert all(off.update(k * step, 0.3, 10 * limit) == '' for k in range(50))
+
+
+def test_a_command_chattering_at_the_drives_limit_is_a_runaway():
+    safety = SafetyParameters()
+    limit = safety.max_effort
+    step = int(NANOSECONDS / RATE)
+    window = int(PERIOD * RATE)  # samples
+
+    def commands(half_cycle: int, level: float, samples: int) -> list:
+        """+-level, reversed every half_cycle samples."""
+        return [level * (1.0 if (k // half_cycle) % 2 == 0 else -1.0) for k in range(samples)]
+
+    # bang-bang at the limit, reversed twice a period: a law damping a large swing
+    damping = RunawayDetector(safety, PERIOD)
+    assert all(damping.update(k * step, 0.05, 0.0, command) == ''
+               for k, command in enumerate(commands(window // 2, limit, 5 * window)))
+    # reversed 8 times a period just below the limit: not at the limit
+    below = RunawayDetector(safety, PERIOD)
+    assert all(below.update(k * step, 0.05, 0.0, command) == ''
+               for k, command in enumerate(commands(window // 8, 0.99 * limit, 5 * window)))
+    # reversed 8 times a period at the limit: a runaway at the sixth reversal, the window by
+    # then at the limit for more than RUNAWAY_CHATTER_FRACTION of its length
+    chatter = RunawayDetector(safety, PERIOD)
+    half_cycle = window // 8
+    answers = [chatter.update(k * step, 0.05, 0.0, command)
+               for k, command in enumerate(commands(half_cycle, limit, 2 * window))]
+    first = next(k for k, answer in enumerate(answers) if answer)
+    assert first == RUNAWAY_CHATTER_REVERSALS * half_cycle > RUNAWAY_CHATTER_FRACTION * window
+    assert answers[first].startswith('runaway: the command chattered')
+    assert f'{RUNAWAY_CHATTER_REVERSALS} reversals' in answers[first]
+    # ... and at the half window, if the reversals came sooner
+    quick = RunawayDetector(safety, PERIOD)
+    answers = [quick.update(k * step, 0.05, 0.0, command)
+               for k, command in enumerate(commands(window // 20, limit, 2 * window))]
+    first = next(k for k, answer in enumerate(answers) if answer)
+    assert first == pytest.approx(RUNAWAY_CHATTER_FRACTION * window, abs=1)
+
+
+def container_crane(**overrides) -> CraneConfig:
+    """Return config/container_crane.yaml on top of config/crane.yaml, with ``overrides``."""
+    parameters = load_config(ROOT / 'config' / 'crane.yaml').to_parameters()
+    path = ROOT / 'config' / 'container_crane.yaml'
+    parameters.update(parse_params_document(read_yaml(path), str(path)))
+    return CraneConfig.from_parameters({**parameters, **overrides})
+
+
+def test_the_detector_stops_the_container_crane_whipping_before_the_payload_passes_20_deg():
+    """The adaptive law loses the heavy container crane (issue 29); the detector sees it first."""
+    lost = container_crane(**{'safety.runaway_periods': 0.0})
+    with pytest.raises(SimulationDiverged, match='swung past'):  # at 24.6 s, rope whipping
+        simulate(lost, duration=40.0, verdict=False)
+    for law in ('adaptive', 'zvd'):
+        guarded = simulate(container_crane(), duration=40.0, controller_kind=law)
+        mode = guarded['mode']
+        stopped = np.flatnonzero(mode == MODE_CODES[RUNAWAY])
+        assert stopped.size and np.all(mode[stopped[0]:] == MODE_CODES[RUNAWAY]), law
+        assert np.all(guarded['force'][stopped[0]:] == 0.0)
+        swing = np.degrees(np.abs(guarded.payload_swing))
+        assert swing[:stopped[0] + 1].max() < 20.0, law  # 16.9 and 5.8 deg at 6.0 and 4.2 s
+        assert swing.max() < 20.0, law  # and after, the trolley left to itself: 19.9, 8.8 deg
+    holding = simulate(container_crane(), duration=40.0, controller_kind='energy')
+    assert not np.any(holding['mode'] == MODE_CODES[RUNAWAY])  # 6.4 deg at most: it holds

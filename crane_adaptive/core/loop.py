@@ -75,6 +75,13 @@ RUNAWAY_PERSISTENT = 2.0
 # Samples of one window on which |dq2| exceeds the rope-rate bound that make a runaway: more
 # than a spike of sensor noise, fewer than a whip of the rope's high modes gives (D23)
 RUNAWAY_RATE_SAMPLES = 3
+# A command at +-safety.max_effort on this fraction of a window, its sign reversed this many
+# times in it (bang-bang at 3x the pendulum's frequency or faster), is a runaway at once: the
+# loop is lost, chattering at the drive's limit (the heavy container crane behind its delay and
+# lag: 8-36 reversals a period from the start, where no law reaches the limit on the paper's
+# crane or its family; D23)
+RUNAWAY_CHATTER_FRACTION = 0.5
+RUNAWAY_CHATTER_REVERSALS = 6
 # A braking stop ends once the brake is in its last step (|v| <= deceleration * period, where
 # the brake's force is below m a), or after this long at the latest; then the force is zero.
 BRAKE_STOP_LIMIT = 10.0  # s
@@ -126,7 +133,10 @@ class RunawayDetector:
     The rope's rate is watched too: RUNAWAY_RATE_SAMPLES samples of one window with |dq2| above
     ``rate`` x :func:`rigid_rope_rate` (the bound on how fast a rigid rope of the model turns
     within the swing limit) are a runaway at once: the rope is whipping in modes the model does
-    not have, too fast for the windows (the LQR on a heavy 19-link rope).
+    not have, too fast for the windows (the LQR on a heavy 19-link rope). So is a command that
+    chatters at the drive's limit: at +-``max_effort`` for RUNAWAY_CHATTER_FRACTION of a window,
+    its sign reversed RUNAWAY_CHATTER_REVERSALS times in it (a loop lost behind its delay and
+    lag, whipping the rope long before the payload swings: the heavy container crane).
     """
 
     def __init__(self, safety: SafetyParameters, swing_period: float) -> None:
@@ -136,6 +146,8 @@ class RunawayDetector:
         self.window: int = int(round(swing_period * NANOSECONDS))
         self.rate_limit: float = safety.runaway_rate * rigid_rope_rate(
             swing_period, safety.swing_limit) if swing_period > 0.0 else 0.0
+        self.effort: float = safety.max_effort
+        self.chatter_time: int = int(round(RUNAWAY_CHATTER_FRACTION * self.window))
         self.peaks: list[float] = []  # the peak |q2| of the last windows, the newest last
         self.clear()
 
@@ -146,12 +158,21 @@ class RunawayDetector:
         self.growing: int = 0
         self.high: int = 0  # windows in a row whose peak is RUNAWAY_PERSISTENT x swing or more
         self.fast: int = 0  # samples of this window with |dq2| above rate_limit
+        self.saturated: int = 0  # ns of this window with the command at +-effort
+        self.reversals: int = 0  # sign changes of the command at +-effort in this window
+        self.limit_sign: float = 0.0  # the sign of the last command at +-effort
+        self.last_stamp: int | None = None
         self.peaks = []
 
-    def update(self, stamp: int, swing: float, rate: float = 0.0) -> str:
-        """Take q2, dq2 at ``stamp`` [ns]; return why it is a runaway, or '' while it is not."""
+    def update(self, stamp: int, swing: float, rate: float = 0.0, command: float = 0.0) -> str:
+        """
+        Take q2, dq2 at ``stamp`` [ns]; return why it is a runaway, or '' while it is not.
+
+        ``command`` is the force commanded over the interval that ends at ``stamp``.
+        """
         if self.periods <= 0:
             return ''
+        chatter = self._chatter(stamp, command)
         end = self.window_end
         if end is None:
             self.window_end = stamp + self.window
@@ -163,6 +184,8 @@ class RunawayDetector:
             self.peaks = (self.peaks + [self.peak])[-(self.periods + 1):]
             self.peak = 0.0
             self.fast = 0
+            self.saturated = 0
+            self.reversals = 0
             self.window_end = end + self.window * (1 + (stamp - end) // self.window)
             growth = ', '.join(f'{math.degrees(value):.1f}' for value in self.peaks)
             if self.growing >= self.periods and self.peaks[-1] >= self.swing:
@@ -173,6 +196,8 @@ class RunawayDetector:
                         f'{math.degrees(RUNAWAY_PERSISTENT * self.swing):.0f} deg for '
                         f'{self.high} pendulum periods ({growth} deg in the last ones): not '
                         f'damped')
+        if chatter:
+            return chatter
         magnitude = abs(swing)
         if magnitude > self.peak:
             self.peak = magnitude
@@ -184,6 +209,25 @@ class RunawayDetector:
                         f'{limit:.1f} rad/s a rigid rope of the model reaches within '
                         f'safety.swing_limit ({self.fast} samples of one pendulum period): its '
                         f'high modes are whipping')
+        return ''
+
+
+    def _chatter(self, stamp: int, command: float) -> str:
+        """Count the command's time and reversals at +-effort; the runaway once they suffice."""
+        last = self.last_stamp
+        self.last_stamp = stamp
+        if last is None or not abs(command) >= self.effort:
+            return ''
+        self.saturated += stamp - last
+        sign = math.copysign(1.0, command)
+        if sign != self.limit_sign:
+            if self.limit_sign != 0.0:
+                self.reversals += 1
+            self.limit_sign = sign
+        if self.reversals >= RUNAWAY_CHATTER_REVERSALS and self.saturated >= self.chatter_time:
+            return (f'runaway: the command chattered at the drive\'s limit '
+                    f'(+-{self.effort:.0f} N on {self.saturated / self.window:.0%} of a '
+                    f'pendulum period, {self.reversals} reversals): the loop is lost')
         return ''
 
 
@@ -494,7 +538,8 @@ class ControlLoop:
                 self.reason = (f'swing fault: |q2| = {abs(q2):.3f} rad beyond '
                                f'safety.swing_limit = {threshold:g} rad')
             return self._send_safe(dq1)
-        runaway = self.runaway.update(stamp, q2, dq2)
+        sent = self.last_output
+        runaway = self.runaway.update(stamp, q2, dq2, sent.force if sent is not None else 0.0)
         if runaway:
             self.mode = RUNAWAY
             self.reason = runaway
