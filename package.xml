@@ -33,8 +33,8 @@
   <exec_depend>python3-matplotlib</exec_depend>
   <exec_depend>python3-lz4</exec_depend>
   <!-- mcap and mcap-ros2-support come from pip (requirements.txt): no rosdep key. -->
-  <!-- numba (the structured plant's compiled hot path) comes from pip: python3-numba's
-       rosdep key pins no version compatible with numpy 2.4. -->
+  <!-- numba (the structured plant's compiled hot path) comes from pip (requirements.txt,
+       pinned with the numpy it is built for): no rosdep key. -->
   <!-- foxglove-sdk (the visualizer's foxglove_port) comes from pip: no rosdep key. -->
   <!-- crane-adaptive evaluate / tune: dask, distributed, optuna (with SQLAlchemy and alembic)
        come from pip (requirements.txt): no rosdep key. -->

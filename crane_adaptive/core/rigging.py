@@ -17,8 +17,10 @@ phi_i from the vertical, with point masses at their lower ends (:class:`Chain`):
 with M_00 = M_total, M_0j = mu_j l_j cos phi_j, M_jk = mu_max(j,k) l_j l_k cos(phi_j - phi_k),
 c_0 = -sum_j mu_j l_j sin phi_j phi_j'^2, c_j = sum_k mu_max(j,k) l_j l_k sin(phi_j - phi_k)
 phi_k'^2, G_j = g mu_j l_j sin phi_j and mu_j the mass at or below node j. The n + 1 equations
-are solved per RK4 stage (numpy, a dense solve: a few tens of microseconds for 20 links;
-benchmarks/bench_plant_structure.py). Plain Python, not compiled by mypyc.
+are solved per RK4 stage by the compiled path (:mod:`.chain_kernel`, numba: the substeps of a
+period in one call, the step refined where the chain's fastest mode in its state needs it);
+:meth:`StructuredPlant.accelerations` is the same in numpy, the reference it is tested against.
+Plain Python, not compiled by mypyc (benchmarks/bench_plant_structure.py: the cost).
 """
 
 from dataclasses import dataclass, replace
@@ -245,8 +247,9 @@ class StructuredPlant:
     angle at the trolley (what the sensor measures); ``angles`` and ``rates`` hold every link.
     ``initial_state``'s q2, q2' set every link (a rigid initial sway). Each ``step`` is split
     into ceil(dt / h_max) substeps, h_max the smaller of ``max_step`` and
-    :data:`STABILITY` / omega_max; the disturbance tau_d (on the trolley) and the drive force
-    are evaluated at every stage time, the wind is held over the step. ``applied_force`` is the
+    :data:`STABILITY` / omega_max, refined where the chain's state needs it (:data:`REFINE`);
+    the disturbance tau_d (on the trolley) and the drive force are evaluated at every stage
+    time, the wind is held over the step. ``applied_force`` is the
     drive's force on the trolley averaged over the last step (its impulse / dt; friction not
     included). w = k/(s+k)[tau_d] is integrated alongside as by :class:`CranePlant`.
     ``crane.payload_mass`` is the payload node's (a payload step changes it).
