@@ -102,22 +102,34 @@ def _system(y, push, wind, links, lengths, moments, inertia, total_mass, gravity
 
 
 @njit(cache=True)
-def _derivative(y, push, wind, links, lengths, moments, inertia, total_mass, gravity,
-                friction, viscous, coulomb, static, stick_velocity, sine, cosine, matrix,
-                right, unit, out):
-    """Write y' into ``out`` (Karnopp friction on the trolley); False if M is not SPD."""
+def _solved(y, push, wind, links, lengths, moments, inertia, total_mass, gravity, sine, cosine,
+            matrix, right, unit, with_unit):
+    """Solve M a = Q - c - G into ``right`` (and M b = e_0 into ``unit``); False if not SPD."""
     size = links + 1
     _system(y, push, wind, links, lengths, moments, inertia, total_mass, gravity, sine,
             cosine, matrix, right)
     if not _factor(matrix, size):
         return False
     _solve(matrix, right, size)
-    force = 0.0
-    if friction:
+    if with_unit:
         for i in range(size):
             unit[i] = 0.0
         unit[0] = 1.0
         _solve(matrix, unit, size)
+    return True
+
+
+@njit(cache=True)
+def _derivative(y, push, wind, links, lengths, moments, inertia, total_mass, gravity,
+                friction, viscous, coulomb, static, stick_velocity, sine, cosine, matrix,
+                right, unit, out):
+    """Write y' into ``out`` (Karnopp friction on the trolley); False if M is not SPD."""
+    size = links + 1
+    if not _solved(y, push, wind, links, lengths, moments, inertia, total_mass, gravity, sine,
+                   cosine, matrix, right, unit, friction):
+        return False
+    force = 0.0
+    if friction:
         velocity = y[size]
         if abs(velocity) < stick_velocity:
             holding = -right[0] / unit[0]
@@ -134,16 +146,9 @@ def _derivative(y, push, wind, links, lengths, moments, inertia, total_mass, gra
 def _holds(y, push, wind, links, lengths, moments, inertia, total_mass, gravity, static,
            sine, cosine, matrix, right, unit):
     """Tell whether static friction can hold the trolley still here (as StructuredPlant)."""
-    size = links + 1
-    _system(y, push, wind, links, lengths, moments, inertia, total_mass, gravity, sine,
-            cosine, matrix, right)
-    if not _factor(matrix, size):
+    if not _solved(y, push, wind, links, lengths, moments, inertia, total_mass, gravity, sine,
+                   cosine, matrix, right, unit, True):
         return False
-    _solve(matrix, right, size)
-    for i in range(size):
-        unit[i] = 0.0
-    unit[0] = 1.0
-    _solve(matrix, unit, size)
     return abs(right[0] / unit[0]) <= static
 
 
@@ -186,6 +191,18 @@ def _fastest_mode(y, derivative, wind, links, lengths, masses, gravity, trolley_
             largest = square
         below = tension
     return math.sqrt(largest)
+
+
+@njit(cache=True)
+def _stage(y, slope, scale, stage, push, wind, lengths, moments, inertia, total_mass, gravity,
+           friction, viscous, coulomb, static, stick_velocity, sine, cosine, matrix, right, unit,
+           out):
+    """Write y' at y + scale slope (an RK4 stage) into ``out``; False if M is not SPD."""
+    for i in range(y.shape[0]):
+        stage[i] = y[i] + scale * slope[i]
+    return _derivative(stage, push, wind, lengths.shape[0], lengths, moments, inertia,
+                       total_mass, gravity, friction, viscous, coulomb, static, stick_velocity,
+                       sine, cosine, matrix, right, unit, out)
 
 
 @njit(cache=True)
@@ -239,25 +256,19 @@ def advance(y, w, h, substeps, begun, drive, disturbance, wind, filter_gain, lim
         if h * omega > limit:
             return index, w, omega
         aw = filter_gain * (start_push - w)
-        for i in range(count):
-            stage[i] = y[i] + half * k1[i]
-        if not _derivative(stage, mid_drive + mid_push, wind, links, lengths, moments,
-                           inertia, total_mass, gravity, friction, viscous, coulomb, static,
-                           stick_velocity, sine, cosine, matrix, right, unit, k2):
+        if not _stage(y, k1, half, stage, mid_drive + mid_push, wind, lengths, moments, inertia,
+                      total_mass, gravity, friction, viscous, coulomb, static, stick_velocity,
+                      sine, cosine, matrix, right, unit, k2):
             return NOT_POSITIVE_DEFINITE, w, omega
         bw = filter_gain * (mid_push - w - half * aw)
-        for i in range(count):
-            stage[i] = y[i] + half * k2[i]
-        if not _derivative(stage, mid_drive + mid_push, wind, links, lengths, moments,
-                           inertia, total_mass, gravity, friction, viscous, coulomb, static,
-                           stick_velocity, sine, cosine, matrix, right, unit, k3):
+        if not _stage(y, k2, half, stage, mid_drive + mid_push, wind, lengths, moments, inertia,
+                      total_mass, gravity, friction, viscous, coulomb, static, stick_velocity,
+                      sine, cosine, matrix, right, unit, k3):
             return NOT_POSITIVE_DEFINITE, w, omega
         cw = filter_gain * (mid_push - w - half * bw)
-        for i in range(count):
-            stage[i] = y[i] + h * k3[i]
-        if not _derivative(stage, end_drive + end_push, wind, links, lengths, moments,
-                           inertia, total_mass, gravity, friction, viscous, coulomb, static,
-                           stick_velocity, sine, cosine, matrix, right, unit, k4):
+        if not _stage(y, k3, h, stage, end_drive + end_push, wind, lengths, moments, inertia,
+                      total_mass, gravity, friction, viscous, coulomb, static, stick_velocity,
+                      sine, cosine, matrix, right, unit, k4):
             return NOT_POSITIVE_DEFINITE, w, omega
         dw = filter_gain * (end_push - w - h * cw)
         for i in range(count):

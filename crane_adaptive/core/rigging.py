@@ -308,7 +308,7 @@ class StructuredPlant:
         return self._y[1:self.chain.links + 1].copy()
 
     @angles.setter
-    def angles(self, values) -> None:
+    def angles(self, values: np.ndarray) -> None:
         self._y[1:self.chain.links + 1] = values
 
     @property
@@ -317,7 +317,7 @@ class StructuredPlant:
         return self._y[self.chain.links + 2:].copy()
 
     @rates.setter
-    def rates(self, values) -> None:
+    def rates(self, values: np.ndarray) -> None:
         self._y[self.chain.links + 2:] = values
 
     # -- the model -------------------------------------------------------------------------
