@@ -21,6 +21,7 @@ from numba import njit
 import numpy as np
 
 NOT_POSITIVE_DEFINITE = -1  # advance's return when a mass matrix is not positive definite
+NOT_FINITE = -2  # advance's return when the state left the finite numbers
 
 
 @njit(cache=True)
@@ -216,8 +217,8 @@ def advance(y, w, h, substeps, begun, drive, disturbance, wind, filter_gain, lim
     (:func:`drive_force`'s arguments after tau), ``disturbance`` tau_d at the substep
     boundaries and middles (2 substeps + 1 values). Before each substep omega is the chain's
     fastest mode (:func:`_fastest_mode`); where h omega > ``limit`` it stops there
-    (done < substeps). done is NOT_POSITIVE_DEFINITE if a mass matrix is not positive definite
-    (a state that left the finite numbers).
+    (done < substeps). done is NOT_FINITE if the state left the finite numbers,
+    NOT_POSITIVE_DEFINITE if a mass matrix is not positive definite (a state already beyond).
     """
     start, command, sign, rate_limit, ramp_time, gap, time_constant = drive
     links = lengths.shape[0]
@@ -278,6 +279,9 @@ def advance(y, w, h, substeps, begun, drive, disturbance, wind, filter_gain, lim
                 y, end_drive + end_push, wind, links, lengths, moments, inertia, total_mass,
                 gravity, static, sine, cosine, matrix, right, unit):
             y[size] = 0.0  # it sticks (the stick event of Karnopp's model)
+    for i in range(count):
+        if not math.isfinite(y[i]):
+            return NOT_FINITE, w, omega
     return substeps, w, omega
 
 

@@ -467,8 +467,11 @@ class StructuredPlant:
             done, w, omega = chain_kernel.advance(
                 y, w, h, substeps, begun, held, pushes, wind, self.filter_gain, REFINE,
                 *self._kernel)
-            if done == chain_kernel.NOT_POSITIVE_DEFINITE:
-                break
+            if done < 0:
+                # a rope that blows up is reported, once, as a divergence
+                if done == chain_kernel.NOT_FINITE or not np.all(np.isfinite(y)):
+                    raise OverflowError('the structured plant left the finite numbers')
+                raise ValueError('the mass matrix is not positive definite')
             for _ in range(done):
                 t += h
             if done == substeps:
@@ -476,10 +479,6 @@ class StructuredPlant:
             self.refinements += 1
             begun += done * h
             substeps = max(1, math.ceil((dt - begun) * omega / STABILITY - 1e-9))
-        if not np.all(np.isfinite(y)):
-            raise OverflowError('the structured plant left the finite numbers')
-        if done == chain_kernel.NOT_POSITIVE_DEFINITE:
-            raise ValueError('the mass matrix is not positive definite')
         self._y = y
         self.time = t
         self.filtered_disturbance = w
