@@ -211,7 +211,6 @@ class RunawayDetector:
                         f'high modes are whipping')
         return ''
 
-
     def _chatter(self, stamp: int, command: float) -> str:
         """Count the command's time and reversals at +-effort; the runaway once they suffice."""
         last = self.last_stamp
@@ -225,7 +224,7 @@ class RunawayDetector:
                 self.reversals += 1
             self.limit_sign = sign
         if self.reversals >= RUNAWAY_CHATTER_REVERSALS and self.saturated >= self.chatter_time:
-            return (f'runaway: the command chattered at the drive\'s limit '
+            return ('runaway: the command chattered at the limit of the drive '
                     f'(+-{self.effort:.0f} N on {self.saturated / self.window:.0%} of a '
                     f'pendulum period, {self.reversals} reversals): the loop is lost')
         return ''
