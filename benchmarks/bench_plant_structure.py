@@ -16,20 +16,28 @@ weighs on every plant alike. The compiled path (numba, core/chain_kernel.py) is 
 first: loading it from numba's cache takes about 0.6 s in a new process, compiling it once
 about 10 s.
 
-Measured on the 2-core development machine (numpy 2.4, numba 0.68, the core compiled by mypyc:
-``make install``; shared with other jobs, load about 2-4; best of 3 interleaved runs of 20 s):
+Measured once on the 2-core development machine, the core compiled by mypyc (``make install``),
+numpy 2.4, numba 0.68, best of 3 interleaved runs of 20 s; the machine was shared with three
+other engineers' builds and tests (load average 22-26 on 2 cores: the absolute figures are about
+2.4 x those of a quiet machine, where (2.1)'s closed loop took 0.0024 s; the ratios, measured
+side by side, are what to compare):
 
-    plant                                   links  closed loop  ratio   plant   ratio
-    (2.1)                                       1     0.0028      1.0  0.0007     1.0
-    one link, lag, rate limit, friction         1     0.0066      2.3  0.0040     5.6
-    double pendulum                             2     0.0062      2.2  0.0037     5.3
-    double pendulum, lag, friction, gusts       2     0.0070      2.5  0.0045     6.4
-    19-link rope                               19     0.0150      5.3  0.0117    16.6
-    19-link rope and hook                      20     0.0166      5.9  0.0129    18.3
-    container crane (20 Hz)                    20     0.0470        -  0.0416       -
+    plant                                   links  substep  closed loop  ratio    plant  ratio
+    (2.1)                                       1   2.000ms      0.0058    1.0   0.0005    1.0
+    one link, lag, rate limit, friction         1   2.000ms      0.0242    4.2   0.0106   20.9
+    double pendulum                             2   2.000ms      0.0223    3.8   0.0079   15.7
+    double pendulum, lag, friction, gusts       2   2.000ms      0.0246    4.2   0.0106   21.0
+    19-link rope                               19   2.000ms      0.0584   10.0   0.0344   68.0
+    19-link rope and hook                      20   2.000ms      0.0541    9.3   0.0342   67.6
+    container crane (20 Hz)                    20   1.613ms      0.0424      -   0.0396      -
 
-Before the compiled path (numpy per RK4 stage, 20-30 us each for any n up to 20) the closed
-loop took 0.080 (double pendulum) to 0.19 s per simulated second.
+The structured plant alone costs 80-110 us a 10 ms sample with one or two links (a third of it
+Python around the kernel: tau_d at the 11 stage times, the drive's bookkeeping, numba's
+dispatch of 22 arguments), 340 us with 20. Before the compiled path (numpy per RK4 stage,
+20-30 us each for any n up to 20) the closed loop took 0.080 (double pendulum) to 0.19 s per
+simulated second on a quiet machine; measured side by side on the loaded one without mypyc,
+the compiled path is 13 x faster on one link with lag and friction (0.0165 against 0.216 s)
+and 4.9 x on the 19-link rope (0.0345 against 0.169 s).
 
 Usage: ``python benchmarks/bench_plant_structure.py [--duration S] [--repeat N]``
 """
