@@ -25,12 +25,12 @@ Plain Python, not compiled by mypyc (benchmarks/bench_plant_structure.py: the co
 
 from dataclasses import dataclass, replace
 import math
+from types import ModuleType
 from typing import Sequence
 
 import numpy as np
 from scipy.linalg.lapack import dposv
 
-from . import chain_kernel
 from .config import CraneParameters, PlantParameters
 from .model import Disturbance
 from .transforms import State
@@ -44,6 +44,17 @@ STABILITY = 1.0
 # two the grid of the rest state is kept: a swinging chain's tensions, and so omega, change by
 # some tens of per cent without refinement, and its results are those of the fixed grid.
 REFINE = 2.0
+
+
+def compiled_path() -> ModuleType:
+    """
+    Return :mod:`.chain_kernel`, imported on first use.
+
+    Importing numba takes about a second: a run on (2.1), the plant node on (2.1) and the
+    command line's other commands do not pay it.
+    """
+    from . import chain_kernel
+    return chain_kernel
 
 
 def is_paper_model(plant: PlantParameters) -> bool:
@@ -169,7 +180,7 @@ class Drive:
 
     def force_at(self, tau: float) -> float:
         """Return F(tau), tau seconds after :meth:`command`."""
-        return chain_kernel.drive_force(tau, *self.held)
+        return compiled_path().drive_force(tau, *self.held)
 
     def impulse(self, tau: float) -> float:
         """Return the integral of F over [0, tau]."""
@@ -424,7 +435,7 @@ class StructuredPlant:
         :meth:`step` integrates, beside :meth:`accelerations` (numpy, the reference).
         """
         self._prepare()
-        return chain_kernel.rates(self._y, push, self.wind.force, *self._kernel)
+        return compiled_path().rates(self._y, push, self.wind.force, *self._kernel)
 
     def reference_rates(self, y: np.ndarray, push: float, wind: float) -> np.ndarray:
         """Return y' of y = [q1, phi, q1', phi'] by numpy (:meth:`accelerations`)."""
@@ -454,6 +465,7 @@ class StructuredPlant:
         t = self.time
         w = self.filtered_disturbance
         begun = 0.0  # where the grid starts within the period [s]
+        chain_kernel = compiled_path()
         while True:
             h = (dt - begun) / substeps if begun else dt / substeps
             half = 0.5 * h
