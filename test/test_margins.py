@@ -104,16 +104,18 @@ def test_the_detector_is_silent_on_bounded_runs(law):
         assert not np.any(result['mode'] == MODE_CODES[RUNAWAY])
 
 
-def test_the_rope_rate_rule_stops_the_lqr_whipping_a_heavy_rope_before_it_diverges():
-    """The LQR on a 19-link rope of 5 % of the payload: the sweep's runaway (docs/margins.md)."""
+def test_the_detector_stops_the_lqr_whipping_a_heavy_rope_before_it_diverges():
+    """The LQR on a 19-link rope of 5 % of the payload, the sweep's runaway: stopped in 5 s."""
     from crane_adaptive.core.plant import SimulationDiverged
 
     base = load_config('config/crane.yaml')
     heavy = {**base.to_parameters(), **AXES[AXIS_NAMES.index('cable_mass')].overrides(
         0.05, base), 'simulation.plant_max_step': 0.01}
-    unguarded = CraneConfig.from_parameters({**heavy, 'safety.runaway_rate': 0.0})
-    with pytest.raises(SimulationDiverged):  # the period windows alone do not see the whip
-        simulate(unguarded, duration=30.0, controller_kind='lqr')
+    unguarded = CraneConfig.from_parameters({**heavy, 'safety.runaway_rate': 0.0,
+                                             'safety.runaway_periods': 0.0})
+    with pytest.raises(SimulationDiverged) as caught:  # the whip loses the crane ...
+        simulate(unguarded, duration=20.0, controller_kind='lqr')  # past 90 deg at 16.3 s
+    assert caught.value.verdict == 'physics'  # ... at a finer plant step too
     guarded = simulate(CraneConfig.from_parameters(heavy), duration=30.0,
                        controller_kind='lqr')
     mode = guarded['mode']

@@ -307,6 +307,7 @@ def test_the_report_compares_the_tuned_settings_with_the_papers_crane_by_crane()
 
 def test_the_report_of_a_run_that_diverged_says_so_and_never():
     """A diverged tuned run (no re-identification times, no figures) is reported, not a crash."""
+    from crane_adaptive.core.plant import PHYSICS
     from crane_adaptive.study.evaluate import diverged_row
     from crane_adaptive.study.payload_report import report
 
@@ -318,9 +319,9 @@ def test_the_report_of_a_run_that_diverged_says_so_and_never():
     names = ['paper', 'tuned']
     runs = {(case, name): row(300.0, [100.0, 200.0, 150.0] if case == 'changes' else [100.0])
             for case in ('clean', 'noise', 'step', 'changes') for name in [*names, 'oracle']}
-    runs[('step', 'tuned + reset')] = diverged_row('diverged at t = 650 s', 1.0)
-    runs[('changes', 'tuned')] = diverged_row('diverged at t = 900 s', 1.0)
-    runs[('noise', 'tuned')] = diverged_row('diverged at t = 10 s', 1.0)
+    runs[('step', 'tuned + reset')] = diverged_row('diverged at t = 650 s', PHYSICS, 1.0)
+    runs[('changes', 'tuned')] = diverged_row('diverged at t = 900 s', PHYSICS, 1.0)
+    runs[('noise', 'tuned')] = diverged_row('diverged at t = 10 s', PHYSICS, 1.0)
     text = '\n'.join(report(runs, None, None, {'controller.window': 5.0}, names))
     with_reset = next(line for line in text.splitlines() if 'with a reset' in line)
     assert '| never |' in with_reset and '**not met**' in with_reset

@@ -17,12 +17,15 @@ phi_i from the vertical, with point masses at their lower ends (:class:`Chain`):
 with M_00 = M_total, M_0j = mu_j l_j cos phi_j, M_jk = mu_max(j,k) l_j l_k cos(phi_j - phi_k),
 c_0 = -sum_j mu_j l_j sin phi_j phi_j'^2, c_j = sum_k mu_max(j,k) l_j l_k sin(phi_j - phi_k)
 phi_k'^2, G_j = g mu_j l_j sin phi_j and mu_j the mass at or below node j. The n + 1 equations
-are solved per RK4 stage (numpy, a dense solve: a few tens of microseconds for 20 links;
-benchmarks/bench_plant_structure.py). Plain Python, not compiled by mypyc.
+are solved per RK4 stage by the compiled path (:mod:`.chain_kernel`, numba: the substeps of a
+period in one call, the step refined where the chain's fastest mode in its state needs it);
+:meth:`StructuredPlant.accelerations` is the same in numpy, the reference it is tested against.
+Plain Python, not compiled by mypyc (benchmarks/bench_plant_structure.py: the cost).
 """
 
 from dataclasses import dataclass, replace
 import math
+from types import ModuleType
 from typing import Sequence
 
 import numpy as np
@@ -36,6 +39,22 @@ from .transforms import State
 # chain hanging at rest (RK4 is stable up to h omega = 2.83; at 1 it loses (h omega)^6 / 144
 # of that mode's energy per substep). A light rope under a heavy payload is stiff.
 STABILITY = 1.0
+# ... and where the chain's fastest mode in its current state (its tensions: a whip, a snatch)
+# reaches REFINE / h, the rest of the period goes on at STABILITY / omega (D22). Between the
+# two the grid of the rest state is kept: a swinging chain's tensions, and so omega, change by
+# some tens of per cent without refinement, and its results are those of the fixed grid.
+REFINE = 2.0
+
+
+def compiled_path() -> ModuleType:
+    """
+    Return :mod:`.chain_kernel`, imported on first use.
+
+    Importing numba takes about a second: a run on (2.1), the plant node on (2.1) and the
+    command line's other commands do not pay it.
+    """
+    from . import chain_kernel
+    return chain_kernel
 
 
 def is_paper_model(plant: PlantParameters) -> bool:
@@ -153,16 +172,15 @@ class Drive:
             self._ramp_time = 0.0
             self._gap = distance
 
+    @property
+    def held(self) -> tuple:
+        """Return the period's drive as :func:`~.chain_kernel.drive_force` takes it."""
+        return (self.force, self._command, self._sign, self.rate_limit, self._ramp_time,
+                self._gap, self.time_constant)
+
     def force_at(self, tau: float) -> float:
         """Return F(tau), tau seconds after :meth:`command`."""
-        if self.ideal:
-            return self._command
-        if tau < self._ramp_time:
-            return self.force + self._sign * self.rate_limit * tau
-        if self.time_constant == 0.0:
-            return self._command
-        return self._command - self._sign * self._gap * math.exp(
-            -(tau - self._ramp_time) / self.time_constant)
+        return compiled_path().drive_force(tau, *self.held)
 
     def impulse(self, tau: float) -> float:
         """Return the integral of F over [0, tau]."""
@@ -240,8 +258,9 @@ class StructuredPlant:
     angle at the trolley (what the sensor measures); ``angles`` and ``rates`` hold every link.
     ``initial_state``'s q2, q2' set every link (a rigid initial sway). Each ``step`` is split
     into ceil(dt / h_max) substeps, h_max the smaller of ``max_step`` and
-    :data:`STABILITY` / omega_max; the disturbance tau_d (on the trolley) and the drive force
-    are evaluated at every stage time, the wind is held over the step. ``applied_force`` is the
+    :data:`STABILITY` / omega_max, refined where the chain's state needs it (:data:`REFINE`);
+    the disturbance tau_d (on the trolley) and the drive force are evaluated at every stage
+    time, the wind is held over the step. ``applied_force`` is the
     drive's force on the trolley averaged over the last step (its impulse / dt; friction not
     included). w = k/(s+k)[tau_d] is integrated alongside as by :class:`CranePlant`.
     ``crane.payload_mass`` is the payload node's (a payload step changes it).
@@ -260,16 +279,57 @@ class StructuredPlant:
         self.applied_force: float = 0.0
         self.drive = Drive(plant.drive_time_constant, plant.drive_rate_limit)
         self.wind = wind_from(plant)
+        self.refinements: int = 0  # grids refined by the fastest mode of the state (step)
         self._built: tuple = ()
         self._prepare()
         q1, dq1, q2, dq2 = (float(value) for value in initial_state)
         if not abs(q2) < 0.5 * math.pi:
             raise ValueError(f'initial swing angle {q2!r} outside (-pi/2, pi/2)')
+        self._y = self._state_vector(q1, dq1, q2, dq2)
+
+    def _state_vector(self, q1: float, dq1: float, angle: float, rate: float) -> np.ndarray:
+        """Return y = [q1, phi_1..phi_n, q1', phi_1'..phi_n'] with every link at angle, rate."""
         links = self.chain.links
-        self.position = q1
-        self.velocity = dq1
-        self.angles = np.full(links, q2)
-        self.rates = np.full(links, dq2)
+        y = np.empty(2 * links + 2)
+        y[0], y[1:links + 1], y[links + 1], y[links + 2:] = q1, angle, dq1, rate
+        return y
+
+    # -- the state: y = [q1, phi_1..phi_n, q1', phi_1'..phi_n'] ------------------------------
+    @property
+    def position(self) -> float:
+        """Return the trolley's position q1 [m]."""
+        return float(self._y[0])
+
+    @position.setter
+    def position(self, value: float) -> None:
+        self._y[0] = value
+
+    @property
+    def velocity(self) -> float:
+        """Return the trolley's velocity q1' [m/s]."""
+        return float(self._y[self.chain.links + 1])
+
+    @velocity.setter
+    def velocity(self, value: float) -> None:
+        self._y[self.chain.links + 1] = value
+
+    @property
+    def angles(self) -> np.ndarray:
+        """Return every link's angle from the vertical phi_1..phi_n [rad] (a copy)."""
+        return self._y[1:self.chain.links + 1].copy()
+
+    @angles.setter
+    def angles(self, values: np.ndarray) -> None:
+        self._y[1:self.chain.links + 1] = values
+
+    @property
+    def rates(self) -> np.ndarray:
+        """Return every link's rate phi_1'..phi_n' [rad/s] (a copy)."""
+        return self._y[self.chain.links + 2:].copy()
+
+    @rates.setter
+    def rates(self, values: np.ndarray) -> None:
+        self._y[self.chain.links + 2:] = values
 
     # -- the model -------------------------------------------------------------------------
     def _prepare(self) -> None:
@@ -298,6 +358,9 @@ class StructuredPlant:
         self._unit = np.zeros(chain.links + 1)
         self._unit[0] = 1.0
         self.fastest_mode = self._fastest_mode()
+        self._kernel = (lengths, self._moments, self._inertia, masses, self._total_mass,
+                        self._gravity, self._friction, self._viscous, self._coulomb,
+                        self._static, self._stick_velocity, self._viscous / chain.trolley_mass)
 
     def mass_matrix(self, angles: np.ndarray) -> np.ndarray:
         """Return M(phi), (n + 1) x (n + 1), rows and columns [q1, phi_1..phi_n]."""
@@ -364,7 +427,18 @@ class StructuredPlant:
         solved = _solve(matrix, np.column_stack((right, self._unit)))
         return abs(float(solved[0, 0] / solved[0, 1])) <= self._static
 
-    def _derivative(self, y: np.ndarray, push: float, wind: float) -> np.ndarray:
+    def compiled_rates(self, push: float = 0.0) -> tuple[np.ndarray, float]:
+        """
+        Return the compiled path's y' and fastest mode omega [rad/s] in the current state.
+
+        y = [q1, phi, q1', phi'] under the trolley force ``push`` and the current wind: what
+        :meth:`step` integrates, beside :meth:`accelerations` (numpy, the reference).
+        """
+        self._prepare()
+        return compiled_path().rates(self._y, push, self.wind.force, *self._kernel)
+
+    def reference_rates(self, y: np.ndarray, push: float, wind: float) -> np.ndarray:
+        """Return y' of y = [q1, phi, q1', phi'] by numpy (:meth:`accelerations`)."""
         links = self.chain.links
         accelerations = self.accelerations(y[1:links + 1], y[links + 2:], float(y[links + 1]),
                                            push, wind)
@@ -372,63 +446,70 @@ class StructuredPlant:
 
     # -- stepping --------------------------------------------------------------------------
     def step(self, force: float, dt: float) -> State:
-        """Advance by ``dt`` with the command ``force`` held on the drive; return the state."""
+        """
+        Advance by ``dt`` with the command ``force`` held on the drive; return the state.
+
+        On the grid of :meth:`substeps` the compiled path
+        (:func:`~crane_adaptive.core.chain_kernel.advance`) runs RK4 and stops where a substep
+        h would exceed REFINE / omega, omega the fastest mode of the chain in its current
+        state; the rest of the period then goes on at STABILITY / omega, and so on.
+        """
         self._prepare()
-        largest = self.max_step
-        if self.fastest_mode > 0.0:
-            largest = min(largest, STABILITY / self.fastest_mode)
-        substeps = max(1, math.ceil(dt / largest - 1e-9))
-        h = dt / substeps
-        half = 0.5 * h
-        sixth = h / 6.0
+        substeps = self.substeps(dt)
         disturbance = self.disturbance
-        filter_gain = self.filter_gain
         drive = self.drive
         drive.command(force)
+        held = drive.held
         wind = self.wind.force
-
-        links = self.chain.links
-        y = np.concatenate(([self.position], self.angles, [self.velocity], self.rates))
+        y = self._y.copy()
         t = self.time
         w = self.filtered_disturbance
-        start_push = disturbance(t)
-        tau = 0.0
-        # a rope that blows up is reported below, once, as a divergence
-        with np.errstate(over='ignore', invalid='ignore'):
-            for index in range(substeps):
-                mid_push = disturbance(t + half)
-                end_push = disturbance(t + h)
-                start_drive = drive.force_at(tau)
-                mid_drive = drive.force_at(tau + half)
-                end_drive = drive.force_at(tau + h)
-                k1 = self._derivative(y, start_drive + start_push, wind)
-                aw = filter_gain * (start_push - w)
-                k2 = self._derivative(y + half * k1, mid_drive + mid_push, wind)
-                bw = filter_gain * (mid_push - w - half * aw)
-                k3 = self._derivative(y + half * k2, mid_drive + mid_push, wind)
-                cw = filter_gain * (mid_push - w - half * bw)
-                k4 = self._derivative(y + h * k3, end_drive + end_push, wind)
-                dw = filter_gain * (end_push - w - h * cw)
-                y = y + sixth * (k1 + 2.0 * (k2 + k3) + k4)
-                w += sixth * (aw + 2.0 * (bw + cw) + dw)
-                if self._friction and abs(y[links + 1]) < self._stick_velocity and self.holds(
-                        y[1:links + 1], y[links + 2:], end_drive + end_push, wind):
-                    y[links + 1] = 0.0  # it sticks (the stick event of Karnopp's model)
+        begun = 0.0  # where the grid starts within the period [s]
+        chain_kernel = compiled_path()
+        while True:
+            h = (dt - begun) / substeps if begun else dt / substeps
+            half = 0.5 * h
+            pushes = np.empty(2 * substeps + 1)
+            pushes[0] = disturbance(t)
+            now = t
+            for index in range(1, 2 * substeps, 2):
+                pushes[index] = disturbance(now + half)
+                pushes[index + 1] = disturbance(now + h)
+                now += h
+            done, w, omega = chain_kernel.advance(
+                y, w, h, substeps, begun, held, pushes, wind, self.filter_gain, REFINE,
+                *self._kernel)
+            if done < 0:
+                # a rope that blows up is reported, once, as a divergence
+                if done == chain_kernel.NOT_FINITE or not np.all(np.isfinite(y)):
+                    raise OverflowError('the structured plant left the finite numbers')
+                raise ValueError('the mass matrix is not positive definite')
+            for _ in range(done):
                 t += h
-                tau = (index + 1) * h
-                start_push = end_push
-        if not np.all(np.isfinite(y)):
-            raise OverflowError('the structured plant left the finite numbers')
-        self.position = float(y[0])
-        self.angles = y[1:links + 1]
-        self.velocity = float(y[links + 1])
-        self.rates = y[links + 2:]
+            if done == substeps:
+                break
+            self.refinements += 1
+            begun += done * h
+            substeps = max(1, math.ceil((dt - begun) * omega / STABILITY - 1e-9))
+        self._y = y
         self.time = t
         self.filtered_disturbance = w
         self.applied_force = drive.impulse(dt) / dt
         drive.finish(dt)
         self.wind.advance(dt)
         return self.state
+
+    def substeps(self, dt: float) -> int:
+        """
+        Return the RK4 substeps of a period ``dt`` before any refinement: ceil(dt / h_max).
+
+        h_max is the smaller of ``max_step`` and STABILITY / omega_max, omega_max the fastest
+        mode of the chain at rest.
+        """
+        largest = self.max_step
+        if self.fastest_mode > 0.0:
+            largest = min(largest, STABILITY / self.fastest_mode)
+        return max(1, math.ceil(dt / largest - 1e-9))
 
     def retune(self, crane: CraneParameters, plant: PlantParameters) -> None:
         """
@@ -447,14 +528,16 @@ class StructuredPlant:
         self.parameters = plant
         self._prepare()
         if self.chain.lengths != old_lengths:
-            self.angles = np.full(self.chain.links, float(self.angles[0]))
-            self.rates = np.full(self.chain.links, float(self.rates[0]))
+            y, links = self._y, len(old_lengths)
+            self._y = self._state_vector(float(y[0]), float(y[links + 1]), float(y[1]),
+                                         float(y[links + 2]))
 
     # -- what is observed ------------------------------------------------------------------
     @property
     def state(self) -> State:
         """(q1, q1', phi_1, phi_1'): the trolley and the rope's angle at the trolley."""
-        return (self.position, self.velocity, float(self.angles[0]), float(self.rates[0]))
+        y, links = self._y, self.chain.links
+        return (float(y[0]), float(y[links + 1]), float(y[1]), float(y[links + 2]))
 
     @property
     def payload_angle(self) -> float:
