@@ -305,7 +305,7 @@ def test_the_report_compares_the_tuned_settings_with_the_papers_crane_by_crane()
     assert targets['worst_ratio'] == pytest.approx(1.25)
 
 
-def test_the_report_of_a_run_that_diverged_says_so_and_never():
+def test_the_report_of_a_run_that_diverged_says_so_with_its_reason():
     """A diverged tuned run (no re-identification times, no figures) is reported, not a crash."""
     from crane_adaptive.core.plant import PHYSICS
     from crane_adaptive.study.evaluate import diverged_row
@@ -324,9 +324,9 @@ def test_the_report_of_a_run_that_diverged_says_so_and_never():
     runs[('noise', 'tuned')] = diverged_row('diverged at t = 10 s', PHYSICS, 1.0)
     text = '\n'.join(report(runs, None, None, {'controller.window': 5.0}, names))
     with_reset = next(line for line in text.splitlines() if 'with a reset' in line)
-    assert '| never |' in with_reset and '**not met**' in with_reset
+    assert '| diverged (diverged at t = 650 s) |' in with_reset and '**not met**' in with_reset
     forgetting = next(line for line in text.splitlines() if 'forgetting alone' in line)
     assert '| 100 s |' in forgetting  # the step without a reset did not diverge
     tuned_changes = next(line for line in text.splitlines() if line.startswith('| tuned | 100'))
-    assert '| diverged |' in tuned_changes
+    assert '| diverged (diverged at t = 900 s) |' in tuned_changes
     assert any(line.startswith('| noise | tuned | never |') for line in text.splitlines())
