@@ -15,6 +15,7 @@ import sys
 import time
 
 from .arguments import positive_float
+from .design import add_design_command, run_design
 from .progress import Progress
 from .study import add_commands, COMMANDS
 from ..core.config import ConfigError, load_config
@@ -61,6 +62,7 @@ def build_parser() -> argparse.ArgumentParser:
                      help='apply a named scenario on top of the configuration, e.g. '
                           'delay_100ms (docs/robustness.md)')
     add_commands(commands)  # evaluate, tune, payload-report
+    add_design_command(commands)
     animate = commands.add_parser(
         'animate', help='write a GIF of the crane moving from a recording (run.mcap)',
         description='Animate a recording: the crane (trolley, rope, payload, set-point) with '
@@ -149,6 +151,8 @@ def main(argv=None) -> int:
             run_simulate(arguments)
         elif arguments.command == 'animate':
             run_animate(arguments)
+        elif arguments.command == 'design':  # a refused design: one line, no file
+            return 0 if run_design(arguments) is not None else 1
         else:
             COMMANDS[arguments.command](arguments)
     except ConfigError as error:

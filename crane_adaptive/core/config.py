@@ -496,6 +496,36 @@ class PlantParameters(_Section):
 
 
 @dataclass(frozen=True)
+class BaselineParameters(_Section):
+    """
+    The baselines' design (docs/benchmarks.md, D20, D21); the defaults are the paper crane's.
+
+    ``crane-adaptive design`` writes them from the crane's data sheet (docs/derivation.md,
+    D27), so that the baselines are designed from the same data as the adaptive law. The
+    defaults are the constants of :mod:`.baselines` and :mod:`.industrial` (test_design ties
+    them).
+    """
+
+    lqr_max_deviations: tuple = _param((0.5, 0.5, 2.0, 0.1, 1.0), POSITIVE, length=5,
+                                       doc="LQR (Bryson's rule): the largest accepted "
+                                           '[int e dt, e, q1\', q2, q2\']')
+    lqr_max_force: float = _param(2.0e4, POSITIVE, doc='LQR: the force of R = 1 / F^2 [N]')
+    pid_bandwidth: float = _param(2.0, POSITIVE,
+                                  doc='zv, zvd: the trolley PID\'s triple pole [rad/s]')
+    smc_pole: float = _param(2.0, POSITIVE, doc='smc: the real pole of the zero dynamics '
+                                                '[rad/s]')
+    smc_damping: float = _param(0.7, Bound(low=0.0, high=1.0, low_inclusive=False,
+                                           high_inclusive=False),
+                                doc="smc: the damping of the zero dynamics' pendulum pair")
+    smc_switching_gain: float = _param(1.0, NON_NEGATIVE, doc='smc: k [m/s^2]')
+    smc_boundary_layer: float = _param(0.05, POSITIVE, doc='smc: phi [m/s]')
+    smc_reaching_gain: float = _param(2.0, NON_NEGATIVE, doc='smc: eta [1/s]')
+    energy_position_gain: float = _param(6000.0, POSITIVE, doc='energy: k_p [N/m]')
+    energy_damping_gain: float = _param(1.0e4, POSITIVE, doc='energy: k_d [N s/m]')
+    energy_swing_coupling: float = _param(1.0, NON_NEGATIVE, doc='energy: lambda [m]')
+
+
+@dataclass(frozen=True)
 class CraneConfig:
     """The whole configuration; each section is validated on construction."""
 
@@ -508,6 +538,7 @@ class CraneConfig:
     adaptation: AdaptationParameters = field(default_factory=AdaptationParameters)
     faults: FaultParameters = field(default_factory=FaultParameters)
     plant: PlantParameters = field(default_factory=PlantParameters)
+    baselines: BaselineParameters = field(default_factory=BaselineParameters)
 
     def __post_init__(self):
         adaptation, safety = self.adaptation, self.safety

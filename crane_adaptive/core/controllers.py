@@ -26,6 +26,7 @@ def make_controller(kind: str, config: CraneConfig) -> CraneController:
     """
     kind = CONTROLLER_ALIASES.get(kind, kind)
     crane, controller, safety = config.crane, config.controller, config.safety
+    design = config.baselines  # the baselines' design (D27; the defaults are the paper's)
     if kind == 'adaptive':
         return AdaptiveController(crane, controller, safety, config.adaptation)
     if kind == 'oracle':
@@ -33,13 +34,17 @@ def make_controller(kind: str, config: CraneConfig) -> CraneController:
     if kind == 'frozen':
         return IdealController(crane, controller, safety, controller.initial_estimate)
     if kind == 'lqr':
-        return LqrController(crane, controller, safety)
+        return LqrController(crane, controller, safety, design.lqr_max_deviations,
+                             design.lqr_max_force)
     if kind == 'energy':
-        return EnergyController(crane, controller, safety)
+        return EnergyController(crane, controller, safety, design.energy_position_gain,
+                                design.energy_damping_gain, design.energy_swing_coupling)
     if kind in ('zv', 'zvd'):
-        return ShapedPidController(crane, controller, safety, kind)
+        return ShapedPidController(crane, controller, safety, kind, design.pid_bandwidth)
     if kind == 'smc':
-        return SlidingModeController(crane, controller, safety)
+        return SlidingModeController(crane, controller, safety, design.smc_pole,
+                                     design.smc_damping, design.smc_switching_gain,
+                                     design.smc_boundary_layer, design.smc_reaching_gain)
     raise ValueError(f'controller kind {kind!r} is not one of {list(CONTROLLER_KINDS)}')
 
 

@@ -173,7 +173,8 @@ def write_params_file(path, values: Mapping[str, Any], header: str = '') -> Path
         *sections, key = name.split('.')
         for section in sections:
             node = node.setdefault(section, {})
-        node[key] = value if isinstance(value, str) else float(value)
+        node[key] = value if isinstance(value, str) else [float(item) for item in value] \
+            if isinstance(value, (list, tuple)) else float(value)
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     text = yaml.safe_dump({'/**': {'ros__parameters': tree}}, sort_keys=False)
