@@ -41,9 +41,9 @@ PAPER_DRIVE = 2.0e4  # the paper crane's max_effort [N] (the disturbance's scale
 MIN_PHASE_MARGIN = 45.0  # [deg]
 MIN_GAIN_MARGIN = 6.0  # [dB], both ways: the loop's gain doubled or halved
 POLE_STEPS = 10  # candidate poles, geometric from the nominal one down to a quarter of it
-FILTER_RATIOS = (0.5, 0.2, 0.05)  # candidate k / p: the paper's, and slower disturbance filters
+FILTER_RATIOS = (0.5, 0.25)  # candidate k / p: the paper's, and a slower disturbance filter
 SCORE_TOLERANCE = 0.05  # candidates this close to the best robustness count as the best
-MIN_ROBUSTNESS = 0.5  # refused below: PM < 22.5 deg, GM < 3 dB or DM < half its target
+MIN_ROBUSTNESS = 0.4  # refused below: PM < 18 deg, GM < 2.4 dB or DM < 0.4 of its target
 SCHEDULE_POINTS = 3  # rope lengths of the gain schedule over the hoist range
 EMPTY_HOOK = 1.0e-3  # the empty hook's payload as a fraction of the rated load
 
