@@ -8,9 +8,12 @@ import pytest
 from crane_adaptive.cli.main import main
 from crane_adaptive.core import baselines, industrial
 from crane_adaptive.core.config import BaselineParameters, ConfigError, load_config
+from crane_adaptive.core.controllers import make_loop
 from crane_adaptive.core.design import (
-    choose_pole, closed_loop_matrix, crossing_margins, DataSheet, delay_periods, LoopModel,
-    loop_margins, spectral_radius)
+    choose_pole, closed_loop_matrix, configure, crossing_margins, DataSheet, delay_periods,
+    LAW_STATES, law_step, LoopModel, loop_margins, plant_model, spectral_radius)
+from crane_adaptive.core.model import Disturbance
+from crane_adaptive.core.rigging import StructuredPlant
 from crane_adaptive.core.loop import RUNAWAY
 from crane_adaptive.core.plant import SimulationDiverged
 from crane_adaptive.core.simulator import MODE_CODES, simulate
@@ -43,6 +46,43 @@ def test_margins_of_a_sampled_integrator_loop_are_the_analytical_ones():
     first = delay_periods(loop)
     assert spectral_radius(closed_loop_matrix(loop, 1.0, first - 1)) < 1.0
     assert (first - 1) * h <= margins.delay + h and margins.delay <= first * h + h
+
+
+@pytest.mark.parametrize('velocity_source', ['measured', 'filtered_derivative'])
+def test_the_linearised_law_is_the_code_near_rest(velocity_source):
+    # the oracle law of the supervised loop, fed small random states, against law_step
+    seed = 7
+    rng = np.random.default_rng(seed)
+    config = configure(DataSheet(delay=0.1, drive_time_constant=0.1), 1.2).with_parameters(
+        safety={'velocity_source': velocity_source})
+    theta = config.crane.theta
+    loop = make_loop(config, 'oracle')
+    loop.on_reference(0.0)
+    step = law_step(config, theta, 0.01)
+    state = np.zeros(LAW_STATES)
+    scale = 1e-6
+    for index in range(300):
+        x = np.zeros(4) if index == 0 else scale * rng.standard_normal(4)
+        sent = loop.on_measurement(index * 10_000_000, tuple(x))
+        state, force = step(state, x)
+        assert sent.force == pytest.approx(force, abs=1e-9 * config.crane.trolley_mass), \
+            f'seed {seed}, sample {index}'
+
+
+def test_the_linearised_plant_is_the_structured_plant_near_rest():
+    seed = 3
+    rng = np.random.default_rng(seed)
+    config = configure(DataSheet(hook_mass=200.0, rigging_length=0.5, rope_mass=50.0,
+                                 rope_links=4, drive_time_constant=0.1), 2.0)
+    a, b, _ = plant_model(config)
+    plant = StructuredPlant(config.crane, config.plant, Disturbance(config.disturbance),
+                            (0.0, 0.0, 0.0, 0.0), 0.002)
+    links = plant.chain.links
+    y = 1e-6 * rng.standard_normal(a.shape[0])
+    expected = plant.accelerations(y[1:links + 1], y[links + 2:2 * links + 2],
+                                   float(y[links + 1]), float(y[-1]), 0.0)
+    assert (a @ y)[links + 1:2 * links + 2] == pytest.approx(expected, rel=1e-4, abs=1e-12), \
+        f'seed {seed}'
 
 
 def test_the_paper_data_sheet_gives_the_paper_design():

@@ -40,7 +40,7 @@ PAPER_DRIVE = 2.0e4  # the paper crane's max_effort [N] (the disturbance's scale
 # The margins a design must have, at the empty hook and at the rated load (D27).
 MIN_PHASE_MARGIN = 45.0  # [deg]
 MIN_GAIN_MARGIN = 6.0  # [dB], both ways: the loop's gain doubled or halved
-POLE_STEPS = 10  # candidate poles, geometric from the nominal one down to a quarter of it
+POLE_STEPS = 14  # candidate poles, geometric over [1/4, 3/2] of the nominal one
 FILTER_RATIOS = (0.5, 0.25)  # candidate k / p: the paper's, and a slower disturbance filter
 SCORE_TOLERANCE = 0.05  # candidates this close to the best robustness count as the best
 MIN_ROBUSTNESS = 0.4  # refused below: PM < 18 deg, GM < 2.4 dB or DM < 0.4 of its target
@@ -219,27 +219,49 @@ def plant_model(config: CraneConfig) -> tuple:
     return a, b, c
 
 
+def _foh_weights(gain: float, period: float) -> tuple:
+    """(a, 1 - beta, beta - a) of k/(s+k) with the first-order hold (crane_adaptive.core.filters)."""
+    decay = math.exp(-gain * period)
+    beta = (1.0 - decay) / (gain * period)
+    return decay, 1.0 - beta, beta - decay
+
+
+LAW_STATES = 10  # the linearised law's state (law_step)
+
+
 def law_step(config: CraneConfig, theta: Sequence[float], period: float) -> Callable:
     """
     One sample of the law (3.23) linearised at rest, with x_1d = 0, as the code runs it.
 
     Its state is [the (3.22) high-pass filters' low-passes of q1' and q2', the last q1' and
-    q2', z, the last command]: the high-passes ks/(s+k) of the sampled velocities with the
-    first-order hold, z = k/(s+k)[tau] with the zero-order hold (crane_adaptive.core.filters);
+    q2', z, the last command, and the velocity estimator's low-passes of q1 and q2 and the
+    last q1 and q2]: the high-passes ks/(s+k) of the sampled velocities with the first-order
+    hold, z = k/(s+k)[tau] with the zero-order hold (crane_adaptive.core.filters);
     tau = (l M/g) K^T xi - g (M + m) q2 - (M + m) ks/(s+k)[q1'] - m l ks/(s+k)[q2'] + z,
-    xi = [q1 + l q2, q1' + l q2', -g q2, -g q2'] (D27 derives it from (3.23)).
+    xi = [q1 + l q2, q1' + l q2', -g q2, -g q2'] (D27 derives it from (3.23)). With
+    ``safety.velocity_source`` filtered_derivative the velocities are w_c s/(s + w_c) of the
+    positions (the loop's :class:`~.filters.HighPassFilter`), the measured ones unused.
     """
     gains = config.controller.gains
     k = config.controller.filter_gain
     length, gravity = config.crane.cable_length, config.crane.gravity
     mass, payload = theta
-    decay = math.exp(-k * period)
-    beta = (1.0 - decay) / (k * period)
-    current, previous = 1.0 - beta, beta - decay
+    decay, current, previous = _foh_weights(k, period)
+    estimate = config.safety.velocity_source == 'filtered_derivative'
+    cutoff = config.safety.velocity_cutoff
+    velocity_weights = _foh_weights(cutoff, period)
 
     def step(state: np.ndarray, measured: np.ndarray) -> tuple:
-        low1, low2, last1, last2, z, last_force = state
+        low1, low2, last1, last2, z, last_force, slow1, slow2, position1, position2 = state
         q1, dq1, q2, dq2 = measured
+        if estimate:  # ks/(s+k)[u] = k (u - k/(s+k)[u]), first-order hold
+            fade, now, before = velocity_weights
+            slow1 = fade * slow1 + now * q1 + before * position1
+            slow2 = fade * slow2 + now * q2 + before * position2
+            dq1, dq2 = cutoff * (q1 - slow1), cutoff * (q2 - slow2)
+            kept = (slow1, slow2, q1, q2)
+        else:  # no estimator: its states stay at rest
+            kept = (0.0, 0.0, 0.0, 0.0)
         low1 = decay * low1 + current * dq1 + previous * last1
         low2 = decay * low2 + current * dq2 + previous * last2
         z = decay * z + (1.0 - decay) * last_force
@@ -247,7 +269,7 @@ def law_step(config: CraneConfig, theta: Sequence[float], period: float) -> Call
         virtual = sum(gain * value for gain, value in zip(gains, xi))
         force = length * mass / gravity * virtual - gravity * (mass + payload) * q2 \
             - (mass + payload) * k * (dq1 - low1) - payload * length * k * (dq2 - low2) + z
-        return np.array([low1, low2, dq1, dq2, z, force]), force
+        return np.array([low1, low2, dq1, dq2, z, force, *kept]), force
     return step
 
 
@@ -277,7 +299,7 @@ def loop_model(config: CraneConfig, theta: Sequence[float] | None = None,
         theta = (config.crane.trolley_mass, config.crane.payload_mass)
     a, b, c = plant_model(config)
     discrete = cont2discrete((a, b, c, np.zeros((4, 1))), period, method='zoh')
-    ac, bc, cc, dc = _linear_map(law_step(config, theta, period), 6, 4)
+    ac, bc, cc, dc = _linear_map(law_step(config, theta, period), LAW_STATES, 4)
     return LoopModel(discrete[0], discrete[1], discrete[2], ac, bc, cc, dc,
                      int(round(config.faults.input_delay * frequency)), period)
 
@@ -466,11 +488,16 @@ def design_targets(sheet: DataSheet) -> dict:
 
 
 def robustness(margins: Margins, targets: Mapping[str, float]) -> float:
-    """The smallest of PM, GM and DM each over its target: 1 meets them all (D27)."""
+    """
+    The smallest of PM, GM and DM each over its target: 1 meets them all (D27).
+
+    PM counts by its size: in a conditionally stable loop a crossing may lie on either side
+    of -1; the delay margin says how far the nearest one is in time.
+    """
     if not margins.stable:
         return 0.0
-    return min(margins.phase / targets['phase_deg'], margins.gain / targets['gain_db'],
-               margins.delay / targets['delay_s'])
+    return max(0.0, min(abs(margins.phase) / targets['phase_deg'],
+                        margins.gain / targets['gain_db'], margins.delay / targets['delay_s']))
 
 
 def configure(sheet: DataSheet, pole: float, base: CraneConfig | None = None,
@@ -554,30 +581,37 @@ def evaluate_pole(sheet: DataSheet, pole: float, base: CraneConfig | None = None
 
 def choose_pole(sheet: DataSheet, base: CraneConfig | None = None) -> Candidate:
     """
-    The most robust pole and filter gain: the best worst-case :func:`robustness` (D27).
+    The nominal pole if it meets the targets, else the most robust candidate (D27).
 
-    Candidates: p geometric from :func:`nominal_pole` down to a quarter of it, k / p in
-    :data:`FILTER_RATIOS`, tried fastest p first, then the larger k; the score is the worse of
-    the two load cases. The first that meets the targets (within :data:`SCORE_TOLERANCE`) is
-    taken; if none does, the first within :data:`SCORE_TOLERANCE` of the best score. A best score below :data:`MIN_ROBUSTNESS` is refused (:class:`DesignError`).
+    :func:`nominal_pole` with the paper's k = p/2 is taken if it meets every target at both
+    loads (the paper's design on the paper's crane). Otherwise the candidates are p geometric
+    over [p0/4, 3/2 p0] (:data:`POLE_STEPS`) with k / p in :data:`FILTER_RATIOS`, scored by the
+    worse load case's :func:`robustness`; of those within :data:`SCORE_TOLERANCE` of the best
+    score the fastest p is taken, then the larger k. A best score below
+    :data:`MIN_ROBUSTNESS` is refused (:class:`DesignError`).
     """
     targets = design_targets(sheet)
     nominal = nominal_pole(sheet.model_length)
-    scored = []
-    for pole in np.geomspace(nominal, nominal / 4.0, POLE_STEPS):
+
+    def score(candidate):
+        return min(robustness(margins, targets) for margins in candidate.margins.values())
+    first = evaluate_pole(sheet, nominal, base)
+    if score(first) >= 1.0:
+        return first
+    scored = [(score(first), first)]
+    for pole in np.geomspace(1.5 * nominal, 0.25 * nominal, POLE_STEPS):
         for ratio in FILTER_RATIOS:
             candidate = evaluate_pole(sheet, float(pole), base, ratio)
-            score = min(robustness(margins, targets) for margins in candidate.margins.values())
-            if score >= 1.0 - SCORE_TOLERANCE:  # meets the targets: the fastest that does
-                return candidate
-            scored.append((score, candidate))
-    best = max(score for score, _ in scored)
+            scored.append((score(candidate), candidate))
+    best = max(value for value, _ in scored)
     if best < MIN_ROBUSTNESS:
-        raise DesignError(f'no reference-model pole in [{nominal / 4.0:.3g}, {nominal:.3g}] '
-                          f'rad/s reaches {MIN_ROBUSTNESS:g} of the margins {targets} on this '
-                          f'crane (best {best:.2f})')
-    return next(candidate for score, candidate in scored
-                if score >= best * (1.0 - SCORE_TOLERANCE))
+        raise DesignError(f'no reference-model pole in [{nominal / 4.0:.3g}, '
+                          f'{1.5 * nominal:.3g}] rad/s reaches {MIN_ROBUSTNESS:g} of the margins '
+                          f'{targets} on this crane (best {best:.2f})')
+    chosen = [candidate for value, candidate in scored
+              if value >= best * (1.0 - SCORE_TOLERANCE)]
+    return max(chosen, key=lambda candidate: (candidate.pole,
+                                              candidate.config.controller.filter_gain))
 
 
 def schedule(sheet: DataSheet, base: CraneConfig | None = None) -> list:
