@@ -1,9 +1,6 @@
-"""crane-adaptive design: the margins' computation, the paper's design, the stated margins in simulation."""
+"""crane-adaptive design: the margins computed, the paper's design, the margins simulated."""
 
 import math
-
-import numpy as np
-import pytest
 
 from crane_adaptive.cli.main import main
 from crane_adaptive.core import baselines, industrial
@@ -11,12 +8,14 @@ from crane_adaptive.core.config import BaselineParameters, ConfigError, load_con
 from crane_adaptive.core.controllers import make_loop
 from crane_adaptive.core.design import (
     choose_pole, closed_loop_matrix, configure, crossing_margins, DataSheet, delay_periods,
-    LAW_STATES, law_step, LoopModel, loop_margins, plant_model, spectral_radius)
-from crane_adaptive.core.model import Disturbance
-from crane_adaptive.core.rigging import StructuredPlant
+    LAW_STATES, law_step, loop_margins, LoopModel, plant_model, spectral_radius)
 from crane_adaptive.core.loop import RUNAWAY
+from crane_adaptive.core.model import Disturbance
 from crane_adaptive.core.plant import SimulationDiverged
+from crane_adaptive.core.rigging import StructuredPlant
 from crane_adaptive.core.simulator import MODE_CODES, simulate
+import numpy as np
+import pytest
 
 
 def test_margins_of_an_integrator_with_delay_are_the_analytical_ones():

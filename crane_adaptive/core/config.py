@@ -508,10 +508,10 @@ class BaselineParameters(_Section):
 
     lqr_max_deviations: tuple = _param((0.5, 0.5, 2.0, 0.1, 1.0), POSITIVE, length=5,
                                        doc="LQR (Bryson's rule): the largest accepted "
-                                           '[int e dt, e, q1\', q2, q2\']')
+                                           "[int e dt, e, q1', q2, q2']")
     lqr_max_force: float = _param(2.0e4, POSITIVE, doc='LQR: the force of R = 1 / F^2 [N]')
     pid_bandwidth: float = _param(2.0, POSITIVE,
-                                  doc='zv, zvd: the trolley PID\'s triple pole [rad/s]')
+                                  doc="zv, zvd: the trolley PID's triple pole [rad/s]")
     smc_pole: float = _param(2.0, POSITIVE, doc='smc: the real pole of the zero dynamics '
                                                 '[rad/s]')
     smc_damping: float = _param(0.7, Bound(low=0.0, high=1.0, low_inclusive=False,

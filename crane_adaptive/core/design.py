@@ -132,8 +132,8 @@ def load_datasheet(path, overrides: Mapping[str, Any] | None = None) -> DataShee
     values: dict = {}
     if path is not None:
         document = read_yaml(path, 'data sheet')
-        if not isinstance(document, Mapping) or not isinstance(document.get('datasheet'),
-                                                                Mapping):
+        sheet = document.get('datasheet') if isinstance(document, Mapping) else None
+        if not isinstance(sheet, Mapping):
             raise ConfigError(f'{path}: expected a "datasheet:" mapping of the crane\'s data')
         values.update(document['datasheet'])
     values.update({key: value for key, value in (overrides or {}).items()
@@ -151,7 +151,7 @@ def pole_gains(pole: float) -> tuple:
 
 
 def nominal_pole(length: float) -> float:
-    """The paper's pole scaled with the pendulum's frequency: p = 2 sqrt(1 m / l) (D27)."""
+    """Return the paper's pole scaled with the pendulum's frequency: 2 sqrt(1 m / l) (D27)."""
     return PAPER_POLE * math.sqrt(PAPER_ROPE / length)
 
 
@@ -179,7 +179,7 @@ class LoopModel:
 
 def plant_model(config: CraneConfig) -> tuple:
     """
-    (A, B, C) of the structured plant linearised at rest, continuous, input the command.
+    Return (A, B, C) of the structured plant linearised at rest (continuous; u the command).
 
     State [q1, phi_1..phi_n, q1', phi_1'..phi_n', F]: M0 [q1'', phi''] = e0 (F - c q1') - G phi
     (M0, G the chain's mass and gravity matrices at rest, c the viscous friction) and the drive
@@ -220,7 +220,7 @@ def plant_model(config: CraneConfig) -> tuple:
 
 
 def _foh_weights(gain: float, period: float) -> tuple:
-    """(a, 1 - beta, beta - a) of k/(s+k) with the first-order hold (crane_adaptive.core.filters)."""
+    """Return (a, 1 - beta, beta - a) of k/(s+k) with the first-order hold (core.filters)."""
     decay = math.exp(-gain * period)
     beta = (1.0 - decay) / (gain * period)
     return decay, 1.0 - beta, beta - decay
@@ -292,7 +292,7 @@ def _linear_map(step: Callable, states: int, inputs: int) -> tuple:
 
 def loop_model(config: CraneConfig, theta: Sequence[float] | None = None,
                rate: float | None = None) -> LoopModel:
-    """The linearised sampled loop of ``config``'s law on its plant; theta: the law's masses."""
+    """Build the linearised sampled loop of ``config``'s law and plant (theta: the law's)."""
     frequency = config.simulation.rate if rate is None else rate
     period = 1.0 / frequency
     if theta is None:
@@ -305,7 +305,7 @@ def loop_model(config: CraneConfig, theta: Sequence[float] | None = None,
 
 
 def closed_loop_matrix(loop: LoopModel, gain: float = 1.0, extra_delay: int = 0) -> np.ndarray:
-    """The closed loop's state matrix, the command scaled by ``gain``, delayed more."""
+    """Return the closed loop's state matrix, the command scaled by ``gain``, delayed more."""
     a, b, c, ac, bc, cc, dc = loop.a, loop.b, loop.c, loop.ac, loop.bc, loop.cc, loop.dc
     delay = loop.delay + extra_delay
     plant, law = a.shape[0], ac.shape[0]
@@ -397,7 +397,7 @@ def crossing_margins(omegas: np.ndarray, response: np.ndarray) -> tuple:
 
 
 def _gain_limit(loop: LoopModel, upward: bool, limit: float = 1.0e3) -> float:
-    """The factor on the command (>1 upward, <1 downward) at which the loop turns unstable."""
+    """Return the factor on the command (>1 up, <1 down) at which the loop turns unstable."""
     def stable(gain):
         return spectral_radius(closed_loop_matrix(loop, gain)) < 1.0
     low, high = 1.0, limit if upward else 1.0 / limit
@@ -413,7 +413,7 @@ def _gain_limit(loop: LoopModel, upward: bool, limit: float = 1.0e3) -> float:
 
 
 def delay_periods(loop: LoopModel, limit: int = 400) -> int:
-    """The first extra whole-period delay at which the closed loop is unstable (eigenvalues)."""
+    """Return the first extra whole-period delay that makes the loop unstable (eigenvalues)."""
     if spectral_radius(closed_loop_matrix(loop)) >= 1.0:
         return 0
     low, high = 0, 1
@@ -431,7 +431,7 @@ def delay_periods(loop: LoopModel, limit: int = 400) -> int:
 
 
 def loop_margins(loop: LoopModel, points: int = 1500) -> Margins:
-    """The :class:`Margins` of a linearised loop."""
+    """Compute the :class:`Margins` of a linearised loop."""
     radius = spectral_radius(closed_loop_matrix(loop))
     stable = radius < 1.0
     nyquist = math.pi / loop.period
@@ -477,7 +477,7 @@ class Design:
 
 def design_targets(sheet: DataSheet) -> dict:
     """
-    The margins a design aims at (D27): PM, GM both ways, and the delay margin.
+    Return the margins a design aims at (D27): PM, GM both ways, and the delay margin.
 
     The delay margin aims at the loop's known delay and the drive's lag once more (either
     may be twice what the data sheet says), and at least two periods (a late sample).
@@ -489,7 +489,7 @@ def design_targets(sheet: DataSheet) -> dict:
 
 def robustness(margins: Margins, targets: Mapping[str, float]) -> float:
     """
-    The smallest of PM, GM and DM each over its target: 1 meets them all (D27).
+    Return the smallest of PM, GM and DM each over its target: 1 meets them all (D27).
 
     PM counts by its size: in a conditionally stable loop a crossing may lie on either side
     of -1; the delay margin says how far the nearest one is in time.
@@ -503,12 +503,13 @@ def robustness(margins: Margins, targets: Mapping[str, float]) -> float:
 def configure(sheet: DataSheet, pole: float, base: CraneConfig | None = None,
               filter_ratio: float = PAPER_FILTER_RATIO) -> CraneConfig:
     """
-    The configuration of the data sheet with the reference model's pole ``pole`` (D27).
+    Build the configuration of the data sheet with the reference model's pole (D27).
 
-    The law: K from (s + p)^4, k = ``filter_ratio`` p (the paper's p/2), T = 20/p, gamma = 1e4 p/2 (the paper's at p = 2),
-    theta_hat(t0) the middle of the data sheet's box; the safeguards of config/crane.yaml
-    with the data sheet's box; max_effort the drive force; the baselines at the same
-    bandwidth with the drive's force; the plant and the check's reference from the sheet.
+    The law: K from (s + p)^4, k = ``filter_ratio`` p (the paper's p/2), T = 20/p,
+    gamma = 1e4 p/2 (the paper's at p = 2), theta_hat(t0) the middle of the data sheet's
+    box; the safeguards of config/crane.yaml with the data sheet's box; max_effort the drive
+    force; the baselines at the same bandwidth with the drive's force; the plant and the
+    check's reference from the sheet.
     """
     base = CraneConfig() if base is None else base
     length = sheet.model_length
@@ -558,13 +559,13 @@ def configure(sheet: DataSheet, pole: float, base: CraneConfig | None = None,
 
 
 def load_cases(config: CraneConfig, sheet: DataSheet) -> dict:
-    """The configs of the empty hook and the rated load, the law's theta each."""
+    """Return the configs of the empty hook and of the rated load."""
     empty = config.with_parameters(crane={'payload_mass': EMPTY_HOOK * sheet.rated_load})
     return {'empty': empty, 'rated': config}
 
 
 def law_theta(config: CraneConfig, sheet: DataSheet) -> tuple:
-    """The law's converged theta on a load case: trolley (half the rope's top link), the rest."""
+    """Return the law's converged theta on a load case: trolley (and top half-link), rest."""
     trolley = sheet.trolley_mass + 0.5 * sheet.rope_mass / max(sheet.rope_links, 1)
     return (trolley, config.crane.payload_mass + sheet.hook_mass + sheet.rope_mass
             - 0.5 * sheet.rope_mass / max(sheet.rope_links, 1))
@@ -572,7 +573,7 @@ def law_theta(config: CraneConfig, sheet: DataSheet) -> tuple:
 
 def evaluate_pole(sheet: DataSheet, pole: float, base: CraneConfig | None = None,
                   filter_ratio: float = PAPER_FILTER_RATIO) -> Candidate:
-    """The configuration of ``pole`` and ``filter_ratio`` and its margins at both loads."""
+    """Configure ``pole`` and ``filter_ratio`` and compute the margins at both loads."""
     config = configure(sheet, pole, base, filter_ratio)
     margins = {name: loop_margins(loop_model(case, law_theta(case, sheet)))
                for name, case in load_cases(config, sheet).items()}
@@ -581,7 +582,7 @@ def evaluate_pole(sheet: DataSheet, pole: float, base: CraneConfig | None = None
 
 def choose_pole(sheet: DataSheet, base: CraneConfig | None = None) -> Candidate:
     """
-    The nominal pole if it meets the targets, else the most robust candidate (D27).
+    Choose the nominal pole if it meets the targets, else the most robust candidate (D27).
 
     :func:`nominal_pole` with the paper's k = p/2 is taken if it meets every target at both
     loads (the paper's design on the paper's crane). Otherwise the candidates are p geometric
@@ -615,7 +616,7 @@ def choose_pole(sheet: DataSheet, base: CraneConfig | None = None) -> Candidate:
 
 
 def schedule(sheet: DataSheet, base: CraneConfig | None = None) -> list:
-    """The gains as a function of the rope length over the hoist range (D27): one row each."""
+    """Tabulate the gains over the hoist range's rope lengths (D27): one row each."""
     low, high = sheet.hoist_range
     lengths = [low] if low == high else np.geomspace(low, high, SCHEDULE_POINTS).tolist()
     rows = []
@@ -689,7 +690,7 @@ def design(sheet: DataSheet, base: CraneConfig | None = None, check_duration: fl
 
 
 def design_report(result: Design) -> dict:
-    """The design as plain data (JSON): the sheet, the pole, the margins, schedule, check."""
+    """Return the design as plain data (JSON): sheet, pole, margins, schedule, check."""
     return {'datasheet': asdict(result.sheet), 'pole': result.candidate.pole,
             'gains': list(result.config.controller.gains), 'targets': result.targets,
             'margins': {name: asdict(margins) | {'gain': margins.gain}
