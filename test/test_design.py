@@ -7,8 +7,9 @@ from crane_adaptive.core import baselines, industrial
 from crane_adaptive.core.config import BaselineParameters, ConfigError, load_config
 from crane_adaptive.core.controllers import make_loop
 from crane_adaptive.core.design import (
-    choose_pole, closed_loop_matrix, configure, crossing_margins, DataSheet, delay_periods,
-    LAW_STATES, law_step, loop_margins, LoopModel, plant_model, spectral_radius)
+    baseline_step, choose_pole, closed_loop_matrix, configure, crossing_margins, DataSheet,
+    delay_periods, LAW_STATES, law_step, loop_margins, LoopModel, plant_model,
+    spectral_radius)
 from crane_adaptive.core.loop import RUNAWAY
 from crane_adaptive.core.model import Disturbance
 from crane_adaptive.core.plant import SimulationDiverged
@@ -47,17 +48,18 @@ def test_margins_of_a_sampled_integrator_loop_are_the_analytical_ones():
     assert (first - 1) * h <= margins.delay + h and margins.delay <= first * h + h
 
 
+@pytest.mark.parametrize('kind', ['oracle', 'lqr', 'zvd', 'energy'])
 @pytest.mark.parametrize('velocity_source', ['measured', 'filtered_derivative'])
-def test_the_linearised_law_is_the_code_near_rest(velocity_source):
-    # the oracle law of the supervised loop, fed small random states, against law_step
+def test_the_linearised_laws_are_the_code_near_rest(kind, velocity_source):
+    # each law in the supervised loop, fed small random states, against its linearised step
     seed = 7
     rng = np.random.default_rng(seed)
     config = configure(DataSheet(delay=0.1, drive_time_constant=0.1), 1.2).with_parameters(
         safety={'velocity_source': velocity_source})
-    theta = config.crane.theta
-    loop = make_loop(config, 'oracle')
+    loop = make_loop(config, kind)
     loop.on_reference(0.0)
-    step = law_step(config, theta, 0.01)
+    step = law_step(config, config.crane.theta, 0.01) if kind == 'oracle' \
+        else baseline_step(config, kind, 0.01)
     state = np.zeros(LAW_STATES)
     scale = 1e-6
     for index in range(300):

@@ -49,10 +49,10 @@ def add_design_command(commands) -> None:
                           '(only the adaptive law can refuse the design)')
 
 
-def _margin_lines(report: dict) -> list:
+def _margin_lines(stated: dict) -> list:
     lines = []
-    for case, margins in report['margins'].items():
-        lines.append(f'{case:>5}: PM {margins["phase"]:.1f} deg at {margins["crossover"]:.3g} '
+    for case, margins in stated.items():
+        lines.append(f'{case:>6}: PM {margins["phase"]:.1f} deg at {margins["crossover"]:.3g} '
                      f'rad/s, GM +{margins["gain_up"]:.1f}/{margins["gain_down"]:.1f} dB, '
                      f'delay margin {margins["delay"]:.3f} s (unstable at '
                      f'+{margins["delay_periods"]} periods)')
@@ -68,7 +68,9 @@ def _header(report: dict) -> str:
              f'{[round(gain, 6) for gain in report["gains"]]}.',
              f'Stated margins of the linearised loop (targets: PM {targets["phase_deg"]:g} '
              f'deg, GM {targets["gain_db"]:g} dB, delay {targets["delay_s"]:.3g} s):',
-             *_margin_lines(report),
+             *_margin_lines(report['margins']),
+             'The baselines, designed by the same rule (the worse load; smc: at the pole):',
+             *_margin_lines(report['baseline_margins']),
              'Gain schedule over the hoist range (D27: p(l) chosen by the same rule at each '
              'rope length;',
              'the controller takes one l: use the row of the rope it runs on):',

@@ -21,7 +21,9 @@ from typing import Any, Callable, Mapping, Sequence
 import numpy as np
 from scipy.signal import cont2discrete
 
+from .baselines import lqr_gains
 from .config import ConfigError, CraneConfig, read_yaml
+from .industrial import pid_gains
 from .loop import FAULT, RUNAWAY
 from .metrics import settled_hold_error
 from .plant import SimulationDiverged
@@ -247,21 +249,11 @@ def law_step(config: CraneConfig, theta: Sequence[float], period: float) -> Call
     length, gravity = config.crane.cable_length, config.crane.gravity
     mass, payload = theta
     decay, current, previous = _foh_weights(k, period)
-    estimate = config.safety.velocity_source == 'filtered_derivative'
-    cutoff = config.safety.velocity_cutoff
-    velocity_weights = _foh_weights(cutoff, period)
+    velocities = _velocity_estimator(config, period)
 
     def step(state: np.ndarray, measured: np.ndarray) -> tuple:
-        low1, low2, last1, last2, z, last_force, slow1, slow2, position1, position2 = state
-        q1, dq1, q2, dq2 = measured
-        if estimate:  # ks/(s+k)[u] = k (u - k/(s+k)[u]), first-order hold
-            fade, now, before = velocity_weights
-            slow1 = fade * slow1 + now * q1 + before * position1
-            slow2 = fade * slow2 + now * q2 + before * position2
-            dq1, dq2 = cutoff * (q1 - slow1), cutoff * (q2 - slow2)
-            kept = (slow1, slow2, q1, q2)
-        else:  # no estimator: its states stay at rest
-            kept = (0.0, 0.0, 0.0, 0.0)
+        low1, low2, last1, last2, z, last_force = state[:6]
+        (q1, dq1, q2, dq2), kept = velocities(state[6:], measured)
         low1 = decay * low1 + current * dq1 + previous * last1
         low2 = decay * low2 + current * dq2 + previous * last2
         z = decay * z + (1.0 - decay) * last_force
@@ -271,6 +263,67 @@ def law_step(config: CraneConfig, theta: Sequence[float], period: float) -> Call
             - (mass + payload) * k * (dq1 - low1) - payload * length * k * (dq2 - low2) + z
         return np.array([low1, low2, dq1, dq2, z, force, *kept]), force
     return step
+
+
+BASELINE_KINDS = ('lqr', 'zvd', 'energy')  # the baselines whose loops have margins here
+
+
+def baseline_step(config: CraneConfig, kind: str, period: float) -> Callable:
+    """
+    One sample of a baseline (``lqr``, ``zvd`` or ``zv``, ``energy``) linearised at rest.
+
+    With x_1d = 0 (the shaper then passes 0): LQR tau = -(k_I I + k_e q1 + k_v q1' + k_q q2
+    + k_w q2'), I advanced by h q1 before the command; the shaped PID tau = -(K_p q1 + K_d q1'
+    + K_i I); energy tau = -k_p (q1 - lambda q2) - k_d (q1' - lambda q2'), each with the gains
+    its class computes from ``config.baselines`` and theta_hat(t0). The state is that of
+    :func:`law_step` (the integral first, the velocity estimator's last), for one
+    :class:`LoopModel`.
+    """
+    design = config.baselines
+    mass, payload = config.controller.initial_estimate
+    if kind == 'lqr':
+        gains = lqr_gains(mass, payload, config.crane.cable_length, config.crane.gravity,
+                          design.lqr_max_deviations, design.lqr_max_force)
+    elif kind in ('zv', 'zvd'):
+        position, rate, integral = pid_gains(mass + payload, design.pid_bandwidth)
+        gains = (integral, position, rate, 0.0, 0.0)
+    elif kind == 'energy':
+        coupling = design.energy_swing_coupling
+        gains = (0.0, design.energy_position_gain, design.energy_damping_gain,
+                 -design.energy_position_gain * coupling,
+                 -design.energy_damping_gain * coupling)
+    else:
+        raise ValueError(f'no linearised loop for the baseline {kind!r}')
+    velocities = _velocity_estimator(config, period)
+
+    def step(state: np.ndarray, measured: np.ndarray) -> tuple:
+        (q1, dq1, q2, dq2), kept = velocities(state[6:], measured)
+        integral = state[0] + period * q1 if gains[0] else 0.0  # energy: no integral
+        force = -(gains[0] * integral + gains[1] * q1 + gains[2] * dq1 + gains[3] * q2
+                  + gains[4] * dq2)
+        return np.array([integral, 0.0, 0.0, 0.0, 0.0, force, *kept]), force
+    return step
+
+
+def _velocity_estimator(config: CraneConfig, period: float) -> Callable:
+    """
+    Return the loop's velocities: measured, or w_c s/(s + w_c) of the positions.
+
+    ``velocities(state, measured)`` returns the (q1, q1', q2, q2') the law sees and the
+    estimator's next state [low-pass of q1, of q2, last q1, last q2] (zeros when unused).
+    """
+    if config.safety.velocity_source != 'filtered_derivative':
+        return lambda state, measured: (tuple(measured), (0.0, 0.0, 0.0, 0.0))
+    cutoff = config.safety.velocity_cutoff
+    fade, now, before = _foh_weights(cutoff, period)
+
+    def velocities(state, measured):
+        slow1, slow2, position1, position2 = state
+        q1, _, q2, _ = measured
+        slow1 = fade * slow1 + now * q1 + before * position1
+        slow2 = fade * slow2 + now * q2 + before * position2
+        return (q1, cutoff * (q1 - slow1), q2, cutoff * (q2 - slow2)), (slow1, slow2, q1, q2)
+    return velocities
 
 
 def _linear_map(step: Callable, states: int, inputs: int) -> tuple:
@@ -291,15 +344,22 @@ def _linear_map(step: Callable, states: int, inputs: int) -> tuple:
 
 
 def loop_model(config: CraneConfig, theta: Sequence[float] | None = None,
-               rate: float | None = None) -> LoopModel:
-    """Build the linearised sampled loop of ``config``'s law and plant (theta: the law's)."""
+               rate: float | None = None, kind: str = 'adaptive') -> LoopModel:
+    """
+    Build the linearised sampled loop of ``config``'s law and plant.
+
+    ``kind`` adaptive (the law (3.23) with theta, the plant's masses by default, as the
+    adaptive law once converged, or the oracle) or one of :data:`BASELINE_KINDS`.
+    """
     frequency = config.simulation.rate if rate is None else rate
     period = 1.0 / frequency
     if theta is None:
         theta = (config.crane.trolley_mass, config.crane.payload_mass)
     a, b, c = plant_model(config)
     discrete = cont2discrete((a, b, c, np.zeros((4, 1))), period, method='zoh')
-    ac, bc, cc, dc = _linear_map(law_step(config, theta, period), LAW_STATES, 4)
+    step = law_step(config, theta, period) if kind == 'adaptive' \
+        else baseline_step(config, kind, period)
+    ac, bc, cc, dc = _linear_map(step, LAW_STATES, 4)
     return LoopModel(discrete[0], discrete[1], discrete[2], ac, bc, cc, dc,
                      int(round(config.faults.input_delay * frequency)), period)
 
@@ -469,10 +529,8 @@ class Design:
     targets: dict
     schedule: list = field(default_factory=list)
     check: dict = field(default_factory=dict)
-
-    @property
-    def config(self) -> CraneConfig:
-        return self.candidate.config
+    baselines: dict = field(default_factory=dict)  # kind -> Margins
+    config: CraneConfig | None = None  # the candidate's, with the baselines chosen
 
 
 def design_targets(sheet: DataSheet) -> dict:
@@ -615,6 +673,58 @@ def choose_pole(sheet: DataSheet, base: CraneConfig | None = None) -> Candidate:
                                               candidate.config.controller.filter_gain))
 
 
+BASELINE_SCALES = 12  # candidate bandwidth factors of a baseline, geometric over [0.1, 1.5]
+
+
+def _scaled_baselines(config: CraneConfig, kind: str, factor: float) -> CraneConfig:
+    """Return ``config`` with the baseline ``kind``'s bandwidth scaled by ``factor``."""
+    design = config.baselines
+    if kind == 'lqr':  # R = 1 / F^2: the gains grow about as F
+        values = {'lqr_max_force': design.lqr_max_force * factor}
+    elif kind in ('zv', 'zvd'):
+        values = {'pid_bandwidth': design.pid_bandwidth * factor}
+    else:
+        values = {'energy_position_gain': design.energy_position_gain * factor ** 2,
+                  'energy_damping_gain': design.energy_damping_gain * factor}
+    return config.with_parameters(baselines=values)
+
+
+def baseline_margins(config: CraneConfig, sheet: DataSheet, kind: str) -> Margins:
+    """Return the worse load case's margins of the baseline ``kind`` on ``config``."""
+    margins = [loop_margins(loop_model(case, kind=kind))
+               for case in load_cases(config, sheet).values()]
+    return min(margins, key=lambda value: (value.delay, value.phase))
+
+
+def design_baselines(config: CraneConfig, sheet: DataSheet) -> tuple:
+    """
+    Choose each baseline's bandwidth by the adaptive law's rule (D27); return (config, margins).
+
+    Starting from :func:`configure`'s (the adaptive law's p, the drive's force), the factor 1
+    is kept if it meets the targets, else the fastest factor over [0.1, 1.5] within
+    :data:`SCORE_TOLERANCE` of the best score (of 1 if one meets them); the baselines' margins
+    are stated either way.
+    SMC has no linear loop here (its switching term): its pole stays the law's p.
+    """
+    targets = design_targets(sheet)
+    stated = {}
+    for kind in BASELINE_KINDS:
+        first = baseline_margins(config, sheet, kind)
+        chosen, margins = 1.0, first
+        if robustness(first, targets) < 1.0:
+            scored = [(robustness(first, targets), 1.0, first)]
+            for factor in np.geomspace(1.5, 0.1, BASELINE_SCALES):
+                value = baseline_margins(_scaled_baselines(config, kind, factor), sheet, kind)
+                scored.append((robustness(value, targets), float(factor), value))
+            best = min(1.0, max(score for score, _, _ in scored))  # meeting them is enough
+            _, chosen, margins = max(
+                (entry for entry in scored if entry[0] >= best * (1.0 - SCORE_TOLERANCE)),
+                key=lambda entry: entry[1])
+        config = _scaled_baselines(config, kind, chosen)
+        stated[kind] = margins
+    return config, stated
+
+
 def schedule(sheet: DataSheet, base: CraneConfig | None = None) -> list:
     """Tabulate the gains over the hoist range's rope lengths (D27): one row each."""
     low, high = sheet.hoist_range
@@ -678,10 +788,11 @@ def design(sheet: DataSheet, base: CraneConfig | None = None, check_duration: fl
            check_laws: Sequence[str] = ('adaptive',)) -> Design:
     """Design from the data sheet, schedule over the hoist range, check in simulation."""
     candidate = choose_pole(sheet, base)
+    config, stated = design_baselines(candidate.config, sheet)
     laws = ('adaptive', *[kind for kind in check_laws if kind != 'adaptive'])
-    check = check_design(candidate.config, check_duration, laws) if check_duration > 0.0 \
-        else {}
-    result = Design(sheet, candidate, design_targets(sheet), schedule(sheet, base), check)
+    check = check_design(config, check_duration, laws) if check_duration > 0.0 else {}
+    result = Design(sheet, candidate, design_targets(sheet), schedule(sheet, base), check,
+                    stated, config)
     if check:
         failure = check_failure(check, sheet.swing_limit)
         if failure:
@@ -695,4 +806,6 @@ def design_report(result: Design) -> dict:
             'gains': list(result.config.controller.gains), 'targets': result.targets,
             'margins': {name: asdict(margins) | {'gain': margins.gain}
                         for name, margins in result.candidate.margins.items()},
+            'baseline_margins': {name: asdict(margins) | {'gain': margins.gain}
+                                 for name, margins in result.baselines.items()},
             'schedule': result.schedule, 'check': result.check}
