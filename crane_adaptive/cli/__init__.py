@@ -1,5 +1,5 @@
 """
-The ``crane-adaptive`` command: simulate, evaluate, tune and payload-report.
+The ``crane-adaptive`` command: simulate, evaluate, tune, payload-report, margins and design.
 
 Holds the argument parsing, the commands' output and the one progress bar. It may import every
 other part of the package; nothing in the package imports it (an import-linter contract).

@@ -5,6 +5,7 @@
 ``run.mcap``, ``summary.json`` and the figures into a new folder under ``runs/`` (or ``--out``).
 ``crane-adaptive evaluate``, ``tune`` and ``payload-report`` work on a family of cranes
 (:mod:`.study`). ``crane-adaptive animate RUN.mcap`` writes a GIF of the crane moving.
+``crane-adaptive design`` writes a crane's params file from its data sheet (:mod:`.design`).
 """
 
 import argparse

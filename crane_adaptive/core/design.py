@@ -46,7 +46,8 @@ POLE_STEPS = 14  # candidate poles, geometric over [1/4, 3/2] of the nominal one
 FILTER_RATIOS = (0.5, 0.25)  # candidate k / p: the paper's, and a slower disturbance filter
 SCORE_TOLERANCE = 0.05  # candidates this close to the best robustness count as the best
 MIN_ROBUSTNESS = 0.4  # refused below: PM < 18 deg, GM < 2.4 dB or DM < 0.4 of its target
-SCHEDULE_POINTS = 3  # rope lengths of the gain schedule over the hoist range
+SCHEDULE_POINTS = 3
+MODE_POINTS = 41  # frequencies within 5 % of each plant mode (narrow resonance peaks)  # rope lengths of the gain schedule over the hoist range
 EMPTY_HOOK = 1.0e-3  # the empty hook's payload as a fraction of the rated load
 
 
@@ -413,8 +414,8 @@ class Margins:
     gain_up / gain_down [dB]: the factors on the command at which the closed loop loses
     stability (eigenvalues), above and below 1; phase [deg]: the smallest distance of L from
     -1 in phase at a crossing |L| = 1, with its frequency; delay [s]: the extra delay that
-    turns the first crossing onto -1 (phase / frequency, over every crossing);
-    delay_periods: the first extra whole-period delay with which the closed loop is unstable
+    turns the first crossing onto -1 (phase / frequency, over every crossing), at most
+    delay_periods periods; delay_periods: the first extra whole-period delay with which the closed loop is unstable
     (eigenvalues); stable: the loop as designed; radius: its spectral radius.
     """
 
@@ -496,12 +497,21 @@ def loop_margins(loop: LoopModel, points: int = 1500) -> Margins:
     stable = radius < 1.0
     nyquist = math.pi / loop.period
     omegas = np.geomspace(1.0e-3, 0.999 * nyquist, points)
+    # the plant's lightly damped modes have narrow peaks: sample around each densely
+    modes = np.abs(np.angle(np.linalg.eigvals(loop.a))) / loop.period
+    modes = modes[(modes > 1.0e-3) & (modes < 0.999 * nyquist)]
+    around = np.geomspace(0.95, 1.05, MODE_POINTS)
+    omegas = np.unique(np.concatenate([omegas, *(mode * around for mode in modes)]))
+    omegas = omegas[omegas < nyquist]
     phase, crossover, delay = crossing_margins(omegas, frequency_response(loop, omegas))
     if not stable:
         return Margins(False, radius, 0.0, 0.0, phase, crossover, 0.0, 0)
+    periods = delay_periods(loop)
+    # whole-period delays are exact; a crossing the grid still missed cannot hide there
+    delay = min(delay, periods * loop.period)
     return Margins(True, radius, 20.0 * math.log10(_gain_limit(loop, True)),
                    20.0 * math.log10(_gain_limit(loop, False)), phase, crossover, delay,
-                   delay_periods(loop))
+                   periods)
 
 
 # -- the design ----------------------------------------------------------------------------
@@ -717,9 +727,10 @@ def design_baselines(config: CraneConfig, sheet: DataSheet) -> tuple:
                 value = baseline_margins(_scaled_baselines(config, kind, factor), sheet, kind)
                 scored.append((robustness(value, targets), float(factor), value))
             best = min(1.0, max(score for score, _, _ in scored))  # meeting them is enough
-            _, chosen, margins = max(
-                (entry for entry in scored if entry[0] >= best * (1.0 - SCORE_TOLERANCE)),
-                key=lambda entry: entry[1])
+            if best > 0.0:  # else no factor is stable: the starting point, stated unstable
+                _, chosen, margins = max(
+                    (entry for entry in scored if entry[0] >= best * (1.0 - SCORE_TOLERANCE)),
+                    key=lambda entry: entry[1])
         config = _scaled_baselines(config, kind, chosen)
         stated[kind] = margins
     return config, stated
