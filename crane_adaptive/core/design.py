@@ -46,8 +46,8 @@ POLE_STEPS = 14  # candidate poles, geometric over [1/4, 3/2] of the nominal one
 FILTER_RATIOS = (0.5, 0.25)  # candidate k / p: the paper's, and a slower disturbance filter
 SCORE_TOLERANCE = 0.05  # candidates this close to the best robustness count as the best
 MIN_ROBUSTNESS = 0.4  # refused below: PM < 18 deg, GM < 2.4 dB or DM < 0.4 of its target
-SCHEDULE_POINTS = 3
-MODE_POINTS = 41  # frequencies within 5 % of each plant mode (narrow resonance peaks)  # rope lengths of the gain schedule over the hoist range
+SCHEDULE_POINTS = 3  # rope lengths of the gain schedule over the hoist range
+MODE_POINTS = 41  # frequencies within 5 % of each plant mode (narrow resonance peaks)
 EMPTY_HOOK = 1.0e-3  # the empty hook's payload as a fraction of the rated load
 
 
@@ -415,8 +415,9 @@ class Margins:
     stability (eigenvalues), above and below 1; phase [deg]: the smallest distance of L from
     -1 in phase at a crossing |L| = 1, with its frequency; delay [s]: the extra delay that
     turns the first crossing onto -1 (phase / frequency, over every crossing), at most
-    delay_periods periods; delay_periods: the first extra whole-period delay with which the closed loop is unstable
-    (eigenvalues); stable: the loop as designed; radius: its spectral radius.
+    delay_periods periods; delay_periods: the first extra whole-period delay with which the
+    closed loop is unstable (eigenvalues); stable: the loop as designed; radius: its spectral
+    radius.
     """
 
     stable: bool
