@@ -21,6 +21,8 @@ CLOCK = '/clock'
 MARKERS = '/crane/markers'  # visualization_msgs/MarkerArray (the visualizer)
 TRUE_THETA = '/crane/theta'  # the true masses [M, m] when known (the visualizer)
 SCENE = '/crane/scene'  # foxglove.SceneUpdate, live over the Foxglove WebSocket only
+# rosgraph_msgs/Clock: the newest /clock a recorder has recorded (the lockstep plant waits)
+RECORDER_PROGRESS = '/recorder/progress'
 
 TROLLEY_JOINT = 'trolley_joint'
 PAYLOAD_JOINT = 'payload_swing_joint'

@@ -30,7 +30,7 @@ from rclpy.parameter import Parameter
 from .controller import ControllerNode
 from .plant import PlantNode
 
-from .recorder import PER_STEP_TOPICS, public_publishers, PublicationRecorder
+from .recorder import describe_losses, PER_STEP_TOPICS, public_publishers, PublicationRecorder
 from .recorder import RECORDED_TOPICS, TappedPublisher
 from .reference import ReferenceNode
 from .runtime import DEFAULT_EXECUTOR, EXECUTORS, init_rclpy, make_executor
@@ -192,7 +192,11 @@ class Bringup:
             return
         deadline = time.monotonic() + timeout
         steps = self.plant.steps_published
-        while any(self.recorder.counts[topic] < steps for topic in PER_STEP_TOPICS):
+        # per step in lockstep; on the wall clock the plant's topics only (no /clock there,
+        # and the set-point comes at the reference's own rate)
+        per_step = PER_STEP_TOPICS if self.sim_time else (
+            topics.JOINT_STATES, topics.PLANT_DISTURBANCE)
+        while any(self.recorder.counts[topic] < steps for topic in per_step):
             if time.monotonic() > deadline or not self._spin_once(0.01):
                 return
 
@@ -320,8 +324,8 @@ def main(args=None, signals=None) -> int:
         statistics = bringup.close() if bringup is not None else None
         rclpy.try_shutdown()
     if statistics is not None:
-        print(f'bringup: recorded {statistics["message_count"]} messages -> {record_path}',
-              file=sys.stderr)
+        print(f'bringup: recorded {statistics["message_count"]} messages -> {record_path}; '
+              f'lost: {describe_losses(statistics["lost"])}', file=sys.stderr)
         if completed:
             written = write_outputs(record_path, out, bringup.config,
                                     tuple(bringup.controller.parameters.values['joints']),

@@ -56,7 +56,8 @@ from std_srvs.srv import Trigger
 
 from .messages import decode_float64, float64_encoder, JointStateDecoder, labelled_array_encoder
 from .parameters import joint_names_check, NodeParameter, NodeParameters, positive_check
-from .runtime import destroy_on_failure, follow_clock, QOS_DEPTH, quiet_after_shutdown
+from .runtime import destroy_on_failure, follow_clock, HISTORY_DEPTH, QOS_DEPTH
+from .runtime import quiet_after_shutdown
 from .. import topics
 from ..core.config import Bound, ConfigError, CraneConfig
 from ..core.control import ControllerOutput, DIAGNOSTIC_LABELS, diagnostic_vector
@@ -121,15 +122,15 @@ class ControllerNode(LifecycleNode):
         # The command goes out through a plain publisher, not a lifecycle one: the safe command
         # of a deactivate or shutdown must still reach the drive while the node leaves active.
         self.command_publisher = self.create_publisher(
-            Float64MultiArray, topics.relative(topics.EFFORT_COMMANDS), QOS_DEPTH)
+            Float64MultiArray, topics.relative(topics.EFFORT_COMMANDS), HISTORY_DEPTH)
         self.theta_hat_publisher = self.create_lifecycle_publisher(
-            Float64MultiArray, topics.relative(topics.THETA_HAT), QOS_DEPTH)
+            Float64MultiArray, topics.relative(topics.THETA_HAT), HISTORY_DEPTH)
         self.disturbance_publisher = self.create_lifecycle_publisher(
-            Float64, topics.relative(topics.DISTURBANCE_ESTIMATE), QOS_DEPTH)
+            Float64, topics.relative(topics.DISTURBANCE_ESTIMATE), HISTORY_DEPTH)
         self.state_publisher = self.create_lifecycle_publisher(
-            Float64MultiArray, topics.relative(topics.CONTROLLER_STATE), QOS_DEPTH)
+            Float64MultiArray, topics.relative(topics.CONTROLLER_STATE), HISTORY_DEPTH)
         self.diagnostics_publisher = self.create_publisher(
-            DiagnosticArray, topics.DIAGNOSTICS, QOS_DEPTH)
+            DiagnosticArray, topics.DIAGNOSTICS, HISTORY_DEPTH)
         self.diagnostics_timer = self.create_timer(
             self.parameters.values['diagnostics_period'], self._publish_diagnostics)
         self.reset_service = self.create_service(Trigger, '~/reset_estimate',

@@ -13,6 +13,10 @@ Clocks:
   step k (/clock, then the joint state stamped t_k), waits for the command, integrates one
   period with it and publishes step k + 1. If no command comes within ``lockstep_timeout``
   seconds of wall time it publishes step k again (a late subscriber, a dropped sample).
+  With a recorder that reports what it has recorded (the ``recorder``'s ``recorder/progress``)
+  the plant also waits for it: it does not publish a step more than RECORDER_WINDOW steps
+  after the newest /clock recorded, so that the recorder's histories never overflow and the
+  recording is complete (docs/ros.md, "Recording"). A recorder that is gone is not waited for.
 - ``use_sim_time`` without ``lockstep``: free-running simulated time at ``simulation.rate``
   steps per wall second, the last command held.
 - wall clock: the same on the system clock, stamped with the node's time.
@@ -57,9 +61,11 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64, Float64MultiArray
 
 from .messages import (
-    clock_encoder, decode_float64_array, float64_encoder, joint_state_encoder, split_stamp)
+    clock_encoder, decode_clock, decode_float64_array, float64_encoder, joint_state_encoder,
+    split_stamp)
 from .parameters import joint_names_check, NodeParameter, NodeParameters, positive_check
-from .runtime import destroy_on_failure, QOS_DEPTH, quiet_after_shutdown, take_over_clock
+from .runtime import destroy_on_failure, HISTORY_DEPTH, QOS_DEPTH, quiet_after_shutdown
+from .runtime import RECORDER_WINDOW, take_over_clock
 from .. import topics
 from ..core.config import Bound, CraneConfig
 from ..core.plant import PlantSimulator, SimulationDiverged
@@ -118,6 +124,11 @@ class PlantNode(Node):
         self.failed = ''
         self.started = False
         self.awaiting_command = False
+        # lockstep with a recorder (recorder/progress): the newest /clock it has recorded [ns],
+        # and whether the next step waits for it
+        self.recorder_attached = False
+        self.recorded_stamp: int | None = None
+        self.awaiting_recorder = False
         self._published_at = 0.0
         self.steps_published = 0
         self.stamp = 0  # ns: under use_sim_time, the stamp of the last step published
@@ -135,14 +146,17 @@ class PlantNode(Node):
         self.clock_encoder = clock_encoder()
         self.float64_encoder = float64_encoder()
         self.joint_states_publisher = self.create_publisher(
-            JointState, topics.relative(topics.JOINT_STATES), QOS_DEPTH)
+            JointState, topics.relative(topics.JOINT_STATES), HISTORY_DEPTH)
         self.disturbance_publisher = self.create_publisher(
-            Float64, topics.relative(topics.PLANT_DISTURBANCE), QOS_DEPTH)
+            Float64, topics.relative(topics.PLANT_DISTURBANCE), HISTORY_DEPTH)
         self.clock_publisher = self.create_publisher(
-            ClockMessage, topics.CLOCK, QOS_DEPTH) if self.sim_time else None
+            ClockMessage, topics.CLOCK, HISTORY_DEPTH) if self.sim_time else None
         self.command_subscription = self.create_subscription(
             Float64MultiArray, topics.relative(topics.EFFORT_COMMANDS), self._on_command,
             QOS_DEPTH, raw=True)
+        self.progress_subscription = self.create_subscription(
+            ClockMessage, topics.relative(topics.RECORDER_PROGRESS), self._on_recorder_progress,
+            QOS_DEPTH, raw=True) if self.lockstep else None
         steady = Clock(clock_type=ClockType.STEADY_TIME)
         if self.lockstep:
             self.create_timer(0.01, self._lockstep_watchdog, clock=steady)
@@ -161,18 +175,62 @@ class PlantNode(Node):
         """Publish the first step (lockstep)."""
         if not self.started:
             self.started = True
+            if self.progress_subscription is not None and \
+                    self.progress_subscription.get_publisher_count() > 0:
+                self.recorder_attached = True
+            if self.recorded_stamp is None:
+                self.recorded_stamp = int(round(self.simulator.time * NANOSECONDS))
             self._publish_step()
+
+    # -- lockstep flow control: a recorder that falls behind makes the simulation wait -------
+    def _on_recorder_progress(self, data: bytes) -> None:
+        self.recorded_stamp = decode_clock(data)
+        self.recorder_attached = True
+        if self.awaiting_recorder and not self._recorder_behind():
+            self.awaiting_recorder = False
+            self._publish_step()
+
+    def _recorder_behind(self) -> bool:
+        """Tell whether the next step is more than RECORDER_WINDOW steps after the recorded."""
+        if not self.recorder_attached or self.recorded_stamp is None:
+            return False
+        return int(round(self.simulator.time * NANOSECONDS)) - self.recorded_stamp > \
+            RECORDER_WINDOW * self.simulator.period * NANOSECONDS
+
+    def _publish_when_recorded(self) -> None:
+        """Publish the next step now, or once the recorder has caught up (lockstep)."""
+        if self._recorder_behind():
+            self.awaiting_recorder = True
+            self._published_at = time.monotonic()
+            return
+        self._publish_step()
+
+    def _wait_for_recorder(self) -> None:
+        """Run the lockstep watchdog while waiting: warn; a recorder that is gone is not waited for."""
+        if self.progress_subscription.get_publisher_count() == 0:
+            self.get_logger().warning('the recorder is gone: not waiting for it any more')
+            self.recorder_attached = False
+            self.awaiting_recorder = False
+            self._publish_step()
+        elif time.monotonic() - self._published_at > self.parameters.values['lockstep_timeout']:
+            self.get_logger().warning(
+                f'waiting for the recorder: it has recorded up to t = '
+                f'{self.recorded_stamp / NANOSECONDS:.3f} s, the next step is t = '
+                f'{self.simulator.time:.3f} s', throttle_duration_sec=5.0)
 
     def _lockstep_watchdog(self) -> None:
         if not self.started:
             if self.parameters.values['autostart'] and self.ready():
                 self.start()
             return
+        if self.awaiting_recorder:
+            self._wait_for_recorder()
+            return
         if self.in_dropout:
             if time.monotonic() - self._published_at > \
                     0.01 * self.parameters.values['lockstep_timeout']:
                 self._advance()
-                self._publish_step()
+                self._publish_when_recorded()
             return
         if self.awaiting_command and \
                 time.monotonic() - self._published_at > self.parameters.values['lockstep_timeout']:
@@ -207,7 +265,7 @@ class PlantNode(Node):
         if self.lockstep and self.awaiting_command:
             self.awaiting_command = False
             self._advance()
-            self._publish_step()
+            self._publish_when_recorded()
 
     # -- free running ------------------------------------------------------------------
     def _free_running_step(self) -> None:

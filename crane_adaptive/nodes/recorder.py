@@ -35,9 +35,11 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64, Float64MultiArray
 from visualization_msgs.msg import MarkerArray
 
-from .runtime import destroy_on_failure, follow_clock, QOS_DEPTH
+from .messages import joint_state_stamp
+from .runtime import destroy_on_failure, follow_clock, HISTORY_DEPTH, PROGRESS_EVERY, QOS_DEPTH
 from .. import topics as topic_names
 from ..core.config import ConfigError
+from ..recording.losses import LOSS_METADATA, loss_record, StampGaps
 from ..recording.mcap_writer import McapWriter
 
 ABSOLUTE_TOPICS = (topic_names.CLOCK, topic_names.DIAGNOSTICS)  # never namespaced
@@ -111,6 +113,7 @@ class Recording:
         self.path = path
         self.writer = McapWriter(path)
         self.counts: dict[str, int] = {}
+        self.lost: dict[str, int] = {}  # topic -> messages lost before they reached it
         self.closed = False
         self._last_time = 0
         self._pending: list = []  # (channel, log time, data) not yet written
@@ -124,8 +127,9 @@ class Recording:
         ``record(data)`` logs it now; ``record(data, log_time)`` at ``log_time`` ns instead,
         earlier than now (:meth:`record_late`).
         """
-        channel = self.writer.register_channel(topic, type_name(message_type), QOS_DEPTH)
+        channel = self.writer.register_channel(topic, type_name(message_type), HISTORY_DEPTH)
         self.counts[topic] = 0
+        self.lost[topic] = 0
         now = self.now
         counts = self.counts
         pending = self._pending
@@ -168,29 +172,94 @@ class Recording:
         return True
 
     def close(self) -> dict:
-        """Write the rest and the summary, close the file (idempotent); return the statistics."""
+        """
+        Write the rest, the loss counts and the summary, close the file (idempotent).
+
+        Returns the writer's statistics, with ``lost`` (topic -> count) added.
+        """
         with self._lock:
             if not self.closed:
                 self.closed = True
                 self._write_pending()
-        return self.writer.close()
+                self.writer.add_metadata(LOSS_METADATA, loss_record(self.lost))
+        return dict(self.writer.close(), lost=dict(self.lost))
 
 
 class TopicRecorder(Recording):
-    """Record ``topics`` (name -> class) as ``node`` receives them; more with :meth:`add`."""
+    """
+    Record ``topics`` (name -> class) as ``node`` receives them; more with :meth:`add`.
 
-    def __init__(self, node, path, topics: Mapping[str, type]) -> None:
+    Each subscription keeps HISTORY_DEPTH samples (reliable), as the nodes' publishers do. What
+    is lost all the same is counted per topic in :attr:`lost` and logged as a WARN as it
+    happens: the QoS message-lost event, and for the joint states the samples missing between
+    header stamps (:class:`StampGaps`), whichever is more. With ``progress`` (a publisher of
+    rosgraph_msgs/Clock), every PROGRESS_EVERY-th /clock recorded is published on it: the
+    lockstep plant does not run more than RECORDER_WINDOW steps ahead of it.
+    """
+
+    def __init__(self, node, path, topics: Mapping[str, type], progress=None) -> None:
         clock = node.get_clock()
         super().__init__(lambda: clock.now().nanoseconds, path)
         self.node = node
+        self.progress = progress
         self.subscriptions = []
+        self._lost_events: dict[str, int] = {}  # topic -> the middleware's count
+        self._gaps: dict[str, StampGaps] = {}  # stamped topics -> their gaps
         for topic, message_type in topics.items():
             self.add(topic, message_type)
 
     def add(self, topic: str, message_type: type) -> None:
         """Record ``topic`` (named as in the file) from now on."""
+        from rclpy.event_handler import SubscriptionEventCallbacks
+
+        record = self.writer_for(topic, message_type)
+        self._lost_events[topic] = 0
+        if message_type is JointState:
+            record = self._counting_gaps(topic, record)
+        elif topic == topic_names.CLOCK and self.progress is not None:
+            record = self._reporting_progress(record)
+        callbacks = SubscriptionEventCallbacks(
+            message_lost=lambda info, topic=topic: self._on_lost(topic, info.total_count))
         self.subscriptions.append(self.node.create_subscription(
-            message_type, topic, self.writer_for(topic, message_type), QOS_DEPTH, raw=True))
+            message_type, topic, record, HISTORY_DEPTH, raw=True, event_callbacks=callbacks))
+
+    def _counting_gaps(self, topic: str, record: Callable) -> Callable:
+        gaps = self._gaps[topic] = StampGaps()
+
+        def record_counting(data: bytes) -> None:
+            record(data)
+            try:
+                missing = gaps.add(joint_state_stamp(data))
+            except Exception:  # rclpy raises plain exceptions on malformed CDR
+                return
+            if missing:
+                self._count_lost(topic)
+        return record_counting
+
+    def _reporting_progress(self, record: Callable) -> Callable:
+        progress = self.progress
+        counts = self.counts
+
+        def record_reporting(data: bytes) -> None:
+            record(data)
+            if counts[topic_names.CLOCK] % PROGRESS_EVERY == 0:
+                progress.publish(data)
+        return record_reporting
+
+    def _on_lost(self, topic: str, total: int) -> None:
+        self._lost_events[topic] = total
+        self._count_lost(topic)
+
+    def _count_lost(self, topic: str) -> None:
+        gaps = self._gaps.get(topic)
+        lost = max(self._lost_events[topic], gaps.missing if gaps is not None else 0)
+        if lost <= self.lost[topic]:
+            return
+        newly = lost - self.lost[topic]
+        self.lost[topic] = lost
+        self.node.get_logger().warning(
+            f'lost {newly} messages of {topic} before they reached the recorder; lost so far: '
+            + describe_losses(self.lost))
 
     def matched(self) -> bool:
         """Every recorded topic's publishers are connected to the recorder."""
@@ -203,6 +272,11 @@ class TopicRecorder(Recording):
             self.node.destroy_subscription(subscription)
         self.subscriptions = []
         return super().close()
+
+
+def describe_losses(lost: Mapping[str, int]) -> str:
+    """Return 'topic count, ...' of the topics that lost messages, or 'nothing'."""
+    return ', '.join(f'{topic} {count}' for topic, count in lost.items() if count) or 'nothing'
 
 
 class TappedPublisher:
@@ -297,7 +371,10 @@ class RecorderNode(Node):
                 self.waiting[resolved] = None
             else:
                 resolved_types[resolved] = message_type
-        self.recorder = TopicRecorder(self, self.path, resolved_types)
+        progress = self.create_publisher(
+            Clock, topic_names.relative(topic_names.RECORDER_PROGRESS), QOS_DEPTH) \
+            if topic_names.CLOCK in resolved_types else None
+        self.recorder = TopicRecorder(self, self.path, resolved_types, progress)
         self.graph_timer = self.create_timer(GRAPH_POLL_PERIOD, self._subscribe_appeared) \
             if self.waiting else None
         listed = ', '.join(f'{topic} ({type_name(message_type)})'
@@ -334,8 +411,10 @@ class RecorderNode(Node):
             self.statistics = self.recorder.close()
             counts = ', '.join(f'{topic} {count}'
                                for topic, count in self.recorder.counts.items())
-            self.get_logger().info(f'recorded {self.statistics["message_count"]} messages '
-                                   f'({counts}) to {self.path}')
+            lost = describe_losses(self.statistics['lost'])
+            log = self.get_logger().info if lost == 'nothing' else self.get_logger().warning
+            log(f'recorded {self.statistics["message_count"]} messages ({counts}) to '
+                f'{self.path}; lost: {lost}')
         return self.statistics
 
     def stop_safely(self, spin) -> None:

@@ -20,7 +20,7 @@ from std_msgs.msg import Float64
 
 from .messages import float64_encoder, joint_state_encoder, split_stamp
 from .parameters import NodeParameter, NodeParameters, positive_check
-from .runtime import destroy_on_failure, follow_clock, QOS_DEPTH, quiet_after_shutdown
+from .runtime import destroy_on_failure, follow_clock, HISTORY_DEPTH, quiet_after_shutdown
 from .. import topics
 from ..core.config import Bound, CraneConfig
 from ..core.reference import SetpointGenerator
@@ -50,9 +50,9 @@ class ReferenceNode(Node):
         self.last_stamp = self._start_stamp()
         self.published = 0
         self.publisher = self.create_publisher(Float64, topics.relative(topics.REFERENCE),
-                                               QOS_DEPTH)
+                                               HISTORY_DEPTH)
         self.stamped_publisher = self.create_publisher(
-            JointState, topics.relative(topics.REFERENCE_STAMPED), QOS_DEPTH)
+            JointState, topics.relative(topics.REFERENCE_STAMPED), HISTORY_DEPTH)
         self.float64_encoder = float64_encoder()
         self.stamped_encoder = joint_state_encoder([self.parameters.values['trolley_joint']],
                                                    position_only=True)

@@ -22,7 +22,16 @@ EXECUTORS = ('events', 'single', 'multi')
 DEFAULT_EXECUTOR = 'events'
 SPIN_SLICE = 0.1  # s: the longest a stop signal waits to be seen by an idle spin
 STOP_CHECK_PERIOD = 0.05  # s: the same for a spin that is never idle
-QOS_DEPTH = 10  # the history depth of the nodes' publishers and subscriptions
+QOS_DEPTH = 10  # the history depth of the subscriptions that take the newest sample
+# Flow control of a recording (docs/ros.md, "Recording"). Every recorded topic's publisher and
+# the recorder's subscriptions keep HISTORY_DEPTH samples (reliable, keep last): what a
+# recorder that falls behind gets later instead of losing, 5 s of data at 100 Hz on the wall
+# clock. In lockstep the plant never runs more than RECORDER_WINDOW steps ahead of the newest
+# /clock the recorder reports (it reports every PROGRESS_EVERY), so that no history overflows
+# (PROGRESS_EVERY < RECORDER_WINDOW < HISTORY_DEPTH).
+HISTORY_DEPTH = 500
+RECORDER_WINDOW = 100
+PROGRESS_EVERY = 10
 DESTROY_LIMIT = 2.0  # s: the longest run_nodes waits for rclpy to destroy the nodes
 # s from the start of the teardown (executor shutdown, node destruction, rclpy shutdown) to the
 # end of the process at the latest, with its own status, even if Python itself is stuck

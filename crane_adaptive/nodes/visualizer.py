@@ -43,8 +43,8 @@ from visualization_msgs.msg import Marker, MarkerArray
 from .messages import decode_float64, Float64ArrayDecoder, joint_state_stamp, JointStateDecoder
 from .messages import labelled_array_encoder, split_stamp
 from .parameters import joint_names_check, NodeParameter, NodeParameters, positive_check
-from .runtime import destroy_on_failure, follow_clock, QOS_DEPTH, quiet_after_shutdown
-from .runtime import take_over_clock
+from .runtime import destroy_on_failure, follow_clock, HISTORY_DEPTH, QOS_DEPTH
+from .runtime import quiet_after_shutdown, take_over_clock
 from .. import topics
 from ..codec import MarkerArrayStream, MarkerFields
 from ..core.config import Bound, CraneConfig
@@ -243,9 +243,9 @@ class VisualizerNode(Node):
         self._theta_due: Optional[int] = None  # ns on the node clock: when they go out again
         self.theta_encoder = labelled_array_encoder(topics.TRUE_THETA_LABELS)
         self.markers_publisher = self.create_publisher(
-            MarkerArray, topics.relative(topics.MARKERS), QOS_DEPTH)
+            MarkerArray, topics.relative(topics.MARKERS), HISTORY_DEPTH)
         self.theta_publisher = self.create_publisher(
-            Float64MultiArray, topics.relative(topics.TRUE_THETA), QOS_DEPTH)
+            Float64MultiArray, topics.relative(topics.TRUE_THETA), HISTORY_DEPTH)
         inputs = {topics.JOINT_STATES: (JointState, self._on_joint_state),
                   topics.REFERENCE: (Float64, self._on_reference),
                   topics.EFFORT_COMMANDS: (Float64MultiArray, self._on_command),

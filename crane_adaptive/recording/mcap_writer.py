@@ -97,6 +97,13 @@ class McapWriter:
                                  sequences.tolist()):
                 add(*arguments)
 
+    def add_metadata(self, name, data):
+        """Write a metadata record ``name`` (``data``: str -> str), as rosbag2 does its own."""
+        with self._lock:
+            if self._result is not None:
+                raise ValueError('closed')
+            self._writer.add_metadata(name, data)
+
     def close(self):
         """
         Finish the file (summary, indexes, footer) and close it; idempotent.

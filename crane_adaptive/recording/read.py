@@ -17,6 +17,7 @@ from mcap.records import Schema
 from mcap_ros2.decoder import DecoderFactory
 import numpy as np
 
+from .losses import read_losses
 from .ros2_schemas import message_definition
 from .. import codec
 from ..codec import FLOAT64, FLOAT64_MULTIARRAY, JOINT_STATE
@@ -44,6 +45,9 @@ class TopicSeries:
     # Other types only: the mcap_ros2-decoded messages (ros2msg schemas; LAZY_TYPES decoded on
     # access, a LazyMessages), else the raw payloads
     messages: Optional[Sequence] = None
+    # Messages the recorder counted as lost on this topic (its metadata record, losses.py);
+    # None when the file does not say
+    lost: Optional[int] = None
 
     def __len__(self):
         return int(self.log_times_ns.size)
@@ -72,7 +76,8 @@ def read_topics(path, topics=None):
     Read a ROS 2 MCAP file and return ``{topic: TopicSeries}``, each in log-time order.
 
     Topics whose channels have no messages are included with zero-length arrays. With
-    ``topics`` (names), only those that are recorded are read.
+    ``topics`` (names), only those that are recorded are read. Each series' ``lost`` is the
+    number of its messages the recorder counted as lost (None if the file does not say).
     """
     with open(os.fspath(path), 'rb') as stream:
         reader = make_reader(stream)
@@ -83,6 +88,7 @@ def read_topics(path, topics=None):
             times.append(message.log_time)
             payloads.append(message.data)
         summary = reader.get_summary()
+        losses = read_losses(reader)
     by_topic = {}
     for channel_id, channel in summary.channels.items():
         if topics is None or channel.topic in topics:
@@ -101,6 +107,8 @@ def read_topics(path, topics=None):
         result[topic] = _decode_topic(topic, summary.schemas.get(schema_ids.pop()),
                                       summary.channels[channel_ids[0]].message_encoding,
                                       log_times[order], _as_rows(payloads))
+        if losses is not None:
+            result[topic].lost = losses.get(topic, 0)
     return result
 
 

@@ -1,0 +1,76 @@
+"""
+What a recording lost: counted while recording, kept in the MCAP file, read back.
+
+A recorder counts per topic the messages that DDS dropped before they reached it (the QoS
+message-lost event, where the middleware gives it) and, for stamped topics at a fixed period
+(the joint states), the samples missing between two header stamps (:class:`StampGaps`; Fast
+DDS does not always raise the event for a reliable reader whose writer's history overflowed).
+At close the counts go into the file as the metadata record :data:`LOSS_METADATA` (topic ->
+count, zero where nothing was lost); :func:`read_losses` gives them back.
+"""
+
+LOSS_METADATA = 'crane_adaptive/lost_messages'  # MCAP metadata record: topic -> count
+CALIBRATION_GAPS = 20  # stamp differences whose median is taken as the period
+
+
+class StampGaps:
+    """
+    Count the samples missing from a stream stamped every period, from the stamps alone.
+
+    The period is the median of the first CALIBRATION_GAPS differences between successive
+    stamps (a lockstep plant's are exact; a wall-clock plant's jitter by its timer's latency).
+    A difference of about k periods (more than 1.5) means k - 1 samples missing; a stamp
+    repeated (a lockstep step published again) or older than the last one counts nothing. A
+    plant that publishes no sample for a while on purpose (a simulated sensor dropout) shows
+    as missing samples too.
+    """
+
+    def __init__(self) -> None:
+        self.missing = 0
+        self.period = None  # ns, once calibrated
+        self._last = None
+        self._differences: list = []
+
+    def add(self, stamp: int) -> int:
+        """Take the next sample's stamp (ns); return how many samples are newly missing."""
+        last = self._last
+        if last is not None and stamp <= last:
+            return 0
+        self._last = stamp
+        if last is None:
+            return 0
+        difference = stamp - last
+        if self.period is None:
+            self._differences.append(difference)
+            if len(self._differences) < CALIBRATION_GAPS:
+                return 0
+            self.period = sorted(self._differences)[len(self._differences) // 2]
+            missing = sum(self._missing(each) for each in self._differences)
+            self._differences = []
+        else:
+            missing = self._missing(difference)
+        self.missing += missing
+        return missing
+
+    def _missing(self, difference: int) -> int:
+        if 2 * difference <= 3 * self.period:
+            return 0
+        return round(difference / self.period) - 1
+
+
+def loss_record(lost: dict) -> dict:
+    """Return the metadata record's data of ``lost`` (topic -> count): strings, as MCAP wants."""
+    return {topic: str(int(count)) for topic, count in lost.items()}
+
+
+def read_losses(reader) -> dict | None:
+    """
+    Return the loss counts (topic -> int) of an MCAP file open in ``reader`` (mcap's).
+
+    None when the file has no loss record (a file written by another recorder, or before the
+    counts were kept).
+    """
+    for record in reader.iter_metadata():
+        if record.name == LOSS_METADATA:
+            return {topic: int(count) for topic, count in record.metadata.items()}
+    return None
