@@ -206,7 +206,7 @@ class PlantNode(Node):
         self._publish_step()
 
     def _wait_for_recorder(self) -> None:
-        """Run the lockstep watchdog while waiting: warn; a recorder that is gone is not waited for."""
+        """Run the lockstep watchdog while waiting: warn; do not wait for a recorder gone."""
         if self.progress_subscription.get_publisher_count() == 0:
             self.get_logger().warning('the recorder is gone: not waiting for it any more')
             self.recorder_attached = False
