@@ -27,6 +27,7 @@ import threading
 from typing import Callable, Mapping, Optional
 
 from diagnostic_msgs.msg import DiagnosticArray
+from rclpy.clock import Clock as SteadyClock, ClockType
 from rclpy.node import Node
 from rclpy.publisher import Publisher
 from rclpy.serialization import serialize_message
@@ -377,11 +378,23 @@ class RecorderNode(Node):
         self.recorder = TopicRecorder(self, self.path, resolved_types, progress)
         self.graph_timer = self.create_timer(GRAPH_POLL_PERIOD, self._subscribe_appeared) \
             if self.waiting else None
+        self.connected: set = set()  # topics whose publishers the recorder has met
+        self.connect_timer = self.create_timer(  # steady: simulated time may not run yet
+            GRAPH_POLL_PERIOD, self._log_connected,
+            clock=SteadyClock(clock_type=ClockType.STEADY_TIME))
         listed = ', '.join(f'{topic} ({type_name(message_type)})'
                            for topic, message_type in resolved_types.items())
         self.get_logger().info(f'recording {listed} to {self.path}' + (
             f'; waiting for the type of {", ".join(self.waiting)} in the graph'
             if self.waiting else ''))
+
+    def _log_connected(self) -> None:
+        """Log each topic once its first publisher is connected (what is recorded from then)."""
+        for subscription in self.recorder.subscriptions:
+            if subscription.topic_name not in self.connected and \
+                    subscription.get_publisher_count() > 0:
+                self.connected.add(subscription.topic_name)
+                self.get_logger().info(f'connected: {subscription.topic_name}')
 
     def _subscribe_appeared(self) -> None:
         for topic, types in self.get_topic_names_and_types():

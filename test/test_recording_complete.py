@@ -1,0 +1,273 @@
+"""
+Nothing lost: a DDS recording keeps every message, and says so when it cannot (issue 30).
+
+The lockstep composition as ``ros2 launch crane_adaptive crane_sim.launch.py record:=`` starts
+it, without launch: the ``recorder`` as a process of its own, then ``reference``,
+``controller`` and ``plant`` as processes. The wall-clock composition the same way. A loss
+provoked on purpose: a recorder stopped (SIGSTOP) for 2 s beside a wall-clock publisher with
+a shallow history. Under ``make stress`` (``-m trials``) the full-length runs, with the
+machine's cores kept busy by a bounded CPU hog.
+"""
+
+from contextlib import contextmanager
+import os
+from pathlib import Path
+import re
+import signal
+import subprocess
+import sys
+import threading
+import time
+
+from crane_adaptive import topics
+from crane_adaptive.nodes.recorder import PER_STEP_TOPICS
+from crane_adaptive.recording.losses import LOSS_METADATA, read_losses
+from crane_adaptive.recording.read import read_topics
+from process_helpers import executable, problems, stop
+import pytest
+
+ROOT = Path(__file__).resolve().parents[1]
+PAPER_YAML = ROOT / 'config' / 'paper.yaml'
+CORES = os.cpu_count() or 2
+CONTROLLER_TOPICS = (topics.EFFORT_COMMANDS, topics.THETA_HAT, topics.DISTURBANCE_ESTIMATE,
+                     topics.CONTROLLER_STATE)
+STALL = 2.0  # s the provoked-loss recorder is stopped
+PROVOKED_RATE = 1000.0  # Hz of the provoked-loss publisher: 2000 samples in the stall
+
+
+class Running:
+    """A process started with its output (stderr into stdout) collected line by line."""
+
+    def __init__(self, name: str, command: list) -> None:
+        assert os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] == 'LOCALHOST'  # conftest
+        self.name = name
+        self.process = subprocess.Popen(command, stdout=subprocess.PIPE,
+                                        stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL,
+                                        text=True)
+        self.lines: list = []
+        self._reader = threading.Thread(target=self._read, daemon=True)
+        self._reader.start()
+
+    def _read(self) -> None:
+        for line in self.process.stdout:
+            self.lines.append(line)
+
+    def wait_for(self, pattern: str, timeout: float = 30.0) -> None:
+        """Wait until a line of the output matches ``pattern``."""
+        deadline = time.monotonic() + timeout
+        while not any(re.search(pattern, line) for line in self.lines):
+            assert self.process.poll() is None, f'{self.name} ended:\n{self.output}'
+            assert time.monotonic() < deadline, f'{self.name}: no {pattern!r}:\n{self.output}'
+            time.sleep(0.02)
+
+    def finish(self, sig=None, timeout: float = 30.0) -> int:
+        """Signal the process (unless it has ended), wait for it; return its status."""
+        if sig is not None and self.process.poll() is None:
+            self.process.send_signal(sig)
+        try:
+            status = self.process.wait(timeout)
+        except subprocess.TimeoutExpired:
+            self.process.kill()
+            self.process.wait()
+            status = 'killed: it did not exit'
+        self._reader.join(5.0)
+        return status
+
+    @property
+    def output(self) -> str:
+        return ''.join(self.lines)
+
+
+@contextmanager
+def cpu_hog(cores: int, seconds: float):
+    """Keep ``cores`` cores busy (a spinning subprocess each, for ``seconds`` at most)."""
+    spin = f'import time\nend = time.monotonic() + {seconds}\nwhile time.monotonic() < end:\n' \
+           f'    pass\n'
+    hogs = [subprocess.Popen([sys.executable, '-c', spin]) for _ in range(cores)]
+    try:
+        yield hogs
+    finally:
+        for hog in hogs:
+            hog.kill()
+            hog.wait()
+
+
+def record_composition(tmp_path, duration: float, lockstep: bool = True) -> tuple:
+    """
+    Run the recorder, then reference, controller and plant, until the plant ends.
+
+    Returns the recording's topics and the processes' outputs (name -> output). Every
+    process must end cleanly.
+    """
+    path = tmp_path / 'run.mcap'
+    common = ['--ros-args', '--params-file', str(PAPER_YAML),
+              '-p', f'use_sim_time:={str(lockstep).lower()}',
+              '-p', f'simulation.duration:={duration}']
+    recorder = Running('recorder', [executable('recorder'), '--ros-args',
+                                    '-p', f'use_sim_time:={str(lockstep).lower()}',
+                                    '-p', f'output:={path}'])
+    nodes = {}
+    try:
+        recorder.wait_for(r'recording .* to ')
+        nodes['reference'] = Running('reference', [executable('reference'), *common])
+        nodes['controller'] = Running('controller', [
+            executable('controller'), *common, '-p', f'reference_sync:={str(lockstep).lower()}'])
+        # the recorder has met every publisher of a per-step topic but the plant's
+        for topic in PER_STEP_TOPICS:
+            if topic not in (topics.JOINT_STATES, topics.PLANT_DISTURBANCE, topics.CLOCK) and \
+                    (lockstep or topic != topics.REFERENCE_STAMPED):
+                recorder.wait_for(f'connected: {re.escape(topic)}$')
+        nodes['plant'] = Running('plant', [
+            executable('plant'), *common, '-p', f'lockstep:={str(lockstep).lower()}',
+            '-p', 'min_subscribers:=2'])
+        status = nodes['plant'].finish(timeout=60.0 + 3.0 * duration)
+        assert status == 0, nodes['plant'].output
+    finally:
+        for name, running in nodes.items():
+            if name != 'plant':
+                assert running.finish(signal.SIGINT) == 0, running.output
+        assert recorder.finish(signal.SIGINT) == 0, recorder.output
+    outputs = {name: running.output for name, running in [*nodes.items(),
+                                                          ('recorder', recorder)]}
+    for name, output in outputs.items():
+        assert not problems(name, 0, output), output
+    return read_topics(path), outputs
+
+
+def assert_complete(series, outputs, steps: int, lockstep: bool = True) -> None:
+    """Every step on every per-step topic, nothing counted lost, and the recorder says so."""
+    per_step = PER_STEP_TOPICS if lockstep else (topics.JOINT_STATES, topics.PLANT_DISTURBANCE,
+                                                 topics.EFFORT_COMMANDS, topics.THETA_HAT)
+    counts = {topic: len(series[topic]) for topic in per_step}
+    # the controller's topics may hold one more: what it sends when it is stopped (SIGINT)
+    expected = {topic: {steps, steps + 1} if topic in CONTROLLER_TOPICS else {steps}
+                for topic in per_step}
+    assert all(counts[topic] in expected[topic] for topic in per_step), \
+        (counts, outputs['recorder'][-3000:])
+    stamps = series[topics.JOINT_STATES].stamps_ns
+    assert len(set(stamps.tolist())) == steps  # each step once
+    assert {topic: recorded.lost for topic, recorded in series.items()} == \
+        dict.fromkeys(series, 0)
+    assert 'lost: nothing' in outputs['recorder']
+
+
+def test_a_lockstep_dds_recording_has_every_step_of_every_topic(tmp_path):
+    """A few seconds of simulated time through the recorder process: 301 of 301."""
+    series, outputs = record_composition(tmp_path, duration=3.0)
+    assert_complete(series, outputs, steps=301)
+
+
+@pytest.mark.trials
+@pytest.mark.parametrize('run', range(int(os.environ.get('CRANE_TRIALS', '3')) // 2 or 1))
+def test_a_lockstep_dds_recording_is_complete_with_every_core_busy(tmp_path, run):
+    """20 s at 100 Hz, both cores kept busy beside it: 2001 of 2001 on every topic."""
+    with cpu_hog(CORES, 300.0):
+        series, outputs = record_composition(tmp_path, duration=20.0)
+    assert_complete(series, outputs, steps=2001)
+
+
+@pytest.mark.trials
+def test_a_wall_clock_dds_recording_is_complete_at_100_hz_with_a_core_busy(tmp_path):
+    """20 s of the wall clock at 100 Hz, one core kept busy: every joint state the plant sent."""
+    with cpu_hog(max(1, CORES - 1), 300.0):
+        series, outputs = record_composition(tmp_path, duration=20.0, lockstep=False)
+    assert_complete(series, outputs, steps=2001, lockstep=False)
+
+
+def provoke_a_loss(ros_context, path, depth: int = 10, samples: int = 3000) -> tuple:
+    """
+    Publish ``samples`` joint states at PROVOKED_RATE with a history of ``depth`` to a
+    recorder process that is stopped (SIGSTOP) for STALL s in the middle.
+
+    Returns the recording's joint states, the recorder's output, and the number published.
+    """
+    from rclpy.node import Node
+    from rclpy.task import Future
+    from sensor_msgs.msg import JointState
+
+    from crane_adaptive.nodes.messages import joint_state_encoder, split_stamp
+    from crane_adaptive.nodes.runtime import make_executor
+
+    recorder = Running('recorder', [executable('recorder'), '--ros-args',
+                                    '-p', f'output:={path}',
+                                    '-p', f"topics:=['{topics.relative(topics.JOINT_STATES)}']"])
+    node = Node('shallow_plant', context=ros_context)
+    executor = make_executor('events', ros_context)
+    executor.add_node(node)
+    publisher = node.create_publisher(JointState, topics.relative(topics.JOINT_STATES), depth)
+    encoder = joint_state_encoder(topics.JOINT_NAMES)
+    period = 1.0 / PROVOKED_RATE
+    stall_from = samples // 6
+    stall_to = stall_from + int(STALL * PROVOKED_RATE)
+    published = []
+
+    def publish() -> None:
+        index = len(published)
+        if index >= samples:
+            return
+        if index == stall_from:
+            os.kill(recorder.process.pid, signal.SIGSTOP)
+        elif index == stall_to:
+            os.kill(recorder.process.pid, signal.SIGCONT)
+        sec, nanosec = split_stamp(int(round(index * period * 1e9)))
+        publisher.publish(encoder.encode((sec,), (nanosec,), (0.1 * index, 0.0), (0.0, 0.0),
+                                         (0.0, 0.0)))
+        published.append(index)
+
+    try:
+        # both ends matched (a sample sent before the recorder has met the publisher is not
+        # lost, it is not meant for it)
+        recorder.wait_for(f'connected: {re.escape(topics.JOINT_STATES)}$')
+        deadline = time.monotonic() + 30.0
+        while publisher.get_subscription_count() < 1:
+            assert time.monotonic() < deadline, 'the recorder did not subscribe'
+            executor.spin_until_future_complete(Future(), 0.02)
+        node.create_timer(period, publish)
+        deadline = time.monotonic() + 30.0 + samples * period
+        while len(published) < samples:
+            assert time.monotonic() < deadline, 'the publisher did not finish'
+            executor.spin_until_future_complete(Future(), 0.05)
+        # what the recorder is still to get, acknowledged (or given up by the history)
+        publisher.wait_for_all_acked()
+    finally:
+        os.kill(recorder.process.pid, signal.SIGCONT)
+        status = recorder.finish(signal.SIGINT)
+        executor.remove_node(node)
+        node.destroy_node()
+        executor.shutdown(timeout_sec=1.0)
+    assert status == 0, recorder.output
+    return read_topics(path)[topics.JOINT_STATES], recorder.output, len(published)
+
+
+def _metadata_losses(path) -> dict:
+    from mcap.reader import make_reader
+    with open(path, 'rb') as stream:
+        losses = read_losses(make_reader(stream))
+    assert losses is not None, f'no {LOSS_METADATA} record'
+    return losses
+
+
+def _check_a_provoked_loss(ros_context, path) -> None:
+    joint_states, output, published = provoke_a_loss(ros_context, path)
+    missing = published - len(joint_states)
+    # the 2000 samples of the stall overflow what the recorder can keep (its history, and the
+    # shared-memory port it is handed over by): hundreds never arrive
+    assert missing > STALL * PROVOKED_RATE / 4, output
+    # counted: in read_topics, in the file's metadata, in the recorder's WARN at close
+    assert joint_states.lost == missing, output
+    assert _metadata_losses(path) == {topics.JOINT_STATES: missing}
+    assert f'lost: {topics.JOINT_STATES} {missing}' in output, output
+    warnings = [line for line in output.splitlines() if '[WARN]' in line and 'lost' in line]
+    assert len(warnings) >= 2, output  # as it happened, and at close
+    assert not problems('recorder', 0, output)
+
+
+def test_a_loss_provoked_by_a_stopped_recorder_is_counted_warned_and_in_the_file(
+        ros_context, tmp_path):
+    _check_a_provoked_loss(ros_context, tmp_path / 'run.mcap')
+
+
+@pytest.mark.trials
+def test_a_loss_provoked_with_every_core_busy_is_counted_exactly(ros_context, tmp_path):
+    with cpu_hog(CORES, 120.0):
+        _check_a_provoked_loss(ros_context, tmp_path / 'run.mcap')
