@@ -271,3 +271,93 @@ def test_a_loss_provoked_by_a_stopped_recorder_is_counted_warned_and_in_the_file
 def test_a_loss_provoked_with_every_core_busy_is_counted_exactly(ros_context, tmp_path):
     with cpu_hog(CORES, 120.0):
         _check_a_provoked_loss(ros_context, tmp_path / 'run.mcap')
+
+
+def _free_port() -> int:
+    import socket
+    with socket.socket() as probe:
+        probe.bind(('127.0.0.1', 0))
+        return probe.getsockname()[1]
+
+
+def _bringup_wall_clock(out, record: bool, visualizer: bool, foxglove: bool,
+                        duration: float) -> Running:
+    command = [executable('bringup'), '--wall-clock', '--out', str(out)]
+    command += [] if record else ['--no-record']
+    command += [] if visualizer else ['--no-visualizer']
+    command += ['--ros-args', '--params-file', str(PAPER_YAML),
+                '-p', f'simulation.duration:={duration}']
+    if foxglove:
+        command += ['-p', f'foxglove_port:={_free_port()}']
+    return Running('bringup', command)
+
+
+def _steps_of(output: str) -> int:
+    found = re.search(r'bringup: (\d+) steps in', output)
+    assert found, output
+    return int(found.group(1))
+
+
+def _assert_every_published_sample(out, output: str) -> None:
+    """The recording has every joint state the plant published, and says nothing was lost."""
+    series = read_topics(out / 'run.mcap')
+    steps = _steps_of(output)
+    assert len(series[topics.JOINT_STATES]) == len(series[topics.PLANT_DISTURBANCE]) == steps
+    assert all(recorded.lost == 0 for recorded in series.values())
+    assert 'lost: nothing' in output
+
+
+# (recorded, visualizer, foxglove_port): each on its own at least once, at the end and on SIGINT
+WALL_CLOCK_CASES = [(True, True, True), (True, False, False), (False, False, False)]
+WALL_CLOCK_SIGINT_CASES = [(True, True, True), (False, True, True)]
+
+
+@pytest.mark.parametrize('record,visualizer,foxglove', WALL_CLOCK_CASES)
+def test_the_wall_clock_bringup_ends_cleanly_at_the_end_of_its_run(
+        tmp_path, record, visualizer, foxglove):
+    """The README's "watch it live": exit 0, summary.json and the figures, every sample."""
+    out = tmp_path / 'run'
+    bringup = _bringup_wall_clock(out, record, visualizer, foxglove, duration=2.0)
+    status = bringup.finish(timeout=120.0)
+    assert not problems('bringup', status, bringup.output)
+    assert 'stopped early' not in bringup.output
+    if record:
+        _assert_every_published_sample(out, bringup.output)
+        assert (out / 'summary.json').stat().st_size > 0
+        assert list(out.glob('fig_*.png')), bringup.output
+    else:
+        assert not (out / 'run.mcap').exists()
+
+
+@pytest.mark.parametrize('record,visualizer,foxglove', WALL_CLOCK_SIGINT_CASES)
+def test_the_wall_clock_bringup_ends_cleanly_on_sigint(
+        ros_context, tmp_path, record, visualizer, foxglove):
+    """Ctrl-C mid-run: exit 0, and the recording closed with every sample up to the stop."""
+    from rclpy.node import Node
+    from rclpy.task import Future
+    from sensor_msgs.msg import JointState
+
+    from crane_adaptive.nodes.runtime import make_executor
+
+    listener = Node('listener', context=ros_context)
+    heard = []
+    listener.create_subscription(JointState, topics.JOINT_STATES, heard.append, 10)
+    executor = make_executor('events', ros_context)
+    executor.add_node(listener)
+    out = tmp_path / 'run'
+    bringup = _bringup_wall_clock(out, record, visualizer, foxglove, duration=1000.0)
+    try:
+        deadline = time.monotonic() + 60.0
+        while len(heard) < 50:  # half a second of the run
+            assert bringup.process.poll() is None, bringup.output
+            assert time.monotonic() < deadline, bringup.output
+            executor.spin_until_future_complete(Future(), 0.05)
+    finally:
+        status = bringup.finish(signal.SIGINT)
+        executor.remove_node(listener)
+        listener.destroy_node()
+        executor.shutdown(timeout_sec=1.0)
+    assert not problems('bringup', status, bringup.output)
+    assert 'stopped early (SIGINT)' in bringup.output
+    if record:
+        _assert_every_published_sample(out, bringup.output)

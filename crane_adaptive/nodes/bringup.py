@@ -176,9 +176,9 @@ class Bringup:
         try:
             until = self.plant.done if signals is None \
                 else until_done_or_stopped(self.plant, signals, self.plant.done)
-            spin_until_shutdown(self.executor, self.context, until,
-                                wall_timeout if self.sim_time
-                                else self.config.simulation.duration, stop=stop)
+            # on the wall clock too until the plant has simulated the duration: its timer
+            # starts after the connection, and a late tick is a step later, not one less
+            spin_until_shutdown(self.executor, self.context, until, wall_timeout, stop=stop)
         except ExternalShutdownException:  # SIGTERM
             return False
         finally:
