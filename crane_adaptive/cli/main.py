@@ -86,15 +86,23 @@ def build_parser() -> argparse.ArgumentParser:
 
 def run_animate(arguments, stream=None) -> Path:
     from ..figures import animate
+    from ..recording.losses import describe_losses
+    from ..recording.read import read_topics
 
     stream = sys.stderr if stream is None else stream
     config = load_config(arguments.config)
     out = arguments.out or arguments.recording.with_name('crane.gif')
     stream.write(f'crane-adaptive animate: {arguments.recording} at {arguments.speed:g}x, '
                  f'{arguments.fps:g} fps -> {out}\n')
+    series = read_topics(arguments.recording)
+    known = all(recorded.lost is not None for recorded in series.values())
+    stream.write('  messages lost in the recording: ' + describe_losses(
+        {topic: recorded.lost for topic, recorded in series.items()} if known else None)
+        + '\n')
     frames = animate(arguments.recording, out, config.crane.cable_length,
                      speed=arguments.speed, fps=arguments.fps, start=arguments.start,
-                     end=arguments.end, progress=Progress(stream, 'drew', 'frames'))
+                     end=arguments.end, progress=Progress(stream, 'drew', 'frames'),
+                     topics=series)
     stream.write(f'  {frames} frames, {out.stat().st_size / 1e6:.2f} MB: {out}\n')
     return out
 

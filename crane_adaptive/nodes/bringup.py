@@ -30,7 +30,7 @@ from rclpy.parameter import Parameter
 from .controller import ControllerNode
 from .plant import PlantNode
 
-from .recorder import describe_losses, PER_STEP_TOPICS, public_publishers, PublicationRecorder
+from .recorder import PER_STEP_TOPICS, public_publishers, PublicationRecorder
 from .recorder import RECORDED_TOPICS, TappedPublisher
 from .reference import ReferenceNode
 from .runtime import DEFAULT_EXECUTOR, EXECUTORS, init_rclpy, make_executor
@@ -38,6 +38,7 @@ from .runtime import quiet_garbage_collector, spin_until_shutdown, until_done_or
 from .signals import StopSignals
 from .visualizer import VisualizerNode
 from .. import topics
+from ..recording.losses import describe_losses
 
 
 def feed_at_source(node, feeds: dict) -> None:

@@ -40,7 +40,7 @@ from .messages import joint_state_stamp
 from .runtime import destroy_on_failure, follow_clock, HISTORY_DEPTH, PROGRESS_EVERY, QOS_DEPTH
 from .. import topics as topic_names
 from ..core.config import ConfigError
-from ..recording.losses import LOSS_METADATA, loss_record, StampGaps
+from ..recording.losses import describe_losses, LOSS_METADATA, loss_record, StampGaps
 from ..recording.mcap_writer import McapWriter
 
 ABSOLUTE_TOPICS = (topic_names.CLOCK, topic_names.DIAGNOSTICS)  # never namespaced
@@ -273,11 +273,6 @@ class TopicRecorder(Recording):
             self.node.destroy_subscription(subscription)
         self.subscriptions = []
         return super().close()
-
-
-def describe_losses(lost: Mapping[str, int]) -> str:
-    """Return 'topic count, ...' of the topics that lost messages, or 'nothing'."""
-    return ', '.join(f'{topic} {count}' for topic, count in lost.items() if count) or 'nothing'
 
 
 class TappedPublisher:

@@ -17,18 +17,21 @@ class StampGaps:
     """
     Count the samples missing from a stream stamped every period, from the stamps alone.
 
-    The period is the median of the first CALIBRATION_GAPS differences between successive
-    stamps (a lockstep plant's are exact; a wall-clock plant's jitter by its timer's latency).
-    A difference of about k periods (more than 1.5) means k - 1 samples missing; a stamp
-    repeated (a lockstep step published again) or older than the last one counts nothing. A
-    plant that publishes no sample for a while on purpose (a simulated sensor dropout) shows
-    as missing samples too.
+    The period is first the median of the first CALIBRATION_GAPS differences between
+    successive stamps, then the mean over every period since the first stamp (a lockstep
+    plant's stamps are exact; a wall-clock plant's jitter by its timer's latency, which the
+    mean evens out). A difference of about k periods (more than 1.5) means k - 1 samples
+    missing; a stamp repeated (a lockstep step published again) or older than the last one
+    counts nothing. A plant that publishes no sample for a while on purpose (a simulated
+    sensor dropout) shows as missing samples too.
     """
 
     def __init__(self) -> None:
         self.missing = 0
         self.period = None  # ns, once calibrated
+        self._first = None
         self._last = None
+        self._periods = 0  # periods from the first stamp to the last
         self._differences: list = []
 
     def add(self, stamp: int) -> int:
@@ -38,29 +41,37 @@ class StampGaps:
             return 0
         self._last = stamp
         if last is None:
+            self._first = stamp
             return 0
-        difference = stamp - last
         if self.period is None:
-            self._differences.append(difference)
+            self._differences.append(stamp - last)
             if len(self._differences) < CALIBRATION_GAPS:
                 return 0
             self.period = sorted(self._differences)[len(self._differences) // 2]
-            missing = sum(self._missing(each) for each in self._differences)
-            self._differences = []
+            differences, self._differences = self._differences, []
         else:
-            missing = self._missing(difference)
+            differences = [stamp - last]
+        missing = 0
+        for difference in differences:
+            periods = max(1, round(difference / self.period)) \
+                if 2 * difference > 3 * self.period else 1
+            missing += periods - 1
+            self._periods += periods
+        self.period = (stamp - self._first) / self._periods
         self.missing += missing
         return missing
-
-    def _missing(self, difference: int) -> int:
-        if 2 * difference <= 3 * self.period:
-            return 0
-        return round(difference / self.period) - 1
 
 
 def loss_record(lost: dict) -> dict:
     """Return the metadata record's data of ``lost`` (topic -> count): strings, as MCAP wants."""
     return {topic: str(int(count)) for topic, count in lost.items()}
+
+
+def describe_losses(lost: dict | None) -> str:
+    """Return 'topic count, ...' of the topics that lost messages, 'nothing', or 'not known'."""
+    if lost is None:
+        return 'not known (the recording does not say)'
+    return ', '.join(f'{topic} {count}' for topic, count in lost.items() if count) or 'nothing'
 
 
 def read_losses(reader) -> dict | None:

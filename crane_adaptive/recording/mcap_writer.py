@@ -17,6 +17,7 @@ import threading
 from mcap.writer import CompressionType, Writer
 import numpy as np
 
+from .losses import LOSS_METADATA, loss_record
 from .ros2_schemas import message_definition, rosbag2_metadata
 
 COMPRESSIONS = {'lz4': CompressionType.LZ4, 'zstd': CompressionType.ZSTD, '': CompressionType.NONE}
@@ -158,4 +159,7 @@ def write_ros2_mcap(path, channels, chunk_size=4 * 1024 * 1024, compression='lz4
         payloads = [bytes(row) for channel in channels for row in channel.payloads]
         writer.write_channel_messages(channel_ids[order], log_times[order],
                                       [payloads[index] for index in order.tolist()])
+        # written whole, from memory: nothing lost
+        writer.add_metadata(LOSS_METADATA, loss_record(dict.fromkeys(
+            (channel.topic for channel in channels), 0)))
     return writer.close()
