@@ -23,7 +23,7 @@ from crane_adaptive import topics
 from crane_adaptive.nodes.recorder import PER_STEP_TOPICS
 from crane_adaptive.recording.losses import LOSS_METADATA, read_losses
 from crane_adaptive.recording.read import read_topics
-from process_helpers import executable, problems, stop
+from process_helpers import executable, problems
 import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -176,10 +176,9 @@ def test_a_wall_clock_dds_recording_is_complete_at_100_hz_with_a_core_busy(tmp_p
 
 def provoke_a_loss(ros_context, path, depth: int = 10, samples: int = 3000) -> tuple:
     """
-    Publish ``samples`` joint states at PROVOKED_RATE with a history of ``depth`` to a
-    recorder process that is stopped (SIGSTOP) for STALL s in the middle.
+    Publish joint states beside a recorder process stopped (SIGSTOP) for STALL s.
 
-    Returns the recording's joint states, the recorder's output, and the number published.
+    ``samples`` of them at PROVOKED_RATE with a history of ``depth``. Returns the recording's joint states, the recorder's output, and the number published.
     """
     from rclpy.node import Node
     from rclpy.task import Future
@@ -299,7 +298,7 @@ def _steps_of(output: str) -> int:
 
 
 def _assert_every_published_sample(out, output: str) -> None:
-    """The recording has every joint state the plant published, and says nothing was lost."""
+    """Check that the recording has every joint state published, and says nothing was lost."""
     series = read_topics(out / 'run.mcap')
     steps = _steps_of(output)
     assert len(series[topics.JOINT_STATES]) == len(series[topics.PLANT_DISTURBANCE]) == steps
