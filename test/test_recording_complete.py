@@ -31,6 +31,9 @@ PAPER_YAML = ROOT / 'config' / 'paper.yaml'
 CORES = os.cpu_count() or 2
 CONTROLLER_TOPICS = (topics.EFFORT_COMMANDS, topics.THETA_HAT, topics.DISTURBANCE_ESTIMATE,
                      topics.CONTROLLER_STATE)
+# s the plant may take (a loaded machine: 2 cores shared with the hog and other work)
+RUN_LIMIT, RUN_LIMIT_PER_SECOND = 120.0, 10.0
+STARTUP_LIMIT = 120.0  # s for a process to start on that machine
 STALL = 2.0  # s the provoked-loss recorder is stopped
 PROVOKED_RATE = 1000.0  # Hz of the provoked-loss publisher: 2000 samples in the stall
 
@@ -52,7 +55,7 @@ class Running:
         for line in self.process.stdout:
             self.lines.append(line)
 
-    def wait_for(self, pattern: str, timeout: float = 30.0) -> None:
+    def wait_for(self, pattern: str, timeout: float = STARTUP_LIMIT) -> None:
         """Wait until a line of the output matches ``pattern``."""
         deadline = time.monotonic() + timeout
         while not any(re.search(pattern, line) for line in self.lines):
@@ -120,17 +123,15 @@ def record_composition(tmp_path, duration: float, lockstep: bool = True) -> tupl
         nodes['plant'] = Running('plant', [
             executable('plant'), *common, '-p', f'lockstep:={str(lockstep).lower()}',
             '-p', 'min_subscribers:=2'])
-        status = nodes['plant'].finish(timeout=60.0 + 3.0 * duration)
-        assert status == 0, nodes['plant'].output
+        nodes['plant'].finish(timeout=RUN_LIMIT + RUN_LIMIT_PER_SECOND * duration)
     finally:
-        for name, running in nodes.items():
-            if name != 'plant':
-                assert running.finish(signal.SIGINT) == 0, running.output
-        assert recorder.finish(signal.SIGINT) == 0, recorder.output
+        # every process is stopped (none outlives the test, none meets the next test's)
+        statuses = {name: running.finish(signal.SIGINT)
+                    for name, running in [*nodes.items(), ('recorder', recorder)]}
     outputs = {name: running.output for name, running in [*nodes.items(),
                                                           ('recorder', recorder)]}
     for name, output in outputs.items():
-        assert not problems(name, 0, output), output
+        assert not problems(name, statuses[name], output), output
     return read_topics(path), outputs
 
 
@@ -161,7 +162,7 @@ def test_a_lockstep_dds_recording_has_every_step_of_every_topic(tmp_path):
 @pytest.mark.parametrize('run', range(int(os.environ.get('CRANE_TRIALS', '3')) // 2 or 1))
 def test_a_lockstep_dds_recording_is_complete_with_every_core_busy(tmp_path, run):
     """20 s at 100 Hz, both cores kept busy beside it: 2001 of 2001 on every topic."""
-    with cpu_hog(CORES, 300.0):
+    with cpu_hog(CORES, RUN_LIMIT + STARTUP_LIMIT + RUN_LIMIT_PER_SECOND * 20.0):
         series, outputs = record_composition(tmp_path, duration=20.0)
     assert_complete(series, outputs, steps=2001)
 
@@ -169,7 +170,7 @@ def test_a_lockstep_dds_recording_is_complete_with_every_core_busy(tmp_path, run
 @pytest.mark.trials
 def test_a_wall_clock_dds_recording_is_complete_at_100_hz_with_a_core_busy(tmp_path):
     """20 s of the wall clock at 100 Hz, one core kept busy: every joint state the plant sent."""
-    with cpu_hog(max(1, CORES - 1), 300.0):
+    with cpu_hog(max(1, CORES - 1), RUN_LIMIT + STARTUP_LIMIT + RUN_LIMIT_PER_SECOND * 20.0):
         series, outputs = record_composition(tmp_path, duration=20.0, lockstep=False)
     assert_complete(series, outputs, steps=2001, lockstep=False)
 
