@@ -130,6 +130,7 @@ class PlantNode(Node):
         self.recorded_stamp: int | None = None
         self.awaiting_recorder = False
         self._published_at = 0.0
+        self._first_published_at = 0.0  # time.monotonic() of the first step published
         self.steps_published = 0
         self.stamp = 0  # ns: under use_sim_time, the stamp of the last step published
         self.commands_received = 0
@@ -319,8 +320,12 @@ class PlantNode(Node):
                 simulator.time > config.controller.initial_time + config.simulation.duration \
                 + 0.5 * simulator.period:
             self._finish()
-            self.get_logger().info(f'simulation finished: the last step was t = '
-                                   f'{simulator.time - simulator.period:.3f} s')
+            wall = time.monotonic() - self._first_published_at
+            self.get_logger().info(
+                f'simulation finished: the last step was t = '
+                f'{simulator.time - simulator.period:.3f} s ({self.steps_published} steps in '
+                f'{wall:.2f} s of wall time, {self.steps_published / max(wall, 1e-9):.0f} '
+                f'steps/s)')
             return
         if self.sim_time:
             self.stamp = stamp = int(round(simulator.time * NANOSECONDS))
@@ -338,6 +343,8 @@ class PlantNode(Node):
                 (sec,), (nanosec,), (q1, q2), (dq1, dq2), (simulator.applied_force, 0.0)))
         self.disturbance_publisher.publish(
             self.float64_encoder.encode((simulator.disturbance_now(),)))
+        if not self.steps_published:
+            self._first_published_at = time.monotonic()
         self.steps_published += 1
         self.awaiting_command = self.lockstep and measured is not None
         self._published_at = time.monotonic()
