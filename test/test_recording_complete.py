@@ -179,7 +179,8 @@ def provoke_a_loss(ros_context, path, depth: int = 10, samples: int = 3000) -> t
     """
     Publish joint states beside a recorder process stopped (SIGSTOP) for STALL s.
 
-    ``samples`` of them at PROVOKED_RATE with a history of ``depth``. Returns the recording's joint states, the recorder's output, and the number published.
+    ``samples`` of them at PROVOKED_RATE with a history of ``depth``. Returns the recording's
+    joint states, the recorder's output, and the number published.
     """
     from rclpy.node import Node
     from rclpy.task import Future
