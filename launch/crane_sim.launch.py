@@ -17,7 +17,8 @@ recorded, and later for the recorder whenever it falls behind (its ``recorder/pr
 that every step is recorded. ``visualizer:=true`` (the default) runs the ``visualizer``: the
 crane's markers on ``crane/markers`` (recorded too), and with ``foxglove_port:=8765`` the scene
 live over the Foxglove WebSocket protocol. The launch ends when the plant does (at the end of
-the simulation): the other nodes get SIGINT and stop cleanly. Without launch, ``bringup`` runs the same composition in one process.
+the simulation): the other nodes get SIGINT and stop cleanly. Without launch, ``bringup`` runs
+the same composition in one process.
 """
 
 from launch import LaunchDescription
