@@ -23,6 +23,8 @@ PARAMETER_EVENTS = '/parameter_events'  # rcl_interfaces/ParameterEvent (rclpy p
 MARKERS = '/crane/markers'  # visualization_msgs/MarkerArray (the visualizer)
 TRUE_THETA = '/crane/theta'  # the true masses [M, m] when known (the visualizer)
 SCENE = '/crane/scene'  # foxglove.SceneUpdate, live over the Foxglove WebSocket only
+# rosgraph_msgs/Clock: the newest /clock a recorder has recorded (the lockstep plant waits)
+RECORDER_PROGRESS = '/recorder/progress'
 
 TROLLEY_JOINT = 'trolley_joint'
 PAYLOAD_JOINT = 'payload_swing_joint'

@@ -90,6 +90,7 @@ def build_parser() -> argparse.ArgumentParser:
 
 def run_animate(arguments, stream=None) -> Path:
     from ..figures import animate, ANIMATION_EXTRA_TOPICS, ANIMATION_TOPICS
+    from ..recording.losses import describe_losses
     from ..recording.read import read_topics, recorded_topics, root_namespace_topics
 
     stream = sys.stderr if stream is None else stream
@@ -103,6 +104,10 @@ def run_animate(arguments, stream=None) -> Path:
                  f'{arguments.fps:g} fps -> {out}\n')
     topics = read_topics(arguments.recording, [namespace.get(topic, topic) for topic in
                                                ANIMATION_TOPICS + ANIMATION_EXTRA_TOPICS])
+    known = all(recorded.lost is not None for recorded in topics.values())
+    stream.write('  messages lost in the recording: ' + describe_losses(
+        {topic: recorded.lost for topic, recorded in topics.items()} if known else None)
+        + '\n')
     topics = {inverse: topics[recorded] for inverse, recorded in namespace.items()
               if recorded in topics} if namespace else topics
     frames = animate(arguments.recording, out, config.crane.cable_length,

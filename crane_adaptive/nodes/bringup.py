@@ -39,6 +39,7 @@ from .runtime import quiet_garbage_collector, spin_until_shutdown, until_done_or
 from .signals import StopSignals
 from .visualizer import VisualizerNode
 from .. import topics
+from ..recording.losses import describe_losses
 
 
 def feed_at_source(node, feeds: dict) -> None:
@@ -178,9 +179,9 @@ class Bringup:
         try:
             until = self.plant.done if signals is None \
                 else until_done_or_stopped(self.plant, signals, self.plant.done)
-            spin_until_shutdown(self.executor, self.context, until,
-                                wall_timeout if self.sim_time
-                                else self.config.simulation.duration, stop=stop)
+            # on the wall clock too until the plant has simulated the duration: its timer
+            # starts after the connection, and a late tick is a step later, not one less
+            spin_until_shutdown(self.executor, self.context, until, wall_timeout, stop=stop)
         except ExternalShutdownException:  # SIGTERM
             return False
         finally:
@@ -194,7 +195,11 @@ class Bringup:
             return
         deadline = time.monotonic() + timeout
         steps = self.plant.steps_published
-        while any(self.recorder.counts[topic] < steps for topic in PER_STEP_TOPICS):
+        # per step in lockstep; on the wall clock the plant's topics only (no /clock there,
+        # and the set-point comes at the reference's own rate)
+        per_step = PER_STEP_TOPICS if self.sim_time else (
+            topics.JOINT_STATES, topics.PLANT_DISTURBANCE)
+        while any(self.recorder.counts[topic] < steps for topic in per_step):
             if time.monotonic() > deadline or not self._spin_once(0.01):
                 return
 
@@ -340,8 +345,8 @@ def main(args=None, signals=None) -> int:
         statistics = bringup.close() if bringup is not None else None
         rclpy.try_shutdown()
     if statistics is not None:
-        print(f'bringup: recorded {statistics["message_count"]} messages -> {record_path}',
-              file=sys.stderr)
+        print(f'bringup: recorded {statistics["message_count"]} messages -> {record_path}; '
+              f'lost: {describe_losses(statistics["lost"])}', file=sys.stderr)
         if completed:
             written = write_outputs(record_path, out, bringup.config,
                                     tuple(bringup.controller.parameters.values['joints']),
