@@ -11,10 +11,10 @@ the same stamp; as fast as the loop goes, the same numbers every run. ``clock:=w
 system clock, the plant at ``simulation.rate`` with the last command held.
 
 ``duration`` (default: the params file's ``simulation.duration``) is given to every node.
-``record:=PATH`` starts the ``recorder`` on every topic, and the plant 2 s after it; in
-lockstep the plant then waits for both the controller and the recorder, so the first steps are
-recorded, and later for the recorder whenever it falls behind (its ``recorder/progress``), so
-that every step is recorded. ``visualizer:=true`` (the default) runs the ``visualizer``: the
+``record:=PATH`` starts the ``recorder`` on every topic, and the plant 2 s after it; the plant
+then waits for both the controller and the recorder before its first step (on either clock), so
+the first steps are recorded, and in lockstep later for the recorder whenever it falls behind
+(its ``recorder/progress``), so that every step is recorded. ``visualizer:=true`` (the default) runs the ``visualizer``: the
 crane's markers on ``crane/markers`` (recorded too), and with ``foxglove_port:=8765`` the scene
 live over the Foxglove WebSocket protocol. The launch ends when the plant does (at the end of
 the simulation): the other nodes get SIGINT and stop cleanly. A node that exits with a non-zero
@@ -68,7 +68,7 @@ def launch_nodes(context, declared):
 
     visualizer = argument('visualizer').lower() in ('true', '1', 'yes', 'on')
     plant_parameters = {'lockstep': lockstep}
-    if lockstep and (record or visualizer):
+    if record or visualizer:
         # joint_states subscribers: the controller, the recorder, the visualizer
         plant_parameters['min_subscribers'] = 1 + bool(record) + visualizer
     plant = node('plant', plant_parameters)

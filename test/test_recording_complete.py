@@ -168,10 +168,6 @@ def test_a_lockstep_dds_recording_is_complete_with_every_core_busy(tmp_path, run
 
 
 @pytest.mark.trials
-@pytest.mark.xfail(reason='on the wall clock the plant publishes from its start, before the '
-                   'recorder has met it: the first steps (0.8 s in a measured 60 s run) are '
-                   'not recorded; the plant does not wait for min_subscribers there yet',
-                   strict=False)
 def test_a_wall_clock_dds_recording_is_complete_at_100_hz_with_a_core_busy(tmp_path):
     """20 s of the wall clock at 100 Hz, one core kept busy: every joint state the plant sent."""
     with cpu_hog(max(1, CORES - 1), RUN_LIMIT + STARTUP_LIMIT + RUN_LIMIT_PER_SECOND * 20.0):

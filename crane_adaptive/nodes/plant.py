@@ -21,6 +21,9 @@ Clocks:
   steps per wall second, the last command held.
 - wall clock: the same on the system clock, stamped with the node's time.
 
+In every mode the first step waits for ``min_subscribers`` joint_states subscribers (the
+controller, a recorder, the visualizer), so that a recorder started first records every step.
+
 The integration is the library's :class:`PlantSimulator`, the one ``crane-adaptive simulate``
 uses, so a lockstep run reproduces the library run, faults included (``faults.*``: noise on the
 published positions, a sensor dropout, input delay, actuator saturation, a payload mass step),
@@ -85,8 +88,9 @@ def plant_parameters() -> list:
                       'Lockstep: wall seconds without a command before step k is published '
                       'again.', positive_check, Bound(low=0.0, low_inclusive=False)),
         NodeParameter('min_subscribers', 1,
-                      'Lockstep: joint_states subscribers (the controller, recorders...) to '
-                      'wait for before the first step.',
+                      'joint_states subscribers (the controller, recorders...) to wait for '
+                      'before the first step, in lockstep and on the wall clock (so that a '
+                      'recorder started first has every step).',
                       lambda count: None if isinstance(count, int) and count >= 1
                       else 'must be an integer >= 1'),
         NodeParameter('autostart', True,
@@ -168,9 +172,12 @@ class PlantNode(Node):
     # -- lockstep ----------------------------------------------------------------------
     def ready(self) -> bool:
         """Tell whether a controller subscribes joint_states and publishes commands."""
-        return (self.joint_states_publisher.get_subscription_count()
-                >= self.parameters.values['min_subscribers']
-                and self.command_subscription.get_publisher_count() > 0)
+        return self._subscribed() and self.command_subscription.get_publisher_count() > 0
+
+    def _subscribed(self) -> bool:
+        """Tell whether joint_states has its min_subscribers subscribers."""
+        return self.joint_states_publisher.get_subscription_count() \
+            >= self.parameters.values['min_subscribers']
 
     def start(self) -> None:
         """Publish the first step (lockstep)."""
@@ -274,6 +281,8 @@ class PlantNode(Node):
             self.tick_hook()
         if self.steps_published:
             self._advance()
+        elif not self._subscribed():
+            return  # the first step waits for its subscribers (a recorder started first)
         self._publish_step()
 
     # -- shared ------------------------------------------------------------------------
