@@ -216,6 +216,30 @@ def test_an_accepted_change_takes_effect_and_integers_are_taken_as_doubles(ros_c
         node.destroy_node()
 
 
+def test_a_run_time_profile_change_mid_move_keeps_the_set_point_speed(ros_context):
+    """reference.* changed while x_1d accelerates: x_1d' goes on from where it was."""
+    acceleration, step = 0.5, 10_000_000  # m/s^2; 10 ms in ns
+    node = ReferenceNode(context=ros_context, parameter_overrides=[
+        Parameter('reference.acceleration_limit', value=acceleration)])
+    try:
+        values = []
+        for sample in range(401):  # 4 s of the first move (2 m/s reached at 4 s)
+            if sample == 200:  # at 2 s: 1 m/s
+                before = node.generator.velocity
+                (result,) = node.set_parameters([Parameter('reference.amplitude', value=12.0)])
+                assert result.successful, result.reason
+            node._publish_at(sample * step)
+            values.append(node.generator.value)
+        speeds = np.diff(values) / (step * 1e-9)
+        assert before == pytest.approx(1.0, abs=0.01)
+        assert node.generator.parameters.amplitude == 12.0
+        # continuous through the change: each 10 ms step changes the speed by A dt at most
+        assert np.abs(np.diff(speeds)).max() <= acceleration * step * 1e-9 + 1e-9, speeds[195:205]
+        assert speeds[-1] == pytest.approx(2.0, abs=0.01)  # on to the top speed at 4 s
+    finally:
+        node.destroy_node()
+
+
 def test_the_paper_yaml_is_a_params_file_for_all_three_nodes(ros_context):
     expected = load_config(PAPER_YAML)
     for kind in (PlantNode, ReferenceNode, ControllerNode):

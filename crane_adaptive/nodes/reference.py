@@ -93,15 +93,16 @@ class ReferenceNode(Node):
         self.published += 1
 
     def _reconfigure(self, config: CraneConfig, names: set) -> None:
-        """Apply a profile change from the next sample, starting at the current x_1d."""
+        """Apply a profile change from the next sample, from the current x_1d and its speed."""
         if 'trolley_joint' in names:
             self.stamped_encoder = joint_state_encoder(
                 [self.parameters.values['trolley_joint']], position_only=True)
         if 'rate' in names and self.timer is not None:
             self.timer.timer_period_ns = int(NANOSECONDS / self.parameters.values['rate'])
         if any(name.startswith('reference.') for name in names):
-            value, time = self.generator.value, self.generator.time
-            self.generator = SetpointGenerator(config.reference, time, value)
+            generator = self.generator  # mid-move x_1d' goes on (a jerk limit restarts it)
+            self.generator = SetpointGenerator(config.reference, generator.time,
+                                               generator.value, generator.velocity)
 
 
 def main(args=None, signals=None) -> int:
