@@ -95,11 +95,18 @@ identification: $(STAMP)
 
 # docs/margins.md: every departure of the plant from (2.1) swept on its own (drive lag, rope
 # length, hook, rigging, cable mass, friction, wind, initial sway) for every law, on the paper's
-# crane with config/crane.yaml and on MARGIN_CRANES cranes of the family; the margins.
+# crane with config/crane.yaml and on MARGIN_CRANES cranes of the family; the margins. Then its
+# section "Departures drawn together": MARGIN_POINTS points of a Sobol design over the
+# departures drawn together on MARGIN_COMBINED_CRANES industrial cranes, every law (issue 29;
+# the industrial plant costs about 0.2 wall s per simulated s: hours at these sizes).
 MARGIN_CRANES ?= 1
+MARGIN_POINTS ?= 16
+MARGIN_COMBINED_CRANES ?= 4
 margins: $(STAMP)
 	$(BIN)/crane-adaptive margins --cranes $(MARGIN_CRANES) --json docs/margins/margins.json \
 		--markdown docs/margins.md --plots docs/margins
+	$(BIN)/crane-adaptive margins --combined $(MARGIN_POINTS) --cranes $(MARGIN_COMBINED_CRANES) \
+		--json docs/margins/combined.json --markdown docs/margins.md
 
 # Regenerates docs/benchmarks.md (and its plots and the README summary) from measured runs.
 RESULTS := docs/benchmarks

@@ -17,7 +17,9 @@ from ..core.controllers import CONTROLLER_KINDS
 from ..study.evaluate import (
     apply_overrides, crane_table, describe_rate, evaluate, load_setting, parse_assignment,
     plot_cdf, Runner, Setting, summary_table, SWING_FLAG_FACTOR, SWING_FLAG_FLOOR, write_json)
-from ..study.family import family_documentation, load_family
+from ..study.combined import (
+    combined, summary_table as combined_summary, worst_table, write_combined_json, write_section)
+from ..study.family import CraneFamily, family_documentation, load_family
 from ..study.margins import (
     AXES, AXIS_NAMES, LAWS, margins_table, sweep, write_report, write_sweep_json)
 from ..study.payload_report import payload_report
@@ -124,7 +126,8 @@ def add_commands(commands) -> None:
                     'its own (drive lag, rope-length error, hook, rigging, cable mass, '
                     'friction, wind, initial sway) for every law, on the base crane and on '
                     "cranes of the family; report each law's margin per axis "
-                    '(docs/margins.md).')
+                    '(docs/margins.md). With --combined: the departures drawn together on '
+                    'the industrial family, the distribution and the worst case per law.')
     margins.add_argument('--config', type=Path, default=Path('config/crane.yaml'),
                          help='params file of the crane and the adaptive law, on top of '
                               'config/paper.yaml (default config/crane.yaml)')
@@ -141,6 +144,18 @@ def add_commands(commands) -> None:
     margins.add_argument('--laws', nargs='+', choices=CONTROLLER_KINDS, default=list(LAWS))
     margins.add_argument('--axes', nargs='+', choices=AXIS_NAMES, default=list(AXIS_NAMES))
     margins.add_argument('--workers', type=positive_int)
+    engine = margins.add_mutually_exclusive_group()
+    engine.add_argument('--dask', action='store_true',
+                        help='run on a Dask LocalCluster (of --workers processes)')
+    engine.add_argument('--scheduler', metavar='ADDRESS',
+                        help='run on the Dask cluster of this scheduler')
+    margins.add_argument('--combined', type=positive_int, metavar='POINTS',
+                         help='instead of the sweep: POINTS of a Sobol design over the '
+                              'departures drawn together, on --cranes cranes of --family '
+                              '(default: the industrial family), --family-duration s each; '
+                              'the --markdown file gets its section')
+    margins.add_argument('--design-seed', type=int, default=1,
+                         help='seed of the --combined design (default 1)')
     margins.add_argument('--json', type=Path, help='write every cell as JSON')
     margins.add_argument('--markdown', type=Path, help='write the report (docs/margins.md)')
     margins.add_argument('--plots', type=Path, help='directory of the per-axis plots')
@@ -329,8 +344,10 @@ def run_margins(arguments, stream=None, out=None):
     stream = sys.stderr if stream is None else stream
     out = sys.stdout if out is None else out
     base = load_config(arguments.config)
+    if arguments.combined is not None:
+        return run_combined(arguments, base, stream, out)
     axes = [axis for axis in AXES if axis.name in arguments.axes]
-    with Runner('pool', arguments.workers) as runner:
+    with _runner(arguments) as runner:
         stream.write(f'crane-adaptive margins: {len(arguments.laws)} laws, {len(axes)} axes, '
                      f'the base crane and {arguments.cranes} of family seed {arguments.seed}, '
                      f'{runner.describe()}\n')
@@ -347,9 +364,39 @@ def run_margins(arguments, stream=None, out=None):
     if arguments.json is not None:
         write_sweep_json(result, arguments.json)
     if arguments.markdown is not None:
-        command = ' '.join(['crane-adaptive margins', *sys.argv[2:]]) \
-            if sys.argv[1:2] == ['margins'] else 'crane-adaptive margins'
-        write_report(result, arguments.markdown, arguments.plots, command)
+        write_report(result, arguments.markdown, arguments.plots, _margins_command())
+    return result
+
+
+def _margins_command() -> str:
+    """Return the margins command line as run (for the generated report)."""
+    return ' '.join(['crane-adaptive margins', *sys.argv[2:]]) \
+        if sys.argv[1:2] == ['margins'] else 'crane-adaptive margins'
+
+
+def run_combined(arguments, base, stream, out):
+    """Run ``crane-adaptive margins --combined``; return the :class:`Combined`."""
+    if arguments.cranes < 1:
+        raise SystemExit('crane-adaptive margins: --combined runs on family cranes: give '
+                         '--cranes 1 or more')
+    family = load_family(arguments.family) if arguments.family is not None \
+        else CraneFamily(model='industrial')
+    with _runner(arguments) as runner:
+        stream.write(f'crane-adaptive margins --combined: {arguments.combined} points '
+                     f'(design seed {arguments.design_seed}) x {len(arguments.laws)} laws on '
+                     f'{arguments.cranes} cranes of family seed {arguments.seed} '
+                     f'({family.model}), {arguments.family_duration:g} s, '
+                     f'{runner.describe()}\n')
+        result = combined(base, family, arguments.cranes, arguments.seed, arguments.combined,
+                          arguments.design_seed, arguments.family_duration, arguments.laws,
+                          runner=runner, progress=Progress(stream))
+    out.write(combined_summary(result) + '\n\n' + worst_table(result) + '\n')
+    out.write(f'{sum(len(crane["runs"]) for crane in result.cranes)} runs in '
+              f'{result.wall_time:.0f} s\n')
+    if arguments.json is not None:
+        write_combined_json(result, arguments.json)
+    if arguments.markdown is not None:
+        write_section(result, arguments.markdown, _margins_command())
     return result
 
 
