@@ -85,10 +85,15 @@ def test_the_worst_case_and_the_maxima_are_the_max_over_the_runs(tiny):
         diverged = [result['outcome'] == 'diverged' for result in runs]
         assert found['diverged_fraction'] == sum(diverged) / len(runs)
         for metric in ('max_swing_deg', 'residual_swing_deg', 'settled_hold_error'):
-            values = [math.nan if result[metric] is None else result[metric]
-                      for result in runs]  # None: no hold cycle to measure
-            assert found[metric]['max'] == np.nanmax(values), (law, metric, values)
-            assert found[metric]['median'] <= found[metric]['p90'] <= found[metric]['max']
+            values = [result[metric] for result in runs if result[metric] is not None
+                      and not math.isnan(result[metric])]  # none: no hold within 10 s
+            if metric == 'max_swing_deg':
+                assert len(values) == sum(not item for item in diverged)
+            if values:
+                assert found[metric]['max'] == max(values), (law, metric, values)
+                assert found[metric]['median'] <= found[metric]['p90'] <= max(values)
+            else:
+                assert math.isnan(found[metric]['max']), (law, metric, found[metric])
         worst = tiny.worst(law)
         swings = [result['max_swing_deg'] for result in runs]
         if any(diverged):

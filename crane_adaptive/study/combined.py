@@ -158,7 +158,7 @@ def point_overrides(point: Mapping, config: CraneConfig,
 
 @dataclass
 class Combined:
-    """The runs of a combined design: per crane and (point, law), the figures of :func:`run_cell`."""
+    """The runs of a combined design: per crane and (point, law), :func:`run_cell`'s figures."""
 
     duration: float
     laws: tuple
@@ -176,7 +176,7 @@ class Combined:
                 for (point, kind), result in crane['runs'].items() if kind == law]
 
     def statistics(self, law: str) -> dict:
-        """Return the distribution of each :data:`METRICS` over ``law``'s runs and the fractions."""
+        """Return the distribution of each :data:`METRICS` over ``law``'s runs, the fractions."""
         results = [result for _, _, result in self.runs(law)]
         count = len(results)
         found = {'runs': count}
@@ -333,7 +333,7 @@ def report_section(result: Combined, command: str = '') -> str:
 
 
 def write_section(result: Combined, path, command: str = '') -> None:
-    """Put the section into the Markdown file ``path``: in place of an earlier one, or at the end."""
+    """Put the section into the Markdown file ``path``: in place of an earlier one, or last."""
     from pathlib import Path
 
     path = Path(path)
