@@ -108,9 +108,9 @@ def test_the_worst_case_and_the_maxima_are_the_max_over_the_runs(tiny):
 
 def _figures(result) -> dict:
     """Every run's figures but its wall time."""
-    return {(crane['name'], *key): {name: value for name, value in run.items()
-                                    if name != 'wall_time'}
-            for crane in result.cranes for key, run in crane['runs'].items()}
+    return {f'{crane["name"]}, point {point}, {law}': {
+        name: value for name, value in run.items() if name != 'wall_time'}
+        for crane in result.cranes for (point, law), run in crane['runs'].items()}
 
 
 def test_the_dask_path_runs_the_same_as_the_serial_one(tiny):

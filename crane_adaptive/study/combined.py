@@ -118,11 +118,11 @@ DEPARTURES: tuple = (
               description='the load released at rest at this angle'),
     Departure('sample_period', 'loop period', 's', 0.01, 0.1,
               lambda value, config, point: {'simulation.rate': 1.0 / _sample_period(point)},
-              log=True, description='log-uniform, a whole ms; simulation.rate is its inverse'),
+              log=True, description='a whole ms; simulation.rate is its inverse'),
     Departure('loop_delay', 'loop delay', 's', 0.0, 0.15,
               lambda value, config, point: {
                   'faults.input_delay': _whole_periods(value, _sample_period(point))},
-              description='dead time, a whole number of the loop periods'),
+              description='dead time, put on the crane rounded to whole loop periods'),
 )
 DEPARTURE_NAMES = tuple(departure.name for departure in DEPARTURES)
 
@@ -328,7 +328,8 @@ def report_section(result: Combined, command: str = '') -> str:
         departures_table(result.departures), '',
         '### Per law', '', summary_table(result), '',
         '### The worst case per law', '',
-        'The run of the largest payload swing (a diverged run first) and its departures.', '',
+        'The run of the largest payload swing (a diverged run first) and its design point '
+        '(the delay as drawn, before its rounding to whole periods).', '',
         worst_table(result), ''])
 
 
