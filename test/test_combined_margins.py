@@ -71,7 +71,7 @@ def test_a_point_replaces_the_drawn_parts_it_sets_on_an_industrial_crane():
 
 @pytest.fixture(scope='module')
 def tiny():
-    """The tiny design, serial."""
+    """Run the tiny design serially."""
     return combined(load_config('config/crane.yaml'), None, TINY['cranes'],
                     TINY['family_seed'], TINY['points'], TINY['seed'], TINY['duration'],
                     TINY['laws'], runner=Runner('serial'))

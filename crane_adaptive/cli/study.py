@@ -14,11 +14,11 @@ from .arguments import positive_float, positive_int
 from .progress import Progress
 from ..core.config import AdaptationParameters, load_config
 from ..core.controllers import CONTROLLER_KINDS
+from ..study.combined import (
+    combined, summary_table as combined_summary, worst_table, write_combined_json, write_section)
 from ..study.evaluate import (
     apply_overrides, crane_table, describe_rate, evaluate, load_setting, parse_assignment,
     plot_cdf, Runner, Setting, summary_table, SWING_FLAG_FACTOR, SWING_FLAG_FLOOR, write_json)
-from ..study.combined import (
-    combined, summary_table as combined_summary, worst_table, write_combined_json, write_section)
 from ..study.family import CraneFamily, family_documentation, load_family
 from ..study.margins import (
     AXES, AXIS_NAMES, LAWS, margins_table, sweep, write_report, write_sweep_json)

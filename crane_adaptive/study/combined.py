@@ -37,8 +37,8 @@ from .margins import (
 from ..core.config import CraneConfig
 
 DESIGN_STREAM = 6  # the design's generator is default_rng([seed, DESIGN_STREAM]) (item 6)
-METRICS = (('max_swing_deg', 'max swing [deg]', 3), ('residual_swing_deg',
-                                                      'residual swing [deg]', 2),
+METRICS = (('max_swing_deg', 'max swing [deg]', 3),
+           ('residual_swing_deg', 'residual swing [deg]', 2),
            ('settled_hold_error', 'settled position error [m]', 2))
 SECTION = '## Departures drawn together'
 
@@ -89,7 +89,7 @@ DEPARTURES: tuple = (
     Departure('hook_mass', 'hook mass / payload mass', '', 0.1, 1.0,
               lambda value, config, point: {
                   'plant.hook_mass': value * config.crane.payload_mass},
-              description='the hook at the rope\'s end'),
+              description="the hook at the rope's end"),
     Departure('rigging_length', 'rigging length / l', '', 0.0, 0.5,
               lambda value, config, point: {
                   'plant.rigging_length': value * config.crane.cable_length},
