@@ -98,7 +98,7 @@ identification: $(STAMP)
 # crane with config/crane.yaml and on MARGIN_CRANES cranes of the family; the margins. Then its
 # section "Departures drawn together": MARGIN_POINTS points of a Sobol design over the
 # departures drawn together on MARGIN_COMBINED_CRANES industrial cranes, every law (issue 29;
-# the industrial plant costs about 0.2 wall s per simulated s: hours at these sizes).
+# measured 0.24 wall s per simulated s and worker: about an hour on 2 workers).
 MARGIN_CRANES ?= 1
 MARGIN_POINTS ?= 16
 MARGIN_COMBINED_CRANES ?= 4
