@@ -93,7 +93,7 @@ class ReferenceNode(Node):
         self.published += 1
 
     def _reconfigure(self, config: CraneConfig, names: set) -> None:
-        """Apply a profile change from the next sample, starting at the current x_1d."""
+        """Apply a profile change from the next sample, from the current x_1d and its speed."""
         if 'trolley_joint' in names:
             self.stamped_encoder = joint_state_encoder(
                 [self.parameters.values['trolley_joint']], position_only=True)
@@ -101,8 +101,9 @@ class ReferenceNode(Node):
             self.timer.timer_period_ns = int(NANOSECONDS / self.parameters.values['rate'])
         at_run_time = self.parameters.at_run_time
         if any(NEW_REFERENCE in at_run_time.get(name, ()) for name in names):
-            value, time = self.generator.value, self.generator.time
-            self.generator = SetpointGenerator(config.reference, time, value)
+            generator = self.generator  # mid-move x_1d' goes on (a jerk limit restarts it)
+            self.generator = SetpointGenerator(config.reference, generator.time,
+                                               generator.value, generator.velocity)
 
 
 def main(args=None, signals=None) -> int:
