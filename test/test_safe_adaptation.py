@@ -9,6 +9,7 @@ the frozen law and the return in the library and in the controller node over ROS
 refusal of inconsistent data-sheet bounds.
 """
 
+from dataclasses import fields
 import math
 from pathlib import Path
 
@@ -35,7 +36,7 @@ DATASHEET_BOX = ((4194.0, 0.0), (5126.0, 1000.0))  # 4660 kg +/- 10 %, rated loa
 def _crane_defaults(config: CraneConfig, **adaptation) -> CraneConfig:
     """``config`` with the adaptation section of config/crane.yaml (and ``adaptation``)."""
     defaults = load_config(CRANE_YAML).adaptation
-    values = {name: getattr(defaults, name) for name in AdaptationParameters.__dataclass_fields__}
+    values = {spec.name: getattr(defaults, spec.name) for spec in fields(AdaptationParameters)}
     return config.with_parameters(adaptation={**values, **adaptation})
 
 
@@ -224,8 +225,8 @@ def test_with_the_safeguards_off_the_paper_run_is_bit_identical(paper_config, pa
 def test_the_node_reports_the_hand_over_and_the_return_on_diagnostics(ros_context, tmp_path):
     crane = load_config(CRANE_YAML)
     parameters = [Parameter(name, value=value) for name, value in {
-        **{f'adaptation.{name}': getattr(crane.adaptation, name)
-           for name in AdaptationParameters.__dataclass_fields__},
+        **{f'adaptation.{spec.name}': getattr(crane.adaptation, spec.name)
+           for spec in fields(AdaptationParameters)},
         'simulation.initial_state': list(SWAY['initial_state']),
         'simulation.duration': 30.0, 'diagnostics_period': 0.5}.items()]
     bringup = Bringup(context=ros_context, parameter_overrides=parameters)
