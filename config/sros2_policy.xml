@@ -51,6 +51,7 @@
           </topics>
           <topics subscribe="ALLOW">
             <topic>effort_controller/commands</topic>
+            <topic>recorder/progress</topic>
           </topics>
           <services reply="ALLOW">
             <service>~/describe_parameters</service>
@@ -122,6 +123,7 @@
           <topics publish="ALLOW">
             <topic>/parameter_events</topic>
             <topic>/rosout</topic>
+            <topic>recorder/progress</topic>
           </topics>
           <topics subscribe="ALLOW">
             <topic>/clock</topic>

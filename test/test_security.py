@@ -57,7 +57,9 @@ def test_the_policy_names_every_topic_and_service_of_the_running_nodes(ros_conte
         built = {
             'controller': rig.add(ControllerNode(context=ros_context,
                                                  parameter_overrides=SIM_TIME)),
-            'plant': rig.add(PlantNode(context=ros_context, parameter_overrides=SIM_TIME)),
+            # in lockstep: its subscription of the recorder's progress exists only there
+            'plant': rig.add(PlantNode(context=ros_context, parameter_overrides=SIM_TIME + [
+                Parameter('lockstep', value=True), Parameter('autostart', value=False)])),
             'reference': rig.add(ReferenceNode(context=ros_context,
                                                parameter_overrides=SIM_TIME)),
             'visualizer': rig.add(VisualizerNode(context=ros_context,

@@ -76,7 +76,7 @@ def profiles() -> tuple:
         Profile('plant',
                 names(NODE_PUBLISHES, (topics.JOINT_STATES, topics.PLANT_DISTURBANCE,
                                        topics.CLOCK)),
-                names((topics.EFFORT_COMMANDS,)), NODE_SERVICES),
+                names((topics.EFFORT_COMMANDS, topics.RECORDER_PROGRESS)), NODE_SERVICES),
         Profile('reference',
                 names(NODE_PUBLISHES, (topics.REFERENCE, topics.REFERENCE_STAMPED)),
                 names((topics.CLOCK,)), NODE_SERVICES),
@@ -84,7 +84,7 @@ def profiles() -> tuple:
                 names(NODE_PUBLISHES, (topics.MARKERS, topics.TRUE_THETA)),
                 names((topics.JOINT_STATES, topics.REFERENCE, topics.EFFORT_COMMANDS,
                        topics.THETA_HAT, topics.CLOCK)), NODE_SERVICES),
-        Profile('recorder', names(NODE_PUBLISHES),
+        Profile('recorder', names(NODE_PUBLISHES, (topics.RECORDER_PROGRESS,)),
                 names(RECORDED_TOPICS, LOG_TOPICS, (topics.CLOCK,)), NODE_SERVICES),
     )
 
