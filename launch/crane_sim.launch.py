@@ -14,14 +14,14 @@ system clock, the plant at ``simulation.rate`` with the last command held.
 ``record:=PATH`` starts the ``recorder`` on every topic, and the plant 2 s after it; the plant
 then waits for both the controller and the recorder before its first step (on either clock), so
 the first steps are recorded, and in lockstep later for the recorder whenever it falls behind
-(its ``recorder/progress``), so that every step is recorded. ``visualizer:=true`` (the default) runs the ``visualizer``: the
-crane's markers on ``crane/markers`` (recorded too), and with ``foxglove_port:=8765`` the scene
-live over the Foxglove WebSocket protocol. The launch ends when the plant does (at the end of
-the simulation): the other nodes get SIGINT and stop cleanly. A node that exits with a non-zero
-status (a refused parameter, a diverged simulation) ends the launch with status 1; a misspelt
-argument, a missing or refused ``params_file``, a wrong ``duration`` or ``controller_kind`` are
-refused with one line before any node starts. Without launch, ``bringup`` runs the same
-composition in one process.
+(its ``recorder/progress``), so that every step is recorded. ``visualizer:=true`` (the
+default) runs the ``visualizer``: the crane's markers on ``crane/markers`` (recorded too), and
+with ``foxglove_port:=8765`` the scene live over the Foxglove WebSocket protocol. The launch
+ends when the plant does (at the end of the simulation): the other nodes get SIGINT and stop
+cleanly. A node that exits with a non-zero status (a refused parameter, a diverged simulation)
+ends the launch with status 1; a misspelt argument, a missing or refused ``params_file``, a
+wrong ``duration`` or ``controller_kind`` are refused with one line before any node starts.
+Without launch, ``bringup`` runs the same composition in one process.
 """
 
 from crane_adaptive.nodes.launching import check_launch_parameters, end_on_failure

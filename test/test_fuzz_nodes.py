@@ -523,6 +523,10 @@ def test_random_messages_over_dds_to_a_running_controller(ros_context, record_pr
         rig.spin_until(lambda: fuzzer.connected() and all(
             publisher.get_subscription_count() > 0 for publisher in publishers.values()),
             what='the fuzzer and the controller to connect')
+        # the fuzzer the only publisher: a participant an earlier test's process left (killed,
+        # it said no goodbye) is a second source until its lease runs out
+        rig.spin_until(lambda: controller.count_publishers(topics.JOINT_STATES) == 1,
+                       timeout=60.0, what='the fuzzer to be the one joint_states publisher')
 
         def feed(target, data):
             """Publish; wait until the controller has handled it (so none is lost)."""

@@ -81,6 +81,12 @@ class Running:
         return ''.join(self.lines)
 
 
+# Beside a CPU hog, tens of seconds each: make stress runs them (CRANE_TRIALS set), make test
+# runs their quick versions.
+UNDER_LOAD = pytest.mark.skipif(not os.environ.get('CRANE_TRIALS'),
+                                reason='beside a CPU hog, tens of seconds: make stress runs it')
+
+
 @contextmanager
 def cpu_hog(cores: int, seconds: float):
     """Keep ``cores`` cores busy (a spinning subprocess each, for ``seconds`` at most)."""
@@ -146,13 +152,13 @@ def assert_complete(series, outputs, steps: int, lockstep: bool = True,
     per_step = PER_STEP_TOPICS if lockstep else (topics.JOINT_STATES, topics.PLANT_DISTURBANCE,
                                                  topics.EFFORT_COMMANDS, topics.THETA_HAT)
     counts = {topic: len(series[topic]) for topic in per_step}
-    # the controller's topics may hold one more: what it sends when it is stopped (SIGINT)
-    expected = {topic: {steps, steps + 1} if topic in CONTROLLER_TOPICS else {steps}
-                for topic in per_step}
-    assert all(counts[topic] in expected[topic] for topic in per_step), \
-        (counts, outputs['recorder'][-3000:])
     stamps = series[topics.JOINT_STATES].stamps_ns
-    assert len(set(stamps.tolist())) == steps  # each step once
+    assert len(set(stamps.tolist())) == steps  # every step
+    # a lockstep step that got no command within lockstep_timeout is published again (and
+    # recorded again); the controller's topics may hold one more: its safe command at SIGINT
+    again = len(stamps) - steps
+    assert all(steps <= counts[topic] <= steps + again + (topic in CONTROLLER_TOPICS)
+               for topic in per_step), (counts, outputs['recorder'][-3000:])
     if not counted_lost:
         return
     assert {topic: recorded.lost for topic, recorded in series.items()} == \
@@ -167,6 +173,7 @@ def test_a_lockstep_dds_recording_has_every_step_of_every_topic(tmp_path):
 
 
 @pytest.mark.trials
+@UNDER_LOAD
 @pytest.mark.parametrize('run', range(int(os.environ.get('CRANE_TRIALS', '3')) // 2 or 1))
 def test_a_lockstep_dds_recording_is_complete_with_every_core_busy(tmp_path, run):
     """20 s at 100 Hz, both cores kept busy beside it: 2001 of 2001 on every topic."""
@@ -176,6 +183,7 @@ def test_a_lockstep_dds_recording_is_complete_with_every_core_busy(tmp_path, run
 
 
 @pytest.mark.trials
+@UNDER_LOAD
 def test_a_wall_clock_dds_recording_is_complete_at_100_hz_with_a_core_busy(tmp_path):
     """20 s of the wall clock at 100 Hz, one core kept busy: every joint state the plant sent."""
     with cpu_hog(max(1, CORES - 1), RUN_LIMIT + STARTUP_LIMIT + RUN_LIMIT_PER_SECOND * 20.0):
@@ -184,6 +192,7 @@ def test_a_wall_clock_dds_recording_is_complete_at_100_hz_with_a_core_busy(tmp_p
 
 
 @pytest.mark.trials
+@UNDER_LOAD
 @pytest.mark.xfail(reason='the stamp-gap count takes the ticks a wall-clock plant skips under '
                    'load for lost samples (nothing is missing from the file): a sequence '
                    'number per sample would tell them apart', strict=False)
@@ -288,6 +297,7 @@ def test_a_loss_provoked_by_a_stopped_recorder_is_counted_warned_and_in_the_file
 
 
 @pytest.mark.trials
+@UNDER_LOAD
 def test_a_loss_provoked_with_every_core_busy_is_counted_exactly(ros_context, tmp_path):
     with cpu_hog(CORES, 120.0):
         _check_a_provoked_loss(ros_context, tmp_path / 'run.mcap')

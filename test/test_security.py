@@ -22,6 +22,8 @@ from rclpy.parameter import Parameter
 
 ROOT = Path(__file__).resolve().parents[1]
 SIM_TIME = [Parameter('use_sim_time', value=True)]
+# s: longer than Fast DDS's participant lease (20 s), after which a stale participant is gone
+GRAPH_SETTLED = 60.0
 
 
 def resolved(name: str, node: str) -> str:
@@ -85,10 +87,15 @@ def test_the_policy_names_every_topic_and_service_of_the_running_nodes(ros_conte
                     for access in ('publish', 'subscribe', 'reply', 'request')}
 
         def all_seen() -> bool:
-            return all(graph(node) == wanted(node) for node in built)
+            # one node of each name: a participant an earlier test's process left (killed, it
+            # said no goodbye) stays in the graph until its lease runs out
+            listed = [name for name, namespace in observer.get_node_names_and_namespaces()
+                      if namespace == '/']
+            return all(listed.count(node) == 1 and graph(node) == wanted(node)
+                       for node in built)
 
         try:
-            rig.spin_until(all_seen, timeout=20.0, what='the graph to show every node')
+            rig.spin_until(all_seen, timeout=GRAPH_SETTLED, what='the graph to show every node')
         except AssertionError:
             differences = {node: {access: {'in the graph only': sorted(seen - want),
                                            'in the policy only': sorted(want - seen)}
