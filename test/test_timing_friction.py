@@ -79,12 +79,17 @@ def _delayed(delay, controller=None):
                                          controller=controller or {})
 
 
+def _behind_200_ms(kind: str) -> tuple:
+    """Run ``kind`` 120 s at 20 Hz behind 200 ms, without and with the predictor."""
+    off = simulate(_delayed(0.2), 120.0, controller_kind=kind)
+    on = simulate(_delayed(0.2, {'known_delay': 0.2}), 120.0, controller_kind=kind)
+    return off, benchmark_metrics(off), on, benchmark_metrics(on)
+
+
 def test_the_predictor_keeps_the_oracle_behind_a_delay_beyond_the_margin():
     # 200 ms at 20 Hz: without the predictor the law swings past 20 deg (a limit cycle); with
     # it the swing stays bounded and decays, and the runaway detector never has to step in.
-    off = simulate(_delayed(0.2), 120.0, controller_kind='oracle')
-    on = simulate(_delayed(0.2, {'known_delay': 0.2}), 120.0, controller_kind='oracle')
-    off_metrics, on_metrics = benchmark_metrics(off), benchmark_metrics(on)
+    _, off_metrics, on, on_metrics = _behind_200_ms('oracle')
     assert off_metrics['max_swing_deg'] > 20.0, off_metrics
     assert on_metrics['max_swing_deg'] < 0.5 * off_metrics['max_swing_deg'], on_metrics
     assert on_metrics['residual_swing_deg'] < 0.5 * off_metrics['residual_swing_deg']
@@ -97,9 +102,7 @@ def test_the_predictor_halves_the_adaptive_laws_swing_behind_a_delay_beyond_the_
     # before the runaway detector stops it; with it the swing stays below half of that, where
     # the command chatters at the drive's limit and the detector's chatter rule (D23) may stop
     # it: a stop, not a loss.
-    off = simulate(_delayed(0.2), 120.0, controller_kind='adaptive')
-    on = simulate(_delayed(0.2, {'known_delay': 0.2}), 120.0, controller_kind='adaptive')
-    off_metrics, on_metrics = benchmark_metrics(off), benchmark_metrics(on)
+    _, off_metrics, _, on_metrics = _behind_200_ms('adaptive')
     assert off_metrics['max_swing_deg'] > 20.0, off_metrics
     assert on_metrics['max_swing_deg'] < 0.5 * off_metrics['max_swing_deg'], on_metrics
 
