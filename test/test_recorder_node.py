@@ -156,8 +156,7 @@ def test_the_executable_stopped_by_signals_leaves_a_valid_mcap_with_every_messag
     executor = SingleThreadedExecutor(context=ros_context)
     executor.add_node(publisher_node)
     try:
-        _publish_both(executor, publisher_node)
-        executor.spin_until_future_complete(Future(), 1.0)  # delivered (reliable, localhost)
+        _publish_both(executor, publisher_node)  # each acknowledged: the recorder has it
         assert process.poll() is None
         for index, name in enumerate(signals):
             if index:

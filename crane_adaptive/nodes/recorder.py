@@ -49,6 +49,8 @@ from ..recording.mcap_writer import McapWriter
 ABSOLUTE_TOPICS = (topic_names.CLOCK, topic_names.DIAGNOSTICS, topic_names.ROSOUT)
 BATCH = 4096  # messages per write into the MCAP writer (Recording)
 GRAPH_POLL_PERIOD = 0.2  # s between looks at the graph for a topic's type
+DRAIN_SLICE = 0.05  # s: at a stop, the recorder spins so long without a new message ...
+DRAIN_LIMIT = 1.0  # s: ... and at most so long, before it closes the file
 
 RECORDED_TOPICS = {
     topic_names.CLOCK: Clock,
@@ -443,7 +445,19 @@ class RecorderNode(Node):
         return self.statistics
 
     def stop_safely(self, spin) -> None:
-        """Before the process exits: close the recording, before the bounded teardown."""
+        """
+        Before the process exits: take what DDS has delivered, then close the recording.
+
+        Samples already in the subscriptions' histories (acknowledged to their publishers) are
+        recorded: the executor spins in slices of DRAIN_SLICE s until a slice brings nothing
+        new, for DRAIN_LIMIT s at most.
+        """
+        seen = None
+        for _ in range(int(round(DRAIN_LIMIT / DRAIN_SLICE))):
+            if self.message_count == seen:
+                break
+            seen = self.message_count
+            spin(DRAIN_SLICE)
         self.close()
 
     def destroy_node(self) -> None:
