@@ -22,8 +22,8 @@ from rclpy.parameter import Parameter
 
 ROOT = Path(__file__).resolve().parents[1]
 SIM_TIME = [Parameter('use_sim_time', value=True)]
-# s: longer than Fast DDS's participant lease (20 s), after which a stale participant is gone
-GRAPH_SETTLED = 60.0
+NAMESPACE = '/policy_check'
+GRAPH_SETTLED = 20.0  # s: a guard against a hang only (the graph shows them in about a second)
 
 
 def resolved(name: str, node: str) -> str:
@@ -55,19 +55,19 @@ def test_the_policy_is_sros2_format_with_one_enclave_per_node():
 
 
 def test_the_policy_names_every_topic_and_service_of_the_running_nodes(ros_context, tmp_path):
+    # In a namespace of their own, so that no node of an earlier test (a 'controller' still in
+    # the graph) shares their names; the policy's names are those of the root namespace.
+    own = {'context': ros_context, 'namespace': NAMESPACE}
     with NodeRig(ros_context) as rig:
         built = {
-            'controller': rig.add(ControllerNode(context=ros_context,
-                                                 parameter_overrides=SIM_TIME)),
+            'controller': rig.add(ControllerNode(parameter_overrides=SIM_TIME, **own)),
             # in lockstep: its subscription of the recorder's progress exists only there
-            'plant': rig.add(PlantNode(context=ros_context, parameter_overrides=SIM_TIME + [
-                Parameter('lockstep', value=True), Parameter('autostart', value=False)])),
-            'reference': rig.add(ReferenceNode(context=ros_context,
-                                               parameter_overrides=SIM_TIME)),
-            'visualizer': rig.add(VisualizerNode(context=ros_context,
-                                                 parameter_overrides=SIM_TIME)),
-            'recorder': rig.add(RecorderNode(context=ros_context, parameter_overrides=[
-                Parameter('output', value=str(tmp_path / 'run.mcap')), *SIM_TIME])),
+            'plant': rig.add(PlantNode(parameter_overrides=SIM_TIME + [
+                Parameter('lockstep', value=True), Parameter('autostart', value=False)], **own)),
+            'reference': rig.add(ReferenceNode(parameter_overrides=SIM_TIME, **own)),
+            'visualizer': rig.add(VisualizerNode(parameter_overrides=SIM_TIME, **own)),
+            'recorder': rig.add(RecorderNode(parameter_overrides=[
+                Parameter('output', value=str(tmp_path / 'run.mcap')), *SIM_TIME], **own)),
         }
         observer = rig.add(Node('policy_observer', context=ros_context))
         expected = {profile.node: profile for profile in profiles()}
@@ -75,7 +75,8 @@ def test_the_policy_names_every_topic_and_service_of_the_running_nodes(ros_conte
 
         def graph(node: str) -> dict:
             def names(query) -> set:
-                return {name for name, _ in query(node, '/')}
+                return {name[len(NAMESPACE):] if name.startswith(NAMESPACE + '/') else name
+                        for name, _ in query(node, NAMESPACE)}
             return {'publish': names(observer.get_publisher_names_and_types_by_node),
                     'subscribe': names(observer.get_subscriber_names_and_types_by_node),
                     'reply': names(observer.get_service_names_and_types_by_node),
@@ -87,12 +88,7 @@ def test_the_policy_names_every_topic_and_service_of_the_running_nodes(ros_conte
                     for access in ('publish', 'subscribe', 'reply', 'request')}
 
         def all_seen() -> bool:
-            # one node of each name: a participant an earlier test's process left (killed, it
-            # said no goodbye) stays in the graph until its lease runs out
-            listed = [name for name, namespace in observer.get_node_names_and_namespaces()
-                      if namespace == '/']
-            return all(listed.count(node) == 1 and graph(node) == wanted(node)
-                       for node in built)
+            return all(graph(node) == wanted(node) for node in built)
 
         try:
             rig.spin_until(all_seen, timeout=GRAPH_SETTLED, what='the graph to show every node')
@@ -102,4 +98,6 @@ def test_the_policy_names_every_topic_and_service_of_the_running_nodes(ros_conte
                                   for access, seen in graph(node).items()
                                   for want in (wanted(node)[access],) if seen != want}
                            for node in built}
-            raise AssertionError(f'the policy and the graph differ: {differences}')
+            nodes = sorted(observer.get_node_names_and_namespaces())
+            raise AssertionError(f'the policy and the graph differ: {differences}; the graph\'s '
+                                 f'nodes: {nodes}')
