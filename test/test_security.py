@@ -99,5 +99,5 @@ def test_the_policy_names_every_topic_and_service_of_the_running_nodes(ros_conte
                                   for want in (wanted(node)[access],) if seen != want}
                            for node in built}
             nodes = sorted(observer.get_node_names_and_namespaces())
-            raise AssertionError(f'the policy and the graph differ: {differences}; the graph\'s '
-                                 f'nodes: {nodes}')
+            raise AssertionError(f'the policy and the graph differ: {differences}; nodes in '
+                                 f'the graph: {nodes}')
