@@ -59,9 +59,7 @@ def _first(row: Mapping[str, Any]) -> float:
 
 
 def _times(row: Mapping[str, Any]) -> str:
-    """Format the re-identification times of ``row``; 'diverged' for a run that did."""
-    if row.get('failed'):
-        return 'diverged'
+    """Format the re-identification times of ``row`` (:func:`_measured` says if it diverged)."""
     return ', '.join(format_seconds(value) for value in row['reidentification_times'])
 
 
