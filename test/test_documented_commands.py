@@ -21,7 +21,8 @@ HTML comment (invisible on the rendered page) that says what the test does with 
     ``ready.N=SHELL``
         command N is a server: it runs in the background (so does a command ending in ``&``)
         until the block's end, when it gets SIGINT (Ctrl-C) and must exit 0; the block waits
-        until the shell condition SHELL holds (its output is in ``doc-test-N.log``).
+        until the shell condition SHELL holds (its output is in ``doc-test-N.log``);
+        ``node_listed NODE`` there holds once ``ros2 node list`` lists NODE.
     ``beside=CMD;CMD``
         processes the commands need running (a plant for a controller), started first and
         stopped like a server.
@@ -182,13 +183,15 @@ def script_of(block: Block, domain: str) -> tuple:
              ' for log in doc-test-*.log; do [ -e "$log" ] && { echo "== $log"; cat "$log"; };'
              ' done;' + (' ros2 daemon stop >/dev/null 2>&1;' if 'ros2 ' in block.text else '')
              + ' exit $status; }',
-             'trap finish EXIT']
+             'trap finish EXIT',
+             # grep reads the whole list: `grep -q` would close the pipe on ros2 (BrokenPipeError)
+             'node_listed() { ros2 node list 2>/dev/null | grep -x -- "$1" >/dev/null; }']
     background = [command for command in options.get('beside', '').split(';') if command.strip()]
     for number, command in enumerate(background, 1):
         lines.append(f'{command} > doc-test-beside-{number}.log 2>&1 &')
         lines.append('servers+=($!)')
     for node in (name for name in options.get('nodes', '').split(',') if name):
-        lines.append(wait_until(f'ros2 node list | grep -qx {shlex.quote(node)}', node))
+        lines.append(wait_until(f'node_listed {shlex.quote(node)}', node))
     ran = 0
     for number, command in enumerate(commands_of(block), 1):
         if f'skip.{number}' in options:
