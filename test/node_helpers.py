@@ -71,15 +71,17 @@ def connected(nodes: Sequence) -> bool:
 
 class NodeRig:
     """
-    Nodes on one EventsExecutor of ``context``, destroyed on :meth:`close`.
+    Nodes on one executor of ``context`` (an EventsExecutor unless told), destroyed on
+    :meth:`close`. A rig with a recorder takes ``executor='single'``: the recorder's callbacks
+    take the message info, which the EventsExecutor cannot give.
 
     Use as a context manager; a node is registered for clean-up as soon as :meth:`add` gets
     it, so a failure in building the next one still destroys it.
     """
 
-    def __init__(self, context) -> None:
+    def __init__(self, context, executor: str = 'events') -> None:
         self.context = context
-        self.executor = make_executor('events', context)
+        self.executor = make_executor(executor, context)
         self.nodes: list = []
 
     def add(self, node):

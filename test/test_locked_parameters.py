@@ -129,7 +129,7 @@ def test_limits_are_set_only_while_the_controller_is_inactive(ros_context, tmp_p
                      *fast])
     result = None
     try:
-        with NodeRig(ros_context) as rig:
+        with NodeRig(ros_context, executor='single') as rig:
             rig.add(PlantNode(context=ros_context, parameter_overrides=overrides(PLANT)))
             rig.add(ReferenceNode(context=ros_context))
             recorder = rig.add(RecorderNode(context=ros_context, parameter_overrides=overrides(

@@ -202,8 +202,9 @@ def test_recording_at_the_source_is_the_dds_recording(tmp_path):
     rclpy.init(context=context)
     at_source, over_dds = tmp_path / 'source.mcap', tmp_path / 'dds.mcap'
     try:
-        bringup = Bringup(context=context, record_path=at_source, parameter_overrides=[
-            Parameter('simulation.duration', value=5.0)])
+        # single: the TopicRecorder's callbacks take the message info (not the EventsExecutor)
+        bringup = Bringup(context=context, record_path=at_source, executor_kind='single',
+                          parameter_overrides=[Parameter('simulation.duration', value=5.0)])
         try:
             listener = bringup.add(Node('dds_recorder', context=context,
                                         parameter_overrides=[Parameter('use_sim_time',

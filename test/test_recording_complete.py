@@ -141,14 +141,8 @@ def record_composition(tmp_path, duration: float, lockstep: bool = True) -> tupl
     return read_topics(path), outputs
 
 
-def assert_complete(series, outputs, steps: int, lockstep: bool = True,
-                    counted_lost: bool = True) -> None:
-    """
-    Every step on every per-step topic; with ``counted_lost``, nothing counted lost either.
-
-    On the wall clock the stamp-gap count also counts the ticks the plant's timer skipped
-    under load (nothing of them is missing from the file): there the count is checked apart.
-    """
+def assert_complete(series, outputs, steps: int, lockstep: bool = True) -> None:
+    """Every step on every per-step topic, and nothing counted lost."""
     per_step = PER_STEP_TOPICS if lockstep else (topics.JOINT_STATES, topics.PLANT_DISTURBANCE,
                                                  topics.EFFORT_COMMANDS, topics.THETA_HAT)
     counts = {topic: len(series[topic]) for topic in per_step}
@@ -159,8 +153,6 @@ def assert_complete(series, outputs, steps: int, lockstep: bool = True,
     again = len(stamps) - steps
     assert all(steps <= counts[topic] <= steps + again + (topic in CONTROLLER_TOPICS)
                for topic in per_step), (counts, outputs['recorder'][-3000:])
-    if not counted_lost:
-        return
     assert {topic: recorded.lost for topic, recorded in series.items()} == \
         dict.fromkeys(series, 0)
     assert 'lost: nothing' in outputs['recorder']
@@ -185,19 +177,12 @@ def test_a_lockstep_dds_recording_is_complete_with_every_core_busy(tmp_path, run
 @pytest.mark.trials
 @UNDER_LOAD
 def test_a_wall_clock_dds_recording_is_complete_at_100_hz_with_a_core_busy(tmp_path):
-    """20 s of the wall clock at 100 Hz, one core kept busy: every joint state the plant sent."""
-    with cpu_hog(max(1, CORES - 1), RUN_LIMIT + STARTUP_LIMIT + RUN_LIMIT_PER_SECOND * 20.0):
-        series, outputs = record_composition(tmp_path, duration=20.0, lockstep=False)
-    assert_complete(series, outputs, steps=2001, lockstep=False, counted_lost=False)
+    """
+    20 s of the wall clock at 100 Hz, one core kept busy: every joint state the plant sent.
 
-
-@pytest.mark.trials
-@UNDER_LOAD
-@pytest.mark.xfail(reason='the stamp-gap count takes the ticks a wall-clock plant skips under '
-                   'load for lost samples (nothing is missing from the file): a sequence '
-                   'number per sample would tell them apart', strict=False)
-def test_a_wall_clock_dds_recording_counts_nothing_lost_with_a_core_busy(tmp_path):
-    """The same run, 20 s on the wall clock, one core busy: the loss counters at zero."""
+    And nothing counted lost: the ticks the plant's timer skips under load leave gaps in the
+    stamps, not in the writer's sequence numbers, which the recorder counts.
+    """
     with cpu_hog(max(1, CORES - 1), RUN_LIMIT + STARTUP_LIMIT + RUN_LIMIT_PER_SECOND * 20.0):
         series, outputs = record_composition(tmp_path, duration=20.0, lockstep=False)
     assert_complete(series, outputs, steps=2001, lockstep=False)

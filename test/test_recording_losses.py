@@ -1,10 +1,11 @@
-"""What a recording lost: stamp gaps, the MCAP metadata record, read_topics and animate."""
+"""What a recording lost: sequence and stamp gaps, the MCAP record, read_topics and animate."""
 
 from crane_adaptive import topics
 from crane_adaptive.cli.main import main
 from crane_adaptive.core.config import CraneConfig
 from crane_adaptive.core.simulator import simulate
-from crane_adaptive.recording.losses import CALIBRATION_GAPS, describe_losses, StampGaps
+from crane_adaptive.recording.losses import (CALIBRATION_GAPS, describe_losses, SequenceGaps,
+                                             StampGaps)
 from crane_adaptive.recording.mcap_writer import McapWriter, write_ros2_mcap
 from crane_adaptive.recording.read import read_topics
 from crane_adaptive.recording.simulation import simulation_channels
@@ -36,6 +37,30 @@ def test_stamp_gaps_are_not_fooled_by_a_wall_clock_timers_jitter():
     assert _missing(np.delete(stamps, range(3000, 3050))) == 50, f'seed {seed}'
     # a loss within the calibration counts once calibrated
     assert _missing(np.delete(stamps, [CALIBRATION_GAPS // 2])) == 1, f'seed {seed}'
+
+
+def _sequence_missing(numbers, publishers: int = 1) -> tuple:
+    gaps = SequenceGaps(lambda: publishers)
+    return sum(gaps.add(number) for number in numbers), gaps.usable
+
+
+def test_sequence_gaps_count_exactly_what_a_writer_sent_and_the_reader_did_not_get():
+    numbers = np.arange(1, 3001)
+    assert _sequence_missing(numbers) == (0, True)
+    kept = np.delete(numbers, [4, 300, 301, 302] + list(range(500, 2490)))
+    assert _sequence_missing(kept) == (1994, True)
+    # a reader that met the writer late counts nothing before its first sample
+    assert _sequence_missing(numbers[700:]) == (0, True)
+    # a writer started again numbers from 1: nothing missing
+    assert _sequence_missing(np.concatenate([numbers[:100], numbers[:100]])) == (0, True)
+
+
+def test_sequence_gaps_give_way_where_they_cannot_tell():
+    # two writers interleaved: their numbers jump, which is not a loss
+    interleaved = [number for pair in zip(range(100, 200), range(1, 101)) for number in pair]
+    assert _sequence_missing(interleaved, publishers=2) == (0, False)
+    # a middleware without sequence numbers gives None
+    assert _sequence_missing([None, None, None]) == (0, False)
 
 
 def test_a_recording_says_what_it_lost_and_read_topics_gives_it_back(tmp_path):

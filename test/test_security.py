@@ -58,7 +58,7 @@ def test_the_policy_names_every_topic_and_service_of_the_running_nodes(ros_conte
     # In a namespace of their own, so that no node of an earlier test (a 'controller' still in
     # the graph) shares their names; the policy's names are those of the root namespace.
     own = {'context': ros_context, 'namespace': NAMESPACE}
-    with NodeRig(ros_context) as rig:
+    with NodeRig(ros_context, executor='single') as rig:
         built = {
             'controller': rig.add(ControllerNode(parameter_overrides=SIM_TIME, **own)),
             # in lockstep: its subscription of the recorder's progress exists only there

@@ -42,7 +42,8 @@ from .parameters import NodeParameter
 from .runtime import destroy_on_failure, follow_clock, HISTORY_DEPTH, PROGRESS_EVERY, QOS_DEPTH
 from .. import topics as topic_names
 from ..core.config import ConfigError
-from ..recording.losses import describe_losses, LOSS_METADATA, loss_record, StampGaps
+from ..recording.losses import (describe_losses, LOSS_METADATA, loss_record, SequenceGaps,
+                                StampGaps)
 from ..recording.mcap_writer import McapWriter
 
 # never namespaced
@@ -200,10 +201,17 @@ class TopicRecorder(Recording):
 
     Each subscription keeps HISTORY_DEPTH samples (reliable), as the nodes' publishers do. What
     is lost all the same is counted per topic in :attr:`lost` and logged as a WARN as it
-    happens: the QoS message-lost event, and for the joint states the samples missing between
-    header stamps (:class:`StampGaps`), whichever is more. With ``progress`` (a publisher of
+    happens: the QoS message-lost event, or the samples missing between the publication
+    sequence numbers of the topic's writer (:class:`SequenceGaps`), whichever is more; for
+    joint states whose numbers do not tell (several writers, no numbers), the samples missing
+    between header stamps (:class:`StampGaps`). With ``progress`` (a publisher of
     rosgraph_msgs/Clock), every PROGRESS_EVERY-th /clock recorded is published on it: the
     lockstep plant does not run more than RECORDER_WINDOW steps ahead of it.
+
+    The callbacks take the message info (the sequence numbers), which Jazzy's EventsExecutor
+    cannot give (``SystemError: null argument to internal routine`` at the first sample,
+    measured): spin the node on a SingleThreadedExecutor or a MultiThreadedExecutor
+    (:attr:`RecorderNode.TAKES_MESSAGE_INFO`).
     """
 
     def __init__(self, node, path, topics: Mapping[str, type], progress=None) -> None:
@@ -213,7 +221,8 @@ class TopicRecorder(Recording):
         self.progress = progress
         self.subscriptions = []
         self._lost_events: dict[str, int] = {}  # topic -> the middleware's count
-        self._gaps: dict[str, StampGaps] = {}  # stamped topics -> their gaps
+        self._sequences: dict[str, SequenceGaps] = {}  # topic -> its writer's numbers
+        self._stamps: dict[str, StampGaps] = {}  # joint-state topics -> their stamps
         for topic, message_type in topics.items():
             self.add(topic, message_type)
 
@@ -223,24 +232,30 @@ class TopicRecorder(Recording):
 
         record = self.writer_for(topic, message_type)
         self._lost_events[topic] = 0
-        if message_type is JointState:
-            record = self._counting_gaps(topic, record)
-        elif topic == topic_names.CLOCK and self.progress is not None:
+        if topic == topic_names.CLOCK and self.progress is not None:
             record = self._reporting_progress(record)
+        subscriptions: list = []
+        record = self._counting_gaps(topic, record, message_type is JointState,
+                                     lambda: subscriptions[0].get_publisher_count())
         callbacks = SubscriptionEventCallbacks(
             message_lost=lambda info, topic=topic: self._on_lost(topic, info.total_count))
-        self.subscriptions.append(self.node.create_subscription(
+        subscriptions.append(self.node.create_subscription(
             message_type, topic, record, HISTORY_DEPTH, raw=True, event_callbacks=callbacks))
+        self.subscriptions.append(subscriptions[0])
 
-    def _counting_gaps(self, topic: str, record: Callable) -> Callable:
-        gaps = self._gaps[topic] = StampGaps()
+    def _counting_gaps(self, topic: str, record: Callable, stamped: bool,
+                       publishers: Callable[[], int]) -> Callable:
+        sequences = self._sequences[topic] = SequenceGaps(publishers)
+        stamps = self._stamps[topic] = StampGaps() if stamped else None
 
-        def record_counting(data: bytes) -> None:
+        def record_counting(data: bytes, info: dict) -> None:
             record(data)
-            try:
-                missing = gaps.add(joint_state_stamp(data))
-            except Exception:  # rclpy raises plain exceptions on malformed CDR
-                return
+            missing = sequences.add(info['publication_sequence_number'])
+            if stamps is not None:
+                try:
+                    missing += stamps.add(joint_state_stamp(data))
+                except Exception:  # rclpy raises plain exceptions on malformed CDR
+                    pass
             if missing:
                 self._count_lost(topic)
         return record_counting
@@ -260,8 +275,9 @@ class TopicRecorder(Recording):
         self._count_lost(topic)
 
     def _count_lost(self, topic: str) -> None:
-        gaps = self._gaps.get(topic)
-        lost = max(self._lost_events[topic], gaps.missing if gaps is not None else 0)
+        sequences, stamps = self._sequences[topic], self._stamps[topic]
+        counted = sequences.missing if sequences.usable or stamps is None else stamps.missing
+        lost = max(self._lost_events[topic], counted)
         if lost <= self.lost[topic]:
             return
         newly = lost - self.lost[topic]
@@ -357,6 +373,8 @@ class RecorderNode(Node):
     Topics are resolved against the node's namespace and remappings and recorded under their
     resolved names. :meth:`destroy_node` closes the file (summary written) on every exit path.
     """
+
+    TAKES_MESSAGE_INFO = True  # run_nodes spins it on a SingleThreadedExecutor, not 'events'
 
     @destroy_on_failure
     def __init__(self, node_name: str = 'recorder', **kwargs) -> None:

@@ -263,7 +263,8 @@ def run_nodes(factories: Sequence[Callable], args: Optional[list] = None,
     delivered, and the recorder closes its file. The teardown after it (DDS entities only)
     ends the process with its status within TEARDOWN_LIMIT s, whatever rclpy does meanwhile.
     A configuration error while building a node is reported on stderr with exit status 2.
-    Neither a signal nor a second one during the stop raises anywhere.
+    A node class whose callbacks take the message info (``TAKES_MESSAGE_INFO``, the recorder)
+    is spun on a SingleThreadedExecutor where the EventsExecutor was asked for. Neither a signal nor a second one during the stop raises anywhere.
     """
     from ..core.config import ConfigError
 
@@ -277,6 +278,9 @@ def run_nodes(factories: Sequence[Callable], args: Optional[list] = None,
 
     context = rclpy.get_default_context()
     kind = executor_kind or os.environ.get('CRANE_ADAPTIVE_EXECUTOR', DEFAULT_EXECUTOR)
+    if kind == 'events' and any(getattr(factory, 'TAKES_MESSAGE_INFO', False)
+                                for factory in factories):
+        kind = 'single'  # Jazzy's EventsExecutor cannot pass the message info (SystemError)
     nodes = []
     status = 0
     executor = None

@@ -1,16 +1,61 @@
 """
 What a recording lost: counted while recording, kept in the MCAP file, read back.
 
-A recorder counts per topic the messages that DDS dropped before they reached it (the QoS
-message-lost event, where the middleware gives it) and, for stamped topics at a fixed period
-(the joint states), the samples missing between two header stamps (:class:`StampGaps`; Fast
-DDS does not always raise the event for a reliable reader whose writer's history overflowed).
-At close the counts go into the file as the metadata record :data:`LOSS_METADATA` (topic ->
-count, zero where nothing was lost); :func:`read_losses` gives them back.
+A recorder counts per topic the messages that DDS dropped before they reached it: the QoS
+message-lost event, where the middleware gives it, and the samples missing between the
+publication sequence numbers of a topic's one writer (:class:`SequenceGaps`; Fast DDS does
+not always raise the event for a reliable reader whose writer's history overflowed). Where
+the middleware gives no sequence number, or a topic has several writers, the joint states'
+header stamps at their fixed period tell instead (:class:`StampGaps`), less exactly: a
+publisher that skips a period (a wall-clock timer behind its rate) shows a gap there that DDS
+never dropped. At close the counts go into the file as the metadata record
+:data:`LOSS_METADATA` (topic -> count, zero where nothing was lost); :func:`read_losses`
+gives them back.
 """
+
+from typing import Callable, Optional
 
 LOSS_METADATA = 'crane_adaptive/lost_messages'  # MCAP metadata record: topic -> count
 CALIBRATION_GAPS = 20  # stamp differences whose median is taken as the period
+
+
+class SequenceGaps:
+    """
+    Count the samples missing between the publication sequence numbers of a topic's writer.
+
+    A DDS writer numbers its samples 1, 2, 3, ...; a reader that gets n + k after n missed
+    k - 1 of them, exactly, whatever the writer's rate or timing. The numbers are per writer
+    and the message info does not say which writer sent a sample, so a jump is counted only
+    while the topic has one publisher (``publishers()``, asked at a jump only): with several
+    the numbers interleave and the count stops (:attr:`usable` False) for the stamps to
+    take over. A number not above the last (another writer, a writer started again) counts
+    nothing; neither do samples before the first received (sent before the reader had met
+    the writer: not meant for it). None (a middleware that gives no numbers) makes it
+    unusable too.
+    """
+
+    def __init__(self, publishers: Callable[[], int]) -> None:
+        self.missing = 0
+        self.usable = True
+        self._publishers = publishers
+        self._last: Optional[int] = None
+
+    def add(self, sequence: Optional[int]) -> int:
+        """Take the next sample's publication sequence number; return how many newly missing."""
+        if not self.usable:
+            return 0
+        if not sequence:
+            self.usable = False
+            return 0
+        last, self._last = self._last, sequence
+        if last is None or sequence <= last + 1:
+            return 0
+        if self._publishers() != 1:
+            self.usable = False
+            return 0
+        missing = sequence - last - 1
+        self.missing += missing
+        return missing
 
 
 class StampGaps:
