@@ -71,9 +71,11 @@ def connected(nodes: Sequence) -> bool:
 
 class NodeRig:
     """
-    Nodes on one executor of ``context`` (an EventsExecutor unless told), destroyed on
-    :meth:`close`. A rig with a recorder takes ``executor='single'``: the recorder's callbacks
-    take the message info, which the EventsExecutor cannot give.
+    Nodes on one executor of ``context``, destroyed on :meth:`close`.
+
+    The executor is an EventsExecutor unless told; a rig with a recorder takes
+    ``executor='single'``: the recorder's callbacks take the message info, which the
+    EventsExecutor cannot give.
 
     Use as a context manager; a node is registered for clean-up as soon as :meth:`add` gets
     it, so a failure in building the next one still destroys it.

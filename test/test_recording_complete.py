@@ -101,44 +101,47 @@ def cpu_hog(cores: int, seconds: float):
             hog.wait()
 
 
-def record_composition(tmp_path, duration: float, lockstep: bool = True) -> tuple:
+def record_composition(tmp_path, duration: float, lockstep: bool = True,
+                       record: bool = True) -> tuple:
     """
     Run the recorder, then reference, controller and plant, until the plant ends.
 
     Returns the recording's topics and the processes' outputs (name -> output). Every
-    process must end cleanly.
+    process must end cleanly. Without ``record`` no recorder runs (benchmarks/
+    bench_dds_recording.py compares the two) and the topics are None.
     """
     path = tmp_path / 'run.mcap'
     common = ['--ros-args', '--params-file', str(PAPER_YAML),
               '-p', f'use_sim_time:={str(lockstep).lower()}',
               '-p', f'simulation.duration:={duration}']
-    recorder = Running('recorder', [executable('recorder'), '--ros-args',
-                                    '-p', f'use_sim_time:={str(lockstep).lower()}',
-                                    '-p', f'output:={path}'])
-    nodes = {}
+    processes = {}
     try:
-        recorder.wait_for(r'recording .* to ')
-        nodes['reference'] = Running('reference', [executable('reference'), *common])
-        nodes['controller'] = Running('controller', [
+        if record:
+            recorder = processes['recorder'] = Running('recorder', [
+                executable('recorder'), '--ros-args', '-p',
+                f'use_sim_time:={str(lockstep).lower()}', '-p', f'output:={path}'])
+            recorder.wait_for(r'recording .* to ')
+        processes['reference'] = Running('reference', [executable('reference'), *common])
+        processes['controller'] = Running('controller', [
             executable('controller'), *common, '-p', f'reference_sync:={str(lockstep).lower()}'])
         # the recorder has met every publisher of a per-step topic but the plant's
-        for topic in PER_STEP_TOPICS:
+        for topic in PER_STEP_TOPICS if record else ():
             if topic not in (topics.JOINT_STATES, topics.PLANT_DISTURBANCE, topics.CLOCK) and \
                     (lockstep or topic != topics.REFERENCE_STAMPED):
                 recorder.wait_for(f'connected: {re.escape(topic)}$')
-        nodes['plant'] = Running('plant', [
+        processes['plant'] = Running('plant', [
             executable('plant'), *common, '-p', f'lockstep:={str(lockstep).lower()}',
-            '-p', 'min_subscribers:=2'])
-        nodes['plant'].finish(timeout=RUN_LIMIT + RUN_LIMIT_PER_SECOND * duration)
+            '-p', f'min_subscribers:={2 if record else 1}'])
+        processes['plant'].finish(timeout=RUN_LIMIT + RUN_LIMIT_PER_SECOND * duration)
     finally:
-        # every process is stopped (none outlives the test, none meets the next test's)
-        statuses = {name: running.finish(signal.SIGINT)
-                    for name, running in [*nodes.items(), ('recorder', recorder)]}
-    outputs = {name: running.output for name, running in [*nodes.items(),
-                                                          ('recorder', recorder)]}
+        # every process is stopped (none outlives the test, none meets the next test's), the
+        # recorder last
+        order = sorted(processes, key=lambda name: name == 'recorder')
+        statuses = {name: processes[name].finish(signal.SIGINT) for name in order}
+    outputs = {name: running.output for name, running in processes.items()}
     for name, output in outputs.items():
         assert not problems(name, statuses[name], output), output
-    return read_topics(path), outputs
+    return (read_topics(path) if record else None), outputs
 
 
 def assert_complete(series, outputs, steps: int, lockstep: bool = True) -> None:

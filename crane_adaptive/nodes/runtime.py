@@ -264,7 +264,8 @@ def run_nodes(factories: Sequence[Callable], args: Optional[list] = None,
     ends the process with its status within TEARDOWN_LIMIT s, whatever rclpy does meanwhile.
     A configuration error while building a node is reported on stderr with exit status 2.
     A node class whose callbacks take the message info (``TAKES_MESSAGE_INFO``, the recorder)
-    is spun on a SingleThreadedExecutor where the EventsExecutor was asked for. Neither a signal nor a second one during the stop raises anywhere.
+    is spun on a SingleThreadedExecutor where the EventsExecutor was asked for. Neither a
+    signal nor a second one during the stop raises anywhere.
     """
     from ..core.config import ConfigError
 
