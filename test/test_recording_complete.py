@@ -134,10 +134,12 @@ def record_composition(tmp_path, duration: float, lockstep: bool = True,
             '-p', f'min_subscribers:={2 if record else 1}'])
         processes['plant'].finish(timeout=RUN_LIMIT + RUN_LIMIT_PER_SECOND * duration)
     finally:
-        # every process is stopped (none outlives the test, none meets the next test's), the
-        # recorder last
-        order = sorted(processes, key=lambda name: name == 'recorder')
-        statuses = {name: processes[name].finish(signal.SIGINT) for name in order}
+        # every process is stopped at once, as a launch stops them when the plant has ended
+        # (none outlives the test, none meets the next test's)
+        for running in processes.values():
+            if running.process.poll() is None:
+                running.process.send_signal(signal.SIGINT)
+        statuses = {name: running.finish() for name, running in processes.items()}
     outputs = {name: running.output for name, running in processes.items()}
     for name, output in outputs.items():
         assert not problems(name, statuses[name], output), output

@@ -55,7 +55,6 @@ import time
 from typing import Callable
 
 from rclpy.clock import Clock, ClockType
-from rclpy.duration import Duration
 from rclpy.node import Node
 from rclpy.task import Future
 from rclpy.time import Time
@@ -357,10 +356,6 @@ class PlantNode(Node):
         self.steps_published += 1
         self.awaiting_command = self.lockstep and measured is not None
         self._published_at = time.monotonic()
-
-    def stop_safely(self, spin) -> None:
-        """Before the process exits: let subscribers acknowledge the last step (1 s at most)."""
-        self.joint_states_publisher.wait_for_all_acked(Duration(seconds=1))
 
     def _reconfigure(self, config: CraneConfig, names: set) -> None:
         """

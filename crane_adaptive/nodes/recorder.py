@@ -24,6 +24,7 @@ from datetime import datetime
 from importlib import import_module
 from pathlib import Path
 import threading
+import time
 from typing import Callable, Mapping, Optional
 
 from diagnostic_msgs.msg import DiagnosticArray
@@ -50,8 +51,8 @@ from ..recording.mcap_writer import McapWriter
 ABSOLUTE_TOPICS = (topic_names.CLOCK, topic_names.DIAGNOSTICS, topic_names.ROSOUT)
 BATCH = 4096  # messages per write into the MCAP writer (Recording)
 GRAPH_POLL_PERIOD = 0.2  # s between looks at the graph for a topic's type
-DRAIN_SLICE = 0.05  # s: at a stop, the recorder spins so long without a new message ...
-DRAIN_LIMIT = 1.0  # s: ... and at most so long, before it closes the file
+DRAIN_SLICE = 0.05  # s: at a stop, the recorder spins in slices so long ...
+DRAIN_LIMIT = 2.0  # s: ... and at most so long, before it closes the file
 
 RECORDED_TOPICS = {
     topic_names.CLOCK: Clock,
@@ -291,6 +292,12 @@ class TopicRecorder(Recording):
         return all(subscription.get_publisher_count() > 0
                    for subscription in self.subscriptions)
 
+    def publishers_left(self, exclude=()) -> bool:
+        """Tell whether a recorded topic (but those of ``exclude``) still has a publisher."""
+        return any(subscription.get_publisher_count() > 0
+                   for subscription in self.subscriptions
+                   if subscription.topic_name not in exclude)
+
     def close(self) -> dict:
         """Drop the subscriptions, write the summary and close the file (idempotent)."""
         for subscription in self.subscriptions:
@@ -464,15 +471,22 @@ class RecorderNode(Node):
 
     def stop_safely(self, spin) -> None:
         """
-        Before the process exits: take what DDS has delivered, then close the recording.
+        Before the process exits: take what DDS delivers, then close the recording.
 
-        Samples already in the subscriptions' histories (acknowledged to their publishers) are
-        recorded: the executor spins in slices of DRAIN_SLICE s until a slice brings nothing
-        new, for DRAIN_LIMIT s at most.
+        The executor spins in slices of DRAIN_SLICE s until a slice brings nothing new and the
+        recorded topics have no publisher left, for DRAIN_LIMIT s at most. Stopped together
+        with the nodes it records (a launch ends them all at once), the recorder so takes their
+        last samples: each node leaves once they are acknowledged (``runtime.run_nodes``),
+        which a recorder that closed at the first quiet slice would have lost (measured: the
+        last 3-12 samples of the reference's and the controller's topics in 1 of 10 launches
+        with both cores busy). /rosout is not waited for: the recorder publishes on it too.
         """
+        recorder = self.recorder
+        deadline = time.monotonic() + DRAIN_LIMIT
         seen = None
-        for _ in range(int(round(DRAIN_LIMIT / DRAIN_SLICE))):
-            if self.message_count == seen:
+        while time.monotonic() < deadline:
+            if self.message_count == seen and (
+                    recorder is None or not recorder.publishers_left(exclude=LOG_TOPICS)):
                 break
             seen = self.message_count
             spin(DRAIN_SLICE)

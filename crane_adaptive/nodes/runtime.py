@@ -11,6 +11,7 @@ import gc
 import os
 from pathlib import Path
 import sys
+import time
 from typing import Callable, Optional, Sequence
 
 from .signals import install_stop_signals, StopSignals
@@ -33,6 +34,7 @@ HISTORY_DEPTH = 500
 RECORDER_WINDOW = 100
 PROGRESS_EVERY = 10
 DESTROY_LIMIT = 2.0  # s: the longest run_nodes waits for rclpy to destroy the nodes
+DELIVERY_LIMIT = 1.0  # s for the nodes' last samples to be acknowledged before the teardown
 # s from the start of the teardown (executor shutdown, node destruction, rclpy shutdown) to the
 # end of the process at the latest, with its own status, even if Python itself is stuck
 TEARDOWN_LIMIT = 4.0
@@ -85,8 +87,6 @@ def spin_until_shutdown(executor, context, until=None, timeout: Optional[float] 
     ``spin()`` would not return for it. An RCLError from a context shut down elsewhere surfaces as
     ExternalShutdownException.
     """
-    import time
-
     from rclpy.executors import ExternalShutdownException
     from rclpy.impl.implementation_singleton import rclpy_implementation
     from rclpy.task import Future
@@ -260,7 +260,8 @@ def run_nodes(factories: Sequence[Callable], args: Optional[list] = None,
     (status 0 if its result is true, else 1: the plant at the end of its simulation). Before the
     nodes are destroyed, each node's ``stop_safely(spin)`` (if it has one) runs with the
     executor still spinning: the controller sends its safe command there and waits for it to be
-    delivered, and the recorder closes its file. The teardown after it (DDS entities only)
+    delivered, and the recorder closes its file; then every publisher's last samples are
+    awaited (:func:`await_delivery`, DELIVERY_LIMIT s at most). The teardown after it (DDS entities only)
     ends the process with its status within TEARDOWN_LIMIT s, whatever rclpy does meanwhile.
     A configuration error while building a node is reported on stderr with exit status 2.
     A node class whose callbacks take the message info (``TAKES_MESSAGE_INFO``, the recorder)
@@ -309,6 +310,8 @@ def run_nodes(factories: Sequence[Callable], args: Optional[list] = None,
         for node in nodes:
             if hasattr(node, 'stop_safely') and context.ok():
                 node.stop_safely(lambda seconds: _spin_for(executor, context, seconds))
+        if context.ok():
+            await_delivery(nodes, DELIVERY_LIMIT)
         # The safe command is out and acknowledged, a recording is closed: from here on only
         # DDS entities are released, and a hang there must not keep the process (see below).
         sys.stdout.flush()
@@ -334,6 +337,26 @@ def run_nodes(factories: Sequence[Callable], args: Optional[list] = None,
         finally:
             disarm()
     return status
+
+
+def await_delivery(nodes: Sequence, limit: float) -> bool:
+    """
+    Wait until every publisher of ``nodes`` has its samples acknowledged, ``limit`` s at most.
+
+    A reliable publisher destroyed with samples not yet acknowledged loses them for its
+    subscribers: a recorder stopped at the same time (a launch ends every process at once)
+    would miss the last ones. Returns whether all were acknowledged in time.
+    """
+    from rclpy.duration import Duration
+
+    deadline = time.monotonic() + limit
+    for node in nodes:
+        for publisher in node.publishers:
+            remaining = deadline - time.monotonic()
+            if remaining <= 0.0 or not publisher.wait_for_all_acked(
+                    Duration(nanoseconds=int(remaining * 1e9))):
+                return False
+    return True
 
 
 def program_name(args: Optional[list] = None) -> str:
