@@ -261,8 +261,9 @@ def run_nodes(factories: Sequence[Callable], args: Optional[list] = None,
     nodes are destroyed, each node's ``stop_safely(spin)`` (if it has one) runs with the
     executor still spinning: the controller sends its safe command there and waits for it to be
     delivered, and the recorder closes its file; then every publisher's last samples are
-    awaited (:func:`await_delivery`, DELIVERY_LIMIT s at most). The teardown after it (DDS entities only)
-    ends the process with its status within TEARDOWN_LIMIT s, whatever rclpy does meanwhile.
+    awaited (:func:`await_delivery`, DELIVERY_LIMIT s at most). The teardown after it (DDS
+    entities only) ends the process with its status within TEARDOWN_LIMIT s, whatever rclpy
+    does meanwhile.
     A configuration error while building a node is reported on stderr with exit status 2.
     A node class whose callbacks take the message info (``TAKES_MESSAGE_INFO``, the recorder)
     is spun on a SingleThreadedExecutor where the EventsExecutor was asked for. Neither a
