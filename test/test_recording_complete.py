@@ -147,9 +147,15 @@ def record_composition(tmp_path, duration: float, lockstep: bool = True,
 
 
 def assert_complete(series, outputs, steps: int, lockstep: bool = True) -> None:
-    """Every step on every per-step topic, and nothing counted lost."""
-    per_step = PER_STEP_TOPICS if lockstep else (topics.JOINT_STATES, topics.PLANT_DISTURBANCE,
-                                                 topics.EFFORT_COMMANDS, topics.THETA_HAT)
+    """
+    Every step on every per-step topic, and nothing counted lost.
+
+    On the wall clock the controller takes the newest joint state (its own subscription: the
+    control path does not wait) and under load may skip one, so its topics are not one per
+    step: there they must hold what it published, no gap in its writer's sequence numbers
+    (counted lost: zero) and its last command, the safe one, at the end.
+    """
+    per_step = PER_STEP_TOPICS if lockstep else (topics.JOINT_STATES, topics.PLANT_DISTURBANCE)
     counts = {topic: len(series[topic]) for topic in per_step}
     stamps = series[topics.JOINT_STATES].stamps_ns
     assert len(set(stamps.tolist())) == steps  # every step
@@ -161,6 +167,8 @@ def assert_complete(series, outputs, steps: int, lockstep: bool = True) -> None:
     assert {topic: recorded.lost for topic, recorded in series.items()} == \
         dict.fromkeys(series, 0)
     assert 'lost: nothing' in outputs['recorder']
+    if not lockstep:
+        assert series[topics.EFFORT_COMMANDS].values[-1, 0] == 0.0  # the safe command
 
 
 def test_a_lockstep_dds_recording_has_every_step_of_every_topic(tmp_path):
