@@ -153,8 +153,8 @@ def diagnostic(array: DiagnosticArray) -> Diagnostic:
 class Listener(Node):
     """A node that collects what arrives on the topics it is told to :meth:`listen` to."""
 
-    def __init__(self, context, name: str = 'listener') -> None:
-        super().__init__(name, context=context)
+    def __init__(self, context, name: str = 'listener', **kwargs) -> None:
+        super().__init__(name, context=context, **kwargs)
 
     def listen(self, topic: str, message_type, convert: Optional[Callable] = None,
                qos=100) -> list:

@@ -498,6 +498,8 @@ def _same(left, right) -> bool:
 
 # -- through DDS ------------------------------------------------------------------------------
 
+FUZZ_NAMESPACE = '/fuzz'  # the DDS fuzzer's nodes, apart from any other test's
+
 @pytest.mark.trials
 def test_random_messages_over_dds_to_a_running_controller(ros_context, record_property):
     """A few hundred random messages over DDS; the commands a subscriber gets stay safe."""
@@ -505,32 +507,37 @@ def test_random_messages_over_dds_to_a_running_controller(ros_context, record_pr
     with NodeRig(ros_context) as rig:
         # The runaway detector off, as in the controller fixture: a random swing that latches it
         # would leave every later case without its recovery (seen with CRANE_FUZZ_SEED=0).
-        controller = rig.add(ControllerNode(context=ros_context, parameter_overrides=overrides(
-            {'safety.max_effort': MAX_EFFORT, 'diagnostics_period': 0.2,
-             'safety.input_timeout': 30.0, 'safety.runaway_periods': 0.0})))
+        controller = rig.add(ControllerNode(
+            context=ros_context, namespace=FUZZ_NAMESPACE, parameter_overrides=overrides(
+                {'safety.max_effort': MAX_EFFORT, 'diagnostics_period': 0.2,
+                 'safety.input_timeout': 30.0, 'safety.runaway_periods': 0.0})))
         # Still published for real; kept to check each case's recovery as it happens.
         controller.command_publisher = RecordingPublisher(controller.command_publisher)
         controller.theta_hat_publisher = RecordingPublisher(controller.theta_hat_publisher)
         handled = count_callbacks(controller)
-        fuzzer = rig.add(Listener(ros_context, 'fuzzer'))
+        fuzzer = rig.add(Listener(ros_context, 'fuzzer', namespace=FUZZ_NAMESPACE))
         publishers = {
-            'joint_states': fuzzer.create_publisher(JointState, topics.JOINT_STATES, 10),
-            'reference': fuzzer.create_publisher(Float64, topics.REFERENCE, 10),
-            'reference_stamped': fuzzer.create_publisher(JointState, topics.REFERENCE_STAMPED,
-                                                         10)}
-        commands = fuzzer.commands()
+            'joint_states': fuzzer.create_publisher(
+                JointState, topics.relative(topics.JOINT_STATES), 10),
+            'reference': fuzzer.create_publisher(Float64, topics.relative(topics.REFERENCE), 10),
+            'reference_stamped': fuzzer.create_publisher(
+                JointState, topics.relative(topics.REFERENCE_STAMPED), 10)}
+        commands = fuzzer.commands(topics.relative(topics.EFFORT_COMMANDS))
         diagnostics = fuzzer.diagnostics()
         rig.spin_until(lambda: fuzzer.connected() and all(
             publisher.get_subscription_count() > 0 for publisher in publishers.values()),
             what='the fuzzer and the controller to connect')
-        # the fuzzer the only publisher: a participant an earlier test's process left (killed,
-        # it said no goodbye) is a second source until its lease runs out
-        rig.spin_until(lambda: controller.count_publishers(topics.JOINT_STATES) == 1,
-                       timeout=60.0, what='the fuzzer to be the one joint_states publisher')
+        # the fuzzer the only publisher (a second one would latch a second source): the
+        # namespace keeps out the joint states of an earlier test's processes (a participant
+        # killed without a goodbye stays in the graph until its lease runs out; make stress
+        # met one still there after 60 s)
+        rig.spin_until(
+            lambda: controller.count_publishers(topics.relative(topics.JOINT_STATES)) == 1,
+            timeout=60.0, what='the fuzzer to be the one joint_states publisher')
 
         def feed(target, data):
             """Publish; wait until the controller has handled it (so none is lost)."""
-            topic = '/' + target
+            topic = f'{FUZZ_NAMESPACE}/{target}'
             if target == 'reference':  # Float64 is bounded: DDS sends at most its 12 bytes
                 data = data[:12]
             before = handled[topic]
