@@ -500,6 +500,7 @@ def _same(left, right) -> bool:
 
 FUZZ_NAMESPACE = '/fuzz'  # the DDS fuzzer's nodes, apart from any other test's
 
+
 @pytest.mark.trials
 def test_random_messages_over_dds_to_a_running_controller(ros_context, record_property):
     """A few hundred random messages over DDS; the commands a subscriber gets stay safe."""
