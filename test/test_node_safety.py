@@ -500,6 +500,30 @@ class Responder(Node):
         self.commands.publish(Float64MultiArray(data=[0.0]))
 
 
+class SlowResponder(Responder):
+    """
+    A controller late once: it answers step ``late`` only when the plant publishes it again.
+
+    Then it answers that step twice, as the controller does (the same command for a repeated
+    step). Every other step gets its answer at once; step k's force is ``10 k`` N.
+    """
+
+    def __init__(self, context, late: int) -> None:
+        super().__init__(context)
+        self.late = late * PERIOD
+        self.withheld = False
+
+    def _answer(self, message: JointState) -> None:
+        stamp = message.header.stamp.sec * NANOSECONDS + message.header.stamp.nanosec
+        self.joint_states.append((stamp, list(message.position), list(message.velocity)))
+        command = Float64MultiArray(data=[10.0 * (stamp // PERIOD)])
+        if stamp == self.late and not self.withheld:
+            self.withheld = True  # too slow: the plant publishes the step again meanwhile
+            return
+        for _ in range(2 if stamp == self.late else 1):
+            self.commands.publish(command)
+
+
 def run_plant(context, parameters: dict) -> tuple:
     """Run a lockstep plant against a :class:`Responder`; return (plant, responder)."""
     with NodeRig(context) as rig:
@@ -525,6 +549,35 @@ def library_measurements(config: CraneConfig, steps: int) -> list:
         measured.append((int(round(simulator.time * NANOSECONDS)), simulator.measurement()))
         simulator.advance(0.0)
     return measured
+
+
+def test_a_late_answer_given_twice_is_taken_once_in_lockstep(ros_context):
+    """
+    A step published again after a slow answer: each step still gets its own command.
+
+    The second answer to the repeated step comes while the plant waits for the next step's;
+    taken for it, every later step would be one command behind (the plant's docstring).
+    """
+    with NodeRig(ros_context) as rig:
+        listener = rig.add(Listener(ros_context))
+        efforts = listener.listen(topics.JOINT_STATES, JointState, lambda message: (
+            message.header.stamp.sec * NANOSECONDS + message.header.stamp.nanosec,
+            message.effort[0]))
+        plant = rig.add(PlantNode(context=ros_context, parameter_overrides=overrides(
+            {'use_sim_time': True, 'lockstep': True, 'autostart': False,
+             'lockstep_timeout': 0.2, 'simulation.duration': 0.5})))
+        responder = rig.add(SlowResponder(ros_context, late=3))
+        rig.wait_connected()
+        plant.start()
+        rig.spin_until(lambda: plant.finished, timeout=60.0, what='the run to finish')
+        rig.spin_until(lambda: any(stamp == 50 * PERIOD for stamp, _ in efforts),
+                       timeout=10.0, what='the last joint state')
+    stamps = [stamp for stamp, _, _ in responder.joint_states]
+    assert stamps.count(3 * PERIOD) == 2  # the step was published again
+    applied = dict(efforts)  # the force over the step that ends at the stamp
+    assert sorted(applied) == [step * PERIOD for step in range(51)]
+    assert [applied[step * PERIOD] for step in range(1, 51)] == \
+        [10.0 * step for step in range(50)]
 
 
 def test_a_sensor_dropout_stops_the_joint_states_while_the_clock_runs_on(ros_context):

@@ -12,7 +12,15 @@ Clocks:
 - ``use_sim_time`` and ``lockstep`` (deterministic): the plant is the time source. It publishes
   step k (/clock, then the joint state stamped t_k), waits for the command, integrates one
   period with it and publishes step k + 1. If no command comes within ``lockstep_timeout``
-  seconds of wall time it publishes step k again (a late subscriber, a dropped sample).
+  seconds of wall time it publishes step k again (a late subscriber, a dropped sample). A
+  controller that was only slow then answers step k twice (it gives a repeated step the same
+  command again); the second answer, the same force, may arrive when the plant already waits
+  for step k + 1's, and taking it for that would break the lockstep's determinism (seen once
+  under load: the three-process run off the library's from step 2). So each step published
+  again leaves one *stale* answer due: the next command equal to the last one applied is taken
+  for it and dropped, and a different one (the stale answer did not come: the first
+  publication never reached the controller) ends the wait. A genuine answer equal to the last
+  costs one more ``lockstep_timeout`` at most, not a wrong step.
   With a recorder that reports what it has recorded (the ``recorder``'s ``recorder/progress``)
   the plant also waits for it: it does not publish a step more than RECORDER_WINDOW steps
   after the newest /clock recorded, so that the recorder's histories never overflow and the
@@ -127,6 +135,8 @@ class PlantNode(Node):
         self.failed = ''
         self.started = False
         self.awaiting_command = False
+        self.repeats = 0  # lockstep: how often the step awaiting its command was published again
+        self.stale_answers = 0  # lockstep: answers still due to a step already taken (above)
         # lockstep with a recorder (recorder/progress): the newest /clock it has recorded [ns],
         # and whether the next step waits for it
         self.recorder_attached = False
@@ -245,6 +255,7 @@ class PlantNode(Node):
                 f'no command for t = {self.simulator.time:.3f} s within '
                 f'{self.parameters.values["lockstep_timeout"]:g} s; publishing the step again',
                 throttle_duration_sec=5.0)
+            self.repeats += 1
             self._publish_step()
 
     def _on_command(self, data: bytes) -> None:
@@ -261,6 +272,11 @@ class PlantNode(Node):
                 f'holding {self.command:g} N', throttle_duration_sec=1.0)
             return
         force = values[0]
+        if self.lockstep and self.stale_answers:
+            self.stale_answers -= 1
+            if force == self.command:
+                return  # the repeated step's second answer (see the module docstring)
+            self.stale_answers = 0  # in order: no earlier answer is still to come
         if self.command_hook is not None:
             self.command_hook(force)
         self.command = force
@@ -271,6 +287,7 @@ class PlantNode(Node):
             self.get_logger().info(f'commands are back: applying {force:g} N')
         if self.lockstep and self.awaiting_command:
             self.awaiting_command = False
+            self.stale_answers, self.repeats = self.repeats, 0
             self._advance()
             self._publish_when_recorded()
 
