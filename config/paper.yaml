@@ -74,7 +74,7 @@
       velocity_limit: 100.0
       restart_jump: 1.0
       # the runaway detector (D23): armed, it never fires on the paper's run
-      runaway_periods: 3.0
+      runaway_periods: 3
       runaway_growth: 1.15
       runaway_swing: 0.175
       runaway_rate: 2.0
@@ -94,7 +94,7 @@
     faults:
       # Plant-side faults and realism (simulator and plant node only); all off.
       noise_std: [0.0, 0.0]
-      noise_seed: 0.0
+      noise_seed: 0
       dropout_start: 0.0
       dropout_duration: 0.0
       input_delay: 0.0

@@ -112,7 +112,7 @@ def test_a_dask_local_cluster_gives_the_serial_results(serial):
 
 def test_a_diverged_run_is_a_failure_with_its_reason():
     unstable = Setting('delayed', {'faults.input_delay': 1.0,  # a dead time of 1 s
-                                   'safety.runaway_periods': 0.0})  # not stopped (D23)
+                                   'safety.runaway_periods': 0})  # not stopped (D23)
     evaluation = evaluate(DEFAULT_FAMILY, PAPER, [unstable], 2, 3, 30.0, 50.0)
     summary = evaluation.settings[0]['summary']
     assert summary['failures'] == 3

@@ -257,7 +257,7 @@ def controller(fuzz_context, request):
     # The runaway detector (D23) is off here: random valid swings latch it, by design until an
     # operator's deactivate and activate, which is not what this fuzzer checks (test_runaway.py
     # and test_supervisor.py do)
-    settings = {**CONTROLLER_VARIANTS[request.param], 'safety.runaway_periods': 0.0}
+    settings = {**CONTROLLER_VARIANTS[request.param], 'safety.runaway_periods': 0}
     node = ControllerNode(context=fuzz_context, parameter_overrides=overrides(settings))
     node.command_publisher = RecordingPublisher(node.command_publisher)
     node.theta_hat_publisher = RecordingPublisher(node.theta_hat_publisher)
@@ -511,7 +511,7 @@ def test_random_messages_over_dds_to_a_running_controller(ros_context, record_pr
         controller = rig.add(ControllerNode(
             context=ros_context, namespace=FUZZ_NAMESPACE, parameter_overrides=overrides(
                 {'safety.max_effort': MAX_EFFORT, 'diagnostics_period': 0.2,
-                 'safety.input_timeout': 30.0, 'safety.runaway_periods': 0.0})))
+                 'safety.input_timeout': 30.0, 'safety.runaway_periods': 0})))
         # Still published for real; kept to check each case's recovery as it happens.
         controller.command_publisher = RecordingPublisher(controller.command_publisher)
         controller.theta_hat_publisher = RecordingPublisher(controller.theta_hat_publisher)

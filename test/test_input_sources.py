@@ -244,7 +244,7 @@ def two_sources(seed: int) -> tuple:
 def test_random_interleavings_of_two_sources_keep_the_command_finite_and_limited(
         ros_context, record_property):
     node = ControllerNode(context=ros_context, parameter_overrides=overrides(
-        {'safety.max_effort': MAX_EFFORT, 'safety.runaway_periods': 0.0}))
+        {'safety.max_effort': MAX_EFFORT, 'safety.runaway_periods': 0}))
     node.command_publisher = RecordingPublisher(node.command_publisher)
     counts = {'cases': 0, 'messages': 0, 'commands': 0, 'second_source': 0}
     try:

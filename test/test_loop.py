@@ -146,7 +146,7 @@ def test_the_closed_loop_converges_from_positions_only(paper_config, noise):
     measured = simulate(paper_config, duration=200.0)
     positions = simulate(paper_config.with_parameters(
         safety={'velocity_source': 'filtered_derivative'},
-        faults={'noise_std': noise, 'noise_seed': 3.0}), duration=200.0)
+        faults={'noise_std': noise, 'noise_seed': 3}), duration=200.0)
     theta = np.array(paper_config.crane.theta)
     start = np.abs(positions.theta_hat[0] - theta)
     end = np.abs(positions.theta_hat[-1] - theta)

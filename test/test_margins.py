@@ -74,7 +74,7 @@ def test_the_detector_stops_the_measured_runaway_of_a_drive_lag_with_its_reason(
     from crane_adaptive.core.plant import SimulationDiverged
 
     try:  # without the detector: the swing the law then runs into
-        unguarded = simulate(_lagged(0.5, runaway_periods=0.0), duration=100.0)
+        unguarded = simulate(_lagged(0.5, runaway_periods=0), duration=100.0)
         lost = float(np.degrees(np.abs(unguarded.payload_swing).max()))
     except SimulationDiverged:
         lost = 90.0
@@ -112,7 +112,7 @@ def test_the_detector_stops_the_lqr_whipping_a_heavy_rope_before_it_diverges():
     heavy = {**base.to_parameters(), **AXES[AXIS_NAMES.index('cable_mass')].overrides(
         0.05, base), 'simulation.plant_max_step': 0.01}
     unguarded = CraneConfig.from_parameters({**heavy, 'safety.runaway_rate': 0.0,
-                                             'safety.runaway_periods': 0.0})
+                                             'safety.runaway_periods': 0})
     with pytest.raises(SimulationDiverged) as caught:  # the whip loses the crane ...
         simulate(unguarded, duration=20.0, controller_kind='lqr')  # past 90 deg at 16.3 s
     assert caught.value.verdict == 'physics'  # ... at a finer plant step too

@@ -53,7 +53,9 @@ def params(tmp_path_factory) -> dict:
     files = {'misspelt': '/**:\n  ros__parameters:\n    controller: {windw: 5.0}\n',
              'broken': '/**:\n  ros__parameters:\n    controller: [window: 5.0\n',
              'shapeless': '- 1\n- 2\n',
-             'string': '/**:\n  ros__parameters:\n    controller: {window: abc}\n'}
+             'string': '/**:\n  ros__parameters:\n    controller: {window: abc}\n',
+             'links': '/**:\n  ros__parameters:\n    plant: {cable_links: 19}\n',
+             'float_links': '/**:\n  ros__parameters:\n    plant: {cable_links: 19.0}\n'}
     paths = {}
     for name, text in files.items():
         paths[name] = folder / f'{name}.yaml'
@@ -101,8 +103,11 @@ def test_a_malformed_params_file_given_to_a_node_process_is_one_line(params):
 
 @pytest.mark.parametrize('name, value, expected', [
     ('simulation.duration', -5.0, 'simulation.duration = -5.0: allowed (0, inf)'),
-    ('simulation.duration', 'abc', "simulation.duration = 'abc': expected a float"),
-    ('controller_kind', 'foo', 'controller_kind: must be one of')])
+    ('simulation.duration', 'abc', "simulation.duration = 'abc': expected a number"),
+    ('controller_kind', 'foo', 'controller_kind: must be one of'),
+    ('plant.cable_links', 19.0, 'plant.cable_links = 19.0: expected an integer (write 19)'),
+    ('safety.runaway_periods', 2.5, 'safety.runaway_periods = 2.5: expected an integer'),
+    ('faults.noise_seed', -1, 'faults.noise_seed = -1: allowed [0, inf)')])
 def test_a_bad_value_is_one_line_naming_the_parameter(name, value, expected, ros_context):
     from crane_adaptive.nodes.bringup import Bringup
     from rclpy.parameter import Parameter
@@ -132,6 +137,15 @@ def test_ros_arguments_rcl_refuses_are_one_line(arguments, expected, capsys):
 def test_what_rcl_refuses_is_one_line_from_a_node_process():
     one_line(run([executable('reference'), '--ros-args', '-r', 'nonsense']),
              'reference: invalid --ros-args: ', "Couldn't parse remap rule")
+
+
+def test_an_integer_parameter_takes_19_and_refuses_19_0_in_one_line(params):
+    check_ros_arguments(['plant', '--ros-args', '--params-file', str(params['links'])])
+    completed = run([executable('plant'), '--ros-args', '--params-file',
+                     str(params['float_links'])])
+    one_line(completed, 'plant: invalid parameters: ',
+             'plant.cable_links = 19.0: expected an integer (write 19)')
+    assert completed.returncode == 2
 
 
 @pytest.mark.parametrize('name', PARAMS_FILES)
@@ -293,7 +307,7 @@ def test_a_diverged_run_through_the_payload_report_is_reported_not_raised():
     # the tuned setting diverges (a dead time of 1 s, the runaway detector off): its runs
     # have no re-identification time at all
     base = CraneConfig()
-    unstable = {'faults.input_delay': 1.0, 'safety.runaway_periods': 0.0}
+    unstable = {'faults.input_delay': 1.0, 'safety.runaway_periods': 0}
     settings = {'paper': {}, 'paper + reset': dict(RESET), 'unstable': unstable,
                 'unstable + reset': {**unstable, **RESET}}
     plan = single_crane_plan(base, settings, 20.0)

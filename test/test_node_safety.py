@@ -602,7 +602,7 @@ def test_measurement_noise_changes_the_published_positions_only(ros_context):
     noise = [0.01, 0.002]
     clean = run_plant(ros_context, {'simulation.duration': 1.0})[1].joint_states
     noisy = run_plant(ros_context, {'simulation.duration': 1.0, 'faults.noise_std': noise,
-                                    'faults.noise_seed': 7.0})[1].joint_states
+                                    'faults.noise_seed': 7})[1].joint_states
     clean = {stamp: (position, velocity) for stamp, position, velocity in clean}
     noisy = {stamp: (position, velocity) for stamp, position, velocity in noisy}
     assert sorted(clean) == sorted(noisy) == list(np.arange(101) * PERIOD)
@@ -612,7 +612,7 @@ def test_measurement_noise_changes_the_published_positions_only(ros_context):
     np.testing.assert_allclose(difference.std(axis=0), noise, rtol=0.3)
     # Only the published positions: the velocities (and the motion) are the same.
     assert all(noisy[s][1] == clean[s][1] for s in stamps)
-    config = CONFIG.with_parameters(faults={'noise_std': noise, 'noise_seed': 7.0})
+    config = CONFIG.with_parameters(faults={'noise_std': noise, 'noise_seed': 7})
     library = dict(library_measurements(config, 101))
     np.testing.assert_allclose([noisy[s][0] for s in stamps],
                                [[library[s][0], library[s][2]] for s in stamps], rtol=1e-12)

@@ -29,7 +29,7 @@ def test_the_payload_mass_steps_at_its_time(paper_config):
 
 def test_the_sensors_add_noise_and_drop_out(paper_config):
     noise = (0.01, 0.002)
-    config = paper_config.with_parameters(faults={'noise_std': noise, 'noise_seed': 7.0,
+    config = paper_config.with_parameters(faults={'noise_std': noise, 'noise_seed': 7,
                                                   'dropout_start': 1.0, 'dropout_duration': 0.5})
     plant = PlantSimulator(config, 100.0)
     errors, missing = [], []

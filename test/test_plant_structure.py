@@ -311,7 +311,7 @@ def test_a_coarse_step_that_blows_up_is_told_a_numerical_blow_up(paper_config):
     coarse = paper_config.with_parameters(
         crane={'cable_length': 0.002}, disturbance={'amplitude': 0.0, 'offset': 0.0},
         simulation={'plant_max_step': 0.1, 'initial_state': (0.0, 0.0, 0.1, 0.0)},
-        safety={'max_effort': 1.0, 'runaway_periods': 0.0})
+        safety={'max_effort': 1.0, 'runaway_periods': 0})
     with pytest.raises(SimulationDiverged) as caught:
         simulate(coarse, duration=30.0, rate=10.0)
     assert caught.value.verdict == NUMERICS
@@ -328,7 +328,7 @@ def test_a_closed_loop_that_is_lost_is_told_diverged_by_its_physics(paper_config
     """A dead time of 1 s loses the crane (test_evaluate); so it does at a quarter of the step."""
     lost = paper_config.with_parameters(plant={'drive_time_constant': 0.01},  # structured
                                         faults={'input_delay': 1.0},
-                                        safety={'runaway_periods': 0.0})
+                                        safety={'runaway_periods': 0})
     with pytest.raises(SimulationDiverged) as caught:
         simulate(lost, duration=30.0)
     assert caught.value.verdict == PHYSICS
@@ -550,9 +550,12 @@ def test_retuning_keeps_the_state_and_switches_the_plant(paper_config):
 
 @pytest.mark.parametrize('name, value, expected', [
     ('cable_mass', -1.0, r'plant\.cable_mass = -1\.0 is out of range: allowed \[0'),
-    ('cable_links', 0, r'plant\.cable_links = 0\.0 is out of range: allowed \[1, 100\]'),
-    ('cable_links', 2.5, r'plant\.cable_links = 2\.5 must be an integer'),
-    ('cable_links', 1000, r'plant\.cable_links = 1000\.0 is out of range'),
+    ('cable_links', 0, r'plant\.cable_links = 0 is out of range: allowed \[1, 100\]'),
+    ('cable_links', 2.5, r'plant\.cable_links = 2\.5 must be an integer in \[1, 100\]$'),
+    ('cable_links', 19.0, r'plant\.cable_links = 19\.0 must be an integer in \[1, 100\] '
+                          r'\(write 19\)'),
+    ('cable_links', True, r'plant\.cable_links = True must be an integer'),
+    ('cable_links', 1000, r'plant\.cable_links = 1000 is out of range'),
     ('hook_mass', -5.0, r'plant\.hook_mass = -5\.0 is out of range'),
     ('rigging_length', -0.5, r'plant\.rigging_length = -0\.5 is out of range'),
     ('cable_length', -1.0, r'plant\.cable_length = -1\.0 is out of range'),
@@ -563,7 +566,7 @@ def test_retuning_keeps_the_state_and_switches_the_plant(paper_config):
     ('stick_velocity', 0.0, r'plant\.stick_velocity = 0\.0 is out of range: allowed \(0, 1\]'),
     ('wind_gust_std', -1.0, r'plant\.wind_gust_std = -1\.0 is out of range'),
     ('wind_gust_time_constant', 0.0, r'plant\.wind_gust_time_constant = 0\.0 is out of range'),
-    ('wind_seed', -1, r'plant\.wind_seed = -1\.0 is out of range'),
+    ('wind_seed', -1, r'plant\.wind_seed = -1 is out of range'),
     ('wind_seed', 0.5, r'plant\.wind_seed = 0\.5 must be an integer'),
     ('hook_mass', 'heavy', r'plant\.hook_mass must be a number'),
 ])
@@ -577,6 +580,7 @@ def test_static_friction_below_the_kinetic_is_refused():
         PlantParameters(coulomb_friction=200.0, static_friction=100.0)
     assert PlantParameters(coulomb_friction=200.0).breakaway_friction == 200.0
     assert PlantParameters(cable_links=19).links == 19
+    assert type(PlantParameters(cable_links=np.int64(19)).cable_links) is int
 
 
 # -- the plant node ---------------------------------------------------------------------------
@@ -586,6 +590,7 @@ def test_the_plant_node_runs_the_structured_crane_like_the_library(ros_context):
     from crane_adaptive import topics
     from crane_adaptive.nodes.plant import PlantNode
     from node_helpers import NodeRig, overrides
+    from rcl_interfaces.msg import ParameterType
     from rclpy.node import Node
     from rclpy.parameter import Parameter
     from sensor_msgs.msg import JointState
@@ -615,8 +620,14 @@ def test_the_plant_node_runs_the_structured_crane_like_the_library(ros_context):
         rig.spin_until(lambda: plant.finished, timeout=60.0, what='the run to finish')
         assert isinstance(plant.simulator.plant, StructuredPlant)
         # a run-time change is validated and applied, like crane.* and faults.*
-        (refused,) = plant.set_parameters([Parameter('plant.cable_links', value=2.5)])
-        assert not refused.successful and 'plant.cable_links' in refused.reason
+        # an integer declared INTEGER: a double is refused by its type, as rclpy refuses it
+        declared = plant.describe_parameter('plant.cable_links')
+        assert declared.type == ParameterType.PARAMETER_INTEGER
+        for wrong in (2.5, 19.0):
+            (refused,) = plant.set_parameters([Parameter('plant.cable_links', value=wrong)])
+            assert not refused.successful and 'INTEGER' in refused.reason
+        (refused,) = plant.set_parameters([Parameter('plant.cable_links', value=101)])
+        assert not refused.successful and 'out of range' in refused.reason
         (accepted,) = plant.set_parameters([Parameter('plant.cable_mass', value=60.0)])
         assert accepted.successful, accepted.reason
         assert plant.simulator.plant.parameters.cable_mass == 60.0

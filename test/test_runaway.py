@@ -69,11 +69,11 @@ def test_swings_that_do_not_keep_growing_are_left_to_the_law(name, envelope):
 
 def test_periods_zero_and_no_window_switch_the_detector_off():
     grown = swing_trace(lambda t: 0.02 * 1.5 ** (t / PERIOD), 60.0)
-    assert first_runaway(RunawayDetector(SafetyParameters(runaway_periods=0.0), PERIOD),
+    assert first_runaway(RunawayDetector(SafetyParameters(runaway_periods=0), PERIOD),
                          grown) == (None, '')
     assert first_runaway(RunawayDetector(SafetyParameters(), 0.0), grown) == (None, '')
     above_the_floor = swing_trace(lambda t: 0.15 * 1.2 ** (t / PERIOD), 30.0)
-    more = first_runaway(RunawayDetector(SafetyParameters(runaway_periods=5.0), PERIOD),
+    more = first_runaway(RunawayDetector(SafetyParameters(runaway_periods=5), PERIOD),
                          above_the_floor)
     fewer = first_runaway(RunawayDetector(SafetyParameters(), PERIOD), above_the_floor)
     assert fewer[0] == pytest.approx(4 * PERIOD, abs=0.02)  # the first window has no before
@@ -245,7 +245,7 @@ def container_crane(**overrides) -> CraneConfig:
 
 def test_the_detector_stops_the_container_crane_whipping_before_the_payload_passes_20_deg():
     """The adaptive law loses the heavy container crane (issue 29); the detector sees it first."""
-    lost = container_crane(**{'safety.runaway_periods': 0.0})
+    lost = container_crane(**{'safety.runaway_periods': 0})
     with pytest.raises(SimulationDiverged, match='swung past'):  # at 24.6 s, rope whipping
         simulate(lost, duration=40.0, verdict=False)
     for law in ('adaptive', 'zvd'):

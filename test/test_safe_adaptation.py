@@ -54,7 +54,7 @@ def runaway():
 
 def test_the_drift_is_reproduced_and_prevented_on_the_measured_crane(runaway):
     # the drift itself, without the runaway detector (D23), which stops it late (below)
-    paper = simulate(runaway.with_parameters(safety={'runaway_periods': 0.0}), duration=150.0)
+    paper = simulate(runaway.with_parameters(safety={'runaway_periods': 0}), duration=150.0)
     frozen = simulate(runaway, duration=150.0, controller_kind='frozen')
     guarded = simulate(_crane_defaults(runaway, **RUNAWAY_DATASHEET), duration=150.0)
     # The paper's estimator: M_hat to the 100 kg floor of the box, the load past 45 deg.

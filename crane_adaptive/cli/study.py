@@ -13,7 +13,7 @@ import time
 from .arguments import count, input_file, output_file, OUTPUTS, positive_float, positive_int
 from .arguments import refuse
 from .progress import Progress
-from ..core.config import AdaptationParameters, load_config
+from ..core.config import AdaptationParameters, load_config, section_of
 from ..core.controllers import CONTROLLER_KINDS
 from ..study.combined import (
     combined, summary_table as combined_summary, worst_table, write_combined_json, write_section)
@@ -250,7 +250,7 @@ def write_markdown(path: Path, evaluation, arguments) -> None:
         lines += [f'## Setting `{setting["name"]}`', '',
                   'Overrides: ' + (', '.join(f'`{key} = {value}`'
                                              for key, value in setting['overrides'].items()
-                                             if key.startswith('controller.'))
+                                             if section_of(key) == 'controller')
                                    or 'none (the base configuration)'),
                   '', crane_table(setting), '']
     path.parent.mkdir(parents=True, exist_ok=True)
@@ -324,7 +324,7 @@ def run_tune(arguments, stream=None, out=None):
         # The values were tuned with the base's safeguards of adaptation: the file keeps them.
         safeguards = {} if config.adaptation == AdaptationParameters() else {
             name: value for name, value in config.to_parameters().items()
-            if name.startswith('adaptation.')}
+            if section_of(name) == 'adaptation'}
         if safeguards:
             header += ('\nTuned with the safeguards of adaptation of the base configuration '
                        "(adaptation.*, below): fill in your crane's data sheet there.")

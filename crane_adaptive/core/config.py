@@ -22,6 +22,11 @@ from .units import ASSUMPTION_1_SWING_BOUND, satisfies_assumption_1
 PACKAGE_CONFIG_DIR = Path(__file__).resolve().parents[2] / 'config'
 
 
+def section_of(name: str) -> str:
+    """Return the section of a dotted parameter name: 'controller' of 'controller.window'."""
+    return name.partition('.')[0]
+
+
 class ConfigError(ValueError):
     """A configuration value is missing, of the wrong type, or out of its allowed range."""
 
@@ -60,7 +65,7 @@ FINITE = Bound()
 
 
 # plant.cable_links at most: beyond, a run gets slow (benchmarks/bench_plant_structure.py)
-MAX_CABLE_LINKS = 100.0
+MAX_CABLE_LINKS = 100
 ANY_LENGTH = -1  # a list of one number or more (ROS 2 params files cannot type an empty one)
 
 
@@ -86,9 +91,21 @@ RUN_TIME_EFFECTS = {
 }
 
 
+# The type of a parameter (ParameterSpec.kind): what it holds, and how ROS declares it
+# (nodes/parameters.py: DOUBLE, INTEGER, BOOL, STRING, DOUBLE_ARRAY). A node's own parameters
+# may also be STRING (free text) or a list of strings.
+FLOAT = 'float'
+INTEGER = 'integer'
+BOOL = 'bool'
+CHOICE = 'choice'  # a string out of ParameterSpec.choices
+LIST = 'list'  # of floats
+STRING = 'string'
+KINDS = (FLOAT, INTEGER, BOOL, CHOICE, LIST, STRING)
+
+
 @dataclass(frozen=True)
 class ParameterSpec:
-    """One configuration field as a ROS parameter: name, default and what it may take."""
+    """One configuration field as a ROS parameter: name, type, default and what it may take."""
 
     name: str
     default: Any
@@ -97,20 +114,46 @@ class ParameterSpec:
     length: int = 0  # 0: a scalar; n: a list of n numbers; ANY_LENGTH: one or more
     choices: tuple = ()  # strings: the allowed values
     at_run_time: tuple = ()  # what a change at run time does: RUN_TIME_EFFECTS keys
+    kind: str = FLOAT  # one of KINDS
+
+    @property
+    def section(self) -> str:
+        """Return the parameter's section (:func:`section_of` its name)."""
+        return section_of(self.name)
 
     @property
     def locked_while_active(self) -> bool:
         """Tell whether a change is refused while the controller is active (RESTART_LAW)."""
         return RESTART_LAW in self.at_run_time
 
+    @property
+    def read_only(self) -> bool:
+        """Tell whether the parameter is set at start only (READ_ONLY)."""
+        return READ_ONLY in self.at_run_time
+
     def coerce(self, name: str, value: Any):
-        """Check ``value`` against the choices, or convert it to float(s) within the bound."""
+        """
+        Check ``value`` against the choices, or convert it to float(s) within the bound.
+
+        An INTEGER takes an int only: 19.0 is refused as rclpy refuses a DOUBLE for a
+        parameter declared INTEGER (YAML's 19 is an int).
+        """
         if self.choices:
             if not isinstance(value, str) or value not in self.choices:
                 raise ConfigError(f'{name} = {value!r} is not allowed: use one of '
                                   f'{list(self.choices)}')
             return value
         bound, length = self.bound or FINITE, self.length
+        if self.kind == INTEGER:
+            if isinstance(value, bool) or not isinstance(value, (int, np.integer)):
+                written = f' (write {int(value)})' if isinstance(value, float) \
+                    and value.is_integer() else ''
+                raise ConfigError(f'{name} = {value!r} must be an integer in '
+                                  f'{bound.describe()}{written}')
+            if not bound.contains(float(value)):
+                raise ConfigError(f'{name} = {value!r} is out of range: allowed '
+                                  f'{bound.describe()}')
+            return int(value)
 
         def scalar(item, label):
             numeric = (int, float, np.floating, np.integer)
@@ -144,14 +187,22 @@ def _param(default, bound: Bound = FINITE, length: int = 0, doc: str = '',
     # parameter_specs() gives the spec its dotted name and default
     return field(default=tuple(default) if length else default,
                  metadata={'spec': ParameterSpec('', None, doc, bound, length,
-                                                 at_run_time=at_run_time)})
+                                                 at_run_time=at_run_time,
+                                                 kind=LIST if length else FLOAT)})
+
+
+def _integer(default: int, bound: Bound = FINITE, doc: str = '', at_run_time: tuple = ()):
+    """Declare an integer field (a count, a seed) within ``bound`` (the rest as _param's)."""
+    return field(default=default,
+                 metadata={'spec': ParameterSpec('', None, doc, bound, at_run_time=at_run_time,
+                                                 kind=INTEGER)})
 
 
 def _choice(default: str, choices: tuple, doc: str = '', at_run_time: tuple = ()):
     """Declare a string field that takes one of ``choices`` (``at_run_time`` as _param's)."""
     return field(default=default,
                  metadata={'spec': ParameterSpec('', None, doc, None, choices=choices,
-                                                 at_run_time=at_run_time)})
+                                                 at_run_time=at_run_time, kind=CHOICE)})
 
 
 class _Section:
@@ -365,10 +416,10 @@ class SafetyParameters(_Section):
     restart_jump: float = _param(1.0, POSITIVE,
                                  doc='a stamp this many s older than the last restarts the '
                                      'controller; a smaller step back is dropped')
-    runaway_periods: float = _param(3.0, NON_NEGATIVE,
+    runaway_periods: int = _integer(3, NON_NEGATIVE,
                                     doc='the runaway detector (docs/derivation.md, D23): this '
                                         'many pendulum periods in a row whose peak |q2| grows '
-                                        'latch the safe command; 0: off (an integer)')
+                                        'latch the safe command; 0: off')
     runaway_growth: float = _param(1.15, Bound(low=1.0, low_inclusive=False),
                                    doc="the factor by which each period's peak |q2| must "
                                        'exceed the one before to count as growing')
@@ -382,9 +433,6 @@ class SafetyParameters(_Section):
                                      '0: off')
 
     def _check_relations(self):
-        if self.runaway_periods != int(self.runaway_periods):
-            raise ConfigError(f'safety.runaway_periods = {self.runaway_periods!r} must be an '
-                              f'integer')
         low, high = self.theta_min, self.theta_max
         if not low[0] > 0.0:
             raise ConfigError(f'safety.theta_min[0] = {low[0]!r} is out of range: allowed '
@@ -481,7 +529,7 @@ class FaultParameters(_Section):
 
     noise_std: tuple = _param((0.0, 0.0), NON_NEGATIVE, length=2,
                               doc='white measurement noise on [q1 [m], q2 [rad]] (std)')
-    noise_seed: float = _param(0.0, NON_NEGATIVE, doc='noise generator seed (an integer)')
+    noise_seed: int = _integer(0, NON_NEGATIVE, doc='noise generator seed')
     dropout_start: float = _param(0.0, NON_NEGATIVE,
                                   doc='time [s] at which the sensor stops publishing')
     dropout_duration: float = _param(0.0, NON_NEGATIVE, doc='[s]; 0: no dropout')
@@ -501,8 +549,6 @@ class FaultParameters(_Section):
                                              'payload_step_times (parallel); 1: none')
 
     def _check_relations(self):
-        if self.noise_seed != int(self.noise_seed):
-            raise ConfigError(f'faults.noise_seed = {self.noise_seed!r} must be an integer')
         if len(self.payload_step_times) != len(self.payload_step_factors):
             raise ConfigError(
                 f'faults.payload_step_times ({len(self.payload_step_times)} entries) and '
@@ -542,9 +588,9 @@ class PlantParameters(_Section):
     cable_mass: float = _param(0.0, Bound(low=0.0, high=1.0e5),
                                doc='mass of the rope [kg], lumped at the ends of its links; '
                                    '0: massless')
-    cable_links: float = _param(1.0, Bound(low=1.0, high=MAX_CABLE_LINKS),
-                                doc='number of rigid links of a heavy rope (an integer; '
-                                    'HoistingToolbox uses 19); matters with cable_mass > 0')
+    cable_links: int = _integer(1, Bound(low=1.0, high=MAX_CABLE_LINKS),
+                                doc='number of rigid links of a heavy rope (HoistingToolbox '
+                                    'uses 19); matters with cable_mass > 0')
     hook_mass: float = _param(0.0, Bound(low=0.0, high=1.0e5),
                               doc="hook at the rope's end [kg]; 0: no hook")
     rigging_length: float = _param(0.0, Bound(low=0.0, high=1.0e3),
@@ -572,14 +618,9 @@ class PlantParameters(_Section):
     wind_gust_time_constant: float = _param(2.0, Bound(low=0.0, high=1.0e4,
                                                        low_inclusive=False),
                                             doc='correlation time of the gusts [s]')
-    wind_seed: float = _param(0.0, Bound(low=0.0, high=2.0 ** 53),
-                              doc='gust generator seed (an integer)')
+    wind_seed: int = _integer(0, Bound(low=0.0, high=2.0 ** 53), doc='gust generator seed')
 
     def _check_relations(self):
-        for name in ('cable_links', 'wind_seed'):
-            value = getattr(self, name)
-            if value != int(value):
-                raise ConfigError(f'plant.{name} = {value!r} must be an integer')
         if 0.0 < self.static_friction < self.coulomb_friction:
             raise ConfigError(f'plant.static_friction = {self.static_friction!r} must be 0 '
                               f'(equal to coulomb_friction) or at least plant.coulomb_friction '
@@ -588,8 +629,8 @@ class PlantParameters(_Section):
 
     @property
     def links(self) -> int:
-        """Return cable_links as an int."""
-        return int(self.cable_links)
+        """Return cable_links (an int)."""
+        return self.cable_links
 
     @property
     def breakaway_friction(self) -> float:

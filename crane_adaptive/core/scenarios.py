@@ -30,7 +30,7 @@ class Scenario:
 
 
 # A 5 mm trolley encoder and a 0.5 deg swing sensor (one standard deviation).
-NOISE = {'noise_std': (0.005, math.radians(0.5)), 'noise_seed': 1.0}
+NOISE = {'noise_std': (0.005, math.radians(0.5)), 'noise_seed': 1}
 POSITIONS_ONLY = {'velocity_source': 'filtered_derivative'}
 # Several payload changes after the first identification: lift, move, set down, lift.
 PAYLOAD_CHANGE_TIMES = (800.0, 1600.0, 2400.0)

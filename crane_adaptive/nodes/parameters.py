@@ -1,14 +1,19 @@
 """
 Every field of the library configuration as a ROS parameter, plus each node's own ones.
 
-All three nodes declare the whole configuration (``crane.*``, ``disturbance.*``,
-``reference.*``, ``controller.*``, ``simulation.*``), so one params file, config/paper.yaml,
-serves them all. Each parameter is declared with a descriptor: its description and, for a
-scalar, its allowed range (an open end is the next representable double, so the range is
-exactly the library's). A value is checked twice: by rclpy against the descriptor, then by the
-library for the relations between fields (A_K Hurwitz, F0 >= t0^p, |q2(t0)| < pi/2). A value
-that fails is refused with the reason, at start-up (:class:`ConfigError`) and at run time (a
-failed SetParametersResult). Integers are accepted where a double is declared (``rate:=100``).
+The four nodes that use the configuration (plant, reference, controller, visualizer) declare
+the whole of it, every section of :data:`~crane_adaptive.core.config.SECTIONS` (``crane.*`` ...
+``baselines.*``), so one params file, config/paper.yaml, serves them all; the recorder declares
+its own parameters only. Each parameter is declared from its spec
+(:class:`~crane_adaptive.core.config.ParameterSpec`): its ROS type (:data:`ROS_TYPES` of its
+``kind``: DOUBLE, INTEGER, BOOL, STRING, DOUBLE_ARRAY), its description and, for a scalar
+number, its allowed range (a double's open end is the next representable double, so the range
+is exactly the library's), read-only where the spec says READ_ONLY. A value is checked twice:
+by rclpy against the descriptor, then by the library for the relations between fields (A_K
+Hurwitz, F0 >= t0^p, |q2(t0)| < pi/2). A value that fails is refused with the reason, at
+start-up (:class:`ConfigError`) and at run time (a failed SetParametersResult). Integers are
+accepted where a double is declared (``rate:=100``); a double where an integer is declared
+(``plant.cable_links:=19.0``) is refused, as rclpy refuses it.
 
 What a change at run time does is each parameter's own declaration (``at_run_time``, the
 RUN_TIME_EFFECTS of core/config.py). A node that passes ``locked`` (the controller: a reason
@@ -21,14 +26,36 @@ import math
 import sys
 from typing import Any, Callable, Optional, Sequence
 
-from rcl_interfaces.msg import FloatingPointRange, ParameterDescriptor, SetParametersResult
+from rcl_interfaces.msg import (
+    FloatingPointRange, IntegerRange, ParameterDescriptor, ParameterType, SetParametersResult)
 from rclpy.exceptions import InvalidParameterTypeException, InvalidParameterValueException
 from rclpy.parameter import Parameter
 
 from ..core.config import (
-    Bound, ConfigError, CraneConfig, LIVE, parameter_specs, READ_ONLY, RESTART_LAW)
+    BOOL, Bound, CHOICE, ConfigError, CraneConfig, FLOAT, INTEGER, LIST, LIVE, parameter_specs,
+    READ_ONLY, RESTART_LAW, STRING)
 
 LARGEST = sys.float_info.max
+INT64 = (-2 ** 63, 2 ** 63 - 1)
+STRINGS = 'strings'  # a node's own list of names (joints, topics)
+# How ROS declares a parameter of each kind (ParameterSpec.kind, NodeParameter.kind)
+ROS_TYPES = {FLOAT: ParameterType.PARAMETER_DOUBLE, INTEGER: ParameterType.PARAMETER_INTEGER,
+             BOOL: ParameterType.PARAMETER_BOOL, CHOICE: ParameterType.PARAMETER_STRING,
+             STRING: ParameterType.PARAMETER_STRING, LIST: ParameterType.PARAMETER_DOUBLE_ARRAY,
+             STRINGS: ParameterType.PARAMETER_STRING_ARRAY}
+
+
+def kind_of(default: Any) -> str:
+    """Return the kind of a node's own parameter from its default (bool before int)."""
+    if isinstance(default, bool):
+        return BOOL
+    if isinstance(default, int):
+        return INTEGER
+    if isinstance(default, float):
+        return FLOAT
+    if isinstance(default, str):
+        return STRING
+    return LIST if default and isinstance(default[0], float) else STRINGS
 
 
 @dataclass(frozen=True)
@@ -42,6 +69,18 @@ class NodeParameter:
     bound: Optional[Bound] = None
     at_run_time: tuple = (LIVE,)  # what a change at run time does (core/config.py)
 
+    @property
+    def kind(self) -> str:
+        """Return the parameter's kind, the type of its default (:func:`kind_of`)."""
+        return kind_of(self.default)
+
+    @property
+    def doc(self) -> str:
+        """Return the description (as a ParameterSpec names it)."""
+        return self.description
+
+    choices = ()  # a node's own choice is checked by ``check``
+
 
 def floating_point_range(bound: Bound) -> FloatingPointRange:
     """Return the inclusive FloatingPointRange of exactly the finite values in ``bound``."""
@@ -51,19 +90,32 @@ def floating_point_range(bound: Bound) -> FloatingPointRange:
                               step=0.0)
 
 
-def _descriptor(description: str, bound: Optional[Bound], scalar_double: bool,
-                choices: Sequence[str] = (), at_run_time: tuple = ()) -> ParameterDescriptor:
-    text = description
+def integer_range(bound: Bound) -> IntegerRange:
+    """Return the inclusive IntegerRange of exactly the int64 values in ``bound``."""
+    low = math.ceil(bound.low) if math.isfinite(bound.low) else INT64[0]
+    high = math.floor(bound.high) if math.isfinite(bound.high) else INT64[1]
+    low += 1 if not bound.low_inclusive and low == bound.low else 0
+    high -= 1 if not bound.high_inclusive and high == bound.high else 0
+    return IntegerRange(from_value=max(low, INT64[0]), to_value=min(high, INT64[1]), step=1)
+
+
+def descriptor(declared) -> ParameterDescriptor:
+    """Return the ROS descriptor of a :class:`ParameterSpec` or a :class:`NodeParameter`."""
+    bound, choices, at_run_time, text = (declared.bound, declared.choices,
+                                         declared.at_run_time, declared.doc)
     if bound is not None:
         text += f' Allowed: {bound.describe()}.'
     if choices:
         text += f' One of: {", ".join(choices)}.'
     if RESTART_LAW in at_run_time:
         text += ' Set only while the controller is inactive.'
-    descriptor = ParameterDescriptor(description=text, read_only=READ_ONLY in at_run_time)
-    if bound is not None and scalar_double:
-        descriptor.floating_point_range = [floating_point_range(bound)]
-    return descriptor
+    result = ParameterDescriptor(description=text, type=ROS_TYPES[declared.kind],
+                                 read_only=READ_ONLY in at_run_time)
+    if bound is not None and declared.kind == FLOAT:
+        result.floating_point_range = [floating_point_range(bound)]
+    if bound is not None and declared.kind == INTEGER:
+        result.integer_range = [integer_range(bound)]
+    return result
 
 
 def _as_double(parameter: Parameter) -> Parameter:
@@ -74,12 +126,6 @@ def _as_double(parameter: Parameter) -> Parameter:
         return Parameter(parameter.name, Parameter.Type.DOUBLE_ARRAY,
                          [float(item) for item in parameter.value])
     return parameter
-
-
-def _is_double(value: Any) -> bool:
-    if isinstance(value, list):
-        return bool(value) and all(isinstance(item, float) for item in value)
-    return isinstance(value, float)
 
 
 class NodeParameters:
@@ -104,21 +150,14 @@ class NodeParameters:
         self.at_run_time = {spec.name: spec.at_run_time for spec in specs}
         self.at_run_time.update({p.name: p.at_run_time for p in own})
         self._config_names = [spec.name for spec in specs]
-        self._double_names = {spec.name for spec in specs if _is_double(spec.default)}
-        self._double_names |= {p.name for p in own if _is_double(p.default)}
+        self._double_names = {declared.name for declared in [*specs, *own]
+                              if declared.kind in (FLOAT, LIST)}
         self._coerce_overrides()
         declaring = None
         try:
-            for spec in specs:
-                declaring = spec
-                node.declare_parameter(spec.name, spec.default, _descriptor(
-                    spec.doc, spec.bound, spec.length == 0 and spec.bound is not None,
-                    spec.choices, spec.at_run_time))
-            for parameter in own:
-                declaring = parameter
-                node.declare_parameter(parameter.name, parameter.default, _descriptor(
-                    parameter.description, parameter.bound,
-                    isinstance(parameter.default, float), at_run_time=parameter.at_run_time))
+            for declaring in [*specs, *own]:
+                node.declare_parameter(declaring.name, declaring.default,
+                                       descriptor(declaring))
         except (InvalidParameterTypeException, InvalidParameterValueException) as error:
             raise ConfigError(refused_override(node, declaring, error)) from error
         self.config = CraneConfig.from_parameters(self._config_values({}))
@@ -201,14 +240,17 @@ def refused_override(node, declared, error: Exception) -> str:
     override = getattr(node, '_parameter_overrides', {}).get(declared.name)
     value = override.value if override is not None else None
     if isinstance(error, InvalidParameterTypeException):
-        expected = type(declared.default).__name__
-        if isinstance(declared.default, list):
-            expected = f'list of {type(declared.default[0]).__name__}' if declared.default \
-                else 'list'
-        return f'{declared.name} = {value!r}: expected a {expected}'
+        expected = EXPECTED[declared.kind]
+        if declared.kind == INTEGER and isinstance(value, float) and value.is_integer():
+            expected += f' (write {int(value)})'
+        return f'{declared.name} = {value!r}: expected {expected}'
     if declared.bound is not None:
         return f'{declared.name} = {value!r}: allowed {declared.bound.describe()}'
     return f'{declared.name} = {value!r}: {error}'
+
+
+EXPECTED = {FLOAT: 'a number', INTEGER: 'an integer', BOOL: 'true or false', CHOICE: 'a string',
+            STRING: 'a string', LIST: 'a list of numbers', STRINGS: 'a list of strings'}
 
 
 def _changes(previous: dict, changes: dict) -> str:

@@ -97,7 +97,7 @@ DEPARTURES: tuple = (
     Departure('cable_mass', 'cable mass / payload mass', '', 0.0, 0.25,
               lambda value, config, point: {
                   'plant.cable_mass': value * config.crane.payload_mass,
-                  'plant.cable_links': float(CABLE_LINKS)},
+                  'plant.cable_links': CABLE_LINKS},
               description=f'a heavy rope of {CABLE_LINKS} links'),
     Departure('coulomb_friction', 'Coulomb friction / (M + m) g', '', 0.0, 0.05,
               lambda value, config, point: {
@@ -109,7 +109,7 @@ DEPARTURES: tuple = (
                   'plant.wind_mean': value * config.crane.payload_mass * config.crane.gravity,
                   'plant.wind_gust_std': GUST_TO_MEAN * value * config.crane.payload_mass
                   * config.crane.gravity,
-                  'plant.wind_seed': config.plant.wind_seed or float(WIND_SEED)},
+                  'plant.wind_seed': config.plant.wind_seed or WIND_SEED},
               description=f'on the payload, gusts of {GUST_TO_MEAN:g} x the mean (std)'),
     Departure('initial_sway', 'initial sway', 'deg', 0.0, 20.0,
               lambda value, config, point: {'simulation.initial_state': [
