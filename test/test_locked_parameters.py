@@ -14,7 +14,7 @@ import signal
 
 from crane_adaptive import topics
 from crane_adaptive.core.config import (
-    ConfigError, CraneConfig, load_config, parameter_specs, RESTART_LAW)
+    ConfigError, CraneConfig, INTEGER, load_config, parameter_specs, RESTART_LAW)
 from crane_adaptive.nodes.controller import controller_parameters
 from crane_adaptive.nodes.plant import PlantNode
 from crane_adaptive.nodes.recorder import RecorderNode
@@ -60,6 +60,8 @@ def changed(name: str, values: dict):
     spec = next(spec for spec in parameter_specs() if spec.name == name)
     if spec.choices:
         candidates = [choice for choice in spec.choices if choice != value]
+    elif spec.kind == INTEGER:
+        candidates = [value + 1, value - 1]
     elif isinstance(value, list):
         candidates = [[value[0] * 1.01 + 0.01, *value[1:]], [value[0] * 0.99, *value[1:]]]
     else:

@@ -112,7 +112,7 @@ def controller_parameters() -> list:
                       'process: more); more than this, or stamps that interleave, latch the '
                       'safe command (a second source). A set-point topic has one.',
                       lambda count: None if isinstance(count, int) and count >= 1
-                      else 'must be an integer >= 1', at_run_time=(RESTART_LAW,)),
+                      else 'must be an integer >= 1', Bound(low=1.0), at_run_time=(RESTART_LAW,)),
         NodeParameter('diagnostics_period', 1.0, 'Seconds between /diagnostics messages.',
                       positive_check, Bound(low=0.0, low_inclusive=False)),
         NodeParameter('autostart', True,

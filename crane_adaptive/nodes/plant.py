@@ -99,7 +99,7 @@ def plant_parameters() -> list:
                       'before the first step, in lockstep and on the wall clock (so that a '
                       'recorder started first has every step).',
                       lambda count: None if isinstance(count, int) and count >= 1
-                      else 'must be an integer >= 1'),
+                      else 'must be an integer >= 1', Bound(low=1.0)),
         NodeParameter('autostart', True,
                       'Lockstep: publish the first step as soon as a controller is connected '
                       '(false: wait for start()).'),
@@ -108,7 +108,8 @@ def plant_parameters() -> list:
                       '(run as its own process: then exit).'),
         NodeParameter('command_timeout', 1.0,
                       'Drive watchdog: seconds without a valid command before the force is '
-                      'set to zero (safe torque off); 0 holds the last command for ever.',
+                      'set to zero (safe torque off) and an ERROR is logged; 0 holds the last '
+                      'command for ever, as ros2_control does.',
                       lambda value: None if isinstance(value, float) and 0.0 <= value < math.inf
                       else 'must be a finite number >= 0', Bound(low=0.0)),
     ]

@@ -39,10 +39,10 @@ from std_msgs.msg import Float64, Float64MultiArray
 from visualization_msgs.msg import MarkerArray
 
 from .messages import joint_state_stamp
-from .parameters import NodeParameter
+from .parameters import descriptor, NodeParameter
 from .runtime import destroy_on_failure, follow_clock, HISTORY_DEPTH, PROGRESS_EVERY, QOS_DEPTH
 from .. import topics as topic_names
-from ..core.config import ConfigError
+from ..core.config import ConfigError, READ_ONLY
 from ..recording.losses import (describe_losses, LOSS_METADATA, loss_record, SequenceGaps,
                                 StampGaps)
 from ..recording.mcap_writer import McapWriter
@@ -367,9 +367,15 @@ def recorder_parameters() -> list:
     """Return the recorder's parameters."""
     return [
         NodeParameter('topics', list(known_topic_types()),
-                      'Topics to record (default: every topic the nodes publish).'),
+                      'Topics to record (default: every topic the nodes publish, and /rosout, '
+                      "the nodes' log), relative to the recorder's namespace (/clock, "
+                      '/diagnostics stay absolute) and recorded under the resolved name; a '
+                      'topic of another type is recorded once it appears in the ROS graph, '
+                      'with the type found there.', at_run_time=(READ_ONLY,)),
         NodeParameter('output', '', 'The MCAP file to write (default: '
-                      'runs/record-<date>-<time>/run.mcap); an existing file is refused.'),
+                      'runs/record-<date>-<time>/run.mcap); folders are created; an existing '
+                      'file is refused (exit status 2), never overwritten.',
+                      at_run_time=(READ_ONLY,)),
     ]
 
 
@@ -387,7 +393,8 @@ class RecorderNode(Node):
     def __init__(self, node_name: str = 'recorder', **kwargs) -> None:
         super().__init__(node_name, **kwargs)
         known = known_topic_types()
-        values = {parameter.name: self.declare_parameter(parameter.name, parameter.default).value
+        values = {parameter.name: self.declare_parameter(parameter.name, parameter.default,
+                                                         descriptor(parameter)).value
                   for parameter in recorder_parameters()}
         requested, output = values['topics'], values['output']
         self.path = Path(output) if output else default_output()

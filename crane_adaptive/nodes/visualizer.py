@@ -124,8 +124,9 @@ def visualizer_parameters() -> list:
                       'Serve the scene live over the Foxglove WebSocket protocol on this '
                       'port; 0: off.',
                       lambda port: None if isinstance(port, int) and 0 <= port <= 65535
-                      else 'must be a port number, 0..65535'),
-        NodeParameter('foxglove_host', '127.0.0.1', 'Address the Foxglove server binds to.',
+                      else 'must be a port number, 0..65535', Bound(low=0.0, high=65535.0)),
+        NodeParameter('foxglove_host', '127.0.0.1', 'Address the Foxglove server binds to '
+                      '(0.0.0.0 to reach it from another machine).',
                       lambda host: None if host else 'must not be empty'),
     ]
 

@@ -34,7 +34,7 @@ from .evaluate import (
     SWING_FLAG_FACTOR, SWING_FLAG_FLOOR)
 from .family import CraneFamily
 from .identification import IDENTIFICATION_TOLERANCE
-from ..core.config import CraneConfig, load_config, parameter_names
+from ..core.config import CraneConfig, INTEGER, load_config, parameter_names, parameter_specs
 
 
 @dataclass(frozen=True)
@@ -167,14 +167,16 @@ def write_params_file(path, values: Mapping[str, Any], header: str = '') -> Path
     """Write ``values`` (dotted names) as a ROS 2 params file; check that it loads."""
     import yaml
 
+    kinds = {spec.name: spec.kind for spec in parameter_specs()}
     tree: dict[str, Any] = {}
     for name, value in values.items():
         node = tree
         *sections, key = name.split('.')
         for section in sections:
             node = node.setdefault(section, {})
-        node[key] = value if isinstance(value, str) else [float(item) for item in value] \
-            if isinstance(value, (list, tuple)) else float(value)
+        node[key] = value if isinstance(value, str) or kinds.get(name) == INTEGER \
+            else [float(item) for item in value] if isinstance(value, (list, tuple)) \
+            else float(value)
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     text = yaml.safe_dump({'/**': {'ros__parameters': tree}}, sort_keys=False)
