@@ -8,6 +8,7 @@ sample period, and return the trolley force tau, which the plant holds until the
 from collections import deque
 from dataclasses import dataclass, replace
 import math
+from typing import Callable
 
 from .config import AdaptationParameters, ControllerParameters, CraneParameters, SafetyParameters
 from .estimator import IvDremEstimator
@@ -156,15 +157,35 @@ class ControllerOutput:
         return replace(self, force=force, theta_hat=theta_hat, demanded_force=force)
 
 
-DIAGNOSTIC_LABELS = ('xi1', 'xi2', 'xi3', 'xi4', 'xi_ref1', 'xi_ref2', 'xi_ref3', 'xi_ref4',
-                     'delta', 'ycal1', 'ycal2', 'assumption2_term', 'varphi1', 'varphi2', 'z',
-                     'x1_ref', 'x3_ref', 'demanded_force')
+# The entries of /controller/state, in order: each label beside where its value is in a
+# ControllerOutput. The one table that DIAGNOSTIC_LABELS (the topic's layout, the log's
+# columns) and diagnostic_vector (its data) both read.
+DIAGNOSTICS: tuple[tuple[str, Callable[[ControllerOutput], float]], ...] = (
+    ('xi1', lambda output: output.xi[0]),
+    ('xi2', lambda output: output.xi[1]),
+    ('xi3', lambda output: output.xi[2]),
+    ('xi4', lambda output: output.xi[3]),
+    ('xi_ref1', lambda output: output.xi_ref[0]),
+    ('xi_ref2', lambda output: output.xi_ref[1]),
+    ('xi_ref3', lambda output: output.xi_ref[2]),
+    ('xi_ref4', lambda output: output.xi_ref[3]),
+    ('delta', lambda output: output.delta),
+    ('ycal1', lambda output: output.mixed[0]),
+    ('ycal2', lambda output: output.mixed[1]),
+    ('assumption2_term', lambda output: output.assumption2_term),
+    ('varphi1', lambda output: output.varphi[0]),
+    ('varphi2', lambda output: output.varphi[1]),
+    ('z', lambda output: output.z),
+    ('x1_ref', lambda output: output.x_ref[0]),
+    ('x3_ref', lambda output: output.x_ref[2]),
+    ('demanded_force', lambda output: output.demanded_force),
+)
+DIAGNOSTIC_LABELS: tuple[str, ...] = tuple(label for label, _ in DIAGNOSTICS)
 
 
 def diagnostic_vector(output: ControllerOutput) -> tuple[float, ...]:
-    """Return the entries of /controller/state, in the order of DIAGNOSTIC_LABELS."""
-    return (*output.xi, *output.xi_ref, output.delta, *output.mixed, output.assumption2_term,
-            *output.varphi, output.z, output.x_ref[0], output.x_ref[2], output.demanded_force)
+    """Return the entries of /controller/state: the values of :data:`DIAGNOSTICS`."""
+    return tuple([value(output) for _, value in DIAGNOSTICS])
 
 
 class CraneController:
