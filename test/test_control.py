@@ -82,3 +82,49 @@ def test_the_command_is_saturated_and_the_filter_takes_the_saturated_value(paper
     for index in range(1, force.size):
         expected[index] = decay * expected[index - 1] + (1 - decay) * force[index - 1]
     assert np.allclose(run['z'], expected, rtol=1e-9, atol=1e-9)
+
+
+def test_each_diagnostic_label_names_its_value():
+    from crane_adaptive.core.control import (
+        ControllerOutput, DIAGNOSTIC_LABELS, DIAGNOSTICS, diagnostic_vector)
+
+    # every diagnostic a distinct value, so that a label beside the wrong value shows
+    output = ControllerOutput(1.0, (2.0, 3.0), 4.0, 5.0, xi=(6.0, 7.0, 8.0, 9.0),
+                              xi_ref=(10.0, 11.0, 12.0, 13.0), delta=14.0, mixed=(15.0, 16.0),
+                              assumption2_term=17.0, varphi=(18.0, 19.0), z=20.0,
+                              x_ref=(21.0, 22.0, 23.0, 24.0))
+    entries = dict(zip(DIAGNOSTIC_LABELS, diagnostic_vector(output)))
+    assert len(entries) == len(DIAGNOSTICS) == len(diagnostic_vector(output))
+    assert [entries[f'xi{i}'] for i in range(1, 5)] == list(output.xi)
+    assert [entries[f'xi_ref{i}'] for i in range(1, 5)] == list(output.xi_ref)
+    assert (entries['delta'], entries['ycal1'], entries['ycal2']) == (14.0, *output.mixed)
+    assert (entries['varphi1'], entries['varphi2'], entries['z']) == (*output.varphi, 20.0)
+    assert (entries['x1_ref'], entries['x3_ref']) == (output.x_ref[0], output.x_ref[2])
+    assert (entries['assumption2_term'], entries['demanded_force']) == (17.0, 4.0)
+
+
+def test_the_summary_says_when_and_why_the_safety_layer_took_over(paper_config):
+    from crane_adaptive.core.simulator import MODE_CODES
+    from crane_adaptive.core.loop import RUNAWAY
+
+    lagged = paper_config.with_parameters(plant={'drive_time_constant': 0.5})
+    result = simulate(lagged, duration=40.0)
+    (change,) = summarize(result)['safety']
+    assert change['mode'] == RUNAWAY and 'grew' in change['reason']
+    stopped = np.flatnonzero(result['mode'] == MODE_CODES[RUNAWAY])
+    assert change['time'] == result['t'][stopped[0]] and 10.0 < change['time'] < 25.0
+    assert summarize(simulate(paper_config, duration=10.0))['safety'] == []
+
+
+def test_the_summary_swing_is_the_payloads_with_the_ropes_beside_it(paper_config):
+    from crane_adaptive.study.evaluate import run_task, RunTask
+
+    hooked = paper_config.with_parameters(plant={'hook_mass': 400.0, 'rigging_length': 2.0})
+    result = simulate(hooked, duration=20.0)
+    summary = summarize(result)
+    payload = math.degrees(np.abs(result.payload_swing).max())
+    rope = math.degrees(np.abs(result['q2']).max())
+    assert summary['max_swing_deg'] == payload and summary['max_rope_swing_deg'] == rope
+    assert abs(payload - rope) > 0.1  # a double pendulum: they differ
+    row = run_task(RunTask(('hook',), hooked.to_parameters(), 'adaptive', 20.0, None))
+    assert (row['max_swing_deg'], row['max_rope_swing_deg']) == (payload, rope)

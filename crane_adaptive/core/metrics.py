@@ -18,6 +18,8 @@ import math
 
 import numpy as np
 
+from .loop import RUNNING
+
 HOLD_TOLERANCE = 1e-6  # |x1d - r| below this (relative to the amplitude) counts as holding
 
 
@@ -104,8 +106,11 @@ def run_metrics(result) -> dict:
     """
     Compute the crane-benchmark measures every report shares, under the one set of names.
 
-    Max swing |x3| and the residual swing of the last cycle (deg), max |tau| and ||tau||_2, and
-    the trolley error norm ||x1 - x1d||_2. :func:`summarize` (summary.json) and
+    The payload's max swing and the residual swing of the last cycle (deg;
+    ``result.payload_swing``, as ``crane-adaptive margins`` takes it) and beside them the
+    rope's max angle at the trolley (x3 = q2, what the sensor measures: the same on the crane
+    (2.1), apart with a hook, rigging or a heavy cable), max |tau| and ||tau||_2, and the
+    trolley error norm ||x1 - x1d||_2. :func:`summarize` (summary.json) and
     :func:`benchmark_metrics` (docs/benchmarks.md) both start from it; ``crane-adaptive
     evaluate`` rows use the same names.
     """
@@ -113,9 +118,11 @@ def run_metrics(result) -> dict:
     dt = float(t[1] - t[0]) if t.size > 1 else 0.0
     force = result['force']
     error = result['q1'] - result['x1d']
+    swing = result.payload_swing
     return {
-        'max_swing_deg': float(np.degrees(np.abs(result['q2']).max())),
-        'residual_swing_deg': last_residual_swing(hold_phase_cycles(result)),
+        'max_swing_deg': float(np.degrees(np.abs(swing).max())),
+        'max_rope_swing_deg': float(np.degrees(np.abs(result['q2']).max())),
+        'residual_swing_deg': last_residual_swing(hold_phase_cycles(result, swing)),
         'max_force': float(np.abs(force).max()),
         'force_l2': float(math.sqrt(np.sum(force * force) * dt)),
         'trolley_error_l2': float(math.sqrt(np.sum(error * error) * dt)),
@@ -128,8 +135,31 @@ def theta_final_relative_error(result) -> np.ndarray:
     return (result.theta_hat[-1] - theta) / theta
 
 
+def safety_record(result) -> list | None:
+    """
+    Return what the safety layer did: each change of the loop's mode after the start.
+
+    Each as {'time' [s], 'mode', 'reason'} (``result.mode_changes``); the start (idle to
+    running at t0) is left out, so a run the layer never touched has none. None if the mode
+    was not recorded (a run rebuilt from a recording).
+    """
+    mode = result['mode']
+    if mode.size == 0 or math.isnan(float(mode[0])):
+        return None
+    changes = result.mode_changes
+    start = 1 if changes and changes[0].mode == RUNNING and \
+        changes[0].time == float(result['t'][0]) else 0
+    return [{'time': change.time, 'mode': change.mode, 'reason': change.reason}
+            for change in changes[start:]]
+
+
 def summarize(result) -> dict:
-    """summary.json content: final theta_hat and errors, swing, hold-phase errors, force."""
+    """
+    summary.json content: final theta_hat and errors, swing, hold-phase errors, force.
+
+    The swing is the payload's (:func:`run_metrics`), the rope's at the trolley beside it;
+    ``safety`` is what the safety layer did (:func:`safety_record`).
+    """
     theta = final_true_theta(result)
     final = result.theta_hat[-1]
     relative = theta_final_relative_error(result)
@@ -141,13 +171,14 @@ def summarize(result) -> dict:
         'theta_true': {'M': float(theta[0]), 'm': float(theta[1])},
         'theta_hat_final': {'M_hat': float(final[0]), 'm_hat': float(final[1])},
         'theta_final_relative_error': {'M': float(relative[0]), 'm': float(relative[1])},
-        'max_swing_rad': float(np.abs(result['q2']).max()),
+        'max_swing_rad': float(np.abs(result.payload_swing).max()),
         **run_metrics(result),
         'reference_error_l2': float(math.sqrt(np.sum((result['q1'] - result['x1_ref']) ** 2)
                                               * dt)),
         'hold_phase_error_definition': 'max |x1 - x1_ref| while x1d holds the square-wave '
                                        'level; residual = |x1 - x1d| at the end of the hold',
-        'hold_phases': hold_phase_cycles(result),
+        'hold_phases': hold_phase_cycles(result, result.payload_swing),
+        'safety': safety_record(result),
     }
 
 

@@ -12,11 +12,13 @@ the drive applied over the step that follows (delay, saturation), 'mode' the loo
 1 gated, 2 untrusted, 3 fallback). Beside the log, ``payload_swing`` holds the payload's
 swing per sample (the angle of the trolley-payload line, :attr:`PlantSimulator.payload_angle`):
 q2 itself on the crane (2.1), the payload's own angle on a plant with a hook or a heavy rope
-(``config.plant``, where q2 is the rope's angle at the trolley, what the sensor measures).
+(``config.plant``, where q2 is the rope's angle at the trolley, what the sensor measures), and
+``mode_changes`` what the safety layer did: each change of the loop's mode, with its time and
+the loop's reason (:class:`ModeChange`).
 """
 
 from array import array
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 import math
 import time as wallclock
 from typing import Callable
@@ -37,18 +39,29 @@ LOG_COLUMNS = ('t', 'q1', 'dq1', 'q2', 'dq2', 'x1d', 'square_wave', 'force', 'M_
                *DIAGNOSTIC_LABELS, 'applied_force', 'mode', 'safeguard')
 
 
+@dataclass(frozen=True)
+class ModeChange:
+    """The loop's mode changed at ``time`` [s] to ``mode`` (MODE_CODES), for ``reason``."""
+
+    time: float
+    mode: str
+    reason: str  # the loop's reason for the mode ('' for running)
+
+
 @dataclass
 class SimulationResult:
     """
     The per-sample log of a run, one column per name in LOG_COLUMNS, and the payload's swing.
 
-    ``payload_swing`` (one per sample) defaults to the q2 column, which it is on (2.1).
+    ``payload_swing`` (one per sample) defaults to the q2 column, which it is on (2.1);
+    ``mode_changes`` lists every change of the loop's mode, the first from idle at t0.
     """
 
     log: np.ndarray
     config: CraneConfig
     wall_time: float
     payload_swing: np.ndarray | None = None
+    mode_changes: list[ModeChange] = field(default_factory=list)
 
     def __post_init__(self) -> None:
         if self.payload_swing is None:
@@ -143,6 +156,8 @@ def _run(config: CraneConfig, length: float, frequency: float, controller_kind: 
     reset_at_steps = config.simulation.estimate_reset == 'payload_steps'
     reset_source = config.controller.reset_from
     output: ControllerOutput | None = None
+    changes: list[ModeChange] = []
+    mode = loop.mode
     for step in range(steps):
         t = simulator.time
         stamp = int(round(t * NANOSECONDS))
@@ -161,6 +176,9 @@ def _run(config: CraneConfig, length: float, frequency: float, controller_kind: 
         if sent is not None:
             output = sent
             force = sent.force
+        if loop.mode != mode:
+            mode = loop.mode
+            changes.append(ModeChange(t, mode, '' if mode == RUNNING else loop.reason))
         q1, dq1, q2, dq2 = simulator.state
         if output is None:  # nothing sent yet (a dropout from t0)
             theta_hat, estimate, diagnostics = NO_ESTIMATE, 0.0, NO_DIAGNOSTICS
@@ -188,4 +206,5 @@ def _run(config: CraneConfig, length: float, frequency: float, controller_kind: 
         progress(1.0)
     table = np.frombuffer(log, dtype=np.float64).reshape(steps, len(LOG_COLUMNS))
     return SimulationResult(log=table, config=config, wall_time=wall_time,
-                            payload_swing=np.frombuffer(swing, dtype=np.float64).copy())
+                            payload_swing=np.frombuffer(swing, dtype=np.float64).copy(),
+                            mode_changes=changes)
