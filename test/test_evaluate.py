@@ -1,5 +1,6 @@
 """crane-adaptive evaluate: the same numbers serially, in a process pool and on Dask."""
 
+from dataclasses import fields
 import io
 import json
 import math
@@ -9,10 +10,10 @@ import sys
 
 from crane_adaptive.cli import main
 from crane_adaptive.cli.progress import Progress
-from crane_adaptive.core.config import CraneConfig
+from crane_adaptive.core.config import CraneConfig, parse_assignment
 from crane_adaptive.study.evaluate import (
-    crane_table, distribution, evaluate, parse_assignment, quantile, Runner, Setting,
-    swing_flag)
+    crane_table, distribution, evaluate, quantile, run_task, RunFigures, Runner, RunTask,
+    Setting, swing_flag)
 from crane_adaptive.study.family import DEFAULT_FAMILY
 import pytest
 
@@ -91,14 +92,31 @@ def test_the_swing_flag_is_the_issues_bound():
 
 
 def test_the_tables_show_the_frozen_law_and_the_flag():
+    figures = RunFigures(False, None, None, settled_hold_error=0.1, max_swing_deg=64.4,
+                         max_rope_swing_deg=64.4, max_force=2e4, safe_command_seconds=2.15)
     row = {'index': 3, 'drawn': {'crane.trolley_mass': 3000.0, 'crane.payload_mass': 500.0,
-                                 'crane.cable_length': 2.0},
-           'identification_time': math.inf, 'settled_hold_error': 0.1,
-           'oracle_settled_hold_error': 0.05, 'hold_error_ratio': 2.0, 'max_swing_deg': 64.4,
-           'frozen_max_swing_deg': 5.2, 'max_force': 2e4, 'safe_command_seconds': 2.15,
-           'failure': None, 'swing_flag': True}
+                                 'crane.cable_length': 2.0}, **figures.as_row(),
+           'oracle_settled_hold_error': 0.05, 'hold_error_ratio': 2.0,
+           'frozen_max_swing_deg': 5.2, 'swing_flag': True}
     table = crane_table({'name': 'paper', 'controller_kind': 'adaptive', 'cranes': [row]})
     assert '| 64.4 | 5.2 | 2e+04 | 2.15 | **SWINGS** |' in table
+    # a hook: the payload's swing, the rope's beside it; a stop by the safety layer, said
+    row.update(max_rope_swing_deg=60.1, mode_changes=[
+        {'time': 16.04, 'mode': 'runaway', 'reason': 'the peak swing grew'},
+        {'time': 30.0, 'mode': 'idle', 'reason': 'deactivated'}])
+    table = crane_table({'name': 'paper', 'controller_kind': 'adaptive', 'cranes': [row]})
+    assert ('| 64.4 (rope 60.1) | 5.2 | 2e+04 | 2.15 | runaway at 16.0 s (+1 mode changes); '
+            '**SWINGS** |') in table
+
+
+def test_a_diverged_run_has_every_figure_of_a_finished_one():
+    finished = run_task(RunTask(('run',), PAPER.to_parameters(), 'adaptive', 5.0, None))
+    diverged = run_task(RunTask(('run',), PAPER.with_parameters(
+        faults={'input_delay': 1.0}, safety={'runaway_periods': 0}).to_parameters(),
+        'adaptive', 30.0, 50.0))
+    assert diverged['failed'] and not finished['failed']
+    assert set(diverged) == set(finished) == {field.name for field in fields(RunFigures)}
+    assert math.isnan(diverged['max_rope_swing_deg']) and diverged['mode_changes'] == []
 
 
 def test_a_process_pool_gives_the_serial_results(serial):

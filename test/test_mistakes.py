@@ -9,6 +9,7 @@ payload report, reported. Each runs the installed executable as a real process.
 
 import dataclasses
 import json
+import math
 import os
 from pathlib import Path
 import subprocess
@@ -323,3 +324,44 @@ def test_a_diverged_run_through_the_payload_report_is_reported_not_raised():
     assert f'diverged ({failure})' in text
     row = next(line for line in lines if line.startswith('| +50 % payload step'))
     assert 'diverged' in row and '**not met**' in row
+
+
+def test_a_crane_behind_a_huge_drive_lag_is_reported_by_evaluate_markdown(tmp_path):
+    from crane_adaptive.cli.main import main
+    from crane_adaptive.study.evaluate import RunFigures
+
+    out = {name: tmp_path / f'evaluate.{name}' for name in ('json', 'md')}
+    lag = ['--set', 'plant.drive_time_constant=2.0', '--set', 'safety.runaway_periods=0']
+    assert main(['evaluate', '--cranes', '2', '--duration', '60', '--workers', '1', *lag,
+                 '--json', str(out['json']), '--markdown', str(out['md'])]) == 0
+    (setting,) = json.loads(out['json'].read_text())['settings']
+    diverged = [row for row in setting['cranes'] if row['failed']]
+    assert diverged and len(diverged) < len(setting['cranes'])  # one diverges, one does not
+    fields = {field.name for field in dataclasses.fields(RunFigures)}
+    for row in setting['cranes']:  # every run has every figure (null where none)
+        assert fields <= set(row)
+    assert diverged[0]['theta_final_relative_error'] == [None, None]
+    line = next(line for line in out['md'].read_text().splitlines()
+                if line.startswith(f'| {diverged[0]["index"]} |'))
+    assert 'swung past' in line and 'diverged (physics)' in line
+
+
+def test_a_family_that_diverges_through_the_payload_report_is_reported(tmp_path):
+    from crane_adaptive.cli.main import main
+    from crane_adaptive.study.payload_report import family_targets
+
+    unstable = ['--set', 'faults.input_delay=1.0', '--set', 'safety.runaway_periods=0']
+    family_json = tmp_path / 'evaluate.json'
+    assert main(['evaluate', '--cranes', '1', '--duration', '30', '--rate', '50',
+                 '--workers', '1', '--settings', str(ROOT / 'config' / 'paper.yaml'),
+                 '--settings', str(ROOT / 'config' / 'tuned.yaml'), *unstable,
+                 '--json', str(family_json)]) == 0
+    family = family_targets(json.loads(family_json.read_text()), 'paper', 'tuned')
+    assert family['diverged'] == [0] and math.isnan(family['tuned_max_swing'])
+    names = ['paper', 'tuned', 'paper + reset', 'tuned + reset']
+    plan = single_crane_plan(CraneConfig(), {name: RESET if 'reset' in name else {}
+                                             for name in names}, 20.0)
+    runs = {(case, name): run_task(dataclasses.replace(task, duration=2.0))
+            for case, name, task in plan}
+    text = '\n'.join(report(runs, family, None, {}, names))
+    assert 'diverged' in text and 'largest swing is - deg' in text

@@ -7,7 +7,8 @@ import shutil
 import subprocess
 
 from crane_adaptive import topics
-from crane_adaptive.core.config import ConfigError, CraneConfig, load_config, parameter_specs
+from crane_adaptive.core.config import (
+    ConfigError, CraneConfig, FLOAT, load_config, parameter_specs)
 from crane_adaptive.core.simulator import simulate
 from crane_adaptive.nodes.bringup import Bringup
 from crane_adaptive.nodes.controller import ControllerNode
@@ -21,7 +22,7 @@ from mcap_ros2.decoder import DecoderFactory
 from node_helpers import spin_until
 import numpy as np
 import pytest
-from rcl_interfaces.msg import FloatingPointRange
+from rcl_interfaces.msg import FloatingPointRange, IntegerRange
 from rclpy.parameter import Parameter
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -176,8 +177,9 @@ def test_every_configuration_field_is_declared_with_a_description_and_range(ros_
             descriptor = node.describe_parameter(spec.name)
             assert descriptor.description, spec.name
             if spec.bound is not None and spec.length == 0:
-                (allowed,) = descriptor.floating_point_range
-                assert isinstance(allowed, FloatingPointRange)
+                (allowed,) = descriptor.floating_point_range or descriptor.integer_range
+                assert isinstance(allowed, FloatingPointRange if spec.kind == FLOAT
+                                  else IntegerRange), spec.name
                 assert spec.bound.contains(allowed.from_value), spec.name
                 assert spec.bound.contains(allowed.to_value), spec.name
     finally:

@@ -20,7 +20,7 @@ Results are put back in crane order.
 """
 
 from concurrent.futures import as_completed, ProcessPoolExecutor
-from dataclasses import dataclass, field
+from dataclasses import asdict, dataclass, field
 import json
 import math
 import multiprocessing
@@ -36,10 +36,9 @@ from .identification import (
     IDENTIFICATION_TOLERANCE, payload_change_times, result_identification_time,
     result_reidentification_times)
 from ..core.config import (
-    ConfigError, CraneConfig, ESTIMATOR, parameter_specs, params_loader, parse_params_document,
-    read_yaml)
+    CraneConfig, ESTIMATOR, parameter_specs, parse_params_document, read_yaml)
 from ..core.loop import FAULT, RUNAWAY, STALE, STOPPING
-from ..core.metrics import settled_hold_error, theta_final_relative_error
+from ..core.metrics import safety_record, settled_hold_error, theta_final_relative_error
 from ..core.plant import NUMERICS, SimulationDiverged
 from ..core.simulator import MODE_CODES, simulate
 
@@ -85,16 +84,6 @@ def apply_overrides(config: CraneConfig, overrides: Mapping[str, Any]) -> CraneC
     return CraneConfig.from_parameters({**config.to_parameters(), **overrides})
 
 
-def parse_assignment(text: str) -> tuple:
-    """Parse ``controller.window=40`` (a YAML value: number, list, string)."""
-    import yaml
-
-    name, separator, value = text.partition('=')
-    if not separator or not name.strip():
-        raise ConfigError(f'--set expects NAME=VALUE, got {text!r}')
-    return name.strip(), yaml.load(value, Loader=params_loader())
-
-
 @dataclass(frozen=True)
 class RunTask:
     """One closed-loop run: picklable, executed by :func:`run_task` in any process."""
@@ -107,23 +96,57 @@ class RunTask:
     tolerance: tuple = IDENTIFICATION_TOLERANCE
 
 
+@dataclass
+class RunFigures:
+    """
+    The figures of one run (:func:`run_task`): every run has every field.
+
+    A diverged run (``failed``) is never identified (``identification_time`` inf) and has
+    NaN for every figure it did not measure, empty lists for its times and changes. The swing
+    is the payload's (``SimulationResult.payload_swing``, as :mod:`.margins` takes it);
+    ``max_rope_swing_deg`` is the rope's angle at the trolley (q2, what the sensor measures),
+    the same on the crane (2.1), apart with a hook, rigging or a heavy cable.
+    """
+
+    failed: bool
+    failure: str | None  # why it diverged
+    verdict: str | None  # physics or numerics (divergence_verdict)
+    identification_time: float = math.inf
+    settled_hold_error: float = math.nan
+    max_swing_deg: float = math.nan  # the payload's
+    max_rope_swing_deg: float = math.nan  # the rope's at the trolley (q2)
+    max_force: float = math.nan
+    rms_force: float = math.nan
+    # the force's sample-to-sample change over the settled part: how much of the sensor noise
+    # (the noise fault) reaches the drive
+    settled_force_variation: float = math.nan
+    theta_final_relative_error: list = field(  # after the payload changes, if any
+        default_factory=lambda: [math.nan, math.nan])
+    payload_change_times: list = field(default_factory=list)
+    reidentification_times: list = field(default_factory=list)
+    # seconds of samples with the safe command (a swing fault, stale input, a stop, a
+    # runaway), and of those in a swing fault
+    safe_command_seconds: float = math.nan
+    swing_fault_seconds: float = math.nan
+    mode_changes: list = field(default_factory=list)  # what the safety layer did
+    wall_time: float = 0.0
+
+    def as_row(self) -> dict:
+        """Return the figures as a dict of JSON-able values (the rows of :class:`Evaluation`)."""
+        return asdict(self)
+
+
 def diverged_row(failure: str, verdict: str, wall_time: float) -> dict:
     """
     Return the figures of a run that diverged: never identified, no figure measured.
 
     ``verdict`` says whether it was the crane (physics) or the integration (numerics).
     """
-    return {'failed': True, 'failure': failure, 'verdict': verdict,
-            'identification_time': math.inf,
-            'settled_hold_error': math.nan, 'max_swing_deg': math.nan,
-            'max_force': math.nan, 'rms_force': math.nan, 'settled_force_variation': math.nan,
-            'reidentification_times': [], 'payload_change_times': [],
-            'safe_command_seconds': math.nan, 'swing_fault_seconds': math.nan,
-            'wall_time': wall_time}
+    return RunFigures(True, failure, verdict, wall_time=wall_time).as_row()
 
 
 def run_task(task: RunTask) -> dict:
-    """Run one crane; return its figures (a failure is a result, not an exception)."""
+    """Run one crane; return its figures (:class:`RunFigures` as a row; a failure too)."""
     config = CraneConfig.from_parameters(task.parameters)
     started = time.perf_counter()
     try:
@@ -137,27 +160,25 @@ def run_task(task: RunTask) -> dict:
     after = t[0] + SETTLED_FRACTION * (t[-1] - t[0])
     force = result['force']
     settled = t >= after
-    return {
-        'failed': False, 'failure': None, 'verdict': None,
-        'identification_time': result_identification_time(result, task.tolerance),
-        'settled_hold_error': settled_hold_error(result, HOLD_SETTLE, after),
-        'max_swing_deg': float(np.degrees(np.abs(result['q2']).max())),
-        'max_force': float(np.abs(force).max()),
-        'rms_force': float(np.sqrt(np.mean(force * force))),
-        # the force's sample-to-sample change over the settled part: how much of the sensor
-        # noise (the noise fault) reaches the drive
-        'settled_force_variation': float(np.sqrt(np.mean(np.diff(force[settled]) ** 2)))
+    return RunFigures(
+        False, None, None,
+        identification_time=result_identification_time(result, task.tolerance),
+        settled_hold_error=settled_hold_error(result, HOLD_SETTLE, after),
+        max_swing_deg=float(np.degrees(np.abs(result.payload_swing).max())),
+        max_rope_swing_deg=float(np.degrees(np.abs(result['q2']).max())),
+        max_force=float(np.abs(force).max()),
+        rms_force=float(np.sqrt(np.mean(force * force))),
+        settled_force_variation=float(np.sqrt(np.mean(np.diff(force[settled]) ** 2)))
         if np.count_nonzero(settled) > 1 else math.nan,
-        'theta_final_relative_error': [float(value)  # after the payload changes, if any
-                                       for value in theta_final_relative_error(result)],
-        'payload_change_times': payload_change_times(result),
-        'reidentification_times': result_reidentification_times(result, task.tolerance),
-        # seconds of samples with the safe command (a swing fault, stale input, a stop, a
-        # runaway), and of those in a swing fault
-        'safe_command_seconds': float(np.isin(mode, SAFE_MODES).sum() * period),
-        'swing_fault_seconds': float((mode == MODE_CODES[FAULT]).sum() * period),
-        'wall_time': time.perf_counter() - started,
-    }
+        theta_final_relative_error=[float(value)
+                                    for value in theta_final_relative_error(result)],
+        payload_change_times=payload_change_times(result),
+        reidentification_times=result_reidentification_times(result, task.tolerance),
+        safe_command_seconds=float(np.isin(mode, SAFE_MODES).sum() * period),
+        swing_fault_seconds=float((mode == MODE_CODES[FAULT]).sum() * period),
+        mode_changes=safety_record(result) or [],
+        wall_time=time.perf_counter() - started,
+    ).as_row()
 
 
 OWNER_CHECK_PERIOD = 1.0  # s
@@ -449,12 +470,30 @@ def format_number(value: float, digits: int = 3) -> str:
     return f'{value:.{digits}g}'
 
 
+def format_swing(row: Mapping[str, Any]) -> str:
+    """Format a run's max swing: the payload's, the rope's at the trolley beside where apart."""
+    payload, rope = format_number(row['max_swing_deg']), format_number(row['max_rope_swing_deg'])
+    return payload if rope == payload else f'{payload} (rope {rope})'
+
+
+def describe_stops(row: Mapping[str, Any]) -> str:
+    """Say when the safety layer took over in a run: its first mode change, e.g. a runaway."""
+    changes = row['mode_changes']
+    if not changes:
+        return ''
+    first = changes[0]
+    more = f' (+{len(changes) - 1} mode changes)' if len(changes) > 1 else ''
+    return f'{first["mode"]} at {first["time"]:.1f} s{more}'
+
+
 def crane_table(setting: Mapping[str, Any]) -> str:
     """
     Return the per-crane table of one setting (Markdown, readable in a terminal).
 
-    A crane that swings more than the frozen law's bound (:func:`swing_flag`) is marked
-    **SWINGS** in its last column.
+    The max swing is the payload's, the rope's angle at the trolley beside it where they
+    differ (:func:`format_swing`); the last column says why a run failed, when the safety
+    layer took over (:func:`describe_stops`), and marks **SWINGS** a crane that swings more
+    than the frozen law's bound (:func:`swing_flag`).
     """
     rows = [f'setting {setting["name"]} ({setting["controller_kind"]})',
             '| crane | M [kg] | m [kg] | l [m] | ident. time [s] | hold err [m] | oracle [m] '
@@ -463,17 +502,18 @@ def crane_table(setting: Mapping[str, Any]) -> str:
             '|---|---|---|---|---|---|---|---|---|---|---|---|---|']
     for row in setting['cranes']:
         drawn = row['drawn']
+        notes = [row['failure'], describe_stops(row), '**SWINGS**' * row['swing_flag']]
         rows.append(
             f'| {row["index"]} | {drawn["crane.trolley_mass"]:.0f} | '
             f'{drawn["crane.payload_mass"]:.0f} | {drawn["crane.cable_length"]:.2f} | '
             f'{format_seconds(row["identification_time"])} | '
             f'{format_number(row["settled_hold_error"])} | '
             f'{format_number(row["oracle_settled_hold_error"])} | '
-            f'{format_number(row["hold_error_ratio"])} | {format_number(row["max_swing_deg"])} | '
+            f'{format_number(row["hold_error_ratio"])} | {format_swing(row)} | '
             f'{format_number(row["frozen_max_swing_deg"])} | '
             f'{format_number(row["max_force"], 4)} | '
             f'{format_number(row["safe_command_seconds"])} | '
-            f'{"; ".join(filter(None, [row["failure"], "**SWINGS**" * row["swing_flag"]]))} |')
+            f'{"; ".join(filter(None, notes))} |')
     return '\n'.join(rows)
 
 

@@ -68,6 +68,11 @@ def _value(value) -> str:
     return value if isinstance(value, str) else f'{value:.4g}'
 
 
+def _degrees(value: float) -> str:
+    """Format an angle in deg to 0.1 ('-' if there is none: every run diverged)."""
+    return f'{value:.1f}' if math.isfinite(value) else '-'
+
+
 def _mark(ok: bool) -> str:
     return 'met' if ok else '**not met**'
 
@@ -146,14 +151,17 @@ def family_targets(family_json: Mapping[str, Any], paper: str, tuned: str) -> di
     def median(name):
         value = settings[name]['summary']['identification_time']['median']
         return math.inf if value is None else value
+
+    def largest_swing(name):  # null in the JSON: every crane diverged
+        value = settings[name]['summary']['max_swing_deg']['max']
+        return math.nan if value is None else value
     return {'paper_median': median(paper), 'tuned_median': median(tuned),
             'diverged': diverged, 'worse': worse,
             'worst_ratio': max(ratios) if ratios else math.nan,
             'median_ratio': float(np.median(ratios)) if ratios else math.nan,
             'cranes': len(settings[tuned]['cranes']), 'seed': family_json['seed'],
             'duration': family_json['duration'],
-            'paper_max_swing': settings[paper]['summary']['max_swing_deg']['max'],
-            'tuned_max_swing': settings[tuned]['summary']['max_swing_deg']['max']}
+            'paper_max_swing': largest_swing(paper), 'tuned_max_swing': largest_swing(tuned)}
 
 
 def report(runs: Mapping[tuple, dict], family: dict | None, changes_family, tuned_values,
@@ -285,8 +293,8 @@ def report(runs: Mapping[tuple, dict], family: dict | None, changes_family, tune
                 f'{format_number(row["settled_force_variation"])} |')
     if family is not None:
         lines += ['', f'On the held-apart family the largest swing is '
-                      f'{family["tuned_max_swing"]:.1f} deg with the tuned settings and '
-                      f'{family["paper_max_swing"]:.1f} deg with the paper’s.']
+                      f'{_degrees(family["tuned_max_swing"])} deg with the tuned settings and '
+                      f'{_degrees(family["paper_max_swing"])} deg with the paper’s.']
     lines += ['']
     return lines
 
