@@ -153,3 +153,29 @@ def test_the_controller_and_the_scenario_are_selectable(tmp_path):
     assert summary['theta_hat_final'] == {'M_hat': 2330.0, 'm_hat': 80.0}  # no adaptation
     refused = crane_adaptive('simulate', '--no-record', '--controller', 'pid')
     assert refused.returncode == 2 and 'invalid choice' in refused.stderr
+
+
+def test_simulate_loads_configs_in_order_then_the_sets(tmp_path):
+    from crane_adaptive.cli.main import build_parser, main
+    from crane_adaptive.cli.arguments import configuration
+
+    files = {'first': {'controller': {'window': 5.0}, 'safety': {'max_effort': 1000.0}},
+             'second': {'controller': {'window': 7.0}}}
+    paths = []
+    for name, tree in files.items():
+        paths += ['--config', str(tmp_path / f'{name}.yaml')]
+        (tmp_path / f'{name}.yaml').write_text(json.dumps({'/**': {'ros__parameters': tree}}))
+    arguments = build_parser().parse_args(['simulate', *paths, '--set',
+                                           'safety.max_effort=1500', '--set',
+                                           'plant.cable_links=3'])
+    config, assignments = configuration(arguments)
+    assert config.controller.window == 7.0 and config.safety.max_effort == 1000.0  # later wins
+    assert assignments == {'safety.max_effort': 1500, 'plant.cable_links': 3}
+    out = tmp_path / 'run'
+    assert main(['simulate', *paths, '--set', 'safety.max_effort=1500', '--duration', '20',
+                 '--no-record', '--out', str(out)]) == 0
+    summary = json.loads((out / 'summary.json').read_text())
+    assert summary['max_force'] == 1500.0  # the --set limit, not the file's 1000 N
+    assert summary['safety'] == [] and summary['max_rope_swing_deg'] == summary['max_swing_deg']
+    assert main(['simulate', '--set', 'plant.cable_links=19.0', '--no-record', '--out',
+                 str(out)]) == 2  # an integer: refused in one line (test_mistakes)

@@ -7,12 +7,20 @@ a readable file; an output file (:func:`output_file`) must be in an existing fol
 commands create the output folders they are asked for (``--out``, ``--plots``) and the default
 ``runs/``, and no other. A refused argument is one line on stderr (:class:`Parser`), exit
 status 2.
+
+The configuration's arguments are one block (:func:`add_configuration`) that every command
+running the closed loop shares: ``--config FILE`` (repeatable, later files win, as
+``--params-file`` in ROS) and ``--set NAME=VALUE`` (repeatable); :func:`configuration` reads
+them.
 """
 
 import argparse
 import os
 from pathlib import Path
 import sys
+from typing import Sequence
+
+from ..core.config import load_configs, parse_assignment
 
 OUTPUTS = Path('runs')  # the default outputs' folder, created when a default needs it
 
@@ -89,3 +97,34 @@ def check_folder(path: Path) -> None:
                                          f'(create it first)')
     if path.is_dir():
         raise argparse.ArgumentTypeError(f'{path}: is a folder, not a file')
+
+
+def add_configuration(parser: argparse.ArgumentParser, base: str = 'config/paper.yaml',
+                      assignments: str = 'override a parameter') -> None:
+    """
+    Add ``--config FILE`` (repeatable; later files win) and ``--set NAME=VALUE`` (repeatable).
+
+    ``base`` is what the configuration is without a --config; ``assignments`` says what a
+    --set does in the command.
+    """
+    parser.add_argument('--config', type=input_file, action='append', default=[],
+                        metavar='FILE', help=f'ROS 2 params file (default: {base}); '
+                        f'repeatable: the later files win, as --params-file does in ROS')
+    parser.add_argument('--set', action='append', default=[], metavar='NAME=VALUE',
+                        dest='assignments', help=f'{assignments}, e.g. controller.window=40 '
+                        f'(a YAML value; repeatable, the last wins)')
+
+
+def configuration(arguments, base: Sequence[Path] = ()) -> tuple:
+    """
+    Return the configuration of the --config files (else ``base``, else the paper's).
+
+    And the --set assignments as a dict, which the command applies (:func:`add_configuration`).
+    """
+    config = load_configs(list(arguments.config) or list(base))
+    return config, dict(parse_assignment(text) for text in arguments.assignments)
+
+
+def configuration_name(arguments, default: str = 'paper') -> str:
+    """Name the configuration of a command by its --config files' stems ('paper' if none)."""
+    return '+'.join(path.stem for path in arguments.config) or default

@@ -15,11 +15,12 @@ from pathlib import Path
 import sys
 import time
 
-from .arguments import input_file, output_file, Parser, positive_float
+from .arguments import (
+    add_configuration, configuration, input_file, output_file, Parser, positive_float)
 from .design import add_design_command, run_design
 from .progress import Progress
 from .study import add_commands, COMMANDS
-from ..core.config import ConfigError, load_config
+from ..core.config import ConfigError, CraneConfig
 from ..core.controllers import ADAPTIVE_KINDS, CONTROLLER_KINDS
 from ..core.metrics import summarize
 from ..core.plant import SimulationDiverged
@@ -38,6 +39,13 @@ def _new_run_folder(root: Path) -> Path:
     return candidate
 
 
+def with_assignments(config: CraneConfig, assignments: dict) -> CraneConfig:
+    """Return ``config`` with the --set assignments (dotted names), validated."""
+    if not assignments:
+        return config
+    return CraneConfig.from_parameters({**config.to_parameters(), **assignments})
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = Parser(
         prog='crane-adaptive',
@@ -50,8 +58,8 @@ def build_parser() -> argparse.ArgumentParser:
                      help='simulated time in s (default: simulation.duration, 200 s)')
     run.add_argument('--rate', type=positive_float, default=None,
                      help='control rate in Hz (default: simulation.rate, 100 Hz)')
-    run.add_argument('--config', type=input_file, default=None,
-                     help='ROS 2 params file (default: the paper scenario, config/paper.yaml)')
+    add_configuration(run, base='the paper scenario, config/paper.yaml',
+                      assignments='set a parameter, after the --config files and --scenario')
     run.add_argument('--out', type=Path, default=None,
                      help='output folder (default: a new folder under ./runs/)')
     run.add_argument('--no-record', action='store_true',
@@ -82,9 +90,8 @@ def build_parser() -> argparse.ArgumentParser:
                               'joint state)')
     animate.add_argument('--end', type=float, default=None,
                          help='simulated time of the last frame [s] (default: the last)')
-    animate.add_argument('--config', type=input_file, default=None,
-                         help='params file of the run, for the cable length and the true '
-                              'masses (default: the paper scenario)')
+    add_configuration(animate, base='the paper scenario', assignments='set a parameter of '
+                      'the run (the cable length, the true masses)')
     return parser
 
 
@@ -94,7 +101,8 @@ def run_animate(arguments, stream=None) -> Path:
     from ..recording.read import read_topics, recorded_topics, root_namespace_topics
 
     stream = sys.stderr if stream is None else stream
-    config = load_config(arguments.config)
+    config, assignments = configuration(arguments)
+    config = with_assignments(config, assignments)
     out = arguments.out or arguments.recording.with_name('crane.gif')
     # the recording's topics, from the root namespace or a launch's namespace:=NS, before
     # anything is drawn
@@ -120,9 +128,10 @@ def run_animate(arguments, stream=None) -> Path:
 
 def run_simulate(arguments, stream=None) -> Path:
     stream = sys.stderr if stream is None else stream
-    config = load_config(arguments.config)
+    config, assignments = configuration(arguments)
     if arguments.scenario is not None:
         config = SCENARIOS[arguments.scenario].config(config)
+    config = with_assignments(config, assignments)
     duration = arguments.duration or config.simulation.duration
     rate = arguments.rate or config.simulation.rate
     out = arguments.out or _new_run_folder(Path('runs'))
@@ -156,10 +165,39 @@ def run_simulate(arguments, stream=None) -> Path:
                 f'(errors {100 * error["M"]:+.2f} %, {100 * error["m"]:+.2f} %)'
                 if arguments.controller in ADAPTIVE_KINDS
                 else f'{arguments.controller} does not estimate theta')
-    stream.write(f'  {estimate}, max |x3| = {summary["max_swing_deg"]:.2f} deg, '
+    stream.write(f'  {estimate}, max swing = {describe_swing(summary)}, '
                  f'max |tau| = {summary["max_force"]:.0f} N\n')
+    stream.write(''.join(f'  {line}\n' for line in describe_safety(summary['safety'])))
     stream.write('  outputs:\n' + ''.join(f'    {path}\n' for path in written))
     return out
+
+
+def describe_swing(summary: dict) -> str:
+    """Say the payload's max swing, and the rope's at the trolley where it differs."""
+    payload, rope = summary['max_swing_deg'], summary['max_rope_swing_deg']
+    text = f'{payload:.2f} deg'
+    return text if f'{rope:.2f}' == f'{payload:.2f}' else \
+        f'{text} (the payload; the rope at the trolley {rope:.2f} deg)'
+
+
+SAFETY_LINES = 10  # mode changes printed at most; summary.json has every one
+
+
+def describe_safety(changes: list | None) -> list:
+    """Say what the safety layer did, a line per mode change (metrics.safety_record)."""
+    if changes is None:
+        return []
+    if not changes:
+        return ['safety: running throughout (no swing fault, stale input or runaway)']
+    def line(change: dict) -> str:
+        mode, reason = change['mode'], change['reason']
+        reason = reason[len(mode) + 2:] if reason.startswith(f'{mode}: ') else reason
+        return f'{mode} at {change["time"]:.2f} s' + (f': {reason}' if reason else '')
+
+    lines = [line(change) for change in changes[:SAFETY_LINES]]
+    if len(changes) > SAFETY_LINES:
+        lines.append(f'... {len(changes) - SAFETY_LINES} more mode changes in summary.json')
+    return [f'safety: {lines[0]}'] + [f'        {line}' for line in lines[1:]]
 
 
 def main(argv=None) -> int:

@@ -10,15 +10,16 @@ from pathlib import Path
 import sys
 import time
 
-from .arguments import count, input_file, output_file, OUTPUTS, positive_float, positive_int
-from .arguments import refuse
+from .arguments import (
+    add_configuration, configuration, configuration_name, count, input_file, output_file,
+    OUTPUTS, positive_float, positive_int, refuse)
 from .progress import Progress
-from ..core.config import AdaptationParameters, load_config, section_of
+from ..core.config import AdaptationParameters, section_of
 from ..core.controllers import CONTROLLER_KINDS
 from ..study.combined import (
     combined, summary_table as combined_summary, worst_table, write_combined_json, write_section)
 from ..study.evaluate import (
-    apply_overrides, crane_table, describe_rate, evaluate, load_setting, parse_assignment,
+    apply_overrides, crane_table, describe_rate, evaluate, load_setting,
     plot_cdf, Runner, Setting, summary_table, SWING_FLAG_FACTOR, SWING_FLAG_FLOOR, write_json)
 from ..study.family import CraneFamily, family_documentation, load_family
 from ..study.margins import (
@@ -32,16 +33,13 @@ DEFAULT_STORAGE = 'sqlite:///runs/tune.db'
 MARGIN_CRANES = 1
 MARGIN_DURATION = 100.0
 MARGIN_FAMILY_DURATION = 60.0
+MARGIN_CONFIG = Path('config/crane.yaml')  # margins' base crane, without a --config
 
 
 def _common(parser: argparse.ArgumentParser) -> None:
     parser.add_argument('--family', type=input_file, help='YAML file with a "family" block of '
                         'ranges (default: the built-in ranges, the same as config/family.yaml)')
-    parser.add_argument('--config', type=input_file,
-                        help='base ROS 2 params file (default: config/paper.yaml)')
-    parser.add_argument('--set', action='append', default=[], metavar='NAME=VALUE',
-                        dest='assignments', help='override a parameter for every setting, '
-                        'e.g. controller.window=40 (repeatable)')
+    add_configuration(parser, assignments='override a parameter for every setting')
     parser.add_argument('--cranes', type=positive_int, default=DEFAULT_CRANES,
                         help=f'number of accepted cranes (default {DEFAULT_CRANES})')
     parser.add_argument('--seed', type=count, default=1, help='family seed (default 1)')
@@ -131,9 +129,8 @@ def add_commands(commands) -> None:
                     "cranes of the family; report each law's margin per axis "
                     '(docs/margins.md). With --combined: the departures drawn together on '
                     'the industrial family, the distribution and the worst case per law.')
-    margins.add_argument('--config', type=input_file, default='config/crane.yaml',
-                         help='params file of the crane and the adaptive law, on top of '
-                              'config/paper.yaml (default config/crane.yaml)')
+    add_configuration(margins, base=str(MARGIN_CONFIG), assignments='override a parameter '
+                      'of the base crane')
     margins.add_argument('--family', type=input_file, help='family ranges file')
     margins.add_argument('--cranes', type=count, default=MARGIN_CRANES,
                          help=f'family cranes (default {MARGIN_CRANES}; 0: the base only)')
@@ -173,8 +170,7 @@ def _runner(arguments) -> Runner:
 
 def _base(arguments) -> tuple:
     """Return the family, the base configuration and the --set overrides of a command."""
-    family, config = load_family(arguments.family), load_config(arguments.config)
-    return family, config, dict(parse_assignment(text) for text in arguments.assignments)
+    return (load_family(arguments.family), *configuration(arguments))
 
 
 def _rate(arguments, family, config) -> float | None:
@@ -191,7 +187,7 @@ def run_evaluate(arguments, stream=None, out=None):
     family, config, overrides = _base(arguments)
     rate = _rate(arguments, family, config)
     loaded = [load_setting(path) for path in arguments.settings] \
-        or [Setting(arguments.config.stem if arguments.config else 'paper')]
+        or [Setting(configuration_name(arguments))]
     settings = [Setting(setting.name, {**setting.overrides, **overrides}, arguments.controller)
                 for setting in loaded]
     for setting in settings:
@@ -235,8 +231,11 @@ def write_markdown(path: Path, evaluation, arguments) -> None:
         f"last 20 % of the run) divided by the oracle's on the same crane. Frozen: the max "
         f'swing of the frozen law (theta_hat(t0), no adaptation) on the same crane; a crane '
         f'whose max swing is above max({SWING_FLAG_FLOOR:g} deg, {SWING_FLAG_FACTOR:g} x the '
-        f"frozen law's) is marked SWINGS. Safe cmd: seconds of the safe command (swing fault, "
-        f'stale input). Quantiles are samples (inverted CDF). Wall time '
+        f"frozen law's) is marked SWINGS. Max swing: the payload's (the rope's angle at the "
+        f'trolley beside it where they differ: a hook, rigging, a heavy cable). Safe cmd: '
+        f'seconds of the safe command (swing fault, stale input, a runaway); the failure '
+        f'column says when the safety layer first took over. Quantiles are samples (inverted '
+        f'CDF). Wall time '
         f'{evaluation.wall_time:.0f} s ({evaluation.backend}).', '',
         summary_table(evaluation.settings), '']
     if arguments.plot is not None:
@@ -333,7 +332,7 @@ def run_tune(arguments, stream=None, out=None):
         out.write(f'best trial {result.best_trial} ({status}): p90 '
                   f'identification score {result.best_objective:.0f} s, '
                   f'{result.best_values}; wrote {arguments.out}\n')
-        base_name = arguments.config.stem if arguments.config else 'paper'
+        base_name = configuration_name(arguments)
         settings = [Setting(base_name, {}), Setting('tuned', dict(result.best_values))]
         evaluations = {}
         for seed, label in ((arguments.seed, 'tuned on'), (holdout, 'held apart')):
@@ -378,7 +377,8 @@ def run_margins(arguments, stream=None, out=None):
     if arguments.plots is not None and arguments.markdown is None:
         refuse('crane-adaptive margins', '--plots draws the plots of the --markdown report: '
                                          'give --markdown too')
-    base = load_config(arguments.config)
+    base, overrides = configuration(arguments, [MARGIN_CONFIG])
+    base = apply_overrides(base, overrides)
     if arguments.combined is not None:
         return run_combined(arguments, base, stream, out)
     axes = [axis for axis in AXES if axis.name in arguments.axes]

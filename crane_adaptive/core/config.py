@@ -13,7 +13,7 @@ import functools
 import math
 from pathlib import Path
 import sys
-from typing import Any, ClassVar, Mapping
+from typing import Any, ClassVar, Mapping, Sequence
 
 import numpy as np
 
@@ -840,6 +840,32 @@ def load_config(path=None) -> CraneConfig:
         return CraneConfig.from_parameters(parameters)
     except ConfigError as error:
         raise ConfigError(f'{path}: {error}') from None
+
+
+def load_configs(paths: Sequence) -> CraneConfig:
+    """
+    Load params files on top of each other, later ones winning (as ROS's --params-file).
+
+    Each file is validated on its own first, so that an error names the file; no file:
+    the paper's ``config/paper.yaml``.
+    """
+    if not paths:
+        return load_config()
+    parameters: dict = {}
+    for path in paths:
+        load_config(path)
+        parameters.update(parse_params_document(read_yaml(path), str(path)))
+    return CraneConfig.from_parameters(parameters)
+
+
+def parse_assignment(text: str) -> tuple:
+    """Parse ``controller.window=40`` (a YAML value: number, list, string), as ``--set``."""
+    import yaml
+
+    name, separator, value = text.partition('=')
+    if not separator or not name.strip():
+        raise ConfigError(f'--set expects NAME=VALUE, got {text!r}')
+    return name.strip(), yaml.load(value, Loader=params_loader())  # a SafeLoader subclass
 
 
 def default_config_path() -> Path:
