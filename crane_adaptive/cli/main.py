@@ -189,6 +189,7 @@ def describe_safety(changes: list | None) -> list:
         return []
     if not changes:
         return ['safety: running throughout (no swing fault, stale input or runaway)']
+
     def line(change: dict) -> str:
         mode, reason = change['mode'], change['reason']
         reason = reason[len(mode) + 2:] if reason.startswith(f'{mode}: ') else reason

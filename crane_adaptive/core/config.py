@@ -118,7 +118,7 @@ class ParameterSpec:
 
     @property
     def section(self) -> str:
-        """Return the parameter's section (:func:`section_of` its name)."""
+        """Return the section the parameter is in (:func:`section_of` of its name)."""
         return section_of(self.name)
 
     @property
@@ -629,7 +629,7 @@ class PlantParameters(_Section):
 
     @property
     def links(self) -> int:
-        """Return cable_links (an int)."""
+        """Return the number of the rope's links, cable_links."""
         return self.cable_links
 
     @property
