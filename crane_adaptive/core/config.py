@@ -231,8 +231,12 @@ class CraneParameters(_Section):
 
     cable_length: float = _param(1.0, POSITIVE, doc='l [m]')
     gravity: float = _param(9.81, POSITIVE, doc='g [m/s^2]')
-    trolley_mass: float = _param(4660.0, POSITIVE, doc='M [kg], the plant only')
-    payload_mass: float = _param(800.0, POSITIVE, doc='m [kg], the plant only')
+    trolley_mass: float = _param(4660.0, POSITIVE,
+                                 doc="M [kg]: the plant's; of the controller's laws, the "
+                                     "oracle's only (theta_hat estimates it)")
+    payload_mass: float = _param(800.0, POSITIVE,
+                                 doc="m [kg]: the plant's; of the controller's laws, the "
+                                     "oracle's only")
 
     @property
     def theta(self) -> tuple:
@@ -364,7 +368,9 @@ class SimulationParameters(_Section):
 
     AT_RUN_TIME: ClassVar[tuple] = (AT_START,)
 
-    rate: float = _param(100.0, POSITIVE, doc='control rate [Hz]',
+    rate: float = _param(100.0, POSITIVE,
+                         doc="control rate [Hz]: the plant's step, the controller's first "
+                             'period and its safe-command rate',
                          at_run_time=(RESTART_LAW, AT_START))
     duration: float = _param(200.0, POSITIVE, doc='[s]')
     plant_max_step: float = _param(0.002, Bound(low=0.0, high=0.1, low_inclusive=False),
@@ -374,7 +380,8 @@ class SimulationParameters(_Section):
     estimate_reset: str = _choice(
         'none', ('none', 'payload_steps'),
         doc='payload_steps: the estimator is reset (as by ~/reset_estimate) at every payload '
-            'step of faults.*, an operator who knows when the payload changes; none: never',
+            'step of faults.*, an operator who knows when the payload changes; none: never '
+            '(the library simulator only: a node operator calls ~/reset_estimate)',
         at_run_time=(AT_START, ESTIMATOR))
 
     def _check_relations(self):
