@@ -36,6 +36,18 @@ MARGIN_FAMILY_DURATION = 60.0
 MARGIN_CONFIG = Path('config/crane.yaml')  # margins' base crane, without a --config
 
 
+def _engine(parser: argparse.ArgumentParser) -> None:
+    """Add where the runs go (:func:`_runner`): --workers, and --dask or --scheduler."""
+    parser.add_argument('--workers', type=positive_int, help='local process pool size, or '
+                        'LocalCluster workers with --dask (default: the CPU count; 1 without '
+                        '--dask: serial)')
+    engine = parser.add_mutually_exclusive_group()
+    engine.add_argument('--dask', action='store_true',
+                        help='run on a Dask LocalCluster (of --workers processes)')
+    engine.add_argument('--scheduler', metavar='ADDRESS', help='run on the Dask cluster of '
+                        'this scheduler, e.g. tcp://10.0.0.5:8786')
+
+
 def _common(parser: argparse.ArgumentParser) -> None:
     parser.add_argument('--family', type=input_file, help='YAML file with a "family" block of '
                         'ranges (default: the built-in ranges, the same as config/family.yaml)')
@@ -47,14 +59,7 @@ def _common(parser: argparse.ArgumentParser) -> None:
                         help=f'simulated time per run in s (default {DEFAULT_DURATION:g})')
     parser.add_argument('--rate', type=positive_float,
                         help='control rate in Hz (default: simulation.rate)')
-    parser.add_argument('--workers', type=positive_int, help='local process pool size, or '
-                        'LocalCluster workers with --dask (default: the CPU count; 1 without '
-                        '--dask: serial)')
-    engine = parser.add_mutually_exclusive_group()
-    engine.add_argument('--dask', action='store_true',
-                        help='run on a Dask LocalCluster (of --workers processes)')
-    engine.add_argument('--scheduler', metavar='ADDRESS', help='run on the Dask cluster of '
-                        'this scheduler, e.g. tcp://10.0.0.5:8786')
+    _engine(parser)
     parser.add_argument('--json', type=output_file, help='write the results as JSON')
 
 
@@ -143,12 +148,7 @@ def add_commands(commands) -> None:
                               f'{MARGIN_FAMILY_DURATION:g})')
     margins.add_argument('--laws', nargs='+', choices=CONTROLLER_KINDS, default=list(LAWS))
     margins.add_argument('--axes', nargs='+', choices=AXIS_NAMES, default=list(AXIS_NAMES))
-    margins.add_argument('--workers', type=positive_int)
-    engine = margins.add_mutually_exclusive_group()
-    engine.add_argument('--dask', action='store_true',
-                        help='run on a Dask LocalCluster (of --workers processes)')
-    engine.add_argument('--scheduler', metavar='ADDRESS',
-                        help='run on the Dask cluster of this scheduler')
+    _engine(margins)
     margins.add_argument('--combined', type=positive_int, metavar='POINTS',
                          help='instead of the sweep: POINTS of a Sobol design over the '
                               'departures drawn together, on --cranes cranes of --family '
