@@ -8,7 +8,7 @@ package_name = 'crane_adaptive'
 # The hot path of the simulator, compiled with mypyc when CRANE_ADAPTIVE_MYPYC=1 (the same
 # sources, which stay importable as pure Python). The other core modules stay interpreted.
 MYPYC_MODULES = ['units', 'transforms', 'model', 'filters', 'reference', 'estimator', 'control',
-                 'baselines', 'industrial', 'loop', 'simulator']
+                 'baselines', 'industrial', 'samples', 'loop', 'simulator']
 
 
 def mypyc_extensions():

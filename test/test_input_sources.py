@@ -94,7 +94,7 @@ def test_too_many_publishers_latch_the_safe_command_until_gone_and_resumed():
     assert watched.on_publishers('/joint_states', 1, 1, ('/driver',)) is None
     assert watched.on_joint_state(START + 2 * PERIOD, names, *x).force == 0.0
     assert watched.status(0)[0] == CORE_ERROR
-    watched.begin_stop('deactivated')
+    watched.stop('deactivated')
     assert watched.on_publishers('/joint_states', 3, 1, ('a', 'b', 'c')) is None  # stopped
     assert watched.loop.mode == STOPPING
     watched.on_publishers('/joint_states', 1, 1, ('/driver',))

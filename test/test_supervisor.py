@@ -85,7 +85,7 @@ def test_a_zero_stop_is_complete_at_once_and_every_later_sample_gets_zero():
     watch.on_reference(5.0)
     running = [sample(watch, step, dq1=1.0).force for step in range(3)]
     assert all(force != 0.0 for force in running)
-    first = watch.begin_stop('a test')
+    first, = watch.stop('a test')
     assert first.force == 0.0 and watch.stopped and watch.loop.mode == STOPPING
     assert sample(watch, 3, dq1=1.0).force == 0.0
     assert watch.status(0) == (WARN, 'stopped, not commanding: stopping: a test')
@@ -99,7 +99,7 @@ def test_a_brake_stop_brakes_the_trolley_to_rest_then_gives_zero():
         simulation={'initial_state': (0.0, 1.5, 0.0, 0.0)}), 100.0)
     step = 0
     output = watch.on_joint_state(0, JOINTS, (0.0, 0.0), (1.5, 0.0))
-    output = watch.begin_stop('a test')
+    output, = watch.stop('a test')
     mass = sum(output.theta_hat)
     assert output.force == pytest.approx(-mass * 1.0) and not watch.stopped
     forces = [output.force]
@@ -119,13 +119,13 @@ def test_a_brake_stop_without_samples_ends_with_zero_at_the_bound():
     watch = Supervisor(make_loop(CONFIG.with_parameters(safety={'safe_command': 'brake'})),
                        JOINTS, 0.01)
     sample(watch, 0, dq1=50.0)
-    assert watch.begin_stop('a test').force < 0.0 and not watch.stopped
+    assert watch.stop('a test')[0].force < 0.0 and not watch.stopped
     steps = int(BRAKE_STOP_LIMIT / 0.01) + 1
     forces = [sample(watch, step, dq1=50.0).force for step in range(1, steps + 1)]
     braking = [force for force in forces if force < 0.0]
     assert watch.stopped and forces[-1] == 0.0 and forces[0] < 0.0
     assert len(braking) + 1 == pytest.approx(BRAKE_STOP_LIMIT / 0.01, abs=1)
-    assert watch.finish_stop().force == 0.0
+    assert watch.stop('a test', at_once=True) == []  # complete: nothing more to send
 
 
 def test_resume_after_a_stop_keeps_theta_hat_and_starts_fresh_filters():
@@ -139,7 +139,7 @@ def test_resume_after_a_stop_keeps_theta_hat_and_starts_fresh_filters():
         force = watch.on_joint_state(step * PERIOD, JOINTS, (q1, q2), (dq1, dq2)).force
     kept = watch.loop.last_output.theta_hat
     assert kept != CONFIG.controller.initial_estimate
-    watch.begin_stop('deactivate')
+    watch.stop('deactivate')
     watch.resume()
     assert watch.loop.mode != STOPPING and watch.loop.last_stamp is None
     q1, dq1, q2, dq2 = plant.measurement()
@@ -200,7 +200,7 @@ def test_a_runaway_is_an_error_with_its_reason_in_the_log_until_resumed():
     assert 'deactivated and activated again' in message
     assert events[-1][0] == 'safe_command' and 'runaway' in events[-1][1]
     assert sample(watch, step + 1).force == 0.0 and watch.loop.mode == RUNAWAY
-    watch.begin_stop('deactivate')
+    watch.stop('deactivate')
     watch.resume()
     watch.on_reference(0.0)
     sample(watch, step + 2)
@@ -220,7 +220,7 @@ def test_a_resume_and_a_reset_start_from_an_estimate_on_the_box_floor():
         q1, dq1, q2, dq2 = plant.measurement()
         output = watch.on_joint_state(step * PERIOD, JOINTS, (q1, q2), (dq1, dq2))
         force = output.force
-    watch.begin_stop('deactivate')
+    watch.stop('deactivate')
     watch.resume()
     assert watch.loop.controller.theta_hat[1] >= 0.0
     for source in ('theta_hat', 'initial_estimate'):

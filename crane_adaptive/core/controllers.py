@@ -62,5 +62,5 @@ def make_loop(config: CraneConfig, controller_kind: str = 'adaptive', rate: floa
         kept = replace(config, controller=replace(config.controller, initial_estimate=theta_0))
         return make_controller(controller_kind, kept)
     # the runaway detector's window: the pendulum period of the model
-    return ControlLoop(factory, 1.0 / frequency, reference_sync, config.safety,
-                       config.crane.swing_period)
+    return ControlLoop(factory, 1.0 / frequency, reference_sync=reference_sync,
+                       safety=config.safety, swing_period=config.crane.swing_period)

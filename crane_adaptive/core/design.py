@@ -24,8 +24,8 @@ from scipy.signal import cont2discrete
 from .baselines import lqr_gains
 from .config import ConfigError, CraneConfig, read_yaml
 from .industrial import pid_gains
-from .loop import FAULT, RUNAWAY
 from .metrics import settled_hold_error
+from .modes import Mode
 from .plant import SimulationDiverged
 from .rigging import build_chain
 from .simulator import MODE_CODES, simulate
@@ -779,7 +779,7 @@ def check_design(config: CraneConfig, duration: float, kinds: Sequence[str] = ('
             'residual_swing_deg': math.degrees(float(np.max(np.abs(
                 result.payload_swing[result['t'] >= duration - 20.0])))),
             'settled_error_m': settled_hold_error(result),
-            'runaway': MODE_CODES[RUNAWAY] in modes, 'fault': MODE_CODES[FAULT] in modes}
+            'runaway': MODE_CODES[Mode.RUNAWAY] in modes, 'fault': MODE_CODES[Mode.FAULT] in modes}
     return results
 
 

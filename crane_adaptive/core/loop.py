@@ -7,24 +7,19 @@ dt)`` calls and decides what is safe to send (docs/robustness.md):
 
 - one update per new measurement, with ``dt`` the time since the controller's last update
   (the nominal period for the first one, which has no predecessor);
-- the set-point is the latest one received; until one arrives it is the trolley position of
-  the first measurement, so the crane holds still;
-- with ``reference_sync`` the set-point must carry a stamp, and a measurement stamped t is
-  computed only once a set-point stamped >= t has arrived, with the latest one stamped <= t.
-  Set-points are assumed to arrive in stamp order. That makes a lockstep simulation
-  deterministic whatever order the two messages of a step arrive in.
+- what it takes is what :class:`~.samples.SampleGate` lets through, the one place that
+  validates a sample, orders the stamps and pairs a measurement with its set-point: the
+  controller trusts what it is given. A refused input raises :class:`InvalidMeasurement` and
+  changes nothing. The same stamp with the same values gets the same command again. A stamp
+  older by ``safety.restart_jump`` or more is a restart of the time source: the controller
+  starts afresh from theta_hat(t0).
 
-It is the one place that validates a sample: the controller trusts what it is given. What it
-refuses, with :class:`InvalidMeasurement` and no change of state: non-finite or
-implausible values (beyond ``safety.position_limit`` / ``velocity_limit``; a set-point beyond
-``position_limit`` too, which the reference model could not follow), a stamp older than
-the last by less than ``safety.restart_jump`` (out of order), the same stamp with other values.
-The same stamp with the same values (a lockstep plant repeating a step) gets the same command
-again. A stamp older by ``restart_jump`` or more is a restart of the time source: the
-controller starts afresh from theta_hat(t0).
-
-When it cannot control it sends the safe command (``safety.safe_command``: zero force, or a
-brake that decelerates the trolley to rest) and reports why in :attr:`mode`:
+Its :attr:`~ControlLoop.mode` is a :class:`~.modes.Mode`, changed only by
+:meth:`ControlLoop._on`, which looks the next mode up in the table of :mod:`.modes` (mode x
+event, the latches included) and records each change with its stamp and reason
+(:attr:`~ControlLoop.changes`). When it cannot control it sends the safe command
+(``safety.safe_command``: zero force, or a brake that decelerates the trolley to rest) and
+:attr:`~ControlLoop.reason` says why:
 
 - ``fault``: |q2| > ``safety.swing_limit``; it clears once |q2| < 0.9 swing_limit;
 - ``stale``: no valid measurement for ``safety.input_timeout`` (see :meth:`on_silence`);
@@ -40,9 +35,11 @@ brake that decelerates the trolley to rest) and reports why in :attr:`mode`:
 - ``second_source``: an input has more publishers than it should, or its stamps interleave
   (:meth:`reject_source`, from the :class:`Supervisor`; :mod:`.sources`): latched like a
   runaway, until :meth:`resume`;
-- ``stopping``: the controller was told to stop (:meth:`begin_stop`: a signal, a lifecycle
-  deactivate); every sample gets the safe command until :meth:`stopped`, and :meth:`resume`
-  starts commanding again with fresh filters and the theta_hat it had.
+- ``stopping``: the controller was told to stop. The stop protocol is here, and only here
+  (the supervisor and the node call it): :meth:`stop` begins it (a signal, a lifecycle
+  deactivate) and with ``at_once`` ends it (cleanup, shutdown); every sample gets the stop's
+  command (:class:`BrakeStop`) until :attr:`stopped`; :meth:`resume` ends a stop still braking
+  and starts commanding again with fresh filters and the theta_hat it had.
 
 The command filter of (3.22) is told the force actually sent, so the estimator stays consistent.
 With ``safety.velocity_source = filtered_derivative`` the velocities are estimated from the
@@ -57,18 +54,17 @@ from typing import Callable, Sequence
 from .config import RESET_SOURCES, SafetyParameters
 from .control import ControllerOutput, CraneController
 from .filters import HighPassFilter
-from .units import NANOSECONDS, satisfies_assumption_1
+from .modes import COMMANDS, Event, LAW, Mode, ModeChange, STOP, transition
+from .samples import InvalidMeasurement, REPEAT, SampleGate
+from .units import NANOSECONDS
 
 
-class InvalidMeasurement(ValueError):
-    """A sample or set-point the loop refuses: malformed, non-finite, implausible, out of order."""
-
-
+# The modes under the names their importers use (:class:`~.modes.Mode` is the definition).
+RUNNING, FAULT, STALE, IDLE, STOPPING = (
+    Mode.RUNNING, Mode.FAULT, Mode.STALE, Mode.IDLE, Mode.STOPPING)
+RUNAWAY, SECOND_SOURCE = Mode.RUNAWAY, Mode.SECOND_SOURCE
 FAULT_CLEAR_FRACTION = 0.9  # hysteresis: a swing fault clears below 0.9 swing_limit
-RUNNING, FAULT, STALE, IDLE, STOPPING = 'running', 'fault', 'stale', 'idle', 'stopping'
-RUNAWAY = 'runaway'
-SECOND_SOURCE = 'second_source'
-LATCHED = (RUNAWAY, SECOND_SOURCE)  # the safe command stays until resume()
+MODE_HISTORY = 1000  # the mode changes a loop keeps (ControlLoop.changes), the newest last
 # A growing window counts only from a swing of this fraction of safety.runaway_swing on:
 # a move from rest (0.1 deg, 0.2 deg, then 10 deg) is not a runaway (D23)
 RUNAWAY_ONSET = 0.25
@@ -252,60 +248,126 @@ def rigid_rope_rate(swing_period: float, swing_limit: float) -> float:
     return omega * math.sqrt(2.0 * work)
 
 
+class BrakeStop:
+    """
+    A stop under way (docs/robustness.md, the safe stop): the safe command, then zero force.
+
+    With the zero safe command it is complete at once. With the brake it brakes on the
+    measured velocity, a brake command per sample, until the trolley is at rest (|v| <=
+    deceleration * period, the brake's last step) or for BRAKE_STOP_LIMIT at the latest; a
+    stop with nothing to brake on (no sample yet, no sample any more) ends with zero force.
+    """
+
+    def __init__(self, safe_command: SafeCommand, period: float, braking: bool) -> None:
+        self.rest: float = safe_command.deceleration * period
+        self.period: float = period
+        self.samples: int = 0
+        self.done: bool = not (safe_command.brake and braking)
+
+    def velocity(self, velocity: float) -> float:
+        """Return the velocity the safe command brakes on for this sample (0: the last one)."""
+        if not self.done:
+            self.samples += 1
+            self.done = abs(velocity) <= self.rest or \
+                self.samples * self.period >= BRAKE_STOP_LIMIT
+        return 0.0 if self.done else velocity
+
+    def end(self) -> None:
+        """End the stop at once: the next command is zero force."""
+        self.done = True
+
+
 class ControlLoop:
     """Supervised ``controller.update`` calls (see the module docstring)."""
 
     def __init__(self, factory: Callable[[tuple[float, float] | None], CraneController],
-                 nominal_period: float,
-                 reference_sync: bool = False, safety: SafetyParameters | None = None,
-                 swing_period: float = 0.0) -> None:
+                 nominal_period: float, *, reference_sync: bool = False,
+                 safety: SafetyParameters | None = None, swing_period: float = 0.0) -> None:
         if not nominal_period > 0.0:
             raise ValueError(f'nominal period {nominal_period!r} must be positive')
         self.factory = factory  # factory(theta_0): theta_0 None is controller.initial_estimate
         self.controller: CraneController = factory(None)
         self.nominal_period: float = nominal_period
-        self.reference_sync: bool = reference_sync
         limits = safety if safety is not None else SafetyParameters()
         self.safety: SafetyParameters = limits
+        self.inputs = SampleGate(limits, reference_sync)
+        self.reference_sync: bool = reference_sync
+        self.estimate_velocity: bool = self.inputs.estimate_velocity
         self.swing_fault_threshold: float = limits.swing_limit
-        self.position_limit: float = limits.position_limit
-        self.velocity_limit: float = limits.velocity_limit
-        self.restart_jump: int = int(round(limits.restart_jump * NANOSECONDS))
         self.timeout: int = int(round(limits.input_timeout * NANOSECONDS))
-        self.estimate_velocity: bool = limits.velocity_source == 'filtered_derivative'
         self.trolley_velocity = HighPassFilter(limits.velocity_cutoff, nominal_period)
         self.swing_velocity = HighPassFilter(limits.velocity_cutoff, nominal_period)
         self.safe_command = SafeCommand(limits, nominal_period)
         # the pendulum's period 2 pi sqrt(l/g): the runaway detector's window (0: no detector)
         self.runaway = RunawayDetector(limits, swing_period)
-        self.mode: str = IDLE
+        self.mode: Mode = Mode.IDLE
         self.reason: str = ''
+        self.changes: deque[ModeChange] = deque(maxlen=MODE_HISTORY)
         self.restarts: int = 0
         self.resets: int = 0  # reset_estimate calls
-        self._stop_samples: int = 0
-        self._stop_done: bool = False
+        self.brake_stop: BrakeStop | None = None  # the stop under way (mode stopping)
         self._clear()
 
     def _clear(self) -> None:
-        self.last_stamp: int | None = None  # of the last accepted measurement
-        self.last_values: tuple = ()
+        self.inputs.clear()
         self.last_update_stamp: int | None = None  # of the last controller update
         self.last_velocity: float = 0.0  # trolley velocity of the last accepted measurement
         self.last_output: ControllerOutput | None = None  # what was last sent
-        self.setpoint: float | None = None
-        self._references: deque = deque()  # (stamp_ns, x_1d), stamps non-decreasing
-        self._pending: tuple[int, tuple] | None = None
         self.trolley_velocity.clear()
         self.swing_velocity.clear()
         self.runaway.clear()
+
+    # -- the mode ----------------------------------------------------------------------
+    def _on(self, event: Event, reason: str | None = None, stamp: int | None = None) -> Mode:
+        """
+        Take ``event``: enter the mode the table gives (:func:`~.modes.transition`); return it.
+
+        The one place the mode changes. A change is recorded in :attr:`changes` with its stamp
+        (the sample's, else the last sample's) and reason; ``reason`` None (a sample's swing)
+        keeps the last one, which says why the loop last left the law. Entering ``stopping``
+        begins a :class:`BrakeStop`; leaving it drops it.
+        """
+        before = self.mode
+        after = transition(before, event)
+        if after is before:
+            return after
+        self.mode = after
+        if reason is not None:
+            self.reason = reason
+        self.changes.append(ModeChange(self.last_stamp if stamp is None else stamp, before,
+                                       after, event, self.reason))
+        if COMMANDS[after] == STOP:
+            self.brake_stop = BrakeStop(self.safe_command, self.nominal_period,
+                                        self.last_stamp is not None)
+        else:
+            self.brake_stop = None
+        return after
+
+    @property
+    def last_stamp(self) -> int | None:
+        """Return the stamp [ns] of the last accepted measurement (None: none since a restart)."""
+        return self.inputs.last_stamp
+
+    @property
+    def setpoint(self) -> float | None:
+        """Return the set-point x_1d now (None before the first one or the first measurement)."""
+        return self.inputs.setpoint
+
+    @property
+    def waiting(self) -> bool:
+        """Tell whether a measurement waits for its set-point (reference_sync)."""
+        return self.inputs.pending is not None
+
+    @property
+    def commanding_law(self) -> bool:
+        """Tell whether the law commands (not the safe command, not a stop)."""
+        return COMMANDS[self.mode] == LAW
 
     def restart(self, reason: str) -> None:
         """Start afresh: a new controller from theta_hat(t0), no history."""
         self.controller = self.factory(None)
         self.restarts += 1
-        if self.mode != STOPPING and self.mode not in LATCHED:  # these go on through it
-            self.mode = IDLE
-            self.reason = reason
+        self._on(Event.RESTART, reason)
         self._clear()
 
     def fail(self, reason: str) -> ControllerOutput:
@@ -313,16 +375,15 @@ class ControlLoop:
         Handle a failure outside the law (a bug, an unforeseen input).
 
         The safe command now, and a restart from theta_hat(t0), since no state can be trusted
-        after it.
+        after it; a stop ends here (nothing to brake on any more).
         """
         velocity = self.last_velocity
         self.restart(reason)
-        if self.mode == STOPPING:  # the stop ends here: nothing to brake on any more
-            self._stop_done = True
-            return self._send_stop(0.0)
-        if self.mode not in LATCHED:
-            self.mode = FAULT
-        return self._send_safe(velocity)
+        self._on(Event.FAILURE, reason)
+        stop = self.brake_stop
+        if stop is not None:
+            stop.end()
+        return self._hold(velocity)
 
     def reject_source(self, reason: str) -> ControllerOutput:
         """
@@ -330,53 +391,54 @@ class ControlLoop:
 
         Every sample gets the safe command until :meth:`resume`; during a stop the stop goes on.
         """
-        if self.mode == STOPPING:
-            return self._send_stop(self.last_velocity)
-        if self.mode != SECOND_SOURCE:
-            self.mode = SECOND_SOURCE
-            self.reason = reason
-        return self._send_safe(self.last_velocity)
+        self._on(Event.SECOND_SOURCE, reason)
+        return self._hold(self.last_velocity)
 
-    # -- stopping ----------------------------------------------------------------------
-    def begin_stop(self, reason: str) -> ControllerOutput:
+    # -- the stop protocol -------------------------------------------------------------
+    def stop(self, reason: str, at_once: bool = False) -> list[ControllerOutput]:
         """
-        Stop commanding: return the first safe command; every later sample gets one too.
+        Stop commanding; return the commands to send now, in order.
 
-        With the zero safe command the stop is complete at once. The brake goes on braking
-        on the measured velocity until the trolley is at rest (see :meth:`stopped`).
+        A stop that begins gives its first command (zero force, or the brake's first step);
+        the brake goes on braking at each sample until :attr:`stopped`. ``at_once`` (a
+        cleanup, a shutdown: no time to brake) ends it, with a last, zero-force command. A
+        stop already under way gives nothing more, or with ``at_once`` its last command if it
+        was still braking.
         """
-        if self.mode != STOPPING:
-            self.mode = STOPPING
-            self.reason = f'stopping: {reason}'
-            self._stop_samples = 0
-            self._stop_done = not self.safe_command.brake or self.last_stamp is None
-        return self._send_stop(self.last_velocity)
+        outputs = []
+        if self.brake_stop is None:
+            self._on(Event.STOP, f'stopping: {reason}')
+            outputs.append(self._hold(self.last_velocity))
+        stop = self.brake_stop
+        if at_once and stop is not None and not stop.done:
+            stop.end()
+            outputs.append(self._hold(0.0))
+        return outputs
+
+    @property
+    def stopping(self) -> bool:
+        """Tell whether a stop has begun (and not been resumed from)."""
+        return self.brake_stop is not None
 
     @property
     def stopped(self) -> bool:
         """Tell whether a stop is complete: its last command is zero force, the drive idle."""
-        return self.mode == STOPPING and self._stop_done
+        stop = self.brake_stop
+        return stop is not None and stop.done
 
-    def finish_stop(self) -> ControllerOutput:
-        """End a stop at once (a bound on its time ran out): the final, zero-force command."""
-        if self.mode != STOPPING:
-            self.begin_stop('finished')
-        self._stop_done = True
-        return self._send_stop(0.0)
-
-    def resume(self) -> None:
+    def resume(self) -> list[ControllerOutput]:
         """
         Command again after a stop: fresh filters and history, the theta_hat of before.
 
-        The time of the stop is not integrated over (the filters restart from the next
+        Returns the last command of a stop that was still braking (zero force), which ends
+        first. The time of the stop is not integrated over (the filters restart from the next
         sample), and the estimate is neither lost nor reset to theta_hat(t0).
         """
+        outputs = self.stop('resumed', at_once=True) if self.stopping else []
         self.controller = self.factory(self.current_theta_hat())
-        self.mode = IDLE
-        self.reason = ''
-        self._stop_samples = 0
-        self._stop_done = False
+        self._on(Event.RESUME, '')
         self._clear()
+        return outputs
 
     def current_theta_hat(self) -> tuple[float, float]:
         """Return the theta_hat last sent (the controller's own before anything was sent)."""
@@ -406,43 +468,11 @@ class ControlLoop:
         self.resets += 1
         return fresh.theta_hat
 
-    def _send_stop(self, velocity: float) -> ControllerOutput:
-        if not self._stop_done:
-            self._stop_samples += 1
-            at_rest = abs(velocity) <= self.safe_command.deceleration * self.nominal_period
-            self._stop_done = at_rest or \
-                self._stop_samples * self.nominal_period >= BRAKE_STOP_LIMIT
-        return self._send_safe(0.0 if self._stop_done else velocity)
-
-    @property
-    def waiting(self) -> bool:
-        """Tell whether a measurement waits for its set-point (reference_sync)."""
-        return self._pending is not None
-
+    # -- inputs ------------------------------------------------------------------------
     def on_reference(self, value: float, stamp: int | None = None) -> ControllerOutput | None:
         """Take a set-point x_1d (stamped in ns, or not); return a command if one is now due."""
-        if not math.isfinite(value):
-            raise InvalidMeasurement(f'non-finite set-point x1d = {value!r}')
-        if not abs(value) <= self.position_limit:
-            raise InvalidMeasurement(f'implausible set-point x1d = {value!r} m (|x1d| > '
-                                     f'safety.position_limit = {self.position_limit:g})')
-        if not self.reference_sync:
-            self.setpoint = value
-            return None
-        if stamp is None:
-            raise InvalidMeasurement('reference_sync needs stamped set-points (reference_stamped)')
-        references = self._references
-        if references and stamp < references[-1][0]:
-            if references[-1][0] - stamp < self.restart_jump:
-                raise InvalidMeasurement(f'set-point stamp {stamp} ns is older than the last '
-                                         f'one, {references[-1][0]} ns')
-            references.clear()  # the time source restarted
-        references.append((stamp, value))
-        pending = self._pending
-        if pending is None or stamp < pending[0]:
-            return None
-        self._pending = None
-        return self._compute(pending[0], pending[1])
+        pending = self.inputs.on_reference(value, stamp)
+        return None if pending is None else self._compute(pending[0], pending[1])
 
     def on_measurement(self, stamp: int, x: Sequence[float]) -> ControllerOutput | None:
         """
@@ -451,22 +481,15 @@ class ControlLoop:
         With estimated velocities, x may hold anything (NaN) in the velocity entries.
         A refused measurement raises :class:`InvalidMeasurement` and changes nothing.
         """
-        values = self._check(x)
-        last = self.last_stamp
-        if last is not None and stamp <= last:
-            if stamp == last:
-                if values == self.last_values:
-                    return self.last_output
-                raise InvalidMeasurement(f'a second, different measurement stamped {stamp} ns')
-            if last - stamp < self.restart_jump:
-                raise InvalidMeasurement(f'measurement stamp {stamp} ns is older than the last '
-                                         f'one, {last} ns (out of order)')
-            self.restart(f'the stamps jumped back {(last - stamp) / NANOSECONDS:.3f} s '
-                         f'(a restart of the time source)')
-        if self.reference_sync and not (self._references and self._references[-1][0] >= stamp):
-            self._pending = (stamp, values)
+        inputs = self.inputs
+        values = inputs.check(x)
+        order = inputs.order(stamp, values)
+        if order:
+            if order == REPEAT:
+                return self.last_output
+            self.restart(order)
+        if not inputs.due(stamp, values):
             return None
-        self._pending = None
         return self._compute(stamp, values)
 
     def on_silence(self, now: int) -> ControllerOutput | None:
@@ -475,92 +498,47 @@ class ControlLoop:
 
         Returns the safe command once the last valid measurement is ``input_timeout`` old
         (mode ``stale``), None before (the actuator holds the last command) or if none has come.
+        A stop under way ends: there is no velocity to brake on.
         """
         last = self.last_stamp
         if last is None or now - last < self.timeout:
             return None
-        if self.mode == STOPPING:  # no velocity to brake on: the stop ends with zero force
-            self._stop_done = True
-            return self._send_stop(0.0)
         elapsed = (now - last) / NANOSECONDS
-        if self.mode != STALE and self.mode not in LATCHED:  # a latch stays
-            self.mode = STALE
-            self.reason = f'no valid measurement for {elapsed:.3f} s'
+        self._on(Event.SILENCE, f'no valid measurement for {elapsed:.3f} s', now)
+        stop = self.brake_stop
+        if stop is not None:
+            stop.end()
+            return self._hold(0.0)
         # Until the timeout the actuator held the last command; the brake starts now.
         braking = elapsed - self.timeout / NANOSECONDS
-        velocity = self.safe_command.predicted_velocity(self.last_velocity, braking)
-        return self._send_safe(velocity)
+        return self._hold(self.safe_command.predicted_velocity(self.last_velocity, braking))
 
     # -- internals ---------------------------------------------------------------------
-    def _check(self, x: Sequence[float]) -> tuple:
-        """Refuse non-finite or implausible values; return x as a tuple of 4 floats."""
-        try:
-            q1, dq1, q2, dq2 = x
-            q1, dq1, q2, dq2 = float(q1), float(dq1), float(q2), float(dq2)
-        except (TypeError, ValueError):
-            raise InvalidMeasurement(f'a measurement must be 4 numbers [q1, dq1, q2, dq2]; '
-                                     f'got {x!r}')
-        if not (math.isfinite(q1) and math.isfinite(q2)):
-            raise InvalidMeasurement(f'non-finite position q1 = {q1!r}, q2 = {q2!r}')
-        if not abs(q1) <= self.position_limit:
-            raise InvalidMeasurement(f'implausible trolley position q1 = {q1!r} m (|q1| > '
-                                     f'safety.position_limit = {self.position_limit:g})')
-        if not satisfies_assumption_1(q2):
-            raise InvalidMeasurement(f'swing angle q2 = {q2!r} rad is outside (-pi/2, pi/2) '
-                                     f'(Assumption 1)')
-        if self.estimate_velocity:
-            return (q1, 0.0, q2, 0.0)  # the measured velocities are not used
-        limit = self.velocity_limit
-        if not (abs(dq1) <= limit and abs(dq2) <= limit):  # False for nan
-            raise InvalidMeasurement(f'non-finite or implausible velocity dq1 = {dq1!r}, dq2 = '
-                                     f'{dq2!r} (safety.velocity_limit = {limit:g})')
-        return (q1, dq1, q2, dq2)
-
-    def _reference_for(self, stamp: int) -> float | None:
-        references = self._references
-        while len(references) > 1 and references[1][0] <= stamp:
-            references.popleft()
-        if references and references[0][0] <= stamp:
-            value: float = references[0][1]
-            return value
-        return self.setpoint
-
     def _compute(self, stamp: int, values: tuple) -> ControllerOutput:
-        if self.reference_sync:
-            setpoint = self._reference_for(stamp)
-        else:
-            setpoint = self.setpoint
-        if setpoint is None:
-            setpoint = values[0]
         last = self.last_stamp
+        setpoint = self.inputs.accept(stamp, values)
         step = self.nominal_period if last is None else (stamp - last) / NANOSECONDS
         q1, dq1, q2, dq2 = values
         if self.estimate_velocity:
             dq1 = self.trolley_velocity.update(q1, step)
             dq2 = self.swing_velocity.update(q2, step)
-        self.last_stamp = stamp
-        self.last_values = values
         self.last_velocity = dq1
-        if self.setpoint is None:
-            self.setpoint = setpoint
-        if self.mode == STOPPING:
-            return self._send_stop(dq1)
-        if self.mode in LATCHED:
-            return self._send_safe(dq1)
         threshold = self.swing_fault_threshold
-        if abs(q2) > threshold or \
-                (self.mode == FAULT and abs(q2) >= FAULT_CLEAR_FRACTION * threshold):
-            if self.mode != FAULT:
-                self.mode = FAULT
-                self.reason = (f'swing fault: |q2| = {abs(q2):.3f} rad beyond '
-                               f'safety.swing_limit = {threshold:g} rad')
-            return self._send_safe(dq1)
+        swing = abs(q2)
+        if swing > threshold:
+            mode = self._on(Event.SWING_BEYOND, f'swing fault: |q2| = {swing:.3f} rad beyond '
+                                                f'safety.swing_limit = {threshold:g} rad', stamp)
+        elif swing >= FAULT_CLEAR_FRACTION * threshold:
+            mode = self._on(Event.SWING_NEAR, None, stamp)
+        else:
+            mode = self._on(Event.SWING_BELOW, None, stamp)
+        if COMMANDS[mode] != LAW:
+            return self._hold(dq1)
         sent = self.last_output
         runaway = self.runaway.update(stamp, q2, dq2, sent.force if sent is not None else 0.0)
         if runaway:
-            self.mode = RUNAWAY
-            self.reason = runaway
-            return self._send_safe(dq1)
+            self._on(Event.RUNAWAY, runaway, stamp)
+            return self._hold(dq1)
         previous = self.last_update_stamp
         dt = self.nominal_period if previous is None else (stamp - previous) / NANOSECONDS
         try:
@@ -571,14 +549,21 @@ class ControlLoop:
             # The law failed part-way (e.g. a math domain error at settings pushed to their
             # extremes): its state is no longer trustworthy. Send the safe command now and
             # start afresh from theta_hat(t0) at the next sample.
-            self.restart(f'the control law failed numerically ({error}); restarted')
-            self.mode = FAULT
-            self.last_stamp, self.last_values = stamp, values
-            return self._send_safe(dq1)
+            reason = f'the control law failed numerically ({error}); restarted'
+            self.restart(reason)
+            self._on(Event.FAILURE, reason, stamp)
+            self.inputs.last_stamp, self.inputs.last_values = stamp, values
+            return self._hold(dq1)
         self.last_update_stamp = stamp
-        self.mode = RUNNING
         self.last_output = output
         return output
+
+    def _hold(self, velocity: float) -> ControllerOutput:
+        """Send what the mode gives instead of the law: the safe command, or the stop's."""
+        stop = self.brake_stop
+        if stop is not None:
+            velocity = stop.velocity(velocity)
+        return self._send_safe(velocity)
 
     def _send_safe(self, velocity: float) -> ControllerOutput:
         controller = self.controller

@@ -26,8 +26,8 @@ import numpy as np
 from .config import CraneConfig
 from .control import ControllerOutput, DIAGNOSTIC_LABELS, diagnostic_vector, SAFEGUARD_CODES
 from .controllers import make_loop
-from .loop import (
-    FAULT, IDLE, InvalidMeasurement, RUNAWAY, RUNNING, SECOND_SOURCE, STALE, STOPPING)
+from .loop import InvalidMeasurement
+from .modes import Mode
 from .plant import NUMERICS, PHYSICS, PlantSimulator, SimulationDiverged
 from .reference import SetpointGenerator
 from .units import NANOSECONDS
@@ -62,8 +62,9 @@ class SimulationResult:
         return self.log[:, [LOG_COLUMNS.index('M_hat'), LOG_COLUMNS.index('m_hat')]]
 
 
-MODE_CODES = {RUNNING: 0.0, FAULT: 1.0, STALE: 2.0, IDLE: 3.0, STOPPING: 4.0, RUNAWAY: 5.0,
-              SECOND_SOURCE: 6.0}
+MODE_CODES: dict[str, float] = {
+    Mode.RUNNING: 0.0, Mode.FAULT: 1.0, Mode.STALE: 2.0, Mode.IDLE: 3.0, Mode.STOPPING: 4.0,
+    Mode.RUNAWAY: 5.0, Mode.SECOND_SOURCE: 6.0}
 NO_ESTIMATE = (math.nan, math.nan)  # the log's theta_hat before anything was sent
 NO_DIAGNOSTICS: tuple[float, ...] = (0.0,) * len(DIAGNOSTIC_LABELS)
 

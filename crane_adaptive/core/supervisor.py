@@ -14,10 +14,10 @@ is here, where it is unit-tested without DDS (docs/robustness.md):
 - **the status** shown on /diagnostics (:meth:`status`, :meth:`report`), with what the
   adaptive law's safeguards are doing (D16-D19) and why: WARN while the law acts on the
   trusted theta_hat (a hand-over to the frozen law, or an untrusted estimate).
-- **the safe stop** (:meth:`begin_stop`): whatever stops the controller (a signal, a lifecycle
-  deactivate or shutdown, a failure) gets the safe command from the loop, and with the brake
-  keeps braking on the measured velocity until the trolley is at rest; :attr:`stopped` tells
-  when the last command, zero force, has been given.
+- **the safe stop** (:meth:`stop`): whatever stops the controller (a signal, a lifecycle
+  deactivate or shutdown, a failure) gets the loop's stop (:meth:`ControlLoop.stop`, the one
+  stop protocol): the safe command, with the brake braking on the measured velocity until the
+  trolley is at rest; :attr:`stopped` tells when the last command, zero force, has been given.
 - **a failure** inside the loop that is not a refusal (:meth:`handle` catches it): the safe
   command, an error event, and a restart of the controller from theta_hat(t0).
 - **a second source** of an input (:mod:`.sources`): the node reports each input topic's
@@ -32,8 +32,8 @@ import math
 from typing import Callable, Optional, Sequence
 
 from .control import AdaptiveController, ControllerOutput, FALLBACK, UNTRUSTED
-from .loop import (
-    ControlLoop, FAULT, InvalidMeasurement, RUNAWAY, RUNNING, SECOND_SOURCE, STALE, STOPPING)
+from .loop import ControlLoop, InvalidMeasurement
+from .modes import COMMANDS, Event, keeps, Mode, SAFE
 from .sources import publisher_excess, StampOrder
 from .units import NANOSECONDS
 
@@ -120,22 +120,26 @@ class Supervisor:
             return None
         known = self.excess.get(topic) == excess
         self.excess[topic] = excess
-        if known and self.loop.mode in (SECOND_SOURCE, STOPPING):
+        if known and self._latched_already():
             return None
         return self.reject_source(excess)
 
     def reject_source(self, reason: str) -> Optional[ControllerOutput]:
         """Latch the safe command for a second source of input; return it (logged)."""
         loop = self.loop
-        if loop.mode == STOPPING:
+        if loop.stopping:
             self.log('second_source', f'second source of input: {reason} (not commanding)')
             return None
-        latched = loop.mode == SECOND_SOURCE
+        latched = self._latched_already()
         output = loop.reject_source(reason)
         self.log('second_source', f'second source of input: {reason}; safe command '
                                   f'{output.force:g} N' + (' (latched already)' if latched
                                                            else ''))
         return output
+
+    def _latched_already(self) -> bool:
+        """Tell whether a second source changes the loop's mode no more (latched, stopping)."""
+        return keeps(self.loop.mode, Event.SECOND_SOURCE)
 
     def refuse(self, reason: str) -> None:
         """Count a refused message with its reason (it changes nothing else)."""
@@ -162,7 +166,7 @@ class Supervisor:
             self.log('restarted', f'controller restarted from theta_hat(t0): {loop.reason}')
         if output is not None:
             self.samples += 1
-            if loop.mode != RUNNING and loop.mode != STOPPING:
+            if COMMANDS[loop.mode] == SAFE:
                 self.log('safe_command', f'safe command {output.force:g} N: {loop.reason}')
             self._note_safeguard()
         return output
@@ -220,34 +224,35 @@ class Supervisor:
         last = self.last_valid_time
         return last is not None and (now - last) / NANOSECONDS > self.loop.safety.input_timeout
 
-    # -- stopping ----------------------------------------------------------------------
-    def begin_stop(self, reason: str) -> ControllerOutput:
-        """Stop commanding (see :meth:`ControlLoop.begin_stop`); return the first safe command."""
+    # -- stopping: the loop's stop protocol ----------------------------------------------
+    def stop(self, reason: str, at_once: bool = False) -> list[ControllerOutput]:
+        """Stop commanding (:meth:`ControlLoop.stop`); return the commands to send now."""
         self.sending_safe = False
-        return self.loop.begin_stop(reason)
+        return self.loop.stop(reason, at_once)
 
     @property
     def stopping(self) -> bool:
         """Tell whether a stop has begun (and not been resumed from)."""
-        return self.loop.mode == STOPPING
+        return self.loop.stopping
 
     @property
     def stopped(self) -> bool:
         """Tell whether the stop is complete (its last command was zero force)."""
         return self.loop.stopped
 
-    def finish_stop(self) -> ControllerOutput:
-        """End a stop now, whatever the brake was doing: return the final, zero command."""
-        return self.loop.finish_stop()
+    def resume(self) -> list[ControllerOutput]:
+        """
+        Command again after a stop, keeping theta_hat (:meth:`ControlLoop.resume`).
 
-    def resume(self) -> None:
-        """Command again after a stop, keeping theta_hat (see :meth:`ControlLoop.resume`)."""
-        self.loop.resume()
+        Returns the last command of a stop still braking, which ends first.
+        """
+        outputs = self.loop.resume()
         self._restarts_seen = self.loop.restarts
         self.sending_safe = False
         self.last_valid_time = None
         self.joint_state_stamps.clear()
         self.reference_stamps.clear()
+        return outputs
 
     # -- a new payload -----------------------------------------------------------------
     def reset_estimate(self, source: str) -> tuple[bool, str]:
@@ -259,7 +264,7 @@ class Supervisor:
         (:meth:`ControlLoop.reset_estimate`).
         """
         loop = self.loop
-        if loop.mode == STOPPING:
+        if loop.stopping:
             return False, f'not commanding ({loop.reason}): activate the controller first'
         before = loop.current_theta_hat()
         theta = loop.reset_estimate(source)
@@ -270,25 +275,39 @@ class Supervisor:
     # -- status ------------------------------------------------------------------------
     def status(self, now: int) -> tuple[int, str]:
         """(level, message): ERROR on a fault or stale input, WARN on dropped samples, else OK."""
+        return MODE_STATUS[self.loop.mode](self, now)
+
+    def _stopping_status(self, now: int) -> tuple[int, str]:
         loop = self.loop
-        mode = loop.mode
-        timeout = loop.safety.input_timeout
-        if mode == STOPPING:
-            state = 'stopped' if loop.stopped else 'stopping'
-            return WARN, f'{state}, not commanding: {loop.reason}'
-        if mode == FAULT:
-            # a swing fault, or the law failing numerically: the reason says which
-            return ERROR, f'fault, safe command: {loop.reason}'
-        if mode == RUNAWAY:
-            return ERROR, (f'safe command until the controller is deactivated and activated '
-                           f'again: {loop.reason}')
-        if mode == SECOND_SOURCE:
-            now_too = '; '.join(reason for reason in self.excess.values() if reason != loop.reason)
-            return ERROR, (f'second source of input, safe command until one source is left and '
-                           f'the controller is deactivated and activated again: {loop.reason}'
-                           + (f'; now {now_too}' if now_too else ''))
-        if mode == STALE or (mode != RUNNING and self.input_stale(now)):
-            return ERROR, f'no valid joint state for more than {timeout:g} s, safe command'
+        state = 'stopped' if loop.stopped else 'stopping'
+        return WARN, f'{state}, not commanding: {loop.reason}'
+
+    def _fault_status(self, now: int) -> tuple[int, str]:
+        # a swing fault, or the law failing numerically: the reason says which
+        return ERROR, f'fault, safe command: {self.loop.reason}'
+
+    def _runaway_status(self, now: int) -> tuple[int, str]:
+        return ERROR, (f'safe command until the controller is deactivated and activated '
+                       f'again: {self.loop.reason}')
+
+    def _second_source_status(self, now: int) -> tuple[int, str]:
+        reason = self.loop.reason
+        now_too = '; '.join(excess for excess in self.excess.values() if excess != reason)
+        return ERROR, (f'second source of input, safe command until one source is left and '
+                       f'the controller is deactivated and activated again: {reason}'
+                       + (f'; now {now_too}' if now_too else ''))
+
+    def _stale_status(self, now: int) -> tuple[int, str]:
+        return ERROR, (f'no valid joint state for more than {self.loop.safety.input_timeout:g} '
+                       f's, safe command')
+
+    def _idle_status(self, now: int) -> tuple[int, str]:
+        if self.input_stale(now):
+            return self._stale_status(now)
+        return self._running_status(now)
+
+    def _running_status(self, now: int) -> tuple[int, str]:
+        loop = self.loop
         if self.refused:
             return WARN, f'{self.refused} samples dropped: {self.last_reason}'
         if self.last_valid_time is None:
@@ -312,7 +331,7 @@ class Supervisor:
         loop = self.loop
         theta = loop.current_theta_hat()
         values = [('samples', str(self.samples)), ('samples_dropped', str(self.refused)),
-                  ('mode', loop.mode), ('restarts', str(loop.restarts)),
+                  ('mode', loop.mode.value), ('restarts', str(loop.restarts)),
                   ('estimate_resets', str(loop.resets)),
                   ('last_drop_reason', self.last_reason), ('M_hat', repr(theta[0])),
                   ('m_hat', repr(theta[1]))]
@@ -325,3 +344,12 @@ class Supervisor:
                        ('trusted_M_hat', repr(controller.trusted[0])),
                        ('trusted_m_hat', repr(controller.trusted[1]))]
         return values
+
+
+# What /diagnostics says in each mode (Supervisor.status)
+MODE_STATUS: dict[Mode, Callable[[Supervisor, int], tuple[int, str]]] = {
+    Mode.IDLE: Supervisor._idle_status, Mode.RUNNING: Supervisor._running_status,
+    Mode.FAULT: Supervisor._fault_status, Mode.STALE: Supervisor._stale_status,
+    Mode.RUNAWAY: Supervisor._runaway_status,
+    Mode.SECOND_SOURCE: Supervisor._second_source_status,
+    Mode.STOPPING: Supervisor._stopping_status}

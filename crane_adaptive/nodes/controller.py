@@ -78,7 +78,7 @@ from .. import topics
 from ..core.config import AT_START, Bound, ConfigError, CraneConfig, RESTART_LAW
 from ..core.control import ControllerOutput, DIAGNOSTIC_LABELS, diagnostic_vector
 from ..core.controllers import CONTROLLER_KINDS, make_loop
-from ..core.loop import BRAKE_STOP_LIMIT, RUNNING
+from ..core.loop import BRAKE_STOP_LIMIT
 from ..core.supervisor import Supervisor
 from ..core.units import NANOSECONDS
 
@@ -200,9 +200,8 @@ class ControllerNode(LifecycleNode):
     def on_activate(self, state: LifecycleState) -> TransitionCallbackReturn:
         """Start commanding (after a deactivate: from the theta_hat it had)."""
         if self.supervisor.stopping:
-            if not self.supervisor.stopped:
-                self._publish_command(self.supervisor.finish_stop())
-            self.supervisor.resume()
+            for output in self.supervisor.resume():  # the last command of a stop still braking
+                self._publish_command(output)
             self.get_logger().info('activated: commanding again from theta_hat = '
                                    f'{list(self.supervisor.loop.controller.theta_hat)}')
         self.commanding = True
@@ -212,20 +211,18 @@ class ControllerNode(LifecycleNode):
 
     def on_deactivate(self, state: LifecycleState) -> TransitionCallbackReturn:
         """Send the safe command and stop commanding; theta_hat is kept."""
-        self._begin_stop('deactivated')
+        self._stop('deactivated')
         return super().on_deactivate(state)
 
     def on_cleanup(self, state: LifecycleState) -> TransitionCallbackReturn:
         """Drop the loop and the subscriptions (unconfigured)."""
-        self._finish_stop()
+        self._stop('cleanup', at_once=True)
         self._release()
         return super().on_cleanup(state)
 
     def on_shutdown(self, state: LifecycleState) -> TransitionCallbackReturn:
         """Stop safely from any state, release everything; the process then ends."""
-        if self.supervisor is not None and self.commanding:
-            self._begin_stop('shutdown')
-            self._finish_stop()
+        self._stop('shutdown', at_once=True)
         self._release()
         if not self.done.done():
             self.done.set_result(True)
@@ -234,9 +231,7 @@ class ControllerNode(LifecycleNode):
     def on_error(self, state: LifecycleState) -> TransitionCallbackReturn:
         """Handle a failed transition: zero force if commanding, back to unconfigured."""
         self.get_logger().error('lifecycle error processing: stopping with the safe command')
-        if self.supervisor is not None and self.commanding:
-            self._begin_stop('lifecycle error')
-            self._finish_stop()
+        self._stop('lifecycle error', at_once=True)
         self._release()
         return TransitionCallbackReturn.SUCCESS
 
@@ -251,37 +246,39 @@ class ControllerNode(LifecycleNode):
         supervisor = self.supervisor
         if supervisor is None or not self.commanding:
             return
-        self._begin_stop('the process is stopping')
+        self._stop('the process is stopping')
         deadline = time.monotonic() + BRAKE_STOP_LIMIT + supervisor.loop.safety.input_timeout
         while self.commanding and time.monotonic() < deadline and self.context.ok():
             spin(0.01)
-        self._finish_stop()
+        self._stop('the process is stopping', at_once=True)
 
     def destroy_node(self) -> None:
         """Stop commanding first (the safe command, delivered), then destroy the node."""
         if getattr(self, 'commanding', False) and self.context.ok():
-            self._begin_stop('the node is destroyed')
-            self._finish_stop()
+            self._stop('the node is destroyed', at_once=True)
         super().destroy_node()
 
-    def _begin_stop(self, reason: str) -> None:
+    def _stop(self, reason: str, at_once: bool = False) -> None:
+        """
+        Stop commanding by the loop's stop (:meth:`ControlLoop.stop`): publish what it gives.
+
+        ``at_once`` ends a brake stop with zero force (no time to brake). Once the stop is
+        complete its last command's delivery is awaited.
+        """
         supervisor = self.supervisor
         if supervisor is None or not self.commanding:
             return
-        output = supervisor.begin_stop(reason)
-        self._publish_command(output)
-        self.get_logger().info(f'{reason}: safe command {output.force:g} N'
-                               + ('' if supervisor.stopped else ', braking to rest'))
+        outputs = supervisor.stop(reason, at_once)
+        for output in outputs:
+            self._publish_command(output)
+        if outputs:
+            self.get_logger().info(f'{reason}: safe command {outputs[0].force:g} N'
+                                   + ('' if supervisor.stopped else ', braking to rest'))
         self._after_stop_output()
         self._update_status()
 
-    def _finish_stop(self) -> None:
-        """End a stop that is still braking (zero force), and wait for its delivery."""
-        if self.commanding and self.supervisor is not None and self.supervisor.stopping:
-            self._publish_command(self.supervisor.finish_stop())
-            self._after_stop_output()
-
     def _after_stop_output(self) -> None:
+        """Once the stop is complete: no longer commanding, the last command delivered."""
         if self.supervisor.stopped:
             self.commanding = False
             self._await_delivery()
@@ -402,7 +399,7 @@ class ControllerNode(LifecycleNode):
         self._publish_command(output)
         if supervisor.stopping:
             self._after_stop_output()
-        elif self.level != DiagnosticStatus.OK or supervisor.loop.mode != RUNNING:
+        elif self.level != DiagnosticStatus.OK or not supervisor.loop.commanding_law:
             self._update_status()
 
     @quiet_after_shutdown
@@ -510,7 +507,7 @@ class ControllerNode(LifecycleNode):
             stopping = self.supervisor.stopping
             self.supervisor = self._new_supervisor(config)
             if stopping:
-                self.supervisor.begin_stop('parameters changed while stopped')
+                self.supervisor.stop('parameters changed while stopped')
             self.get_logger().warning('controller parameters changed: the controller restarts '
                                       'from theta_hat(t0) at activation')
         if self.watch_timer is not None and 'safety.input_timeout' in names:

@@ -29,9 +29,10 @@ import numpy as np
 from .evaluate import json_safe, SAFE_MODES, write_json
 from .family import CraneFamily, generate_family
 from ..core.config import CraneConfig, SafetyParameters
-from ..core.loop import FAULT, rigid_rope_rate, RUNAWAY
+from ..core.loop import rigid_rope_rate
 from ..core.metrics import (
     hold_phase_cycles, last_residual_swing, settled_hold_error, theta_final_relative_error)
+from ..core.modes import Mode
 from ..core.plant import NUMERICS, PHYSICS, SimulationDiverged
 from ..core.simulator import MODE_CODES, simulate
 
@@ -150,7 +151,7 @@ def run_cell(task: CellTask) -> dict:
     period = float(t[1] - t[0])
     mode = result['mode']
     payload = result.payload_swing
-    runaway = np.flatnonzero(mode == MODE_CODES[RUNAWAY])
+    runaway = np.flatnonzero(mode == MODE_CODES[Mode.RUNAWAY])
     max_swing = float(np.degrees(np.abs(payload).max()))
     outcome = 'stopped' if runaway.size else 'bounded'
     return {
@@ -163,7 +164,7 @@ def run_cell(task: CellTask) -> dict:
             result, HOLD_SETTLE, t[0] + SETTLED_FRACTION * (t[-1] - t[0])),
         'max_force': float(np.abs(result['force']).max()),
         'theta_bias': [float(value) for value in theta_final_relative_error(result)],
-        'swing_fault_seconds': float((mode == MODE_CODES[FAULT]).sum() * period),
+        'swing_fault_seconds': float((mode == MODE_CODES[Mode.FAULT]).sum() * period),
         'safe_command_seconds': float(np.isin(mode, SAFE_MODES).sum() * period),
         'runaway_time': float(t[runaway[0]]) if runaway.size else None,
         'rope_rate_ratio': rope_rate_ratio(config, result['dq2']),
