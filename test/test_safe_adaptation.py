@@ -128,7 +128,7 @@ def test_inconsistent_data_sheet_bounds_are_refused_with_a_clear_error(adaptatio
 
 # -- D16 and D17 on a regression with a known residual W -------------------------------------
 
-def _regression_with_a_residual_burst(lower, upper, gate_margin: float) -> dict:
+def _regression_with_a_residual_burst(lower, upper, gate_margin: float | None) -> dict:
     """
     Run the estimator on z = varphi^T theta + W, W = c varphi_1 for 2 s from t = 60 s.
 
@@ -136,8 +136,10 @@ def _regression_with_a_residual_burst(lower, upper, gate_margin: float) -> dict:
     estimate converges to theta by then. Return theta_hat at 60 s, its largest error after,
     and the time the gate held theta_hat.
     """
-    estimator = IvDremEstimator(10.0, 1.0, 1.0, 0.0, 1e5, (4400.0, 500.0), lower, upper, 0.0,
-                                gate_margin)
+    estimator = IvDremEstimator(window=10.0, averaging_offset=1.0, averaging_power=1.0,
+                                initial_time=0.0, adaptation_gain=1e5,
+                                initial_estimate=(4400.0, 500.0), lower_bound=lower,
+                                upper_bound=upper, gate_margin=gate_margin)
     dt, held, worst, before = 0.01, 0.0, np.zeros(2), None
     for step in range(int(120.0 / dt)):
         t = step * dt
@@ -155,8 +157,8 @@ def _regression_with_a_residual_burst(lower, upper, gate_margin: float) -> dict:
 
 
 def test_the_box_and_the_gate_bound_what_a_known_residual_does_to_theta_hat():
-    paper = _regression_with_a_residual_burst((100.0, 0.0), (1e5, 1e5), -1.0)
-    box = _regression_with_a_residual_burst(*DATASHEET_BOX, -1.0)
+    paper = _regression_with_a_residual_burst((100.0, 0.0), (1e5, 1e5), None)
+    box = _regression_with_a_residual_burst(*DATASHEET_BOX, None)
     gated = _regression_with_a_residual_burst(*DATASHEET_BOX, 0.0)
     for run in (paper, box, gated):
         assert run['before'] == pytest.approx(THETA, rel=1e-6)  # identified before the burst

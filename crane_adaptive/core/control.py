@@ -467,10 +467,12 @@ class AdaptiveController(CraneController):
         lower, upper = guards.bounds(limits)
         self.instrument = FilteredRegressor(controller.filter_gain, 1.0, crane.cable_length)
         self.estimator = IvDremEstimator(
-            controller.window, controller.averaging_offset, controller.averaging_power,
-            controller.initial_time, controller.adaptation_gain, controller.initial_estimate,
-            lower, upper, controller.forgetting,
-            guards.gate_margin if guards.gate == 'consistency' else -1.0)
+            window=controller.window, averaging_offset=controller.averaging_offset,
+            averaging_power=controller.averaging_power, initial_time=controller.initial_time,
+            adaptation_gain=controller.adaptation_gain,
+            initial_estimate=controller.initial_estimate, lower_bound=lower, upper_bound=upper,
+            forgetting=controller.forgetting,
+            gate_margin=guards.gate_margin if guards.gate == 'consistency' else None)
         self.trust_swing_error: float = guards.trust_swing_error
         self.fallback_swing: float = guards.fallback_swing
         self.settle_swing: float = guards.fallback_settle_swing

@@ -218,17 +218,21 @@ class IvDremEstimator:
     """
     theta_hat = [M_hat, m_hat] from zeta, z, varphi: (3.25), (3.26), (3.29), (3.32).
 
-    ``gate_margin`` >= 0 turns the consistency gate on (D17): a sample whose Ycal / Delta lies
-    outside the projection box widened by that many box widths leaves theta_hat as it is
-    (:attr:`gate_open` False, counted in :attr:`gated_updates`); negative: the paper's (3.32).
+    The arguments are keywords, named as the ``controller.*`` parameters they come from.
+    ``gate_margin`` (>= 0) turns the consistency gate on (D17): a sample whose Ycal / Delta
+    lies outside the projection box widened by that many box widths leaves theta_hat as it is
+    (:attr:`gate_open` False, counted in :attr:`gated_updates`); None: no gate, the paper's
+    (3.32).
     """
 
-    def __init__(self, window: float, averaging_offset: float, averaging_power: float,
+    def __init__(self, *, window: float, averaging_offset: float, averaging_power: float,
                  initial_time: float, adaptation_gain: float,
                  initial_estimate: Sequence[float],
                  lower_bound: Sequence[float] = (-math.inf, -math.inf),
                  upper_bound: Sequence[float] = (math.inf, math.inf),
-                 forgetting: float = 0.0, gate_margin: float = -1.0) -> None:
+                 forgetting: float = 0.0, gate_margin: float | None = None) -> None:
+        if gate_margin is not None and not gate_margin >= 0.0:
+            raise ValueError(f'gate margin {gate_margin!r} must be non-negative (None: no gate)')
         self.window = SlidingWindowIntegral(window)
         self.averaging = AveragingFilter(averaging_offset, averaging_power, initial_time,
                                          forgetting=forgetting)
@@ -242,7 +246,7 @@ class IvDremEstimator:
                                                       self.lower_bound, self.upper_bound)
         self.delta: float = 0.0
         self.mixed: tuple[float, float] = (0.0, 0.0)
-        self.gate_margin: float = gate_margin
+        self.gate_margin: float | None = gate_margin
         self.gate_open: bool = True
         self.gated_updates: int = 0
         self.paused: bool = False  # the fallback (D19) holds theta_hat
@@ -257,9 +261,10 @@ class IvDremEstimator:
             zeta1 * varphi1, zeta1 * varphi2, zeta2 * varphi1, zeta2 * varphi2))
         averaged = self.averaging.update(t, window)
         self.delta, self.mixed, _ = mix(averaged)
-        if self.gate_margin >= 0.0:
+        margin = self.gate_margin
+        if margin is not None:
             self.gate_open = consistent(self.delta, self.mixed, self.lower_bound,
-                                        self.upper_bound, self.gate_margin)
+                                        self.upper_bound, margin)
             if not self.gate_open:
                 self.gated_updates += 1
         if dt > 0.0 and self.gate_open and not self.paused:

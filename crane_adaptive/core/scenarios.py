@@ -64,7 +64,7 @@ SCENARIOS = {scenario.name: scenario for scenario in (
              {'faults': {'payload_step_times': PAYLOAD_CHANGE_TIMES,
                          'payload_step_factors': PAYLOAD_CHANGE_FACTORS},
               'simulation': {'duration': 3200.0}}),
-    # The crane of the safe-adaptation issue, on which the paper's estimator drifts and swings
+    # The crane on which the paper's estimator drifts (docs/derivation.md, before D16) and swings
     # the load to 64 deg where the frozen law stays at 5 deg (docs/derivation.md, the drift).
     Scenario('drifting_crane', 'M 3088 kg, m 538 kg, l 2.4 m, a 2 kN disturbance at 0.063 Hz: '
              "the paper's estimator drifts", {
@@ -76,7 +76,7 @@ SCENARIOS = {scenario.name: scenario for scenario in (
                  'controller': {'initial_estimate': (3604.14, 96.012)}}),
 )}
 
-# The realism set of the safety issue, in the order of docs/robustness.md.
+# The realism scenarios: a fault each on the paper's run, in the order of docs/robustness.md.
 ROBUSTNESS_SCENARIOS = ('paper', 'noise', 'positions_only', 'positions_only_noise', 'dropout',
                         'dropout_brake', 'sampling_50ms', 'delay_100ms', 'saturation_3kN',
                         'saturation_3kN_known', 'payload_step')
