@@ -97,7 +97,7 @@ identification: $(STAMP)
 # length, hook, rigging, cable mass, friction, wind, initial sway) for every law, on the paper's
 # crane with config/crane.yaml and on MARGIN_CRANES cranes of the family; the margins. Then its
 # section "Departures drawn together": MARGIN_POINTS points of a Sobol design over the
-# departures drawn together on MARGIN_COMBINED_CRANES industrial cranes, every law (issue 29;
+# departures drawn together on MARGIN_COMBINED_CRANES industrial cranes, every law (D24;
 # measured 0.24 wall s per simulated s and worker: about an hour on 2 workers).
 MARGIN_CRANES ?= 1
 MARGIN_POINTS ?= 16

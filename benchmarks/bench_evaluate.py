@@ -5,7 +5,7 @@ Benchmark ``crane-adaptive evaluate``: wall time serially and in the process poo
 Runs N cranes of the default family (the paper's settings, and the oracle beside each) for
 the given duration, once serially and once in a process pool of ``--workers`` (default: the
 CPU count), checks that both give the same numbers, and reports the wall times and the
-speed-up (issue 11's target: 200 cranes x 600 s at 100 Hz, on this machine's cores).
+speed-up (the target: 200 cranes x 600 s at 100 Hz, on this machine's cores).
 
 Usage: ``python benchmarks/bench_evaluate.py [--cranes N] [--duration S] [--rate HZ]
 [--workers N] [--json PATH]``

@@ -2,8 +2,8 @@
 """
 Benchmark the nodes' serialized-CDR hot path against rclpy message objects, in the full loop.
 
-The nodes publish and take serialized bytes (``crane_adaptive/nodes/messages.py``). Issue 10
-keeps that fast path only if the typed path (rclpy message objects, rclpy's own
+The nodes publish and take serialized bytes (``crane_adaptive/nodes/messages.py``). That
+fast path is kept only if the typed path (rclpy message objects, rclpy's own
 serialization) costs more than a quarter of the lockstep loop. ``typed_nodes.patch`` turns the
 plant, reference and controller into typed nodes (the rest unchanged); this script applies it
 to a copy of the package (compiled core modules included), then runs the three-node lockstep

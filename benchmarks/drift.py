@@ -4,7 +4,8 @@ Where the estimator's drift comes from: the residual W against the excitation De
     python benchmarks/drift.py [--config FILE] [--duration S] [--window S]
                                [--seed N --crane I ...]
 
-For each crane (the issue's 64 deg crane, and cranes of a family seed), the closed loop runs
+For each crane (the drifting crane, 64 deg with the paper's estimator, and cranes of a family
+seed), the closed loop runs
 with the estimator of ``--config`` (default: the paper's); per time window the table gives the
 excitation Delta of (3.29), the residual Wcal = Ycal - Delta theta (known here, theta being
 the plant's), the ratio |Wcal| / |Delta theta| that tells which of the two the regression
@@ -71,7 +72,7 @@ def main(argv=None) -> int:
                         help='crane index in the family seed (repeatable)')
     arguments = parser.parse_args(argv)
     base = load_config(arguments.config)
-    cranes = [("the issue's crane", scenario('drifting_crane').config(base))]
+    cranes = [('the drifting crane', scenario('drifting_crane').config(base))]
     for index in arguments.crane:
         member = family_member(DEFAULT_FAMILY, base, arguments.seed, index)
         if member.config is None:

@@ -1,4 +1,4 @@
-# A heavy container crane (issue 29): a 10 t trolley, a 7 t hook and a 45 t payload on 2 m of
+# A heavy container crane (docs/derivation.md, D24): a 10 t trolley, a 7 t hook and a 45 t payload on 2 m of
 # rigging below a 10 m rope of 200 kg (8 falls of a 25 mm rope, about 2.5 kg/m; 19 links), a
 # 0.1 s drive lag and a 100 kN drive, sampled at 20 Hz behind a 100 ms loop delay, moving 28 m
 # at 3.5 m/s. Load it on top of config/crane.yaml (its safeguards) and config/paper.yaml:

@@ -1,5 +1,5 @@
-# The industrial crane family of crane-adaptive evaluate / tune / margins (issue 29;
-# crane_adaptive/study/family.py, model industrial; docs/derivation.md, D24): every quantity of
+# The industrial crane family of crane-adaptive evaluate / tune / margins
+# (crane_adaptive/study/family.py, model industrial; docs/derivation.md, D24): every quantity of
 # a real crane drawn at once. Use it with the structured plant it sets up and the crane's
 # safeguards:  crane-adaptive evaluate --family config/industrial_family.yaml
 #   --config config/crane.yaml

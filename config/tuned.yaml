@@ -1,10 +1,10 @@
-# Tuned for payload changes (issue 11, part 4), re-tuned with the safeguards of adaptation on
-# (issue 19). crane-adaptive tune --config config/crane.yaml, study crane-safe: 22 trials on 24
+# Tuned for payload changes (docs/derivation.md, D14-D15), re-tuned with the safeguards of
+# adaptation on (D16-D19). crane-adaptive tune --config config/crane.yaml, study crane-safe: 22 trials on 24
 # cranes of family seed 1, 600 s at 100 Hz, each crane with its own data sheet, the constraints of
 # crane_adaptive/study/tune.py: hold error within 1.1x the oracle's and the base settings' on
 # every crane, max swing within max(10 deg, 1.5x the frozen law's) and 15 deg, a +50 % payload
-# step re-identified within 600 s without a reset. No trial met all four. These values (issue 11's,
-# enqueued as trial 16) gave the study's best p90 identification score, 1194 s (the least
+# step re-identified within 600 s without a reset. No trial met all four. These values (the first
+# tuning's, enqueued as trial 16) gave the study's best p90 identification score, 1194 s (the least
 # infeasible trial, 14: 1708 s), and met three: vs oracle -0.083, max swing -0.470, payload step
 # -0.448; against the base settings (the paper's gain, which identifies 2 of the 24 cranes in
 # 600 s) one crane's hold error is 1.63x theirs.

@@ -1,5 +1,5 @@
 """
-Combined margins (study/combined.py): the departures from (2.1) drawn together (issue 29, item 6).
+Combined margins (study/combined.py): the departures from (2.1) drawn together (D24).
 
 The design covers each departure's range evenly (seeded); on a tiny design on the industrial
 family (2 cranes x 3 points x 2 laws x 10 s) the report's worst case and maxima are the max

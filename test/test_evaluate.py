@@ -84,7 +84,7 @@ def test_every_crane_is_compared_with_the_frozen_law_and_flagged_if_it_swings_mo
         [row['frozen_max_swing_deg'] for row in fast['cranes']]
 
 
-def test_the_swing_flag_is_the_issues_bound():
+def test_the_swing_flag_is_10_deg_or_1_5_times_the_frozen_laws_swing():
     assert not swing_flag(9.9, 1.0) and swing_flag(10.1, 1.0)  # the 10 deg floor
     assert not swing_flag(14.9, 10.0) and swing_flag(15.1, 10.0)  # 1.5 x the frozen law's
     assert swing_flag(math.nan, 5.0)  # a failed run is flagged

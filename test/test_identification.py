@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 
 THETA = np.array([4660.0, 800.0])
-# The issue's measurement: these settings put theta_hat within 2 % / 5 % from t = 80 s.
+# Fast settings measured to put theta_hat within 2 % / 5 % from t = 80 s on the paper's run.
 FAST = {'window': 40.0, 'adaptation_gain': 1.0e5, 'averaging_power': 20.0}
 
 
@@ -71,7 +71,7 @@ def test_the_paper_settings_identify_after_about_1400_to_2000_s(paper_run_2000s)
     assert not inside[np.flatnonzero(after)[0] - 1]
 
 
-def test_the_issues_fast_settings_identify_from_80_s_and_reidentify_a_payload_step():
+def test_fast_settings_identify_from_80_s_and_reidentify_a_payload_step():
     config = CraneConfig().with_parameters(controller=FAST)
     assert result_identification_time(simulate(config, 300.0, 100.0)) == \
         pytest.approx(80.0, abs=2.0)

@@ -1,5 +1,5 @@
 """
-The industrial crane family (issue 29, D24): every quantity drawn together, within its range.
+The industrial crane family (D24): every quantity drawn together, within its range.
 
 Each draw is seeded (family seed, crane index) and the failure messages print them.
 """

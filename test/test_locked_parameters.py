@@ -32,7 +32,7 @@ PAPER_YAML = 'config/paper.yaml'
 # A short DREM window and a high gain, so that theta_hat moves within a second or two.
 FAST = {'controller.window': 0.5, 'controller.adaptation_gain': 1e6}
 PLANT = {'simulation.duration': 10000.0, 'command_timeout': 0.0}
-# The three requests of the issue, each a successful SetParameters before.
+# Three requests that change the safety function while commanding; each once succeeded.
 REQUESTS = {'safety.max_effort': 5e6, 'safety.swing_limit': 1.5, 'controller_kind': 'lqr'}
 OWN_CHANGES = {'joints': [topics.PAYLOAD_JOINT, topics.TROLLEY_JOINT], 'controller_kind': 'lqr',
                'reference_sync': True, 'joint_state_publishers': 2}

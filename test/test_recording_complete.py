@@ -1,5 +1,5 @@
 """
-Nothing lost: a DDS recording keeps every message, and says so when it cannot (issue 30).
+Nothing lost: a DDS recording keeps every message, and says so when it cannot.
 
 The lockstep composition as ``ros2 launch crane_adaptive crane_sim.launch.py record:=`` starts
 it, without launch: the ``recorder`` as a process of its own, then ``reference``,

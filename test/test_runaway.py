@@ -244,7 +244,7 @@ def container_crane(**overrides) -> CraneConfig:
 
 
 def test_the_detector_stops_the_container_crane_whipping_before_the_payload_passes_20_deg():
-    """The adaptive law loses the heavy container crane (issue 29); the detector sees it first."""
+    """The adaptive law loses the heavy container crane (D24); the detector sees it first (D23)."""
     lost = container_crane(**{'safety.runaway_periods': 0.0})
     with pytest.raises(SimulationDiverged, match='swung past'):  # at 24.6 s, rope whipping
         simulate(lost, duration=40.0, verdict=False)

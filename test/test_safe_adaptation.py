@@ -1,7 +1,7 @@
 """
 Adaptation that never swings a load the plain law would not: the safeguards D16-D19.
 
-The drift is reproduced on the crane the issue measured (the estimator leaves theta for the
+The drift is reproduced on the drifting crane of docs/derivation.md (the estimator leaves theta for the
 edge of the paper's projection box and the load swings past 45 deg) and prevented there by the
 crane defaults (config/crane.yaml); each safeguard is shown on its own: the data sheet's box
 and the consistency gate on a synthetic regression whose residual W is known, the hand-over to
@@ -48,7 +48,7 @@ def _max_swing_deg(result) -> float:
 
 @pytest.fixture(scope='module')
 def runaway():
-    """Return the crane the issue measured: the paper's estimator swings it to 64 deg."""
+    """Return the drifting crane (before D16): the paper's estimator swings it to 64 deg."""
     return scenario('drifting_crane').config(CraneConfig())
 
 

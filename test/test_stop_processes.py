@@ -34,7 +34,7 @@ import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
 PAPER_YAML = str(ROOT / 'config' / 'paper.yaml')
-# make test samples 3 trials per pattern; make stress runs the 20 (CRANE_TRIALS=20)
+# make test samples 3 trials per pattern; make stress runs all 20 (CRANE_TRIALS=20)
 TRIALS = int(os.environ.get('CRANE_TRIALS', '3'))
 # The random moments of the signals come from random.Random(f'{SEED}/{pattern}/{trial}'): each
 # trial's seed is in its failure message, and CRANE_SEED=N draws another set.

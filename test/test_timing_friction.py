@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 
 PAPER_GAINS = (-16.0, -32.0, -24.0, -8.0)
-# The crane: the paper's with a 0.15 s drive lag, a 200 kg hook, stick-slip friction
+# A crane of D25-D26: the paper's with a 0.15 s drive lag, a 200 kg hook, stick-slip friction
 # (Coulomb 500 N, static 700 N) and gusts of 150 N on the payload.
 STICK_SLIP = {'drive_time_constant': 0.15, 'hook_mass': 200.0, 'coulomb_friction': 500.0,
               'static_friction': 700.0, 'wind_gust_std': 150.0}
@@ -52,7 +52,7 @@ def _hold_ends(result):
     return ends
 
 
-# The settings measured on the crane (D26): the payload-force observer, the integral and
+# The settings measured on that crane (D26): the payload-force observer, the integral and
 # the predictor over the drive's lag (D25).
 AGAINST_FRICTION = {'payload_force_filter': 8.0, 'integral_pole': 4.0, 'known_drive_lag': 0.15}
 

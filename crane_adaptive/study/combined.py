@@ -1,5 +1,5 @@
 """
-Combined margins: the departures from (2.1) drawn together, on the industrial family (issue 29).
+Combined margins: the departures from (2.1) drawn together, on the industrial family (D24).
 
 The margins sweep (:mod:`.margins`) moves one departure at a time; a real crane has them all
 at once. Here every run takes a point of a scrambled Sobol design (``scipy.stats.qmc``) over

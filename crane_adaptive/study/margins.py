@@ -1,5 +1,5 @@
 """
-Margins: how far from the controller's model (2.1) each law keeps the crane (issue 20).
+Margins: how far from the controller's model (2.1) each law keeps the crane (docs/margins.md).
 
 Each :class:`Axis` is one departure of the plant from (2.1), swept on its own from "none" (the
 plant is (2.1)) outwards: the drive's time constant, the rope-length error, the hook's mass and

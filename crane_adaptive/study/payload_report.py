@@ -4,7 +4,7 @@ The second half of docs/identification.md: targets, payload changes, the cost of
 Run by ``make identification`` after ``crane-adaptive evaluate`` has written the family part.
 Every figure is measured here, with the runs of :func:`crane_adaptive.study.evaluate.run_task`:
 
-- the issue's targets: the paper's scenario with the tuned settings (identification time,
+- the targets of identification: the paper's scenario with the tuned settings (identification time,
   settled hold error against the oracle), the held-apart family of the evaluate step (median
   identification time against the paper's settings, cranes diverging or more than 10 % worse
   in settled hold error than with the paper's settings), and a +50 % payload step after
@@ -161,7 +161,7 @@ def report(runs: Mapping[tuple, dict], family: dict | None, changes_family, tune
     """Return the Markdown lines of the report."""
     tuned = names[1]
     settings = ', '.join(f'`{key} = {_value(value)}`' for key, value in tuned_values.items())
-    lines = ['## Targets (issue 11)', '',
+    lines = ['## Targets of identification', '',
              f'Tuned settings: `config/tuned.yaml` ({settings}). '
              f'The paper’s crane is the (4.33)-(4.36) scenario; "within" is 2 % (M) / 5 % (m).',
              '', '| target | measured | |', '|---|---|---|']
