@@ -70,7 +70,7 @@ def _lagged(lag: float, **safety) -> object:
 
 
 def test_the_detector_stops_the_measured_runaway_of_a_drive_lag_with_its_reason():
-    """Behind a 0.5 s drive lag the law loses the crane (margins.md); the detector stops it (D23)."""
+    """Behind a 0.5 s drive lag the law loses the crane (margins.md); D23's detector stops it."""
     from crane_adaptive.core.plant import SimulationDiverged
 
     try:  # without the detector: the swing the law then runs into

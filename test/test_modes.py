@@ -25,64 +25,61 @@ LIMIT = CONFIG.safety.swing_limit
 FAST = 2.0 * CONFIG.safety.runaway_rate * 5.8  # rad/s, beyond the rigid rope's rate (D23)
 
 
-def sample(loop: ControlLoop, q2: float = 0.0, dq2: float = 0.0) -> None:
-    """Give the loop its next sample, one period after the last one."""
-    last = loop.last_stamp
-    stamp = getattr(loop, 'clock', 0) if last is None else last + PERIOD
-    loop.clock = stamp + PERIOD
-    loop.on_reference(0.0)
-    loop.on_measurement(stamp, (0.0, 0.0, q2, dq2))
+class Rig:
+    """A loop and the clock of its samples (stamps only go forward, whatever the loop forgets)."""
+
+    def __init__(self, loop: ControlLoop) -> None:
+        self.loop = loop
+        self.clock = 0
+
+    def sample(self, q2: float = 0.0, dq2: float = 0.0) -> None:
+        """Give the loop its next sample, one period on."""
+        self.clock += PERIOD
+        self.loop.on_reference(0.0)
+        self.loop.on_measurement(self.clock, (0.0, 0.0, q2, dq2))
+
+    def silence(self) -> None:
+        """Let ``safety.input_timeout`` pass without a sample."""
+        self.clock += self.loop.timeout
+        self.loop.on_silence(self.clock)
+
+    def runaway(self) -> None:
+        """Give samples whose rope turns faster than a rigid rope can: the detector fires (D23)."""
+        for _ in range(3):
+            self.sample(dq2=FAST)
 
 
-def running() -> ControlLoop:
-    loop = make_loop(CONFIG)
-    for _ in range(3):
-        sample(loop)
-    return loop
-
-
-def silence(loop: ControlLoop) -> None:
-    if loop.last_stamp is not None:
-        loop.on_silence(loop.last_stamp + loop.timeout)
-
-
-def runaway(loop: ControlLoop) -> None:
-    """Give samples whose rope turns faster than a rigid rope can: the detector fires (D23)."""
-    for _ in range(3):
-        sample(loop, dq2=FAST)
-
-
-def into(mode: Mode) -> ControlLoop:
+def into(mode: Mode) -> Rig:
     """Return a loop brought into ``mode`` by its inputs."""
+    rig = Rig(make_loop(CONFIG))
     if mode == Mode.IDLE:
-        loop = make_loop(CONFIG)
-        loop.clock = 10 * PERIOD
-        return loop
-    loop = running()
+        return rig
+    for _ in range(3):
+        rig.sample()
     if mode == Mode.FAULT:
-        sample(loop, q2=1.05 * LIMIT)
+        rig.sample(q2=1.05 * LIMIT)
     elif mode == Mode.STALE:
-        silence(loop)
+        rig.silence()
     elif mode == Mode.RUNAWAY:
-        runaway(loop)
+        rig.runaway()
     elif mode == Mode.SECOND_SOURCE:
-        loop.reject_source('a test: a second publisher')
+        rig.loop.reject_source('a test: a second publisher')
     elif mode == Mode.STOPPING:
-        loop.stop('a test')
-    return loop
+        rig.loop.stop('a test')
+    return rig
 
 
 GIVE = {  # each event through the loop's inputs
-    Event.SWING_BELOW: lambda loop: sample(loop, q2=0.5 * LIMIT),
-    Event.SWING_NEAR: lambda loop: sample(loop, q2=0.95 * LIMIT),
-    Event.SWING_BEYOND: lambda loop: sample(loop, q2=1.05 * LIMIT),
-    Event.RUNAWAY: runaway,
-    Event.FAILURE: lambda loop: loop.fail('a test: ZeroDivisionError'),
-    Event.RESTART: lambda loop: loop.restart('a test: a restart'),
-    Event.SILENCE: silence,
-    Event.SECOND_SOURCE: lambda loop: loop.reject_source('a test: a second publisher'),
-    Event.STOP: lambda loop: loop.stop('a test'),
-    Event.RESUME: lambda loop: loop.resume(),
+    Event.SWING_BELOW: lambda rig: rig.sample(q2=0.5 * LIMIT),
+    Event.SWING_NEAR: lambda rig: rig.sample(q2=0.95 * LIMIT),
+    Event.SWING_BEYOND: lambda rig: rig.sample(q2=1.05 * LIMIT),
+    Event.RUNAWAY: Rig.runaway,
+    Event.FAILURE: lambda rig: rig.loop.fail('a test: ZeroDivisionError'),
+    Event.RESTART: lambda rig: rig.loop.restart('a test: a restart'),
+    Event.SILENCE: Rig.silence,
+    Event.SECOND_SOURCE: lambda rig: rig.loop.reject_source('a test: a second publisher'),
+    Event.STOP: lambda rig: rig.loop.stop('a test'),
+    Event.RESUME: lambda rig: rig.loop.resume(),
 }
 
 
@@ -114,12 +111,12 @@ def documented(mode: Mode, event: Event) -> Mode:
 
 @pytest.mark.parametrize('mode', MODES)
 def test_every_event_from_every_mode_leads_where_the_table_and_the_doc_say(mode):
-    assert into(mode).mode == mode
+    assert into(mode).loop.mode == mode
     for event in EVENTS:
-        loop = into(mode)
-        GIVE[event](loop)
+        rig = into(mode)
+        GIVE[event](rig)
         assert transition(mode, event) == documented(mode, event), (mode, event)
-        assert loop.mode == transition(mode, event), (mode, event)
+        assert rig.loop.mode == transition(mode, event), (mode, event)
 
 
 def test_the_table_has_every_cell_and_the_latches_are_its_last_columns():
@@ -130,16 +127,16 @@ def test_the_table_has_every_cell_and_the_latches_are_its_last_columns():
 
 
 def test_each_change_is_recorded_with_its_stamp_and_reason():
-    loop = running()
-    last = loop.last_stamp
-    sample(loop, q2=1.05 * LIMIT)
-    sample(loop, q2=1.02 * LIMIT)  # still a fault: no change
-    sample(loop, q2=0.5 * LIMIT)
+    rig = into(Mode.RUNNING)
+    loop, last = rig.loop, rig.clock
+    rig.sample(q2=1.05 * LIMIT)
+    rig.sample(q2=1.02 * LIMIT)  # still a fault: no change
+    rig.sample(q2=0.5 * LIMIT)
     loop.stop('deactivated')
     changes = [(change.stamp, change.before, change.after, change.event)
                for change in loop.changes]
     assert changes == [
-        (0, Mode.IDLE, Mode.RUNNING, Event.SWING_BELOW),
+        (PERIOD, Mode.IDLE, Mode.RUNNING, Event.SWING_BELOW),
         (last + PERIOD, Mode.RUNNING, Mode.FAULT, Event.SWING_BEYOND),
         (last + 3 * PERIOD, Mode.FAULT, Mode.RUNNING, Event.SWING_BELOW),
         (last + 3 * PERIOD, Mode.RUNNING, Mode.STOPPING, Event.STOP)]

@@ -1,8 +1,8 @@
 """
 Adaptation that never swings a load the plain law would not: the safeguards D16-D19.
 
-The drift is reproduced on the drifting crane of docs/derivation.md (the estimator leaves theta for the
-edge of the paper's projection box and the load swings past 45 deg) and prevented there by the
+The drift is reproduced on the drifting crane of docs/derivation.md (the estimator leaves theta for
+the edge of the paper's projection box and the load swings past 45 deg) and prevented there by the
 crane defaults (config/crane.yaml); each safeguard is shown on its own: the data sheet's box
 and the consistency gate on a synthetic regression whose residual W is known, the hand-over to
 the frozen law and the return in the library and in the controller node over ROS, and the

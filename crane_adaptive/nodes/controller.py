@@ -268,10 +268,11 @@ class ControllerNode(LifecycleNode):
         supervisor = self.supervisor
         if supervisor is None or not self.commanding:
             return
+        begins = not supervisor.stopping
         outputs = supervisor.stop(reason, at_once)
         for output in outputs:
             self._publish_command(output)
-        if outputs:
+        if begins:
             self.get_logger().info(f'{reason}: safe command {outputs[0].force:g} N'
                                    + ('' if supervisor.stopped else ', braking to rest'))
         self._after_stop_output()

@@ -2,9 +2,9 @@
 A family of cranes: seeded, reproducible random cranes around a base configuration.
 
 Every claim about identification speed is made on a family of cranes, never on one crane
-(docs/identification.md): settings tuned on one scenario overfit. A :class:`CraneFamily` holds the range of
-each drawn quantity (:data:`FAMILY_PARAMETERS`): trolley and payload mass, cable length, the
-disturbance (4.34) (offset, amplitude, frequency, decay), the square wave (4.35) (amplitude,
+(docs/identification.md): settings tuned on one scenario overfit. A :class:`CraneFamily` holds the
+range of each drawn quantity (:data:`FAMILY_PARAMETERS`): trolley and payload mass, cable length,
+the disturbance (4.34) (offset, amplitude, frequency, decay), the square wave (4.35) (amplitude,
 period) and the relative error of the initial estimate theta_hat(t0). Crane ``i`` of family
 seed ``s`` is drawn from its own generator, ``numpy.random.default_rng([s, i])``, so the same
 seed gives the same cranes whatever the number of cranes asked for or the number of workers
@@ -32,7 +32,7 @@ The ranges come from :data:`DEFAULT_FAMILY` or a YAML file with a top-level ``fa
 log-uniform for the entries marked so).
 
 ``model: industrial`` in the block (``config/industrial_family.yaml``) draws instead the
-industrial cranes of :data:`INDUSTRIAL_PARAMETERS` (docs/derivation.md, D24): every quantity of a real crane
+industrial cranes of :data:`INDUSTRIAL_PARAMETERS` (D24): every quantity of a real crane
 at once, from one scrambled Halton point per crane (:func:`draw_industrial`), on the
 structured plant (``config.plant``): hook and rigging, a heavy rope of
 :data:`INDUSTRIAL_CABLE_LINKS` links sized for the load (:func:`rope_mass_per_metre`), a
