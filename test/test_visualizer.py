@@ -144,8 +144,10 @@ def test_in_a_bringup_without_a_recording_the_markers_read_their_inputs_at_the_s
     """The set-point, the command and theta_hat as the nodes last published them, in sim time."""
     from crane_adaptive.nodes.bringup import Bringup
 
+    # 10 s: the run takes several 30 Hz wall periods (a 2 s run took 30 ms at 6,000 steps/s,
+    # within the first frame's period: its only frame, drawn at t0, had no command yet)
     bringup = Bringup(context=ros_context, parameter_overrides=[
-        Parameter('simulation.duration', value=2.0)])
+        Parameter('simulation.duration', value=10.0)])
     try:
         listener = bringup.add(Listener(ros_context))
         received = listener.listen(topics.MARKERS, MarkerArray)
@@ -168,7 +170,7 @@ def test_in_a_bringup_without_a_recording_the_markers_read_their_inputs_at_the_s
     assert {'setpoint', 'force', 'theta_hat'} <= set(last)
     assert all(marker.action == Marker.ADD for marker in last.values())
     stamp = last['payload'].header.stamp
-    assert stamp.sec * 1_000_000_000 + stamp.nanosec <= 2_000_000_000  # simulated time
+    assert stamp.sec * 1_000_000_000 + stamp.nanosec <= 10_000_000_000  # simulated time
 
 
 def test_kept_frames_give_back_what_was_kept_in_order_and_are_then_empty():
