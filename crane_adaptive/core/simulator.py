@@ -14,7 +14,7 @@ swing per sample (the angle of the trolley-payload line, :attr:`PlantSimulator.p
 q2 itself on the crane (2.1), the payload's own angle on a plant with a hook or a heavy rope
 (``config.plant``, where q2 is the rope's angle at the trolley, what the sensor measures), and
 ``mode_changes`` what the safety layer did: each change of the loop's mode, with its time and
-the loop's reason (:class:`ModeChange`).
+the loop's reason (:class:`ModeRecord`).
 """
 
 from array import array
@@ -28,8 +28,8 @@ import numpy as np
 from .config import CraneConfig
 from .control import ControllerOutput, DIAGNOSTIC_LABELS, diagnostic_vector, SAFEGUARD_CODES
 from .controllers import make_loop
-from .loop import (
-    FAULT, IDLE, InvalidMeasurement, RUNAWAY, RUNNING, SECOND_SOURCE, STALE, STOPPING)
+from .loop import InvalidMeasurement
+from .modes import Mode
 from .plant import NUMERICS, PHYSICS, PlantSimulator, SimulationDiverged
 from .reference import SetpointGenerator
 from .units import NANOSECONDS
@@ -40,7 +40,7 @@ LOG_COLUMNS = ('t', 'q1', 'dq1', 'q2', 'dq2', 'x1d', 'square_wave', 'force', 'M_
 
 
 @dataclass(frozen=True)
-class ModeChange:
+class ModeRecord:
     """The loop's mode changed at ``time`` [s] to ``mode`` (MODE_CODES), for ``reason``."""
 
     time: float
@@ -61,7 +61,7 @@ class SimulationResult:
     config: CraneConfig
     wall_time: float
     payload_swing: np.ndarray | None = None
-    mode_changes: list[ModeChange] = field(default_factory=list)
+    mode_changes: list[ModeRecord] = field(default_factory=list)
 
     def __post_init__(self) -> None:
         if self.payload_swing is None:
@@ -75,8 +75,9 @@ class SimulationResult:
         return self.log[:, [LOG_COLUMNS.index('M_hat'), LOG_COLUMNS.index('m_hat')]]
 
 
-MODE_CODES = {RUNNING: 0.0, FAULT: 1.0, STALE: 2.0, IDLE: 3.0, STOPPING: 4.0, RUNAWAY: 5.0,
-              SECOND_SOURCE: 6.0}
+MODE_CODES: dict[str, float] = {
+    Mode.RUNNING: 0.0, Mode.FAULT: 1.0, Mode.STALE: 2.0, Mode.IDLE: 3.0, Mode.STOPPING: 4.0,
+    Mode.RUNAWAY: 5.0, Mode.SECOND_SOURCE: 6.0}
 NO_ESTIMATE = (math.nan, math.nan)  # the log's theta_hat before anything was sent
 NO_DIAGNOSTICS: tuple[float, ...] = (0.0,) * len(DIAGNOSTIC_LABELS)
 
@@ -156,7 +157,7 @@ def _run(config: CraneConfig, length: float, frequency: float, controller_kind: 
     reset_at_steps = config.simulation.estimate_reset == 'payload_steps'
     reset_source = config.controller.reset_from
     output: ControllerOutput | None = None
-    changes: list[ModeChange] = []
+    changes: list[ModeRecord] = []
     mode = loop.mode
     for step in range(steps):
         t = simulator.time
@@ -178,7 +179,7 @@ def _run(config: CraneConfig, length: float, frequency: float, controller_kind: 
             force = sent.force
         if loop.mode != mode:
             mode = loop.mode
-            changes.append(ModeChange(t, mode, '' if mode == RUNNING else loop.reason))
+            changes.append(ModeRecord(t, mode, '' if mode == Mode.RUNNING else loop.reason))
         q1, dq1, q2, dq2 = simulator.state
         if output is None:  # nothing sent yet (a dropout from t0)
             theta_hat, estimate, diagnostics = NO_ESTIMATE, 0.0, NO_DIAGNOSTICS
