@@ -18,7 +18,7 @@ import math
 
 import numpy as np
 
-from .loop import RUNNING
+from .modes import COMMANDS, LAW
 
 HOLD_TOLERANCE = 1e-6  # |x1d - r| below this (relative to the amplitude) counts as holding
 
@@ -147,7 +147,7 @@ def safety_record(result) -> list | None:
     if mode.size == 0 or math.isnan(float(mode[0])):
         return None
     changes = result.mode_changes
-    start = 1 if changes and changes[0].mode == RUNNING and \
+    start = 1 if changes and COMMANDS[changes[0].mode] == LAW and \
         changes[0].time == float(result['t'][0]) else 0
     return [{'time': change.time, 'mode': change.mode, 'reason': change.reason}
             for change in changes[start:]]

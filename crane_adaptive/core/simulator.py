@@ -29,7 +29,7 @@ from .config import CraneConfig
 from .control import ControllerOutput, DIAGNOSTIC_LABELS, diagnostic_vector, SAFEGUARD_CODES
 from .controllers import make_loop
 from .loop import InvalidMeasurement
-from .modes import Mode
+from .modes import COMMANDS, LAW, Mode
 from .plant import NUMERICS, PHYSICS, PlantSimulator, SimulationDiverged
 from .reference import SetpointGenerator
 from .units import NANOSECONDS
@@ -44,8 +44,8 @@ class ModeRecord:
     """The loop's mode changed at ``time`` [s] to ``mode`` (MODE_CODES), for ``reason``."""
 
     time: float
-    mode: str
-    reason: str  # the loop's reason for the mode ('' for running)
+    mode: Mode
+    reason: str  # the loop's reason for the mode ('' where the law commands)
 
 
 @dataclass
@@ -179,7 +179,7 @@ def _run(config: CraneConfig, length: float, frequency: float, controller_kind: 
             force = sent.force
         if loop.mode != mode:
             mode = loop.mode
-            changes.append(ModeRecord(t, mode, '' if mode == Mode.RUNNING else loop.reason))
+            changes.append(ModeRecord(t, mode, '' if COMMANDS[mode] == LAW else loop.reason))
         q1, dq1, q2, dq2 = simulator.state
         if output is None:  # nothing sent yet (a dropout from t0)
             theta_hat, estimate, diagnostics = NO_ESTIMATE, 0.0, NO_DIAGNOSTICS
