@@ -524,6 +524,30 @@ class SlowResponder(Responder):
             self.commands.publish(command)
 
 
+class HoldingResponder(Responder):
+    """
+    A controller that never sees step ``missed``'s first publication, then holds its command.
+
+    As at the start, when the plant's first publication meets a subscription not yet connected
+    on the controller's side: it answers the step published again, once. From that step on its
+    command is the same (a hold, or the force limit): ``10 min(k, missed)`` N for step k.
+    """
+
+    def __init__(self, context, missed: int) -> None:
+        super().__init__(context)
+        self.missed = missed
+        self.missed_once = False
+
+    def _answer(self, message: JointState) -> None:
+        stamp = message.header.stamp.sec * NANOSECONDS + message.header.stamp.nanosec
+        self.joint_states.append((stamp, list(message.position), list(message.velocity)))
+        if stamp == self.missed * PERIOD and not self.missed_once:
+            self.missed_once = True
+            return
+        self.commands.publish(Float64MultiArray(data=[10.0 * min(stamp // PERIOD,
+                                                                 self.missed)]))
+
+
 def run_plant(context, parameters: dict) -> tuple:
     """Run a lockstep plant against a :class:`Responder`; return (plant, responder)."""
     with NodeRig(context) as rig:
@@ -578,6 +602,38 @@ def test_a_late_answer_given_twice_is_taken_once_in_lockstep(ros_context):
     assert sorted(applied) == [step * PERIOD for step in range(51)]
     assert [applied[step * PERIOD] for step in range(1, 51)] == \
         [10.0 * step for step in range(50)]
+
+
+def test_a_step_whose_first_publication_was_lost_costs_one_wait_however_long_the_hold(
+        ros_context):
+    """
+    The step published again gets one answer; the next ones, all the same force, go on at once.
+
+    The plant cannot tell the next step's answer, equal to the last, from a stale second answer
+    to the repeated step: it holds it, and takes it when no other comes. Published again
+    instead, every later step of the hold would be published twice and wait a timeout each.
+    """
+    with NodeRig(ros_context) as rig:
+        listener = rig.add(Listener(ros_context))
+        efforts = listener.listen(topics.JOINT_STATES, JointState, lambda message: (
+            message.header.stamp.sec * NANOSECONDS + message.header.stamp.nanosec,
+            message.effort[0]))
+        plant = rig.add(PlantNode(context=ros_context, parameter_overrides=overrides(
+            {'use_sim_time': True, 'lockstep': True, 'autostart': False,
+             'lockstep_timeout': 0.2, 'simulation.duration': 0.5})))
+        responder = rig.add(HoldingResponder(ros_context, missed=3))
+        rig.wait_connected()
+        plant.start()
+        rig.spin_until(lambda: plant.finished, timeout=60.0, what='the run to finish')
+        rig.spin_until(lambda: any(stamp == 50 * PERIOD for stamp, _ in efforts),
+                       timeout=10.0, what='the last joint state')
+    stamps = [stamp for stamp, _, _ in responder.joint_states]
+    assert stamps.count(3 * PERIOD) == 2
+    assert sorted(set(stamps)) == [step * PERIOD for step in range(51)]
+    assert len(stamps) == 52, 'a step of the hold was published again'
+    applied = dict(efforts)  # the force over the step that ends at the stamp
+    assert [applied[step * PERIOD] for step in range(1, 51)] == \
+        [10.0 * min(step, 3) for step in range(50)]
 
 
 def test_a_sensor_dropout_stops_the_joint_states_while_the_clock_runs_on(ros_context):

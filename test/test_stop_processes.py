@@ -252,6 +252,7 @@ def test_every_process_exits_cleanly_whatever_the_signal(ros_context, tmp_path,
     for trial in range(TRIALS):
         draw, seed = trial_random(pattern, trial)
         record = tmp_path / f'trial{trial}' / 'run.mcap'
+        stalled = ''
         with NodeRig(ros_context) as rig:
             latest = _clock_listener(rig, ros_context)
             processes = _launch_like(record, duration, lockstep=not last_step)
@@ -264,8 +265,11 @@ def test_every_process_exits_cleanly_whatever_the_signal(ros_context, tmp_path,
                     time.sleep(draw.uniform(0.0, 1.0))  # a random moment
                 else:
                     start = duration - 1.0 / RATE if last_step else draw.uniform(0.1, 1.0)
-                    rig.spin_until(lambda: latest[0] >= start, timeout=60.0,
-                                   what=f'the simulation to reach {start:g} s')
+                    try:
+                        rig.spin_until(lambda: latest[0] >= start, timeout=60.0,
+                                       what=f'the simulation to reach {start:g} s')
+                    except AssertionError as error:  # stopped all the same, its logs shown
+                        stalled = f'{error} (it is at {latest[0]:g} s)'
                     time.sleep(draw.uniform(0.0, 0.02 if last_step else 0.1))
                 sig = signal.SIGTERM if pattern == 'SIGTERM' else signal.SIGINT
                 _signal_group(processes, sig)
@@ -274,6 +278,10 @@ def test_every_process_exits_cleanly_whatever_the_signal(ros_context, tmp_path,
                     _signal_group(processes, signal.SIGINT)
             finally:
                 results = {name: finish(process) for name, process in processes.items()}
+        if stalled:
+            logs = '\n'.join(f'--- {name}:\n{output[-3000:]}'
+                             for name, (_, output) in results.items())
+            failures.append(f'trial {trial}, {seed}: {stalled}\n{logs}')
         for name, (status, output) in results.items():
             failures += [f'trial {trial}, {seed}: {problem}'
                          for problem in problems(name, status, output)]

@@ -20,7 +20,12 @@ Clocks:
   again leaves one *stale* answer due: the next command equal to the last one applied is taken
   for it and dropped, and a different one (the stale answer did not come: the first
   publication never reached the controller) ends the wait. A genuine answer equal to the last
-  costs one more ``lockstep_timeout`` at most, not a wrong step.
+  costs one more ``lockstep_timeout``, not a wrong step: an answer dropped as stale is held,
+  and when no other comes within ``lockstep_timeout`` it was the step's own (its stale twin
+  was lost with the first publication) and the step goes on with it, without publishing the
+  step again. Published again instead, the step's one answer would leave another stale answer
+  due, and every later step with the same command (a hold, the force limit) would wait a
+  ``lockstep_timeout`` in turn (seen under load: 0.43 s of simulated time not reached in 60 s).
   With a recorder that reports what it has recorded (the ``recorder``'s ``recorder/progress``)
   the plant also waits for it: it does not publish a step more than RECORDER_WINDOW steps
   after the newest /clock recorded, so that the recorder's histories never overflow and the
@@ -138,6 +143,7 @@ class PlantNode(Node):
         self.awaiting_command = False
         self.repeats = 0  # lockstep: how often the step awaiting its command was published again
         self.stale_answers = 0  # lockstep: answers still due to a step already taken (above)
+        self.held_answer = False  # lockstep: an answer was dropped as stale for this step
         # lockstep with a recorder (recorder/progress): the newest /clock it has recorded [ns],
         # and whether the next step waits for it
         self.recorder_attached = False
@@ -252,6 +258,9 @@ class PlantNode(Node):
             return
         if self.awaiting_command and \
                 time.monotonic() - self._published_at > self.parameters.values['lockstep_timeout']:
+            if self.held_answer:  # the answer dropped as stale was this step's own
+                self._take_command(self.command)
+                return
             self.get_logger().warning(
                 f'no command for t = {self.simulator.time:.3f} s within '
                 f'{self.parameters.values["lockstep_timeout"]:g} s; publishing the step again',
@@ -276,8 +285,14 @@ class PlantNode(Node):
         if self.lockstep and self.stale_answers:
             self.stale_answers -= 1
             if force == self.command:
-                return  # the repeated step's second answer (see the module docstring)
+                self.held_answer = self.awaiting_command  # or this step's (module docstring)
+                return  # the repeated step's second answer
             self.stale_answers = 0  # in order: no earlier answer is still to come
+        self._take_command(force)
+
+    def _take_command(self, force: float) -> None:
+        """Apply ``force`` from now on; in lockstep, end the step's wait with it."""
+        self.held_answer = False
         if self.command_hook is not None:
             self.command_hook(force)
         self.command = force
