@@ -495,9 +495,14 @@ class Responder(Node):
             message.clock.sec * NANOSECONDS + message.clock.nanosec), 100)
 
     def _answer(self, message: JointState) -> None:
+        self._keep(message)
+        self.commands.publish(Float64MultiArray(data=[0.0]))
+
+    def _keep(self, message: JointState) -> int:
+        """Keep the joint state; return its stamp [ns]."""
         stamp = message.header.stamp.sec * NANOSECONDS + message.header.stamp.nanosec
         self.joint_states.append((stamp, list(message.position), list(message.velocity)))
-        self.commands.publish(Float64MultiArray(data=[0.0]))
+        return stamp
 
 
 class SlowResponder(Responder):
@@ -514,8 +519,7 @@ class SlowResponder(Responder):
         self.withheld = False
 
     def _answer(self, message: JointState) -> None:
-        stamp = message.header.stamp.sec * NANOSECONDS + message.header.stamp.nanosec
-        self.joint_states.append((stamp, list(message.position), list(message.velocity)))
+        stamp = self._keep(message)
         command = Float64MultiArray(data=[10.0 * (stamp // PERIOD)])
         if stamp == self.late and not self.withheld:
             self.withheld = True  # too slow: the plant publishes the step again meanwhile
@@ -539,8 +543,7 @@ class HoldingResponder(Responder):
         self.missed_once = False
 
     def _answer(self, message: JointState) -> None:
-        stamp = message.header.stamp.sec * NANOSECONDS + message.header.stamp.nanosec
-        self.joint_states.append((stamp, list(message.position), list(message.velocity)))
+        stamp = self._keep(message)
         if stamp == self.missed * PERIOD and not self.missed_once:
             self.missed_once = True
             return
