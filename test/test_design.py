@@ -86,6 +86,27 @@ def test_the_linearised_plant_is_the_structured_plant_near_rest():
         f'seed {seed}'
 
 
+@pytest.mark.parametrize('sensor', ['rope_top', 'payload_chord'])
+def test_the_linearised_sensor_is_the_structured_plants_near_rest(sensor):
+    config = configure(DataSheet(hook_mass=200.0, rigging_length=0.5, rope_mass=50.0,
+                                 rope_links=4, swing_sensor=sensor), 2.0)
+    _, _, c = plant_model(config)
+    plant = StructuredPlant(config.crane, config.plant, Disturbance(config.disturbance),
+                            (0.0, 0.0, 0.0, 0.0), 0.002)
+    links = plant.chain.links
+    rng = np.random.default_rng(4)
+    y = 1e-6 * rng.standard_normal(c.shape[1])
+    plant.position, plant.velocity = float(y[0]), float(y[links + 1])
+    plant.angles, plant.rates = y[1:links + 1], y[links + 2:2 * links + 2]
+    assert c @ y == pytest.approx(plant.sensed_state, rel=1e-6, abs=1e-18)
+    assert (c[2, 1] == 1.0) == (sensor == 'rope_top')
+
+
+def test_a_data_sheet_refuses_an_unknown_swing_sensor():
+    with pytest.raises(ConfigError, match="swing_sensor = 'camera' must be one of rope_top"):
+        DataSheet(swing_sensor='camera')
+
+
 def test_the_paper_data_sheet_gives_the_paper_design():
     candidate = choose_pole(DataSheet())
     controller = candidate.config.controller

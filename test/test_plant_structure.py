@@ -522,6 +522,28 @@ def test_the_sensor_measures_the_ropes_angle_and_the_log_the_payloads_swing(pape
     assert np.max(np.abs(result.payload_swing - result['q2'])) > 1e-3
 
 
+def test_a_payload_chord_sensor_measures_the_payloads_line_and_its_rate(paper_config):
+    config = paper_config.with_parameters(
+        plant={'hook_mass': 300.0, 'rigging_length': 1.5, 'cable_mass': 40.0,
+               'cable_links': 3, 'swing_sensor': 'payload_chord'},
+        simulation={'initial_state': [0.0, 0.0, 0.2, 0.0]})
+    simulator = PlantSimulator(config, 1000.0)
+    angles, measured = [], []
+    for _ in range(1500):
+        simulator.advance(800.0)
+        angles.append(simulator.payload_angle)
+        measured.append(simulator.measurement())
+    plant = simulator.plant
+    q1, dq1, chord, chord_rate = measured[-1]
+    assert (q1, dq1) == plant.state[:2]
+    assert chord == simulator.payload_angle != plant.state[2]  # not the rope's top
+    # the rate is the chord angle's derivative (central differences over the 1 ms samples)
+    rates = np.array([sample[3] for sample in measured])
+    derivative = np.gradient(np.array(angles), 1e-3)
+    assert np.max(np.abs(rates[1:-1] - derivative[1:-1])) < 1e-3 * np.max(np.abs(rates))
+    assert np.max(np.abs(rates)) > 0.05  # it swings
+
+
 def test_retuning_keeps_the_state_and_switches_the_plant(paper_config):
     simulator = PlantSimulator(paper_config, 100.0)
     for _ in range(100):

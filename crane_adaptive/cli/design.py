@@ -12,6 +12,7 @@ from pathlib import Path
 import sys
 
 from .arguments import input_file, output_file, positive_float
+from ..core.config import SWING_SENSORS
 from ..core.controllers import CONTROLLER_KINDS
 from ..core.design import DataSheet, design, design_report, DesignError, load_datasheet
 from ..study.tune import write_params_file
@@ -34,6 +35,11 @@ def add_design_command(commands) -> None:
     run.add_argument('datasheet', type=input_file, nargs='?',
                      help='YAML file with a "datasheet:" mapping (entries: the options below)')
     for spec in fields(DataSheet):
+        if spec.name == 'swing_sensor':
+            run.add_argument('--swing-sensor', choices=SWING_SENSORS, default=None,
+                             help=f'data sheet: what the swing sensor measures (plant.'
+                                  f'swing_sensor; default {spec.default})')
+            continue
         run.add_argument(f'--{spec.name.replace("_", "-")}', dest=spec.name,
                          type=float, default=None, metavar='X',
                          help=f'data sheet: {spec.name} (default {spec.default:g})')

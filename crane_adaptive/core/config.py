@@ -576,6 +576,9 @@ class FaultParameters(_Section):
                             key=lambda step: step[0]))
 
 
+SWING_SENSORS = ('rope_top', 'payload_chord')  # plant.swing_sensor (D22)
+
+
 @dataclass(frozen=True)
 class PlantParameters(_Section):
     """
@@ -626,6 +629,11 @@ class PlantParameters(_Section):
                                                        low_inclusive=False),
                                             doc='correlation time of the gusts [s]')
     wind_seed: int = _integer(0, Bound(low=0.0, high=2.0 ** 53), doc='gust generator seed')
+    swing_sensor: str = _choice('rope_top', SWING_SENSORS,
+                                doc="what the swing sensor measures as q2, q2': rope_top the "
+                                    "rope's angle at the trolley (an encoder on the rope), "
+                                    'payload_chord the angle of the line from the trolley to '
+                                    'the payload (a camera on the trolley looking at the load)')
 
     def _check_relations(self):
         if 0.0 < self.static_friction < self.coulomb_friction:

@@ -22,7 +22,7 @@ import numpy as np
 from scipy.signal import cont2discrete
 
 from .baselines import lqr_gains
-from .config import ConfigError, CraneConfig, read_yaml
+from .config import ConfigError, CraneConfig, read_yaml, SWING_SENSORS
 from .industrial import pid_gains
 from .metrics import settled_hold_error
 from .modes import Mode
@@ -55,6 +55,9 @@ class DesignError(ValueError):
     """No design meets the margins, or its simulated check loses the crane."""
 
 
+TEXT_ENTRIES = ('swing_sensor',)  # the data sheet's entries that are not numbers
+
+
 @dataclass(frozen=True)
 class DataSheet:
     """The crane's data sheet and the loop's timing: what ``crane-adaptive design`` takes."""
@@ -82,9 +85,15 @@ class DataSheet:
     viscous_friction: float = 0.0  # trolley friction for the check [N s/m]
     coulomb_friction: float = 0.0  # [N]
     static_friction: float = 0.0  # [N]; 0: coulomb_friction
+    swing_sensor: str = 'rope_top'  # plant.swing_sensor: rope_top or payload_chord
 
     def __post_init__(self):
+        if self.swing_sensor not in SWING_SENSORS:
+            raise ConfigError(f'datasheet.swing_sensor = {self.swing_sensor!r} must be one of '
+                              f'{", ".join(SWING_SENSORS)}')
         for spec in fields(self):
+            if spec.name in TEXT_ENTRIES:
+                continue
             value = getattr(self, spec.name)
             if isinstance(value, bool) or not isinstance(value, (int, float)) \
                     or not math.isfinite(value):
@@ -99,7 +108,7 @@ class DataSheet:
                 raise ConfigError(f'datasheet.{name} = {getattr(self, name)!r} must be '
                                   f'positive')
         for spec in fields(self):
-            if spec.name not in positive and getattr(self, spec.name) < 0.0:
+            if spec.name not in positive + TEXT_ENTRIES and getattr(self, spec.name) < 0.0:
                 raise ConfigError(f'datasheet.{spec.name} = {getattr(self, spec.name)!r} must '
                                   f'not be negative')
         if not self.swing_limit < 0.5 * math.pi:
@@ -187,7 +196,8 @@ def plant_model(config: CraneConfig) -> tuple:
     State [q1, phi_1..phi_n, q1', phi_1'..phi_n', F]: M0 [q1'', phi''] = e0 (F - c q1') - G phi
     (M0, G the chain's mass and gravity matrices at rest, c the viscous friction) and the drive
     F' = (u - F) / T (no F state for T = 0: F = u). Coulomb friction and the drive's rate
-    limit are left out (not linear); the simulated check has them.
+    limit are left out (not linear); the simulated check has them. C measures [q1, q1', q2,
+    q2'], q2 the ``plant.swing_sensor``'s angle (the payload's line: sum l_i phi_i / sum l_i).
     """
     chain = build_chain(config.crane, config.plant)
     lengths, masses = np.array(chain.lengths), np.array(chain.masses)
@@ -218,7 +228,11 @@ def plant_model(config: CraneConfig) -> tuple:
     else:
         b[size:2 * size, 0] = inverse[:, 0]
     c = np.zeros((4, order))
-    c[0, 0], c[1, size], c[2, 1], c[3, size + 1] = 1.0, 1.0, 1.0, 1.0
+    c[0, 0], c[1, size] = 1.0, 1.0
+    if config.plant.swing_sensor == 'rope_top':
+        c[2, 1], c[3, size + 1] = 1.0, 1.0
+    else:  # the payload's line: sum_i l_i phi_i / sum_i l_i to first order
+        c[2, 1:size] = c[3, size + 1:2 * size] = lengths / lengths.sum()
     return a, b, c
 
 
@@ -616,7 +630,7 @@ def configure(sheet: DataSheet, pole: float, base: CraneConfig | None = None,
                'drive_rate_limit': sheet.drive_rate_limit,
                'viscous_friction': sheet.viscous_friction,
                'coulomb_friction': sheet.coulomb_friction,
-               'static_friction': sheet.static_friction},
+               'static_friction': sheet.static_friction, 'swing_sensor': sheet.swing_sensor},
         baselines={'lqr_max_force': sheet.drive_force,
                    'lqr_max_deviations': (0.5, 0.5, sheet.speed, 0.1, 1.0 * omega / paper_omega),
                    'pid_bandwidth': pole, 'smc_pole': pole, 'smc_reaching_gain': pole,

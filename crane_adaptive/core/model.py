@@ -139,6 +139,11 @@ class CranePlant:
         """Return the payload's swing [rad]: q2, a point mass on a rigid rope."""
         return self.state[2]
 
+    @property
+    def sensed_state(self) -> State:
+        """Return what the sensors see: x (the rope's top and the payload's line are one)."""
+        return self.state
+
 
 def _rates(q2: float, dq2: float, push: float, trolley_mass: float, payload_mass: float,
            total_mass: float, length: float, gravity: float) -> tuple[float, float]:

@@ -51,8 +51,9 @@ class PlantSimulator:
 
     The plant is ``config.plant``'s (:meth:`_plant_for`): with every part off,
     :class:`CranePlant` exactly as before (the paper's runs are bit-identical), else a
-    :class:`StructuredPlant`, whose ``state`` (and so ``measurement()``) is the rope's angle at
-    the trolley; :attr:`payload_angle` is the payload's.
+    :class:`StructuredPlant`, whose ``state`` is the rope's angle at the trolley and
+    ``measurement()`` what ``plant.swing_sensor`` sees (that angle, or the payload's line);
+    :attr:`payload_angle` is the payload's.
     """
 
     def __init__(self, config: CraneConfig, rate: float) -> None:
@@ -142,13 +143,17 @@ class PlantSimulator:
         return self.disturbance(self.time)
 
     def measurement(self) -> State | None:
-        """Return what the sensors report at t_k: x with noise on q1, q2; None in a dropout."""
+        """
+        Return what the sensors report at t_k, None in a dropout.
+
+        x with noise on q1, q2; on the structured plant q2 is ``plant.swing_sensor``'s angle.
+        """
         faults = self.faults
         t = self.time
         if faults.dropout_duration > 0.0 and \
                 faults.dropout_start <= t < faults.dropout_start + faults.dropout_duration:
             return None
-        q1, dq1, q2, dq2 = self.plant.state
+        q1, dq1, q2, dq2 = self.plant.sensed_state
         trolley_noise, swing_noise = self.noise_std
         if trolley_noise > 0.0:
             q1 += self.noise.gauss(0.0, trolley_noise)

@@ -540,11 +540,35 @@ class StructuredPlant:
         return (float(y[0]), float(y[links + 1]), float(y[1]), float(y[links + 2]))
 
     @property
+    def sensed_state(self) -> State:
+        """
+        Return what the sensors see (plant.swing_sensor): q1, q1' and the swing and its rate.
+
+        rope_top: :attr:`state`. payload_chord: the line from the trolley to the payload, at
+        (a, b) = sum_i l_i (sin phi_i, cos phi_i) below it; its angle atan2(a, b) and rate
+        (a' b - a b') / (a^2 + b^2), a' = sum_i l_i cos phi_i phi_i', b' = -sum_i l_i sin
+        phi_i phi_i' (D22).
+        """
+        if self.parameters.swing_sensor == 'rope_top':
+            return self.state
+        y, links = self._y, self.chain.links
+        rates = y[links + 2:]
+        across, down = self._chord()
+        across_rate = float(np.dot(self._lengths * np.cos(self.angles), rates))
+        down_rate = -float(np.dot(self._lengths * np.sin(self.angles), rates))
+        rate = (across_rate * down - across * down_rate) / (across * across + down * down)
+        return (float(y[0]), float(y[links + 1]), math.atan2(across, down), rate)
+
+    def _chord(self) -> tuple:
+        """Return the payload's place below the trolley: (horizontal, down) [m]."""
+        lengths = self._lengths
+        return (float(np.dot(lengths, np.sin(self.angles))),
+                float(np.dot(lengths, np.cos(self.angles))))
+
+    @property
     def payload_angle(self) -> float:
         """Return the angle from the vertical of the line from trolley to payload [rad]."""
-        lengths = self._lengths
-        return math.atan2(float(np.dot(lengths, np.sin(self.angles))),
-                          float(np.dot(lengths, np.cos(self.angles))))
+        return math.atan2(*self._chord())
 
     @property
     def drive_force(self) -> float:
