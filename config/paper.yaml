@@ -110,6 +110,8 @@
       cable_length: 0.0  # 0: crane.cable_length
       cable_mass: 0.0
       cable_links: 1
+      rope_joint_damping: 0.0  # the heavy rope's bending; matters with cable_mass
+      rope_joint_stiffness: 0.0
       hook_mass: 0.0  # 0: no hook
       rigging_length: 0.0
       drive_time_constant: 0.0

@@ -1,5 +1,6 @@
 """crane-adaptive design: the margins computed, the paper's design, the margins simulated."""
 
+from dataclasses import replace
 import math
 
 from crane_adaptive.cli.main import main
@@ -70,11 +71,16 @@ def test_the_linearised_laws_are_the_code_near_rest(kind, velocity_source):
             f'seed {seed}, sample {index}'
 
 
-def test_the_linearised_plant_is_the_structured_plant_near_rest():
+@pytest.mark.parametrize('bending', [(0.0, 0.0), (300.0, 200.0)], ids=['unbent', 'bending'])
+def test_the_linearised_plant_is_the_structured_plant_near_rest(bending):
     seed = 3
     rng = np.random.default_rng(seed)
-    config = configure(DataSheet(hook_mass=200.0, rigging_length=0.5, rope_mass=50.0,
-                                 rope_links=4, drive_time_constant=0.1), 2.0)
+    damping, stiffness = bending
+    sheet = DataSheet(hook_mass=200.0, rigging_length=0.5, rope_mass=50.0, rope_links=4,
+                      drive_time_constant=0.1, rope_joint_damping=damping,
+                      rope_joint_stiffness=stiffness)
+    config = configure(sheet, 2.0)
+    assert (config.plant.rope_joint_damping, config.plant.rope_joint_stiffness) == bending
     a, b, _ = plant_model(config)
     plant = StructuredPlant(config.crane, config.plant, Disturbance(config.disturbance),
                             (0.0, 0.0, 0.0, 0.0), 0.002)
@@ -82,8 +88,13 @@ def test_the_linearised_plant_is_the_structured_plant_near_rest():
     y = 1e-6 * rng.standard_normal(a.shape[0])
     expected = plant.accelerations(y[1:links + 1], y[links + 2:2 * links + 2],
                                    float(y[links + 1]), float(y[-1]), 0.0)
-    assert (a @ y)[links + 1:2 * links + 2] == pytest.approx(expected, rel=1e-4, abs=1e-12), \
-        f'seed {seed}'
+    rows = slice(links + 1, 2 * links + 2)
+    assert (a @ y)[rows] == pytest.approx(expected, rel=1e-4, abs=1e-12), f'seed {seed}'
+    if damping > 0.0:  # the bending is felt well beyond the tolerance: the check covers it
+        unbent, _, _ = plant_model(configure(replace(sheet, rope_joint_damping=0.0,
+                                                     rope_joint_stiffness=0.0), 2.0))
+        change = np.abs((unbent @ y)[rows] - expected)
+        assert np.max(change / np.abs(expected)) > 1e-2
 
 
 def test_the_paper_data_sheet_gives_the_paper_design():

@@ -3,10 +3,12 @@ The plant beyond (2.1) (core/rigging.py, docs/derivation.md D22): the physics ch
 
 The paper's runs stay bit-identical with the plant section at its defaults; one link is (2.1);
 energy and momentum are conserved; the double pendulum's normal modes are the closed form's;
-the lumped chain tends to the hanging chain; the drive lags and is rate-limited; the trolley
-sticks and slides; the wind is seeded, stationary and pushes the payload.
+the lumped chain tends to the hanging chain; the rope's bending stores the energy of its spring
+and dissipates c_b phi'^T L phi'; the drive lags and is rate-limited; the trolley sticks and
+slides; the wind is seeded, stationary and pushes the payload.
 """
 
+from dataclasses import replace
 import math
 from pathlib import Path
 
@@ -17,7 +19,7 @@ from crane_adaptive.core.config import (
 from crane_adaptive.core.model import CranePlant, Disturbance
 from crane_adaptive.core.plant import NUMERICS, PHYSICS, PlantSimulator, SimulationDiverged
 from crane_adaptive.core.rigging import (
-    build_chain, is_paper_model, REFINE, STABILITY, StructuredPlant, Wind)
+    bending_laplacian, build_chain, is_paper_model, REFINE, STABILITY, StructuredPlant, Wind)
 from crane_adaptive.core.simulator import divergence_verdict, LOG_COLUMNS, simulate
 import numpy as np
 import pytest
@@ -264,7 +266,10 @@ def test_the_step_follows_the_stiffest_mode_of_a_whipping_chain(monkeypatch):
     {'hook_mass': 200.0, 'rigging_length': 2.0, 'coulomb_friction': 300.0, 'wind_mean': 80.0},
     {'cable_mass': 100.0, 'cable_links': 19, 'hook_mass': 50.0, 'cable_length': 5.0,
      'coulomb_friction': 500.0, 'static_friction': 700.0, 'wind_mean': -40.0},
-], ids=['single', 'double', '19 links'])
+    {'cable_mass': 100.0, 'cable_links': 19, 'hook_mass': 50.0, 'cable_length': 5.0,
+     'rigging_length': 1.0, 'rope_joint_damping': 92.0, 'rope_joint_stiffness': 46.0,
+     'coulomb_friction': 500.0, 'static_friction': 700.0, 'wind_mean': -40.0},
+], ids=['single', 'double', '19 links', 'bending rope'])
 def test_the_compiled_path_is_the_numpy_reference(parameters):
     """The compiled path's y' against numpy's, stuck and sliding, at random states."""
     seed = 5
@@ -286,10 +291,13 @@ def test_the_compiled_path_is_the_numpy_reference(parameters):
     print(f'largest relative difference {largest:.1e}')
 
 
-def test_the_compiled_steps_follow_rk4_on_the_numpy_reference():
+@pytest.mark.parametrize('bending', [{}, {'rope_joint_damping': 92.0,
+                                          'rope_joint_stiffness': 46.0}],
+                         ids=['unbent', 'bending'])
+def test_the_compiled_steps_follow_rk4_on_the_numpy_reference(bending):
     """Without friction, lag or wind: plant.step against RK4 on reference_rates, to 1e-10."""
     parameters = PlantParameters(cable_mass=100.0, cable_links=19, hook_mass=50.0,
-                                 cable_length=5.0)
+                                 cable_length=5.0, **bending)
     plant = structured(parameters, initial=(0.0, 0.5, 0.4, 0.0), max_step=0.002)
     y = np.concatenate(([plant.position], plant.angles, [plant.velocity], plant.rates))
     h = 0.01 / plant.substeps(0.01)
@@ -338,6 +346,131 @@ def test_a_closed_loop_that_is_lost_is_told_diverged_by_its_physics(paper_config
 
 
 # -- the drive -------------------------------------------------------------------------------
+
+# -- the rope's bending ------------------------------------------------------------------------
+
+BENT_ROPE = {'cable_mass': 100.0, 'cable_links': 19, 'hook_mass': 50.0, 'cable_length': 5.0,
+             'rigging_length': 1.0}
+
+
+def test_the_bending_acts_on_the_ropes_joints_only_and_not_on_a_rigid_sway():
+    """-c_b L phi' - k_b L phi: zero for a rigid sway and at the hook's joint, rope links only."""
+    damping, stiffness = 300.0, 700.0
+    bent = structured(PlantParameters(**BENT_ROPE, rope_joint_damping=damping,
+                                      rope_joint_stiffness=stiffness))
+    unbent = structured(PlantParameters(**BENT_ROPE))
+    links = bent.chain.links
+    assert (links, bent.chain.rope_links) == (20, 19)
+    rng = np.random.default_rng(11)
+    # a rigid sway of the rope, the rigging at its own angle: nothing bends
+    angles = np.full(links, 0.3)
+    angles[-1] = -0.2
+    rates = np.full(links, 0.7)
+    rates[-1] = 1.5
+    np.testing.assert_array_equal(bent.accelerations(angles, rates, 0.2, 100.0, 0.0),
+                                  unbent.accelerations(angles, rates, 0.2, 100.0, 0.0))
+    # bent anywhere: the generalised force is -(c_b phi' + k_b phi) through the joints' L
+    angles, rates = rng.uniform(-0.5, 0.5, links), rng.normal(0.0, 1.0, links)
+    matrix, _ = bent._equations(angles, rates, 100.0, 0.0)
+    torque = matrix @ (bent.accelerations(angles, rates, 0.2, 100.0, 0.0)
+                       - unbent.accelerations(angles, rates, 0.2, 100.0, 0.0))
+    joint = damping * np.diff(rates[:19]) + stiffness * np.diff(angles[:19])
+    expected = np.zeros(links)
+    expected[:18] += joint  # a joint turns the link above towards the one below, and back
+    expected[1:19] -= joint
+    assert abs(torque[0]) < 1e-9 * np.max(np.abs(joint))  # internal: no force on the trolley
+    np.testing.assert_allclose(torque[1:], expected, rtol=1e-9, atol=1e-9 * np.max(
+        np.abs(joint)))
+    laplacian = bending_laplacian(bent.chain)
+    assert np.all(laplacian[-1] == 0.0) and np.all(laplacian[:, -1] == 0.0)  # the hook is free
+
+
+def test_a_rope_without_mass_has_no_joints_to_bend():
+    """A massless rope is one straight link: the bending parameters leave (2.1) as it is."""
+    plant = PlantParameters(rope_joint_damping=92.0, rope_joint_stiffness=46.0, cable_links=19)
+    assert is_paper_model(plant)
+    hooked = replace(plant, hook_mass=200.0, rigging_length=2.0)
+    chain = build_chain(CRANE, hooked)
+    assert chain.links == 2 and not np.any(bending_laplacian(chain))
+
+
+def test_the_bending_parameters_at_zero_are_the_unbent_plant_bit_for_bit():
+    """Spelled out as 0 or left out: the same numbers, on the grid and in the compiled path."""
+    parameters = dict(BENT_ROPE, coulomb_friction=300.0, viscous_friction=50.0,
+                      drive_time_constant=0.1, wind_gust_std=100.0)
+    plants = [structured(PlantParameters(**parameters, **zeros), initial=(0.0, 0.5, 0.3, 0.0),
+                         disturbance=Disturbance(DisturbanceParameters()))
+              for zeros in ({}, {'rope_joint_damping': 0.0, 'rope_joint_stiffness': 0.0})]
+    for period in range(200):
+        force = 3000.0 * math.sin(0.1 * period)
+        states = [np.concatenate(([plant.step(force, 0.01)[0]], plant.angles, plant.rates))
+                  for plant in plants]
+        assert np.array_equal(*states), period
+    assert plants[0].fastest_mode == plants[1].fastest_mode
+    damped = structured(PlantParameters(**parameters, rope_joint_damping=1.0),
+                        initial=(0.0, 0.5, 0.3, 0.0))
+    assert not np.array_equal(damped.compiled_rates(10.0)[0], plants[0].compiled_rates(10.0)[0])
+
+
+def test_the_bending_stiffness_stores_energy_and_keeps_momentum():
+    """Stiffness only, no input or friction: T + V + k_b/2 phi^T L phi is conserved."""
+    stiffness = 1000.0
+    plant = structured(PlantParameters(**BENT_ROPE, rope_joint_stiffness=stiffness),
+                       initial=(0.0, 0.5, 0.4, 0.0))
+    laplacian = bending_laplacian(plant.chain)
+    energy, momentum = plant.energy(), plant.momentum()
+    drift = spring = 0.0
+    for _ in range(1000):  # 10 s
+        plant.step(0.0, 0.01)
+        drift = max(drift, abs(plant.energy() - energy) / energy)
+        spring = max(spring, 0.5 * stiffness * float(plant.angles @ laplacian @ plant.angles))
+    assert drift < 1e-7  # 7.2e-9 measured
+    assert spring > 100.0 * 1e-7 * energy  # without the spring's potential it would fail
+    assert plant.momentum() == pytest.approx(momentum, rel=1e-9)
+    assert plant.refinements == 0
+
+
+def test_the_bending_damping_dissipates_its_rayleigh_power():
+    """E never increases, and E(0) - E(t) is the integral of c_b phi'^T L phi'."""
+    plant = structured(PlantParameters(**BENT_ROPE, rope_joint_damping=50.0,
+                                       rope_joint_stiffness=1000.0),
+                       initial=(0.0, 0.5, 0.4, 0.0))
+    period = 0.01
+    energies, powers = [plant.energy()], [plant.bending_dissipation()]
+    for _ in range(1000):  # 10 s
+        plant.step(0.0, period)
+        energies.append(plant.energy())
+        powers.append(plant.bending_dissipation())
+    energies, powers = np.array(energies), np.array(powers)
+    start = energies[0]
+    assert np.all(np.diff(energies) < 1e-10 * start)  # the integrator's noise at most
+    dissipated = np.concatenate(([0.0], np.cumsum(0.5 * (powers[1:] + powers[:-1]) * period)))
+    lost = start - energies
+    assert lost[-1] > 1e-5 * start  # the damping did take energy (1.7e-4 measured)
+    # by the trapezoid rule on the period's grid: within 2e-4 of what was lost (measured)
+    assert np.max(np.abs(lost - dissipated)) < 1e-3 * lost[-1]
+    assert np.all(powers >= 0.0)
+
+
+def test_the_fastest_mode_counts_the_bending_damping():
+    """Heavy damping is a fast real mode: the rest grid and the state's estimate include it."""
+    damped = replace(LIGHT_ROPE, cable_mass=200.0, rope_joint_damping=2000.0,
+                     rope_joint_stiffness=46.0)
+    rest = structured(damped, CONTAINER)
+    assert rest.fastest_mode == pytest.approx(spectral_radius(rest), rel=1e-6)
+    undamped = structured(replace(damped, rope_joint_damping=0.0), CONTAINER)
+    assert rest.fastest_mode > 10.0 * undamped.fastest_mode  # 10800 against 606 rad/s
+    plant = structured(damped, CONTAINER, initial=(0.0, 0.0, 0.1, 0.0))
+    _, omega = plant.compiled_rates()
+    radius = spectral_radius(plant)
+    assert radius <= omega < 1.05 * radius  # a bound, and not one that refines every step
+    energy = plant.energy()
+    for _ in range(20):
+        plant.step(0.0, 0.05)
+        assert plant.energy() <= energy * (1.0 + 1e-12)
+        energy = plant.energy()
+    assert plant.refinements == 0 and np.all(np.isfinite(plant.angles))
+
 
 def test_the_lagging_drive_follows_the_step_response_and_the_crane_feels_it():
     lag, command, period = 0.4, 1000.0, 0.01
@@ -562,6 +695,8 @@ def test_retuning_keeps_the_state_and_switches_the_plant(paper_config):
     ('drive_time_constant', -0.1, r'plant\.drive_time_constant = -0\.1 is out of range'),
     ('drive_rate_limit', -1.0, r'plant\.drive_rate_limit = -1\.0 is out of range'),
     ('viscous_friction', -1.0, r'plant\.viscous_friction = -1\.0 is out of range'),
+    ('rope_joint_damping', -1.0, r'plant\.rope_joint_damping = -1\.0 is out of range'),
+    ('rope_joint_stiffness', -1.0, r'plant\.rope_joint_stiffness = -1\.0 is out of range'),
     ('coulomb_friction', -1.0, r'plant\.coulomb_friction = -1\.0 is out of range'),
     ('stick_velocity', 0.0, r'plant\.stick_velocity = 0\.0 is out of range: allowed \(0, 1\]'),
     ('wind_gust_std', -1.0, r'plant\.wind_gust_std = -1\.0 is out of range'),

@@ -7,9 +7,11 @@ path is tested against, test/test_plant_structure.py); :func:`advance` runs a un
 RK4 substeps of a control period on the state vector y = [q1, phi_1..phi_n, q1', phi_1'..phi_n']
 with the forces at the stage times given, the same arithmetic as the reference but with scalar
 loops: the mass matrix M(phi), its Cholesky factor and the solves, the Karnopp friction, the
-stick event. Before each substep it estimates the chain's fastest mode in the current state
-(:func:`_fastest_mode`, from the links' tensions) and stops where the substep h would exceed
-``limit`` / omega, so that the caller can go on at a finer step (docs/derivation.md, D22).
+stick event, the rope's bending torques at its ``joints`` (none: the unbent plant's arithmetic).
+Before each substep it estimates the chain's fastest mode in the current state
+(:func:`_fastest_mode`, from the links' tensions and the bending) and stops where the substep h
+would exceed ``limit`` / omega, so that the caller can go on at a finer step
+(docs/derivation.md, D22).
 
 Compiled on first use and cached (``cache=True``: in __pycache__ beside this file, or numba's
 cache directory when that is not writable).
@@ -77,9 +79,15 @@ def _solve(factor, vector, size):
 
 
 @njit(cache=True)
-def _system(y, push, wind, links, lengths, moments, inertia, total_mass, gravity, sine,
-            cosine, matrix, right):
-    """Fill M(phi) (lower triangle) and Q - c - G of the state y, as StructuredPlant does."""
+def _system(y, push, wind, links, lengths, moments, inertia, total_mass, gravity, joints,
+            joint_damping, joint_stiffness, sine, cosine, matrix, right):
+    """
+    Fill M(phi) (lower triangle) and Q - c - G of the state y, as StructuredPlant does.
+
+    The first ``joints`` joints (between links i and i + 1) bend: the torque
+    c_b (phi_{i+1}' - phi_i') + k_b (phi_{i+1} - phi_i) turns link i forwards and link i + 1
+    back, -c_b L phi' - k_b L phi (D22, rope bending).
+    """
     for j in range(links):
         sine[j] = math.sin(y[1 + j])
         cosine[j] = math.cos(y[1 + j])
@@ -100,15 +108,25 @@ def _system(y, push, wind, links, lengths, moments, inertia, total_mass, gravity
         right[j + 1] = -coriolis - gravity * moments[j] * sine[j] \
             + wind * lengths[j] * cosine[j]
     right[0] = push + wind + centrifugal
+    for joint in range(joints):
+        torque = joint_damping * (y[rates + joint + 1] - y[rates + joint]) \
+            + joint_stiffness * (y[joint + 2] - y[joint + 1])
+        right[joint + 1] += torque
+        right[joint + 2] -= torque
 
 
 @njit(cache=True)
-def _solved(y, push, wind, links, lengths, moments, inertia, total_mass, gravity, sine, cosine,
-            matrix, right, unit, with_unit):
-    """Solve M a = Q - c - G into ``right`` (and M b = e_0 into ``unit``); False if not SPD."""
+def _solved(y, push, wind, links, lengths, moments, inertia, total_mass, gravity, bending,
+            sine, cosine, matrix, right, unit, with_unit):
+    """
+    Solve M a = Q - c - G into ``right`` (and M b = e_0 into ``unit``); False if not SPD.
+
+    ``bending`` is (joints, c_b, k_b) of :func:`_system`.
+    """
     size = links + 1
-    _system(y, push, wind, links, lengths, moments, inertia, total_mass, gravity, sine,
-            cosine, matrix, right)
+    joints, joint_damping, joint_stiffness = bending
+    _system(y, push, wind, links, lengths, moments, inertia, total_mass, gravity, joints,
+            joint_damping, joint_stiffness, sine, cosine, matrix, right)
     if not _factor(matrix, size):
         return False
     _solve(matrix, right, size)
@@ -122,12 +140,12 @@ def _solved(y, push, wind, links, lengths, moments, inertia, total_mass, gravity
 
 @njit(cache=True)
 def _derivative(y, push, wind, links, lengths, moments, inertia, total_mass, gravity,
-                friction, viscous, coulomb, static, stick_velocity, sine, cosine, matrix,
-                right, unit, out):
+                friction, viscous, coulomb, static, stick_velocity, bending, sine, cosine,
+                matrix, right, unit, out):
     """Write y' into ``out`` (Karnopp friction on the trolley); False if M is not SPD."""
     size = links + 1
-    if not _solved(y, push, wind, links, lengths, moments, inertia, total_mass, gravity, sine,
-                   cosine, matrix, right, unit, friction):
+    if not _solved(y, push, wind, links, lengths, moments, inertia, total_mass, gravity,
+                   bending, sine, cosine, matrix, right, unit, friction):
         return False
     force = 0.0
     if friction:
@@ -145,17 +163,40 @@ def _derivative(y, push, wind, links, lengths, moments, inertia, total_mass, gra
 
 @njit(cache=True)
 def _holds(y, push, wind, links, lengths, moments, inertia, total_mass, gravity, static,
-           sine, cosine, matrix, right, unit):
+           bending, sine, cosine, matrix, right, unit):
     """Tell whether static friction can hold the trolley still here (as StructuredPlant)."""
-    if not _solved(y, push, wind, links, lengths, moments, inertia, total_mass, gravity, sine,
-                   cosine, matrix, right, unit, True):
+    if not _solved(y, push, wind, links, lengths, moments, inertia, total_mass, gravity,
+                   bending, sine, cosine, matrix, right, unit, True):
         return False
     return abs(right[0] / unit[0]) <= static
 
 
 @njit(cache=True)
+def _bending_weight(node, joints, lengths):
+    """
+    Return the Gershgorin row sum of D^T D at ``node`` (-1: the trolley) [1/m^2].
+
+    D maps the nodes' sideways displacements to the bending phi_{i+1} - phi_i of the rope's
+    ``joints``: joint i reads nodes i - 1, i, i + 1 with 1/l_i, -(1/l_i + 1/l_{i+1}),
+    1/l_{i+1}, row sum s_i = 2 (1/l_i + 1/l_{i+1}); node j's row of D^T D sums to at most
+    sum_i |D_ij| s_i over the joints that read it.
+    """
+    weight = 0.0
+    for joint in range(max(node - 1, 0), min(node + 2, joints)):
+        above, below = 1.0 / lengths[joint], 1.0 / lengths[joint + 1]
+        if joint == node + 1:
+            coefficient = above
+        elif joint == node:
+            coefficient = above + below
+        else:
+            coefficient = below
+        weight += coefficient * 2.0 * (above + below)
+    return weight
+
+
+@njit(cache=True)
 def _fastest_mode(y, derivative, wind, links, lengths, masses, gravity, trolley_rate, sine,
-                  cosine):
+                  cosine, trolley_mass, bending):
     """
     Estimate omega_max [rad/s] of the chain in the state y, its accelerations in derivative.
 
@@ -163,7 +204,10 @@ def _fastest_mode(y, derivative, wind, links, lengths, masses, gravity, trolley_
     downwards, a_i the node's acceleration, F_i gravity and the wind on the payload; node j is
     a bead on a string under |T_j| above and |T_{j+1}| below, so omega^2 <= max_j
     2 (|T_j| / l_j + |T_{j+1}| / l_{j+1}) / m_j (Gershgorin). ``trolley_rate`` (viscous / the
-    trolley's mass) bounds the trolley's own rate.
+    trolley's mass) bounds the trolley's own rate. The rope's bending (``bending`` = (joints,
+    c_b, k_b)) adds k_b w_j / m_j to node j's omega^2 and a damping rate c_b w_j / m_j, w_j its
+    :func:`_bending_weight`: a mode of the system M x'' + C x' + K x = 0 has |lambda| <=
+    max(sqrt(k), c), k and c the largest of M^-1 K and M^-1 C (D22, rope bending).
     """
     size = links + 1
     rates = links + 2
@@ -179,6 +223,10 @@ def _fastest_mode(y, derivative, wind, links, lengths, masses, gravity, trolley_
         cosine[j] = masses[j] * (node_y + gravity)
     sine[links - 1] -= wind
     largest = trolley_rate * trolley_rate
+    joints, joint_damping, joint_stiffness = bending
+    if joints > 0:
+        weight = _bending_weight(-1, joints, lengths) / trolley_mass
+        largest = max(largest, joint_stiffness * weight, (joint_damping * weight) ** 2)
     below = 0.0  # |T_{j+1}| / l_{j+1}
     sum_x = 0.0
     sum_y = 0.0
@@ -188,6 +236,10 @@ def _fastest_mode(y, derivative, wind, links, lengths, masses, gravity, trolley_
         angle = y[1 + j]
         tension = abs(-math.sin(angle) * sum_x + math.cos(angle) * sum_y) / lengths[j]
         square = 2.0 * (tension + below) / masses[j]
+        if joints > 0:
+            weight = _bending_weight(j, joints, lengths) / masses[j]
+            square += joint_stiffness * weight
+            largest = max(largest, (joint_damping * weight) ** 2)
         if square > largest:
             largest = square
         below = tension
@@ -196,20 +248,20 @@ def _fastest_mode(y, derivative, wind, links, lengths, masses, gravity, trolley_
 
 @njit(cache=True)
 def _stage(y, slope, scale, stage, push, wind, lengths, moments, inertia, total_mass, gravity,
-           friction, viscous, coulomb, static, stick_velocity, sine, cosine, matrix, right, unit,
-           out):
+           friction, viscous, coulomb, static, stick_velocity, bending, sine, cosine, matrix,
+           right, unit, out):
     """Write y' at y + scale slope (an RK4 stage) into ``out``; False if M is not SPD."""
     for i in range(y.shape[0]):
         stage[i] = y[i] + scale * slope[i]
     return _derivative(stage, push, wind, lengths.shape[0], lengths, moments, inertia,
                        total_mass, gravity, friction, viscous, coulomb, static, stick_velocity,
-                       sine, cosine, matrix, right, unit, out)
+                       bending, sine, cosine, matrix, right, unit, out)
 
 
 @njit(cache=True)
 def advance(y, w, h, substeps, begun, drive, disturbance, wind, filter_gain, limit, lengths,
             moments, inertia, masses, total_mass, gravity, friction, viscous, coulomb, static,
-            stick_velocity, trolley_rate):
+            stick_velocity, trolley_rate, trolley_mass, joints, joint_damping, joint_stiffness):
     """
     Take up to ``substeps`` RK4 substeps of h from y (in place) and w; return (done, w, omega).
 
@@ -219,8 +271,10 @@ def advance(y, w, h, substeps, begun, drive, disturbance, wind, filter_gain, lim
     fastest mode (:func:`_fastest_mode`); where h omega > ``limit`` it stops there
     (done < substeps). done is NOT_FINITE if the state left the finite numbers,
     NOT_POSITIVE_DEFINITE if a mass matrix is not positive definite (a state already beyond).
+    The rope bends at its first ``joints`` joints (:func:`_system`).
     """
     start, command, sign, rate_limit, ramp_time, gap, time_constant = drive
+    bending = (joints, joint_damping, joint_stiffness)
     links = lengths.shape[0]
     size = links + 1
     count = 2 * size
@@ -250,26 +304,26 @@ def advance(y, w, h, substeps, begun, drive, disturbance, wind, filter_gain, lim
                                 time_constant)
         if not _derivative(y, start_drive + start_push, wind, links, lengths, moments, inertia,
                            total_mass, gravity, friction, viscous, coulomb, static,
-                           stick_velocity, sine, cosine, matrix, right, unit, k1):
+                           stick_velocity, bending, sine, cosine, matrix, right, unit, k1):
             return NOT_POSITIVE_DEFINITE, w, omega
         omega = _fastest_mode(y, k1, wind, links, lengths, masses, gravity, trolley_rate, sine,
-                              cosine)
+                              cosine, trolley_mass, bending)
         if h * omega > limit:
             return index, w, omega
         aw = filter_gain * (start_push - w)
         if not _stage(y, k1, half, stage, mid_drive + mid_push, wind, lengths, moments, inertia,
                       total_mass, gravity, friction, viscous, coulomb, static, stick_velocity,
-                      sine, cosine, matrix, right, unit, k2):
+                      bending, sine, cosine, matrix, right, unit, k2):
             return NOT_POSITIVE_DEFINITE, w, omega
         bw = filter_gain * (mid_push - w - half * aw)
         if not _stage(y, k2, half, stage, mid_drive + mid_push, wind, lengths, moments, inertia,
                       total_mass, gravity, friction, viscous, coulomb, static, stick_velocity,
-                      sine, cosine, matrix, right, unit, k3):
+                      bending, sine, cosine, matrix, right, unit, k3):
             return NOT_POSITIVE_DEFINITE, w, omega
         cw = filter_gain * (mid_push - w - half * bw)
         if not _stage(y, k3, h, stage, end_drive + end_push, wind, lengths, moments, inertia,
                       total_mass, gravity, friction, viscous, coulomb, static, stick_velocity,
-                      sine, cosine, matrix, right, unit, k4):
+                      bending, sine, cosine, matrix, right, unit, k4):
             return NOT_POSITIVE_DEFINITE, w, omega
         dw = filter_gain * (end_push - w - h * cw)
         for i in range(count):
@@ -277,7 +331,7 @@ def advance(y, w, h, substeps, begun, drive, disturbance, wind, filter_gain, lim
         w += sixth * (aw + 2.0 * (bw + cw) + dw)
         if friction and abs(y[size]) < stick_velocity and _holds(
                 y, end_drive + end_push, wind, links, lengths, moments, inertia, total_mass,
-                gravity, static, sine, cosine, matrix, right, unit):
+                gravity, static, bending, sine, cosine, matrix, right, unit):
             y[size] = 0.0  # it sticks (the stick event of Karnopp's model)
     for i in range(count):
         if not math.isfinite(y[i]):
@@ -287,8 +341,10 @@ def advance(y, w, h, substeps, begun, drive, disturbance, wind, filter_gain, lim
 
 @njit(cache=True)
 def rates(y, push, wind, lengths, moments, inertia, masses, total_mass, gravity, friction,
-          viscous, coulomb, static, stick_velocity, trolley_rate):
+          viscous, coulomb, static, stick_velocity, trolley_rate, trolley_mass, joints,
+          joint_damping, joint_stiffness):
     """Return (y', omega) in the state y: the right-hand side of :func:`advance`, and its mode."""
+    bending = (joints, joint_damping, joint_stiffness)
     links = lengths.shape[0]
     size = links + 1
     sine = np.empty(links)
@@ -298,8 +354,8 @@ def rates(y, push, wind, lengths, moments, inertia, masses, total_mass, gravity,
     unit = np.zeros(size)
     out = np.full(2 * size, np.nan)
     if not _derivative(y, push, wind, links, lengths, moments, inertia, total_mass, gravity,
-                       friction, viscous, coulomb, static, stick_velocity, sine, cosine, matrix,
-                       right, unit, out):
+                       friction, viscous, coulomb, static, stick_velocity, bending, sine, cosine,
+                       matrix, right, unit, out):
         return out, np.nan
     return out, _fastest_mode(y, out, wind, links, lengths, masses, gravity, trolley_rate, sine,
-                              cosine)
+                              cosine, trolley_mass, bending)

@@ -598,6 +598,16 @@ class PlantParameters(_Section):
     cable_links: int = _integer(1, Bound(low=1.0, high=MAX_CABLE_LINKS),
                                 doc='number of rigid links of a heavy rope (HoistingToolbox '
                                     'uses 19); matters with cable_mass > 0')
+    rope_joint_damping: float = _param(0.0, Bound(low=0.0, high=1.0e6),
+                                       doc='bending damping of a heavy rope: torque on the '
+                                           'relative rotation rate of consecutive rope links '
+                                           '[N m s/rad] (HoistingToolbox: 11.5 per fall); matters '
+                                           'with cable_mass > 0 and cable_links > 1')
+    rope_joint_stiffness: float = _param(0.0, Bound(low=0.0, high=1.0e6),
+                                         doc='bending stiffness of a heavy rope: torque on the '
+                                             'relative rotation of consecutive rope links '
+                                             '[N m/rad] (HoistingToolbox: 5.7 per fall); matters '
+                                             'with cable_mass > 0 and cable_links > 1')
     hook_mass: float = _param(0.0, Bound(low=0.0, high=1.0e5),
                               doc="hook at the rope's end [kg]; 0: no hook")
     rigging_length: float = _param(0.0, Bound(low=0.0, high=1.0e3),

@@ -16,9 +16,12 @@ phi_i from the vertical, with point masses at their lower ends (:class:`Chain`):
 
 with M_00 = M_total, M_0j = mu_j l_j cos phi_j, M_jk = mu_max(j,k) l_j l_k cos(phi_j - phi_k),
 c_0 = -sum_j mu_j l_j sin phi_j phi_j'^2, c_j = sum_k mu_max(j,k) l_j l_k sin(phi_j - phi_k)
-phi_k'^2, G_j = g mu_j l_j sin phi_j and mu_j the mass at or below node j. The n + 1 equations
-are solved per RK4 stage by the compiled path (:mod:`.chain_kernel`, numba: the substeps of a
-period in one call, the step refined where the chain's fastest mode in its state needs it);
+phi_k'^2, G_j = g mu_j l_j sin phi_j and mu_j the mass at or below node j; the rope's bending
+(plant.rope_joint_damping c_b, rope_joint_stiffness k_b) adds -c_b L phi' - k_b L phi to Q_phi,
+L the graph Laplacian of the joints between rope links (:func:`bending_laplacian`). The n + 1
+equations are solved per RK4 stage by the compiled path (:mod:`.chain_kernel`, numba: the
+substeps of a period in one call, the step refined where the chain's fastest mode in its state
+needs it);
 :meth:`StructuredPlant.accelerations` is the same in numpy, the reference it is tested against.
 Plain Python, not compiled by mypyc (benchmarks/bench_plant_structure.py: the cost).
 """
@@ -88,12 +91,15 @@ class Chain:
     The pendulum hanging from the trolley: links with point masses at their lower ends.
 
     Link i (from the top) of length ``lengths[i]`` carries ``masses[i]`` at its lower end; the
-    payload is the last node. ``trolley_mass`` includes the rope's top half-segment.
+    payload is the last node. ``trolley_mass`` includes the rope's top half-segment. The first
+    ``rope_links`` links are the rope: the joints between them bend (D22, rope bending); the
+    rest (the rigging) hangs from the hook freely.
     """
 
     trolley_mass: float
     lengths: tuple
     masses: tuple
+    rope_links: int = 1  # the first links are the rope's (their joints bend, D22)
 
     @property
     def links(self) -> int:
@@ -131,8 +137,29 @@ def build_chain(crane: CraneParameters, plant: PlantParameters) -> Chain:
             joined_lengths.append(carried)
             joined_masses.append(mass)
             carried = 0.0
+    # a heavy rope's nodes all have mass, so its links are the chain's first count, unjoined
     return Chain(crane.trolley_mass + 0.5 * segment, tuple(joined_lengths),
-                 tuple(joined_masses))
+                 tuple(joined_masses), count)
+
+
+def bends(plant: PlantParameters) -> bool:
+    """Tell whether the rope's joints have bending damping or stiffness (D22, rope bending)."""
+    return plant.rope_joint_damping > 0.0 or plant.rope_joint_stiffness > 0.0
+
+
+def bending_laplacian(chain: Chain) -> np.ndarray:
+    """
+    Return L, n x n: the graph Laplacian of the joints between consecutive rope links (D22).
+
+    The bending potential V_b = k_b/2 sum_i (phi_{i+1} - phi_i)^2 over the rope's joints is
+    k_b/2 phi^T L phi, the Rayleigh dissipation D_b = c_b/2 phi'^T L phi', so the generalised
+    forces are -k_b L phi and -c_b L phi': L is tridiagonal, [1, 2, ..., 2, 1] on the diagonal
+    and -1 beside it over the rope's links, zero on the rigging's (the hook's joint is free).
+    """
+    laplacian = np.zeros((chain.links, chain.links))
+    for joint in range(chain.rope_links - 1):
+        laplacian[joint:joint + 2, joint:joint + 2] += np.array([[1.0, -1.0], [-1.0, 1.0]])
+    return laplacian
 
 
 class Drive:
@@ -357,10 +384,17 @@ class StructuredPlant:
         self._friction = self._viscous > 0.0 or self._coulomb > 0.0 or self._static > 0.0
         self._unit = np.zeros(chain.links + 1)
         self._unit[0] = 1.0
+        self._bends = bends(plant)
+        self._joint_damping = plant.rope_joint_damping
+        self._joint_stiffness = plant.rope_joint_stiffness
+        self._laplacian = bending_laplacian(chain)
+        # without bending the kernel sees no joints: its arithmetic is the unbent plant's
+        joints = chain.rope_links - 1 if self._bends else 0
         self.fastest_mode = self._fastest_mode()
         self._kernel = (lengths, self._moments, self._inertia, masses, self._total_mass,
                         self._gravity, self._friction, self._viscous, self._coulomb,
-                        self._static, self._stick_velocity, self._viscous / chain.trolley_mass)
+                        self._static, self._stick_velocity, self._viscous / chain.trolley_mass,
+                        chain.trolley_mass, joints, self._joint_damping, self._joint_stiffness)
 
     def mass_matrix(self, angles: np.ndarray) -> np.ndarray:
         """Return M(phi), (n + 1) x (n + 1), rows and columns [q1, phi_1..phi_n]."""
@@ -373,17 +407,40 @@ class StructuredPlant:
         return matrix
 
     def _fastest_mode(self) -> float:
-        """omega_max [rad/s] of the chain hanging at rest, the trolley free."""
+        """
+        omega_max [rad/s] of the chain hanging at rest, the trolley free: max |lambda|.
+
+        The stiffness is gravity's and the rope's bending stiffness k_b L (D22: it only adds,
+        so no mode gets slower); with bending damping c_b L the eigenvalues lambda of the
+        linearised first-order system, whose largest |lambda| is sqrt(k/m) of the fastest
+        mode while it is underdamped and up to c/m (a fast real decay) once overdamped: RK4's
+        stability bound h |lambda| < 2.8 holds for either.
+        """
         links = self.chain.links
         stiffness = np.zeros((links + 1, links + 1))
         stiffness[1:, 1:] = np.diag(self._gravity * self._moments)
-        squares = np.linalg.eigvals(np.linalg.solve(self.mass_matrix(np.zeros(links)),
-                                                    stiffness))
-        return math.sqrt(max(float(np.max(squares.real)), 0.0))
+        if self._joint_stiffness > 0.0:
+            stiffness[1:, 1:] += self._joint_stiffness * self._laplacian
+        mass = self.mass_matrix(np.zeros(links))
+        if self._joint_damping == 0.0:
+            squares = np.linalg.eigvals(np.linalg.solve(mass, stiffness))
+            return math.sqrt(max(float(np.max(squares.real)), 0.0))
+        damping = np.zeros((links + 1, links + 1))
+        damping[1:, 1:] = self._joint_damping * self._laplacian
+        size = links + 1
+        system = np.zeros((2 * size, 2 * size))
+        system[:size, size:] = np.eye(size)
+        system[size:, :size] = -np.linalg.solve(mass, stiffness)
+        system[size:, size:] = -np.linalg.solve(mass, damping)
+        return float(np.max(np.abs(np.linalg.eigvals(system))))
 
     def _equations(self, angles: np.ndarray, rates: np.ndarray, push: float,
                    wind: float) -> tuple[np.ndarray, np.ndarray]:
-        """Return M(phi) and Q - c - G: the right-hand side without the trolley friction."""
+        """
+        Return M(phi) and Q - c - G: the right-hand side without the trolley friction.
+
+        Q_phi includes the rope's bending, -c_b L phi' - k_b L phi (D22, rope bending).
+        """
         sine, cosine = np.sin(angles), np.cos(angles)
         phase = cosine + 1j * sine
         relative = phase[:, None] * phase.conj()  # cos(phi_j - phi_k) + i sin(phi_j - phi_k)
@@ -398,6 +455,9 @@ class StructuredPlant:
         right[0] = push + wind + float(np.dot(moments * sine, squared))
         right[1:] = -(inertia * relative.imag) @ squared - self._gravity * moments * sine \
             + wind * self._lengths * cosine
+        if self._bends:
+            right[1:] -= self._laplacian @ (self._joint_damping * rates
+                                            + self._joint_stiffness * angles)
         return matrix, right
 
     def accelerations(self, angles: np.ndarray, rates: np.ndarray, velocity: float,
@@ -552,11 +612,24 @@ class StructuredPlant:
         return self.drive.force
 
     def energy(self) -> float:
-        """T + V [J], V = 0 with every link hanging (gravity only; no potential of friction)."""
+        """
+        T + V [J], V = 0 with every link hanging: gravity and the rope's bending stiffness.
+
+        V_b = k_b/2 phi^T L phi (D22, rope bending); friction and the bending damping have no
+        potential (:meth:`bending_dissipation` is the power the damping takes).
+        """
         velocities = np.concatenate(([self.velocity], self.rates))
         kinetic = 0.5 * float(velocities @ self.mass_matrix(self.angles) @ velocities)
-        potential = self._gravity * float(np.dot(self._moments, 1.0 - np.cos(self.angles)))
+        angles = self.angles
+        potential = self._gravity * float(np.dot(self._moments, 1.0 - np.cos(angles)))
+        if self._joint_stiffness > 0.0:
+            potential += 0.5 * self._joint_stiffness * float(angles @ self._laplacian @ angles)
         return kinetic + potential
+
+    def bending_dissipation(self) -> float:
+        """Return the power the rope's bending damping takes now, c_b phi'^T L phi' [W] (D22)."""
+        rates = self.rates
+        return self._joint_damping * float(rates @ self._laplacian @ rates)
 
     def momentum(self) -> float:
         """Return the horizontal momentum of the whole crane [kg m/s] (dp/dt = the forces)."""
