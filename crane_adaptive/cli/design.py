@@ -70,7 +70,8 @@ def _header(report: dict) -> str:
     sheet = report['datasheet']
     targets = report['targets']
     lines = ['Written by crane-adaptive design (docs/derivation.md, D27) from the data sheet:',
-             ', '.join(f'{name} {value:g}' for name, value in sheet.items()) + '.',
+             ', '.join(f'{name} {value:g}' if isinstance(value, (int, float))
+                       else f'{name} {value}' for name, value in sheet.items()) + '.',
              f'Reference-model poles: fourfold at -{report["pole"]:.4g} rad/s, K = '
              f'{[round(gain, 6) for gain in report["gains"]]}.',
              f'Stated margins of the linearised loop (targets: PM {targets["phase_deg"]:g} '
