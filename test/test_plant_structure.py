@@ -371,9 +371,9 @@ def test_the_bending_acts_on_the_ropes_joints_only_and_not_on_a_rigid_sway():
                                   unbent.accelerations(angles, rates, 0.2, 100.0, 0.0))
     # bent anywhere: the generalised force is -(c_b phi' + k_b phi) through the joints' L
     angles, rates = rng.uniform(-0.5, 0.5, links), rng.normal(0.0, 1.0, links)
-    matrix, _ = bent._equations(angles, rates, 100.0, 0.0)
-    torque = matrix @ (bent.accelerations(angles, rates, 0.2, 100.0, 0.0)
-                       - unbent.accelerations(angles, rates, 0.2, 100.0, 0.0))
+    change = bent.accelerations(angles, rates, 0.2, 100.0, 0.0) \
+        - unbent.accelerations(angles, rates, 0.2, 100.0, 0.0)
+    torque = bent.mass_matrix(angles) @ change
     joint = damping * np.diff(rates[:19]) + stiffness * np.diff(angles[:19])
     expected = np.zeros(links)
     expected[:18] += joint  # a joint turns the link above towards the one below, and back
