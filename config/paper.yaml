@@ -113,6 +113,7 @@
       rope_joint_damping: 0.0  # the heavy rope's bending; matters with cable_mass
       rope_joint_stiffness: 0.0
       hook_mass: 0.0  # 0: no hook
+      hook_joint_damping: 0.0  # the rigging's rotation at the hook; matters with a hook
       rigging_length: 0.0
       drive_time_constant: 0.0
       drive_rate_limit: 0.0
@@ -124,3 +125,4 @@
       wind_gust_std: 0.0
       wind_gust_time_constant: 2.0
       wind_seed: 0
+      swing_sensor: rope_top  # or payload_chord: the payload's line, as a camera sees it

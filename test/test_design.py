@@ -71,16 +71,18 @@ def test_the_linearised_laws_are_the_code_near_rest(kind, velocity_source):
             f'seed {seed}, sample {index}'
 
 
-@pytest.mark.parametrize('bending', [(0.0, 0.0), (300.0, 200.0)], ids=['unbent', 'bending'])
+@pytest.mark.parametrize('bending', [(0.0, 0.0, 0.0), (300.0, 200.0, 0.0), (0.0, 0.0, 40.0)],
+                         ids=['unbent', 'bending', 'hook joint'])
 def test_the_linearised_plant_is_the_structured_plant_near_rest(bending):
     seed = 3
     rng = np.random.default_rng(seed)
-    damping, stiffness = bending
+    damping, stiffness, hook = bending
     sheet = DataSheet(hook_mass=200.0, rigging_length=0.5, rope_mass=50.0, rope_links=4,
                       drive_time_constant=0.1, rope_joint_damping=damping,
-                      rope_joint_stiffness=stiffness)
+                      rope_joint_stiffness=stiffness, hook_joint_damping=hook)
     config = configure(sheet, 2.0)
-    assert (config.plant.rope_joint_damping, config.plant.rope_joint_stiffness) == bending
+    assert (config.plant.rope_joint_damping, config.plant.rope_joint_stiffness,
+            config.plant.hook_joint_damping) == bending
     a, b, _ = plant_model(config)
     plant = StructuredPlant(config.crane, config.plant, Disturbance(config.disturbance),
                             (0.0, 0.0, 0.0, 0.0), 0.002)
@@ -90,9 +92,10 @@ def test_the_linearised_plant_is_the_structured_plant_near_rest(bending):
                                    float(y[links + 1]), float(y[-1]), 0.0)
     rows = slice(links + 1, 2 * links + 2)
     assert (a @ y)[rows] == pytest.approx(expected, rel=1e-4, abs=1e-12), f'seed {seed}'
-    if damping > 0.0:  # the bending is felt well beyond the tolerance: the check covers it
+    if damping > 0.0 or hook > 0.0:  # felt well beyond the tolerance: the check covers it
         unbent, _, _ = plant_model(configure(replace(sheet, rope_joint_damping=0.0,
-                                                     rope_joint_stiffness=0.0), 2.0))
+                                                     rope_joint_stiffness=0.0,
+                                                     hook_joint_damping=0.0), 2.0))
         change = np.abs((unbent @ y)[rows] - expected)
         assert np.max(change / np.abs(expected)) > 1e-2
 

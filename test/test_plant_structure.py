@@ -268,6 +268,7 @@ def test_the_step_follows_the_stiffest_mode_of_a_whipping_chain(monkeypatch):
      'coulomb_friction': 500.0, 'static_friction': 700.0, 'wind_mean': -40.0},
     {'cable_mass': 100.0, 'cable_links': 19, 'hook_mass': 50.0, 'cable_length': 5.0,
      'rigging_length': 1.0, 'rope_joint_damping': 92.0, 'rope_joint_stiffness': 46.0,
+     'hook_joint_damping': 2000.0,
      'coulomb_friction': 500.0, 'static_friction': 700.0, 'wind_mean': -40.0},
 ], ids=['single', 'double', '19 links', 'bending rope'])
 def test_the_compiled_path_is_the_numpy_reference(parameters):
@@ -292,7 +293,8 @@ def test_the_compiled_path_is_the_numpy_reference(parameters):
 
 
 @pytest.mark.parametrize('bending', [{}, {'rope_joint_damping': 92.0,
-                                          'rope_joint_stiffness': 46.0}],
+                                          'rope_joint_stiffness': 46.0,
+                                          'rigging_length': 1.0, 'hook_joint_damping': 500.0}],
                          ids=['unbent', 'bending'])
 def test_the_compiled_steps_follow_rk4_on_the_numpy_reference(bending):
     """Without friction, lag or wind: plant.step against RK4 on reference_rates, to 1e-10."""
@@ -385,6 +387,31 @@ def test_the_bending_acts_on_the_ropes_joints_only_and_not_on_a_rigid_sway():
     assert np.all(laplacian[-1] == 0.0) and np.all(laplacian[:, -1] == 0.0)  # the hook is free
 
 
+def test_the_hook_joint_damps_the_riggings_rotation_relative_to_the_rope():
+    """-c_h (phi_r' - phi_{r-1}') between the rope's last link and the rigging, nothing else."""
+    hook = 2500.0
+    damped = structured(PlantParameters(**BENT_ROPE, hook_joint_damping=hook))
+    free = structured(PlantParameters(**BENT_ROPE))
+    links = damped.chain.links
+    rng = np.random.default_rng(12)
+    angles, rates = rng.uniform(-0.5, 0.5, links), rng.normal(0.0, 1.0, links)
+    change = damped.accelerations(angles, rates, 0.2, 100.0, 0.0) \
+        - free.accelerations(angles, rates, 0.2, 100.0, 0.0)
+    torque = damped.mass_matrix(angles) @ change
+    joint = hook * (rates[-1] - rates[-2])
+    expected = np.zeros(links)
+    expected[-2], expected[-1] = joint, -joint
+    assert abs(torque[0]) < 1e-9 * abs(joint)
+    np.testing.assert_allclose(torque[1:], expected, rtol=1e-9, atol=1e-9 * abs(joint))
+    rates[-1] = rates[-2]  # the rigging turning with the rope's last link: no torque
+    np.testing.assert_array_equal(damped.accelerations(angles, rates, 0.2, 100.0, 0.0),
+                                  free.accelerations(angles, rates, 0.2, 100.0, 0.0))
+    assert damped.bending_dissipation() == 0.0  # at rest
+    damped.rates = rng.normal(0.0, 1.0, links)
+    assert damped.bending_dissipation() == pytest.approx(
+        hook * (damped.rates[-1] - damped.rates[-2]) ** 2, rel=1e-12)
+
+
 def test_a_rope_without_mass_has_no_joints_to_bend():
     """A massless rope is one straight link: the bending parameters leave (2.1) as it is."""
     plant = PlantParameters(rope_joint_damping=92.0, rope_joint_stiffness=46.0, cable_links=19)
@@ -430,10 +457,11 @@ def test_the_bending_stiffness_stores_energy_and_keeps_momentum():
     assert plant.refinements == 0
 
 
-def test_the_bending_damping_dissipates_its_rayleigh_power():
-    """E never increases, and E(0) - E(t) is the integral of c_b phi'^T L phi'."""
+@pytest.mark.parametrize('hook', [0.0, 300.0], ids=['rope', 'rope and hook'])
+def test_the_bending_damping_dissipates_its_rayleigh_power(hook):
+    """E never increases, and E(0) - E(t) is the integral of phi'^T L_c phi'."""
     plant = structured(PlantParameters(**BENT_ROPE, rope_joint_damping=50.0,
-                                       rope_joint_stiffness=1000.0),
+                                       rope_joint_stiffness=1000.0, hook_joint_damping=hook),
                        initial=(0.0, 0.5, 0.4, 0.0))
     period = 0.01
     energies, powers = [plant.energy()], [plant.bending_dissipation()]
@@ -719,6 +747,8 @@ def test_retuning_keeps_the_state_and_switches_the_plant(paper_config):
     ('viscous_friction', -1.0, r'plant\.viscous_friction = -1\.0 is out of range'),
     ('rope_joint_damping', -1.0, r'plant\.rope_joint_damping = -1\.0 is out of range'),
     ('rope_joint_stiffness', -1.0, r'plant\.rope_joint_stiffness = -1\.0 is out of range'),
+    ('hook_joint_damping', -1.0, r'plant\.hook_joint_damping = -1\.0 is out of range'),
+    ('swing_sensor', 'camera', r"plant\.swing_sensor = 'camera'"),
     ('coulomb_friction', -1.0, r'plant\.coulomb_friction = -1\.0 is out of range'),
     ('stick_velocity', 0.0, r'plant\.stick_velocity = 0\.0 is out of range: allowed \(0, 1\]'),
     ('wind_gust_std', -1.0, r'plant\.wind_gust_std = -1\.0 is out of range'),

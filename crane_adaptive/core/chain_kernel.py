@@ -85,8 +85,9 @@ def _system(y, push, wind, links, lengths, moments, inertia, total_mass, gravity
     Fill M(phi) (lower triangle) and Q - c - G of the state y, as StructuredPlant does.
 
     The first ``joints`` joints (between links i and i + 1) bend: the torque
-    c_b (phi_{i+1}' - phi_i') + k_b (phi_{i+1} - phi_i) turns link i forwards and link i + 1
-    back, -c_b L phi' - k_b L phi (D22, rope bending).
+    c_i (phi_{i+1}' - phi_i') + k_i (phi_{i+1} - phi_i) turns link i forwards and link i + 1
+    back, -L_c phi' - L_k phi (D22, rope bending; c_i, k_i the arrays ``joint_damping``,
+    ``joint_stiffness``: the rope's c_b, k_b, and the hook's c_h at the joint to the rigging).
     """
     for j in range(links):
         sine[j] = math.sin(y[1 + j])
@@ -109,8 +110,8 @@ def _system(y, push, wind, links, lengths, moments, inertia, total_mass, gravity
             + wind * lengths[j] * cosine[j]
     right[0] = push + wind + centrifugal
     for joint in range(joints):
-        torque = joint_damping * (y[rates + joint + 1] - y[rates + joint]) \
-            + joint_stiffness * (y[joint + 2] - y[joint + 1])
+        torque = joint_damping[joint] * (y[rates + joint + 1] - y[rates + joint]) \
+            + joint_stiffness[joint] * (y[joint + 2] - y[joint + 1])
         right[joint + 1] += torque
         right[joint + 2] -= torque
 
@@ -121,7 +122,7 @@ def _solved(y, push, wind, links, lengths, moments, inertia, total_mass, gravity
     """
     Solve M a = Q - c - G into ``right`` (and M b = e_0 into ``unit``); False if not SPD.
 
-    ``bending`` is (joints, c_b, k_b) of :func:`_system`.
+    ``bending`` is (joints, joint_damping, joint_stiffness) of :func:`_system`.
     """
     size = links + 1
     joints, joint_damping, joint_stiffness = bending
@@ -172,14 +173,14 @@ def _holds(y, push, wind, links, lengths, moments, inertia, total_mass, gravity,
 
 
 @njit(cache=True)
-def _bending_weight(node, joints, lengths):
+def _bending_weight(node, joints, lengths, coefficients):
     """
-    Return the Gershgorin row sum of D^T D at ``node`` (-1: the trolley) [1/m^2].
+    Return the Gershgorin row sum of D^T diag(coefficients) D at ``node`` (-1: the trolley).
 
     D maps the nodes' sideways displacements to the bending phi_{i+1} - phi_i of the rope's
     ``joints``: joint i reads nodes i - 1, i, i + 1 with 1/l_i, -(1/l_i + 1/l_{i+1}),
     1/l_{i+1}, row sum s_i = 2 (1/l_i + 1/l_{i+1}); node j's row of D^T D sums to at most
-    sum_i |D_ij| s_i over the joints that read it.
+    sum_i |D_ij| s_i c_i over the joints that read it, c_i the joint's coefficient.
     """
     weight = 0.0
     for joint in range(max(node - 1, 0), min(node + 2, joints)):
@@ -190,7 +191,7 @@ def _bending_weight(node, joints, lengths):
             coefficient = above + below
         else:
             coefficient = below
-        weight += coefficient * 2.0 * (above + below)
+        weight += coefficients[joint] * coefficient * 2.0 * (above + below)
     return weight
 
 
@@ -204,9 +205,9 @@ def _fastest_mode(y, derivative, wind, links, lengths, masses, gravity, trolley_
     downwards, a_i the node's acceleration, F_i gravity and the wind on the payload; node j is
     a bead on a string under |T_j| above and |T_{j+1}| below, so omega^2 <= max_j
     2 (|T_j| / l_j + |T_{j+1}| / l_{j+1}) / m_j (Gershgorin). ``trolley_rate`` (viscous / the
-    trolley's mass) bounds the trolley's own rate. The rope's bending (``bending`` = (joints,
-    c_b, k_b)) adds k_b w_j / m_j to node j's omega^2 and a damping rate c_b w_j / m_j, w_j its
-    :func:`_bending_weight`: a mode of the system M x'' + C x' + K x = 0 has |lambda| <=
+    trolley's mass) bounds the trolley's own rate. The bending (``bending`` = (joints, the
+    joints' damping and stiffness)) adds w_j(k) / m_j to node j's omega^2 and a damping rate
+    w_j(c) / m_j, w_j :func:`_bending_weight` with the joints' coefficients: a mode of the system M x'' + C x' + K x = 0 has |lambda| <=
     max(sqrt(k), c), k and c the largest of M^-1 K and M^-1 C (D22, rope bending).
     """
     size = links + 1
@@ -225,8 +226,9 @@ def _fastest_mode(y, derivative, wind, links, lengths, masses, gravity, trolley_
     largest = trolley_rate * trolley_rate
     joints, joint_damping, joint_stiffness = bending
     if joints > 0:
-        weight = _bending_weight(-1, joints, lengths) / trolley_mass
-        largest = max(largest, joint_stiffness * weight, (joint_damping * weight) ** 2)
+        largest = max(largest,
+                      _bending_weight(-1, joints, lengths, joint_stiffness) / trolley_mass,
+                      (_bending_weight(-1, joints, lengths, joint_damping) / trolley_mass) ** 2)
     below = 0.0  # |T_{j+1}| / l_{j+1}
     sum_x = 0.0
     sum_y = 0.0
@@ -237,9 +239,9 @@ def _fastest_mode(y, derivative, wind, links, lengths, masses, gravity, trolley_
         tension = abs(-math.sin(angle) * sum_x + math.cos(angle) * sum_y) / lengths[j]
         square = 2.0 * (tension + below) / masses[j]
         if joints > 0:
-            weight = _bending_weight(j, joints, lengths) / masses[j]
-            square += joint_stiffness * weight
-            largest = max(largest, (joint_damping * weight) ** 2)
+            square += _bending_weight(j, joints, lengths, joint_stiffness) / masses[j]
+            largest = max(largest,
+                          (_bending_weight(j, joints, lengths, joint_damping) / masses[j]) ** 2)
         if square > largest:
             largest = square
         below = tension
@@ -271,7 +273,7 @@ def advance(y, w, h, substeps, begun, drive, disturbance, wind, filter_gain, lim
     fastest mode (:func:`_fastest_mode`); where h omega > ``limit`` it stops there
     (done < substeps). done is NOT_FINITE if the state left the finite numbers,
     NOT_POSITIVE_DEFINITE if a mass matrix is not positive definite (a state already beyond).
-    The rope bends at its first ``joints`` joints (:func:`_system`).
+    The chain bends at its first ``joints`` joints (:func:`_system`; per-joint arrays).
     """
     start, command, sign, rate_limit, ramp_time, gap, time_constant = drive
     bending = (joints, joint_damping, joint_stiffness)

@@ -613,6 +613,11 @@ class PlantParameters(_Section):
                                              'with cable_mass > 0 and cable_links > 1')
     hook_mass: float = _param(0.0, Bound(low=0.0, high=1.0e5),
                               doc="hook at the rope's end [kg]; 0: no hook")
+    hook_joint_damping: float = _param(0.0, Bound(low=0.0, high=1.0e7),
+                                       doc="damping of the rigging's rotation relative to the "
+                                           "rope's last link at the hook (the hook block's "
+                                           'sheaves and pivot, the slings) [N m s/rad]; matters '
+                                           'with hook_mass > 0 and rigging_length > 0; 0: free')
     rigging_length: float = _param(0.0, Bound(low=0.0, high=1.0e3),
                                    doc='rigging from hook to payload [m] (a double pendulum); '
                                        '0: the payload is lumped with the hook')

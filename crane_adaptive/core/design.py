@@ -27,7 +27,7 @@ from .industrial import pid_gains
 from .metrics import settled_hold_error
 from .modes import Mode
 from .plant import SimulationDiverged
-from .rigging import bending_laplacian, build_chain
+from .rigging import build_chain, joint_coefficients, weighted_laplacian
 from .simulator import MODE_CODES, simulate
 
 # The paper's choice (4.36): a fourfold pole at -2 rad/s for a 1 m rope, k = 1, T = 10 s,
@@ -71,6 +71,7 @@ class DataSheet:
     rope_links: int = 1  # the heavy rope's lumped links (19 in HoistingToolbox)
     rope_joint_damping: float = 0.0  # bending damping per rope joint [N m s/rad] (D22)
     rope_joint_stiffness: float = 0.0  # bending stiffness per rope joint [N m/rad] (D22)
+    hook_joint_damping: float = 0.0  # the rigging's rotation at the hook [N m s/rad] (D22)
     drive_force: float = 2.0e4  # the drive's largest force [N]
     drive_time_constant: float = 0.0  # the drive's first-order lag [s]
     drive_rate_limit: float = 0.0  # the drive's largest force rate [N/s]; 0: none
@@ -196,8 +197,8 @@ def plant_model(config: CraneConfig) -> tuple:
     Return (A, B, C) of the structured plant linearised at rest (continuous; u the command).
 
     State [q1, phi_1..phi_n, q1', phi_1'..phi_n', F]: M0 [q1'', phi''] = e0 (F - c q1')
-    - c_b L phi' - (G + k_b L) phi (M0, G the chain's mass and gravity matrices at rest, c the
-    viscous friction, c_b L and k_b L the rope's bending damping and stiffness, D22) and the
+    - L_c phi' - (G + L_k) phi (M0, G the chain's mass and gravity matrices at rest, c the
+    viscous friction, L_c and L_k the joints' bending damping and stiffness, D22) and the
     drive F' = (u - F) / T (no F state for T = 0: F = u). Coulomb friction and the drive's rate
     limit are left out (not linear); the simulated check has them. C measures [q1, q1', q2,
     q2'], q2 the ``plant.swing_sensor``'s angle (the payload's line: sum l_i phi_i / sum l_i).
@@ -215,11 +216,9 @@ def plant_model(config: CraneConfig) -> tuple:
     stiffness[1:, 1:] = np.diag(config.crane.gravity * below * lengths)
     damping = np.zeros((links + 1, links + 1))
     damping[0, 0] = config.plant.viscous_friction
-    laplacian = bending_laplacian(chain)
-    if config.plant.rope_joint_stiffness > 0.0:
-        stiffness[1:, 1:] += config.plant.rope_joint_stiffness * laplacian
-    if config.plant.rope_joint_damping > 0.0:
-        damping[1:, 1:] = config.plant.rope_joint_damping * laplacian
+    joint_damping, joint_stiffness = joint_coefficients(chain, config.plant)
+    stiffness[1:, 1:] += weighted_laplacian(joint_stiffness)
+    damping[1:, 1:] = weighted_laplacian(joint_damping)
     inverse = np.linalg.inv(mass)
     size = links + 1
     lag = config.plant.drive_time_constant
@@ -635,6 +634,7 @@ def configure(sheet: DataSheet, pole: float, base: CraneConfig | None = None,
                'cable_links': sheet.rope_links, 'hook_mass': sheet.hook_mass,
                'rope_joint_damping': sheet.rope_joint_damping,
                'rope_joint_stiffness': sheet.rope_joint_stiffness,
+               'hook_joint_damping': sheet.hook_joint_damping,
                'rigging_length': sheet.rigging_length,
                'drive_time_constant': sheet.drive_time_constant,
                'drive_rate_limit': sheet.drive_rate_limit,

@@ -18,7 +18,8 @@ with M_00 = M_total, M_0j = mu_j l_j cos phi_j, M_jk = mu_max(j,k) l_j l_k cos(p
 c_0 = -sum_j mu_j l_j sin phi_j phi_j'^2, c_j = sum_k mu_max(j,k) l_j l_k sin(phi_j - phi_k)
 phi_k'^2, G_j = g mu_j l_j sin phi_j and mu_j the mass at or below node j; the rope's bending
 (plant.rope_joint_damping c_b, rope_joint_stiffness k_b) adds -c_b L phi' - k_b L phi to Q_phi,
-L the graph Laplacian of the joints between rope links (:func:`bending_laplacian`). The n + 1
+L the graph Laplacian of the joints between rope links (:func:`bending_laplacian`), and the
+hook's joint to the rigging its own damping (plant.hook_joint_damping). The n + 1
 equations are solved per RK4 stage by the compiled path (:mod:`.chain_kernel`, numba: the
 substeps of a period in one call, the step refined where the chain's fastest mode in its state
 needs it);
@@ -143,23 +144,57 @@ def build_chain(crane: CraneParameters, plant: PlantParameters) -> Chain:
 
 
 def bends(plant: PlantParameters) -> bool:
-    """Tell whether the rope's joints have bending damping or stiffness (D22, rope bending)."""
-    return plant.rope_joint_damping > 0.0 or plant.rope_joint_stiffness > 0.0
+    """Tell whether a joint has bending damping or stiffness (D22, rope bending)."""
+    return plant.rope_joint_damping > 0.0 or plant.rope_joint_stiffness > 0.0 \
+        or plant.hook_joint_damping > 0.0
+
+
+def joint_coefficients(chain: Chain, plant: PlantParameters) -> tuple:
+    """
+    Return (damping, stiffness), one per joint between links i and i + 1 (n - 1 each).
+
+    The rope's joints have plant.rope_joint_damping and rope_joint_stiffness; the joint at the
+    hook, between the rope's last link and the rigging (there only with a hook and rigging),
+    has plant.hook_joint_damping and no stiffness (D22, rope bending).
+    """
+    joints = chain.links - 1
+    damping, stiffness = np.zeros(joints), np.zeros(joints)
+    rope_joints = chain.rope_links - 1
+    damping[:rope_joints] = plant.rope_joint_damping
+    stiffness[:rope_joints] = plant.rope_joint_stiffness
+    if joints > rope_joints:
+        damping[rope_joints] = plant.hook_joint_damping
+    return damping, stiffness
+
+
+def weighted_laplacian(coefficients: np.ndarray) -> np.ndarray:
+    """
+    Return sum_i c_i e_i e_i^T, e_i = u_{i+1} - u_i: the joints' torques on the links' angles.
+
+    D = 1/2 sum_i c_i (phi_{i+1}' - phi_i')^2 = 1/2 phi'^T L_c phi', so -L_c phi' is the
+    generalised force (and with the stiffnesses, -L_k phi of V = 1/2 phi^T L_k phi).
+    """
+    links = len(coefficients) + 1
+    laplacian = np.zeros((links, links))
+    for joint, coefficient in enumerate(coefficients):
+        laplacian[joint:joint + 2, joint:joint + 2] += coefficient * np.array(
+            [[1.0, -1.0], [-1.0, 1.0]])
+    return laplacian
 
 
 def bending_laplacian(chain: Chain) -> np.ndarray:
     """
     Return L, n x n: the graph Laplacian of the joints between consecutive rope links (D22).
 
-    The bending potential V_b = k_b/2 sum_i (phi_{i+1} - phi_i)^2 over the rope's joints is
+    The rope's bending potential V_b = k_b/2 sum_i (phi_{i+1} - phi_i)^2 over its joints is
     k_b/2 phi^T L phi, the Rayleigh dissipation D_b = c_b/2 phi'^T L phi', so the generalised
     forces are -k_b L phi and -c_b L phi': L is tridiagonal, [1, 2, ..., 2, 1] on the diagonal
-    and -1 beside it over the rope's links, zero on the rigging's (the hook's joint is free).
+    and -1 beside it over the rope's links, zero on the rigging's (the hook's joint has its
+    own damping, :func:`joint_coefficients`).
     """
-    laplacian = np.zeros((chain.links, chain.links))
-    for joint in range(chain.rope_links - 1):
-        laplacian[joint:joint + 2, joint:joint + 2] += np.array([[1.0, -1.0], [-1.0, 1.0]])
-    return laplacian
+    coefficients = np.zeros(chain.links - 1)
+    coefficients[:chain.rope_links - 1] = 1.0
+    return weighted_laplacian(coefficients)
 
 
 class Drive:
@@ -385,16 +420,16 @@ class StructuredPlant:
         self._unit = np.zeros(chain.links + 1)
         self._unit[0] = 1.0
         self._bends = bends(plant)
-        self._joint_damping = plant.rope_joint_damping
-        self._joint_stiffness = plant.rope_joint_stiffness
-        self._laplacian = bending_laplacian(chain)
+        joint_damping, joint_stiffness = joint_coefficients(chain, plant)
+        self._bending_damping = weighted_laplacian(joint_damping)  # L_c
+        self._bending_stiffness = weighted_laplacian(joint_stiffness)  # L_k
         # without bending the kernel sees no joints: its arithmetic is the unbent plant's
-        joints = chain.rope_links - 1 if self._bends else 0
+        joints = chain.links - 1 if self._bends else 0
         self.fastest_mode = self._fastest_mode()
         self._kernel = (lengths, self._moments, self._inertia, masses, self._total_mass,
                         self._gravity, self._friction, self._viscous, self._coulomb,
                         self._static, self._stick_velocity, self._viscous / chain.trolley_mass,
-                        chain.trolley_mass, joints, self._joint_damping, self._joint_stiffness)
+                        chain.trolley_mass, joints, joint_damping, joint_stiffness)
 
     def mass_matrix(self, angles: np.ndarray) -> np.ndarray:
         """Return M(phi), (n + 1) x (n + 1), rows and columns [q1, phi_1..phi_n]."""
@@ -419,14 +454,13 @@ class StructuredPlant:
         links = self.chain.links
         stiffness = np.zeros((links + 1, links + 1))
         stiffness[1:, 1:] = np.diag(self._gravity * self._moments)
-        if self._joint_stiffness > 0.0:
-            stiffness[1:, 1:] += self._joint_stiffness * self._laplacian
+        stiffness[1:, 1:] += self._bending_stiffness
         mass = self.mass_matrix(np.zeros(links))
-        if self._joint_damping == 0.0:
+        if not np.any(self._bending_damping):
             squares = np.linalg.eigvals(np.linalg.solve(mass, stiffness))
             return math.sqrt(max(float(np.max(squares.real)), 0.0))
         damping = np.zeros((links + 1, links + 1))
-        damping[1:, 1:] = self._joint_damping * self._laplacian
+        damping[1:, 1:] = self._bending_damping
         size = links + 1
         system = np.zeros((2 * size, 2 * size))
         system[:size, size:] = np.eye(size)
@@ -456,8 +490,7 @@ class StructuredPlant:
         right[1:] = -(inertia * relative.imag) @ squared - self._gravity * moments * sine \
             + wind * self._lengths * cosine
         if self._bends:
-            right[1:] -= self._laplacian @ (self._joint_damping * rates
-                                            + self._joint_stiffness * angles)
+            right[1:] -= self._bending_damping @ rates + self._bending_stiffness @ angles
         return matrix, right
 
     def accelerations(self, angles: np.ndarray, rates: np.ndarray, velocity: float,
@@ -646,14 +679,14 @@ class StructuredPlant:
         kinetic = 0.5 * float(velocities @ self.mass_matrix(self.angles) @ velocities)
         angles = self.angles
         potential = self._gravity * float(np.dot(self._moments, 1.0 - np.cos(angles)))
-        if self._joint_stiffness > 0.0:
-            potential += 0.5 * self._joint_stiffness * float(angles @ self._laplacian @ angles)
+        if self._bends:
+            potential += 0.5 * float(angles @ self._bending_stiffness @ angles)
         return kinetic + potential
 
     def bending_dissipation(self) -> float:
         """Return the power the rope's bending damping takes now, c_b phi'^T L phi' [W] (D22)."""
         rates = self.rates
-        return self._joint_damping * float(rates @ self._laplacian @ rates)
+        return float(rates @ self._bending_damping @ rates)
 
     def momentum(self) -> float:
         """Return the horizontal momentum of the whole crane [kg m/s] (dp/dt = the forces)."""
