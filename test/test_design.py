@@ -9,7 +9,7 @@ from crane_adaptive.core.config import BaselineParameters, ConfigError, load_con
 from crane_adaptive.core.controllers import make_loop
 from crane_adaptive.core.design import (
     baseline_step, choose_pole, closed_loop_matrix, configure, crossing_margins, DataSheet,
-    delay_periods, LAW_STATES, law_step, loop_margins, LoopModel, plant_model,
+    delay_periods, DesignError, LAW_STATES, law_step, loop_margins, LoopModel, plant_model,
     spectral_radius)
 from crane_adaptive.core.loop import RUNAWAY
 from crane_adaptive.core.model import Disturbance
@@ -195,6 +195,27 @@ def test_design_refuses_in_one_line(tmp_path, capsys):
     error = capsys.readouterr().err.strip().splitlines()
     assert len(error) == 1 and 'refused' in error[0]
     assert not out.exists()
+
+
+CONTAINER_CRANE = DataSheet(  # issue 29's heavy container crane, the toolbox's rope bending
+    trolley_mass=10000.0, rated_load=45000.0, hook_mass=7000.0, rigging_length=2.0,
+    rope_length=10.0, rope_mass=200.0, rope_links=19, drive_force=1.0e5,
+    drive_time_constant=0.1, rate=20.0, delay=0.1, speed=3.5, travel=28.0, move_period=80.0,
+    rope_joint_damping=91.7, rope_joint_stiffness=45.8)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize('sensor', ['rope_top', 'payload_chord'])
+def test_the_heavy_rope_crane_is_designed_once_its_hook_joint_is_damped(sensor):
+    """The empty hook's string mode and the hook mode need the hook's joint (D22, D27)."""
+    free = replace(CONTAINER_CRANE, swing_sensor=sensor)
+    with pytest.raises(DesignError, match='no reference-model pole'):
+        choose_pole(free)
+    candidate = choose_pole(replace(free, hook_joint_damping=2000.0))
+    for margins in candidate.margins.values():
+        # measured: PM 29.9-32.4 deg, GM +6.2 to +7.8 dB, delay margin 0.149-0.199 s (D27)
+        assert margins.stable and margins.phase > 25.0 and margins.gain_up > 5.0
+        assert margins.delay > CONTAINER_CRANE.delay  # as much delay again is kept
 
 
 def test_a_bad_data_sheet_is_a_configuration_error(tmp_path):
