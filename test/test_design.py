@@ -1,5 +1,6 @@
 """crane-adaptive design: the margins computed, the paper's design, the margins simulated."""
 
+from dataclasses import replace
 import math
 
 from crane_adaptive.cli.main import main
@@ -8,7 +9,7 @@ from crane_adaptive.core.config import BaselineParameters, ConfigError, load_con
 from crane_adaptive.core.controllers import make_loop
 from crane_adaptive.core.design import (
     baseline_step, choose_pole, closed_loop_matrix, configure, crossing_margins, DataSheet,
-    delay_periods, LAW_STATES, law_step, loop_margins, LoopModel, plant_model,
+    delay_periods, DesignError, LAW_STATES, law_step, loop_margins, LoopModel, plant_model,
     spectral_radius)
 from crane_adaptive.core.loop import RUNAWAY
 from crane_adaptive.core.model import Disturbance
@@ -70,11 +71,18 @@ def test_the_linearised_laws_are_the_code_near_rest(kind, velocity_source):
             f'seed {seed}, sample {index}'
 
 
-def test_the_linearised_plant_is_the_structured_plant_near_rest():
+@pytest.mark.parametrize('bending', [(0.0, 0.0, 0.0), (300.0, 200.0, 0.0), (0.0, 0.0, 40.0)],
+                         ids=['unbent', 'bending', 'hook joint'])
+def test_the_linearised_plant_is_the_structured_plant_near_rest(bending):
     seed = 3
     rng = np.random.default_rng(seed)
-    config = configure(DataSheet(hook_mass=200.0, rigging_length=0.5, rope_mass=50.0,
-                                 rope_links=4, drive_time_constant=0.1), 2.0)
+    damping, stiffness, hook = bending
+    sheet = DataSheet(hook_mass=200.0, rigging_length=0.5, rope_mass=50.0, rope_links=4,
+                      drive_time_constant=0.1, rope_joint_damping=damping,
+                      rope_joint_stiffness=stiffness, hook_joint_damping=hook)
+    config = configure(sheet, 2.0)
+    assert (config.plant.rope_joint_damping, config.plant.rope_joint_stiffness,
+            config.plant.hook_joint_damping) == bending
     a, b, _ = plant_model(config)
     plant = StructuredPlant(config.crane, config.plant, Disturbance(config.disturbance),
                             (0.0, 0.0, 0.0, 0.0), 0.002)
@@ -82,8 +90,35 @@ def test_the_linearised_plant_is_the_structured_plant_near_rest():
     y = 1e-6 * rng.standard_normal(a.shape[0])
     expected = plant.accelerations(y[1:links + 1], y[links + 2:2 * links + 2],
                                    float(y[links + 1]), float(y[-1]), 0.0)
-    assert (a @ y)[links + 1:2 * links + 2] == pytest.approx(expected, rel=1e-4, abs=1e-12), \
-        f'seed {seed}'
+    rows = slice(links + 1, 2 * links + 2)
+    assert (a @ y)[rows] == pytest.approx(expected, rel=1e-4, abs=1e-12), f'seed {seed}'
+    if damping > 0.0 or hook > 0.0:  # felt well beyond the tolerance: the check covers it
+        unbent, _, _ = plant_model(configure(replace(sheet, rope_joint_damping=0.0,
+                                                     rope_joint_stiffness=0.0,
+                                                     hook_joint_damping=0.0), 2.0))
+        change = np.abs((unbent @ y)[rows] - expected)
+        assert np.max(change / np.abs(expected)) > 1e-2
+
+
+@pytest.mark.parametrize('sensor', ['rope_top', 'payload_chord'])
+def test_the_linearised_sensor_is_the_structured_plants_near_rest(sensor):
+    config = configure(DataSheet(hook_mass=200.0, rigging_length=0.5, rope_mass=50.0,
+                                 rope_links=4, swing_sensor=sensor), 2.0)
+    _, _, c = plant_model(config)
+    plant = StructuredPlant(config.crane, config.plant, Disturbance(config.disturbance),
+                            (0.0, 0.0, 0.0, 0.0), 0.002)
+    links = plant.chain.links
+    rng = np.random.default_rng(4)
+    y = 1e-6 * rng.standard_normal(c.shape[1])
+    plant.position, plant.velocity = float(y[0]), float(y[links + 1])
+    plant.angles, plant.rates = y[1:links + 1], y[links + 2:2 * links + 2]
+    assert c @ y == pytest.approx(plant.sensed_state, rel=1e-6, abs=1e-18)
+    assert (c[2, 1] == 1.0) == (sensor == 'rope_top')
+
+
+def test_a_data_sheet_refuses_an_unknown_swing_sensor():
+    with pytest.raises(ConfigError, match="swing_sensor = 'camera' must be one of rope_top"):
+        DataSheet(swing_sensor='camera')
 
 
 def test_the_paper_data_sheet_gives_the_paper_design():
@@ -160,6 +195,27 @@ def test_design_refuses_in_one_line(tmp_path, capsys):
     error = capsys.readouterr().err.strip().splitlines()
     assert len(error) == 1 and 'refused' in error[0]
     assert not out.exists()
+
+
+CONTAINER_CRANE = DataSheet(  # issue 29's heavy container crane, the toolbox's rope bending
+    trolley_mass=10000.0, rated_load=45000.0, hook_mass=7000.0, rigging_length=2.0,
+    rope_length=10.0, rope_mass=200.0, rope_links=19, drive_force=1.0e5,
+    drive_time_constant=0.1, rate=20.0, delay=0.1, speed=3.5, travel=28.0, move_period=80.0,
+    rope_joint_damping=91.7, rope_joint_stiffness=45.8)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize('sensor', ['rope_top', 'payload_chord'])
+def test_the_heavy_rope_crane_is_designed_once_its_hook_joint_is_damped(sensor):
+    """The empty hook's string mode and the hook mode need the hook's joint (D22, D27)."""
+    free = replace(CONTAINER_CRANE, swing_sensor=sensor)
+    with pytest.raises(DesignError, match='no reference-model pole'):
+        choose_pole(free)
+    candidate = choose_pole(replace(free, hook_joint_damping=2000.0))
+    for margins in candidate.margins.values():
+        # measured: PM 29.9-32.4 deg, GM +6.2 to +7.8 dB, delay margin 0.149-0.199 s (D27)
+        assert margins.stable and margins.phase > 25.0 and margins.gain_up > 5.0
+        assert margins.delay > CONTAINER_CRANE.delay  # as much delay again is kept
 
 
 def test_a_bad_data_sheet_is_a_configuration_error(tmp_path):

@@ -576,6 +576,9 @@ class FaultParameters(_Section):
                             key=lambda step: step[0]))
 
 
+SWING_SENSORS = ('rope_top', 'payload_chord')  # plant.swing_sensor (D22)
+
+
 @dataclass(frozen=True)
 class PlantParameters(_Section):
     """
@@ -598,8 +601,23 @@ class PlantParameters(_Section):
     cable_links: int = _integer(1, Bound(low=1.0, high=MAX_CABLE_LINKS),
                                 doc='number of rigid links of a heavy rope (HoistingToolbox '
                                     'uses 19); matters with cable_mass > 0')
+    rope_joint_damping: float = _param(0.0, Bound(low=0.0, high=1.0e6),
+                                       doc='bending damping of a heavy rope: torque on the '
+                                           'relative rotation rate of consecutive rope links '
+                                           '[N m s/rad] (HoistingToolbox: 11.5 per fall); matters '
+                                           'with cable_mass > 0 and cable_links > 1')
+    rope_joint_stiffness: float = _param(0.0, Bound(low=0.0, high=1.0e6),
+                                         doc='bending stiffness of a heavy rope: torque on the '
+                                             'relative rotation of consecutive rope links '
+                                             '[N m/rad] (HoistingToolbox: 5.7 per fall); matters '
+                                             'with cable_mass > 0 and cable_links > 1')
     hook_mass: float = _param(0.0, Bound(low=0.0, high=1.0e5),
                               doc="hook at the rope's end [kg]; 0: no hook")
+    hook_joint_damping: float = _param(0.0, Bound(low=0.0, high=1.0e7),
+                                       doc="damping of the rigging's rotation relative to the "
+                                           "rope's last link at the hook (the hook block's "
+                                           'sheaves and pivot, the slings) [N m s/rad]; matters '
+                                           'with hook_mass > 0 and rigging_length > 0; 0: free')
     rigging_length: float = _param(0.0, Bound(low=0.0, high=1.0e3),
                                    doc='rigging from hook to payload [m] (a double pendulum); '
                                        '0: the payload is lumped with the hook')
@@ -626,6 +644,11 @@ class PlantParameters(_Section):
                                                        low_inclusive=False),
                                             doc='correlation time of the gusts [s]')
     wind_seed: int = _integer(0, Bound(low=0.0, high=2.0 ** 53), doc='gust generator seed')
+    swing_sensor: str = _choice('rope_top', SWING_SENSORS,
+                                doc="what the swing sensor measures as q2, q2': rope_top the "
+                                    "rope's angle at the trolley (an encoder on the rope), "
+                                    'payload_chord the angle of the line from the trolley to '
+                                    'the payload (a camera on the trolley looking at the load)')
 
     def _check_relations(self):
         if 0.0 < self.static_friction < self.coulomb_friction:

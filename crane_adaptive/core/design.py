@@ -22,12 +22,12 @@ import numpy as np
 from scipy.signal import cont2discrete
 
 from .baselines import lqr_gains
-from .config import ConfigError, CraneConfig, read_yaml
+from .config import ConfigError, CraneConfig, read_yaml, SWING_SENSORS
 from .industrial import pid_gains
 from .metrics import settled_hold_error
 from .modes import Mode
 from .plant import SimulationDiverged
-from .rigging import build_chain
+from .rigging import build_chain, joint_coefficients, weighted_laplacian
 from .simulator import MODE_CODES, simulate
 
 # The paper's choice (4.36): a fourfold pole at -2 rad/s for a 1 m rope, k = 1, T = 10 s,
@@ -55,6 +55,9 @@ class DesignError(ValueError):
     """No design meets the margins, or its simulated check loses the crane."""
 
 
+TEXT_ENTRIES = ('swing_sensor',)  # the data sheet's entries that are not numbers
+
+
 @dataclass(frozen=True)
 class DataSheet:
     """The crane's data sheet and the loop's timing: what ``crane-adaptive design`` takes."""
@@ -66,6 +69,9 @@ class DataSheet:
     rigging_length: float = 0.0  # hook to payload [m]
     rope_mass: float = 0.0  # [kg]
     rope_links: int = 1  # the heavy rope's lumped links (19 in HoistingToolbox)
+    rope_joint_damping: float = 0.0  # bending damping per rope joint [N m s/rad] (D22)
+    rope_joint_stiffness: float = 0.0  # bending stiffness per rope joint [N m/rad] (D22)
+    hook_joint_damping: float = 0.0  # the rigging's rotation at the hook [N m s/rad] (D22)
     drive_force: float = 2.0e4  # the drive's largest force [N]
     drive_time_constant: float = 0.0  # the drive's first-order lag [s]
     drive_rate_limit: float = 0.0  # the drive's largest force rate [N/s]; 0: none
@@ -82,9 +88,15 @@ class DataSheet:
     viscous_friction: float = 0.0  # trolley friction for the check [N s/m]
     coulomb_friction: float = 0.0  # [N]
     static_friction: float = 0.0  # [N]; 0: coulomb_friction
+    swing_sensor: str = 'rope_top'  # plant.swing_sensor: rope_top or payload_chord
 
     def __post_init__(self):
+        if self.swing_sensor not in SWING_SENSORS:
+            raise ConfigError(f'datasheet.swing_sensor = {self.swing_sensor!r} must be one of '
+                              f'{", ".join(SWING_SENSORS)}')
         for spec in fields(self):
+            if spec.name in TEXT_ENTRIES:
+                continue
             value = getattr(self, spec.name)
             if isinstance(value, bool) or not isinstance(value, (int, float)) \
                     or not math.isfinite(value):
@@ -99,7 +111,7 @@ class DataSheet:
                 raise ConfigError(f'datasheet.{name} = {getattr(self, name)!r} must be '
                                   f'positive')
         for spec in fields(self):
-            if spec.name not in positive and getattr(self, spec.name) < 0.0:
+            if spec.name not in positive + TEXT_ENTRIES and getattr(self, spec.name) < 0.0:
                 raise ConfigError(f'datasheet.{spec.name} = {getattr(self, spec.name)!r} must '
                                   f'not be negative')
         if not self.swing_limit < 0.5 * math.pi:
@@ -184,10 +196,12 @@ def plant_model(config: CraneConfig) -> tuple:
     """
     Return (A, B, C) of the structured plant linearised at rest (continuous; u the command).
 
-    State [q1, phi_1..phi_n, q1', phi_1'..phi_n', F]: M0 [q1'', phi''] = e0 (F - c q1') - G phi
-    (M0, G the chain's mass and gravity matrices at rest, c the viscous friction) and the drive
-    F' = (u - F) / T (no F state for T = 0: F = u). Coulomb friction and the drive's rate
-    limit are left out (not linear); the simulated check has them.
+    State [q1, phi_1..phi_n, q1', phi_1'..phi_n', F]: M0 [q1'', phi''] = e0 (F - c q1')
+    - L_c phi' - (G + L_k) phi (M0, G the chain's mass and gravity matrices at rest, c the
+    viscous friction, L_c and L_k the joints' bending damping and stiffness, D22) and the
+    drive F' = (u - F) / T (no F state for T = 0: F = u). Coulomb friction and the drive's rate
+    limit are left out (not linear); the simulated check has them. C measures [q1, q1', q2,
+    q2'], q2 the ``plant.swing_sensor``'s angle (the payload's line: sum l_i phi_i / sum l_i).
     """
     chain = build_chain(config.crane, config.plant)
     lengths, masses = np.array(chain.lengths), np.array(chain.masses)
@@ -202,6 +216,9 @@ def plant_model(config: CraneConfig) -> tuple:
     stiffness[1:, 1:] = np.diag(config.crane.gravity * below * lengths)
     damping = np.zeros((links + 1, links + 1))
     damping[0, 0] = config.plant.viscous_friction
+    joint_damping, joint_stiffness = joint_coefficients(chain, config.plant)
+    stiffness[1:, 1:] += weighted_laplacian(joint_stiffness)
+    damping[1:, 1:] = weighted_laplacian(joint_damping)
     inverse = np.linalg.inv(mass)
     size = links + 1
     lag = config.plant.drive_time_constant
@@ -218,7 +235,11 @@ def plant_model(config: CraneConfig) -> tuple:
     else:
         b[size:2 * size, 0] = inverse[:, 0]
     c = np.zeros((4, order))
-    c[0, 0], c[1, size], c[2, 1], c[3, size + 1] = 1.0, 1.0, 1.0, 1.0
+    c[0, 0], c[1, size] = 1.0, 1.0
+    if config.plant.swing_sensor == 'rope_top':
+        c[2, 1], c[3, size + 1] = 1.0, 1.0
+    else:  # the payload's line: sum_i l_i phi_i / sum_i l_i to first order
+        c[2, 1:size] = c[3, size + 1:2 * size] = lengths / lengths.sum()
     return a, b, c
 
 
@@ -611,12 +632,15 @@ def configure(sheet: DataSheet, pole: float, base: CraneConfig | None = None,
         faults={'input_delay': sheet.delay, 'actuator_limit': sheet.drive_force},
         plant={'cable_length': sheet.rope_length, 'cable_mass': sheet.rope_mass,
                'cable_links': sheet.rope_links, 'hook_mass': sheet.hook_mass,
+               'rope_joint_damping': sheet.rope_joint_damping,
+               'rope_joint_stiffness': sheet.rope_joint_stiffness,
+               'hook_joint_damping': sheet.hook_joint_damping,
                'rigging_length': sheet.rigging_length,
                'drive_time_constant': sheet.drive_time_constant,
                'drive_rate_limit': sheet.drive_rate_limit,
                'viscous_friction': sheet.viscous_friction,
                'coulomb_friction': sheet.coulomb_friction,
-               'static_friction': sheet.static_friction},
+               'static_friction': sheet.static_friction, 'swing_sensor': sheet.swing_sensor},
         baselines={'lqr_max_force': sheet.drive_force,
                    'lqr_max_deviations': (0.5, 0.5, sheet.speed, 0.1, 1.0 * omega / paper_omega),
                    'pid_bandwidth': pole, 'smc_pole': pole, 'smc_reaching_gain': pole,
