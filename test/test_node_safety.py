@@ -578,6 +578,30 @@ def library_measurements(config: CraneConfig, steps: int) -> list:
     return measured
 
 
+def run_against(context, responder_for) -> tuple:
+    """
+    Run a lockstep plant for 0.5 s against ``responder_for(context)``.
+
+    Return (the stamps of the joint states it received, in order; {stamp: the force applied
+    over the step that ends at it}, as the plant's joint states report it).
+    """
+    with NodeRig(context) as rig:
+        listener = rig.add(Listener(context))
+        efforts = listener.listen(topics.JOINT_STATES, JointState, lambda message: (
+            message.header.stamp.sec * NANOSECONDS + message.header.stamp.nanosec,
+            message.effort[0]))
+        plant = rig.add(PlantNode(context=context, parameter_overrides=overrides(
+            {'use_sim_time': True, 'lockstep': True, 'autostart': False,
+             'lockstep_timeout': 0.2, 'simulation.duration': 0.5})))
+        responder = rig.add(responder_for(context))
+        rig.wait_connected()
+        plant.start()
+        rig.spin_until(lambda: plant.finished, timeout=60.0, what='the run to finish')
+        rig.spin_until(lambda: any(stamp == 50 * PERIOD for stamp, _ in efforts),
+                       timeout=10.0, what='the last joint state')
+    return [stamp for stamp, _, _ in responder.joint_states], dict(efforts)
+
+
 def test_a_late_answer_given_twice_is_taken_once_in_lockstep(ros_context):
     """
     A step published again after a slow answer: each step still gets its own command.
@@ -585,23 +609,8 @@ def test_a_late_answer_given_twice_is_taken_once_in_lockstep(ros_context):
     The second answer to the repeated step comes while the plant waits for the next step's;
     taken for it, every later step would be one command behind (the plant's docstring).
     """
-    with NodeRig(ros_context) as rig:
-        listener = rig.add(Listener(ros_context))
-        efforts = listener.listen(topics.JOINT_STATES, JointState, lambda message: (
-            message.header.stamp.sec * NANOSECONDS + message.header.stamp.nanosec,
-            message.effort[0]))
-        plant = rig.add(PlantNode(context=ros_context, parameter_overrides=overrides(
-            {'use_sim_time': True, 'lockstep': True, 'autostart': False,
-             'lockstep_timeout': 0.2, 'simulation.duration': 0.5})))
-        responder = rig.add(SlowResponder(ros_context, late=3))
-        rig.wait_connected()
-        plant.start()
-        rig.spin_until(lambda: plant.finished, timeout=60.0, what='the run to finish')
-        rig.spin_until(lambda: any(stamp == 50 * PERIOD for stamp, _ in efforts),
-                       timeout=10.0, what='the last joint state')
-    stamps = [stamp for stamp, _, _ in responder.joint_states]
+    stamps, applied = run_against(ros_context, lambda context: SlowResponder(context, late=3))
     assert stamps.count(3 * PERIOD) == 2  # the step was published again
-    applied = dict(efforts)  # the force over the step that ends at the stamp
     assert sorted(applied) == [step * PERIOD for step in range(51)]
     assert [applied[step * PERIOD] for step in range(1, 51)] == \
         [10.0 * step for step in range(50)]
@@ -616,25 +625,11 @@ def test_a_step_whose_first_publication_was_lost_costs_one_wait_however_long_the
     to the repeated step: it holds it, and takes it when no other comes. Published again
     instead, every later step of the hold would be published twice and wait a timeout each.
     """
-    with NodeRig(ros_context) as rig:
-        listener = rig.add(Listener(ros_context))
-        efforts = listener.listen(topics.JOINT_STATES, JointState, lambda message: (
-            message.header.stamp.sec * NANOSECONDS + message.header.stamp.nanosec,
-            message.effort[0]))
-        plant = rig.add(PlantNode(context=ros_context, parameter_overrides=overrides(
-            {'use_sim_time': True, 'lockstep': True, 'autostart': False,
-             'lockstep_timeout': 0.2, 'simulation.duration': 0.5})))
-        responder = rig.add(HoldingResponder(ros_context, missed=3))
-        rig.wait_connected()
-        plant.start()
-        rig.spin_until(lambda: plant.finished, timeout=60.0, what='the run to finish')
-        rig.spin_until(lambda: any(stamp == 50 * PERIOD for stamp, _ in efforts),
-                       timeout=10.0, what='the last joint state')
-    stamps = [stamp for stamp, _, _ in responder.joint_states]
+    stamps, applied = run_against(ros_context,
+                                  lambda context: HoldingResponder(context, missed=3))
     assert stamps.count(3 * PERIOD) == 2
     assert sorted(set(stamps)) == [step * PERIOD for step in range(51)]
     assert len(stamps) == 52, 'a step of the hold was published again'
-    applied = dict(efforts)  # the force over the step that ends at the stamp
     assert [applied[step * PERIOD] for step in range(1, 51)] == \
         [10.0 * min(step, 3) for step in range(50)]
 
