@@ -207,8 +207,9 @@ def _fastest_mode(y, derivative, wind, links, lengths, masses, gravity, trolley_
     2 (|T_j| / l_j + |T_{j+1}| / l_{j+1}) / m_j (Gershgorin). ``trolley_rate`` (viscous / the
     trolley's mass) bounds the trolley's own rate. The bending (``bending`` = (joints, the
     joints' damping and stiffness)) adds w_j(k) / m_j to node j's omega^2 and a damping rate
-    w_j(c) / m_j, w_j :func:`_bending_weight` with the joints' coefficients: a mode of the system M x'' + C x' + K x = 0 has |lambda| <=
-    max(sqrt(k), c), k and c the largest of M^-1 K and M^-1 C (D22, rope bending).
+    w_j(c) / m_j, w_j :func:`_bending_weight` with the joints' coefficients: a mode of the
+    system M x'' + C x' + K x = 0 has |lambda| <= max(sqrt(k), c), k and c the largest of
+    M^-1 K and M^-1 C (D22, rope bending).
     """
     size = links + 1
     rates = links + 2
