@@ -19,7 +19,8 @@ from crane_adaptive.core.config import (
 from crane_adaptive.core.model import CranePlant, Disturbance
 from crane_adaptive.core.plant import NUMERICS, PHYSICS, PlantSimulator, SimulationDiverged
 from crane_adaptive.core.rigging import (
-    bending_laplacian, build_chain, is_paper_model, REFINE, STABILITY, StructuredPlant, Wind)
+    build_chain, is_paper_model, joint_coefficients, REFINE, STABILITY, StructuredPlant,
+    weighted_laplacian, Wind)
 from crane_adaptive.core.simulator import divergence_verdict, LOG_COLUMNS, simulate
 import numpy as np
 import pytest
@@ -383,7 +384,7 @@ def test_the_bending_acts_on_the_ropes_joints_only_and_not_on_a_rigid_sway():
     assert abs(torque[0]) < 1e-9 * np.max(np.abs(joint))  # internal: no force on the trolley
     np.testing.assert_allclose(torque[1:], expected, rtol=1e-9, atol=1e-9 * np.max(
         np.abs(joint)))
-    laplacian = bending_laplacian(bent.chain)
+    laplacian = weighted_laplacian(joint_coefficients(bent.chain, bent.parameters)[0])
     assert np.all(laplacian[-1] == 0.0) and np.all(laplacian[:, -1] == 0.0)  # the hook is free
 
 
@@ -418,7 +419,7 @@ def test_a_rope_without_mass_has_no_joints_to_bend():
     assert is_paper_model(plant)
     hooked = replace(plant, hook_mass=200.0, rigging_length=2.0)
     chain = build_chain(CRANE, hooked)
-    assert chain.links == 2 and not np.any(bending_laplacian(chain))
+    assert chain.links == 2 and not np.any(joint_coefficients(chain, hooked))
 
 
 def test_the_bending_parameters_at_zero_are_the_unbent_plant_bit_for_bit():
@@ -444,13 +445,13 @@ def test_the_bending_stiffness_stores_energy_and_keeps_momentum():
     stiffness = 1000.0
     plant = structured(PlantParameters(**BENT_ROPE, rope_joint_stiffness=stiffness),
                        initial=(0.0, 0.5, 0.4, 0.0))
-    laplacian = bending_laplacian(plant.chain)
+    spring_matrix = weighted_laplacian(joint_coefficients(plant.chain, plant.parameters)[1])
     energy, momentum = plant.energy(), plant.momentum()
     drift = spring = 0.0
     for _ in range(1000):  # 10 s
         plant.step(0.0, 0.01)
         drift = max(drift, abs(plant.energy() - energy) / energy)
-        spring = max(spring, 0.5 * stiffness * float(plant.angles @ laplacian @ plant.angles))
+        spring = max(spring, 0.5 * float(plant.angles @ spring_matrix @ plant.angles))
     assert drift < 1e-7  # 7.2e-9 measured
     assert spring > 100.0 * 1e-7 * energy  # without the spring's potential it would fail
     assert plant.momentum() == pytest.approx(momentum, rel=1e-9)

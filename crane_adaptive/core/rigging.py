@@ -17,9 +17,10 @@ phi_i from the vertical, with point masses at their lower ends (:class:`Chain`):
 with M_00 = M_total, M_0j = mu_j l_j cos phi_j, M_jk = mu_max(j,k) l_j l_k cos(phi_j - phi_k),
 c_0 = -sum_j mu_j l_j sin phi_j phi_j'^2, c_j = sum_k mu_max(j,k) l_j l_k sin(phi_j - phi_k)
 phi_k'^2, G_j = g mu_j l_j sin phi_j and mu_j the mass at or below node j; the rope's bending
-(plant.rope_joint_damping c_b, rope_joint_stiffness k_b) adds -c_b L phi' - k_b L phi to Q_phi,
-L the graph Laplacian of the joints between rope links (:func:`bending_laplacian`), and the
-hook's joint to the rigging its own damping (plant.hook_joint_damping). The n + 1
+(plant.rope_joint_damping c_b, rope_joint_stiffness k_b at the joints between rope links, and
+plant.hook_joint_damping at the hook's joint to the rigging: :func:`joint_coefficients`) adds
+-L_c phi' - L_k phi to Q_phi, L_c and L_k the joints' weighted Laplacians
+(:func:`weighted_laplacian`). The n + 1
 equations are solved per RK4 stage by the compiled path (:mod:`.chain_kernel`, numba: the
 substeps of a period in one call, the step refined where the chain's fastest mode in its state
 needs it);
@@ -180,21 +181,6 @@ def weighted_laplacian(coefficients: np.ndarray) -> np.ndarray:
         laplacian[joint:joint + 2, joint:joint + 2] += coefficient * np.array(
             [[1.0, -1.0], [-1.0, 1.0]])
     return laplacian
-
-
-def bending_laplacian(chain: Chain) -> np.ndarray:
-    """
-    Return L, n x n: the graph Laplacian of the joints between consecutive rope links (D22).
-
-    The rope's bending potential V_b = k_b/2 sum_i (phi_{i+1} - phi_i)^2 over its joints is
-    k_b/2 phi^T L phi, the Rayleigh dissipation D_b = c_b/2 phi'^T L phi', so the generalised
-    forces are -k_b L phi and -c_b L phi': L is tridiagonal, [1, 2, ..., 2, 1] on the diagonal
-    and -1 beside it over the rope's links, zero on the rigging's (the hook's joint has its
-    own damping, :func:`joint_coefficients`).
-    """
-    coefficients = np.zeros(chain.links - 1)
-    coefficients[:chain.rope_links - 1] = 1.0
-    return weighted_laplacian(coefficients)
 
 
 class Drive:
